@@ -1,0 +1,37 @@
+# rotcli: two commands do all the set-up (README "Development"):
+#   make demo   create .venv, install rotcli, show it working on a sample mesh
+#   make test   install the test extras and the glTF-Validator, run the whole suite
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+ROTCLI := $(VENV)/bin/rotcli
+OUT    ?= build/demo
+
+.PHONY: demo test bench fuzz clean
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e .
+	touch $@
+
+$(VENV)/.test-installed: $(VENV)/.installed pyproject.toml
+	$(PY) -m pip install -q -e '.[test]'
+	touch $@
+
+node_modules/.installed: package.json package-lock.json
+	npm ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+demo: $(VENV)/.installed
+	$(ROTCLI) explain axis:0,1,0:90
+	$(ROTCLI) matrix y:90
+
+test: $(VENV)/.test-installed node_modules/.installed
+	$(PY) -m pytest -q -n 2
+
+bench: $(VENV)/.test-installed
+	$(PY) benchmarks/bench_startup.py
+
+clean:
+	rm -rf $(VENV) node_modules build .pytest_cache

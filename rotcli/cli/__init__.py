@@ -1,0 +1,135 @@
+"""The ``rotcli`` command line: thin click commands over the library.
+
+Each command lives in its own module (``rotcli.cli.<name>``, attribute
+``command``) and is imported only when it runs, so ``rotcli matrix`` never pays
+for trimesh, pyrender or OpenImageIO. This package is the only place that turns
+:class:`rotcli.errors.RotcliError` into exit codes and prints to the terminal.
+"""
+
+import importlib
+import os
+import sys
+import warnings
+
+import click
+
+from rotcli import errors
+
+#: Command name -> one-line summary (shown by ``rotcli --help`` without importing the command).
+COMMANDS = {
+    "matrix": "Print the 4x4 matrix of one or more rotation specs.",
+    "explain": "Show one rotation every way: quaternion, axis-angle, Euler, ...",
+    "apply": "Rotate mesh files (STL, OBJ, glTF/GLB, ...) losslessly.",
+    "render": "Render a mesh before and after a rotation to an image.",
+    "compare": "Compare two images like idiff (golden-image checks).",
+    "info": "Report counts, bounds and manifold properties of a mesh file.",
+}
+
+#: Exit code for each library error class; the first matching entry wins.
+EXIT_CODES = (
+    (errors.CheckFailed, 1),
+    (errors.UsageError, 2),
+    (errors.InputError, 3),
+    (errors.OutputError, 4),
+    (errors.RotcliError, 1),
+)
+
+
+class LazyGroup(click.Group):
+    """A click group whose subcommands are imported on first use."""
+
+    def list_commands(self, ctx):
+        return [name for name in COMMANDS if _command_module_exists(name)]
+
+    def get_command(self, ctx, name):
+        if name not in COMMANDS or not _command_module_exists(name):
+            return None
+        return importlib.import_module(f"rotcli.cli.{name}").command
+
+    def format_commands(self, ctx, formatter):
+        rows = [(name, COMMANDS[name]) for name in self.list_commands(ctx)]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+def _command_module_exists(name):
+    return os.path.exists(os.path.join(os.path.dirname(__file__), f"{name}.py"))
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="rotcli", message="rotcli %(version)s")
+@click.option("--debug", is_flag=True, envvar="ROTCLI_DEBUG", help="Show tracebacks for errors.")
+@click.pass_context
+def cli(ctx, debug):
+    """Rotate mesh files losslessly and render before/after pictures.
+
+    Angles are degrees unless suffixed (rad, turn); rotations are active, with
+    column vectors (p' = M p); several specs apply first to last.
+
+    Example:
+
+        rotcli matrix y:90
+
+        rotcli apply part.stl -r zup-to-yup -o part-yup.stl
+    """
+    ctx.obj = {"debug": debug}
+
+
+def main(argv=None):
+    """Run the CLI and return its exit code (never raises for user errors)."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in args or os.environ.get("ROTCLI_DEBUG") not in (None, "", "0")
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", errors.RotcliWarning)
+        warnings.showwarning = _show_warning
+        try:
+            result = cli.main(args, prog_name="rotcli", standalone_mode=False)
+        except click.exceptions.Exit as exc:
+            return exc.exit_code
+        except click.exceptions.Abort:
+            _print_error("interrupted")
+            return 130
+        except click.ClickException as exc:
+            _print_error(_click_message(exc))
+            return exc.exit_code
+        except errors.RotcliError as exc:
+            if debug:
+                import traceback
+
+                traceback.print_exc()
+            _print_error(str(exc))
+            return next(code for cls, code in EXIT_CODES if isinstance(exc, cls))
+        except BrokenPipeError:
+            # The reader went away (e.g. `| head`); exit quietly like other Unix tools.
+            sys.stderr.close()
+            return 141
+        except KeyboardInterrupt:
+            _print_error("interrupted")
+            return 130
+        except Exception as exc:  # a bug: still one line unless --debug
+            if debug:
+                raise
+            _print_error(f"internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback)")
+            return 70
+    return result if isinstance(result, int) else 0
+
+
+def _click_message(exc):
+    message = exc.format_message()
+    ctx = getattr(exc, "ctx", None)
+    if isinstance(exc, click.UsageError) and ctx is not None:
+        message += f" (see '{ctx.command_path} --help')"
+    return message
+
+
+def _print_error(message):
+    text = " ".join(str(message).split("\n"))
+    click.echo(f"rotcli: error: {text}", err=True)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    if issubclass(category, errors.RotcliWarning):
+        text = " ".join(str(message).split("\n"))
+        click.echo(f"rotcli: warning: {text}", err=True)
+    else:
+        warnings._showwarnmsg_impl(warnings.WarningMessage(message, category, filename, lineno, file, line))

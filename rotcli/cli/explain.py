@@ -1,0 +1,57 @@
+"""``rotcli explain``: one rotation shown every way."""
+
+import click
+
+from rotcli.cli.output import echo_json, format_readable as num
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.argument("specs", nargs=-1, required=True, metavar="SPEC...")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (full float64 precision).")
+def command(specs, as_json):
+    """Show a rotation every way: matrix, determinant, quaternion (both
+    orders), axis-angle, rotation vector, Euler angles in all 24 conventions
+    with gimbal-lock flags, and the axis-alignment angles of
+    M = Rz(-a) Rx(-b) Rz(t) Rx(b) Rz(a).
+
+    Several specs compose with the first applied first.
+
+    Example:
+
+    \b
+        $ rotcli explain axis:0,1,0:90
+        $ rotcli explain euler:ZYX:30,90,10 --json
+    """
+    from rotcli.core.describe import describe_rotation
+    from rotcli.core.spec import parse_specs
+
+    data = describe_rotation(parse_specs(specs))
+    if as_json:
+        echo_json({"specs": list(specs), **data})
+        return
+    for line in _text_lines(specs, data):
+        click.echo(line)
+
+
+def _row(values):
+    return " ".join(f"{num(v):>13}" for v in values)
+
+
+def _text_lines(specs, d):
+    yield f"rotation          {' '.join(specs)}"
+    for label, row in zip(("matrix", "", "", ""), d["matrix"]):
+        yield f"{label:<12}" + _row(row)
+    yield f"determinant       {num(d['determinant'])}  (orthonormality error {num(d['orthonormality_error'])})"
+    yield f"quaternion wxyz   {' '.join(num(v) for v in d['quaternion_wxyz'])}   (quat:…, canonical w >= 0)"
+    yield f"quaternion xyzw   {' '.join(num(v) for v in d['quaternion_xyzw'])}   (quat-xyzw:…, glTF/ROS/scipy order)"
+    yield f"axis-angle        axis {' '.join(num(v) for v in d['axis'])}, angle {num(d['angle_deg'])} deg ({num(d['angle_rad'])} rad)"
+    yield f"rotation vector   {' '.join(num(v) for v in d['rotation_vector'])} (rad)"
+    a = d["axis_alignment"]
+    yield (f"axis alignment    M = Rz(-a) Rx(-b) Rz(t) Rx(b) Rz(a) with a = {num(a['alpha_deg'])}, "
+           f"b = {num(a['beta_deg'])}, t = {num(a['theta_deg'])} deg (recomposed within {num(a['max_error'])})")
+    if a["note"]:
+        yield f"                  note: {a['note']}"
+    yield "euler angles      degrees; upper case = intrinsic (rotating axes), lower case = extrinsic (fixed axes)"
+    for seq, e in d["euler"].items():
+        flag = "   gimbal lock: only a1 +/- a3 is determined; a3 set to 0" if e["gimbal_lock"] else ""
+        yield f"  {seq}  " + "".join(f"{num(v):>19}" for v in e["angles_deg"]) + flag

@@ -1,0 +1,63 @@
+"""Elementary 4x4 transforms: rotations about the coordinate axes and translations.
+
+All follow the core conventions (active rotation, column vectors, degrees)::
+
+    Rx(a) = [[1, 0,  0, 0],     Ry(a) = [[ c, 0, s, 0],     Rz(a) = [[c, -s, 0, 0],
+             [0, c, -s, 0],              [ 0, 1, 0, 0],              [s,  c, 0, 0],
+             [0, s,  c, 0],              [-s, 0, c, 0],              [0,  0, 1, 0],
+             [0, 0,  0, 1]]              [ 0, 0, 0, 1]]              [0,  0, 0, 1]]
+"""
+
+import numpy as np
+
+from rotcli.core.angles import cos_sin_degrees
+
+#: Axis letter -> index.
+AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
+
+
+def elementary(axis, degrees):
+    """Rotation by ``degrees`` about coordinate axis ``axis``.
+
+    Parameters
+    ----------
+    axis : int or str
+        0/1/2 or ``"x"``/``"y"``/``"z"`` (either case).
+    degrees : float
+        The angle; multiples of 90° give exact 0/±1 entries.
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+    """
+    i = AXIS_INDEX[axis.lower()] if isinstance(axis, str) else int(axis)
+    j, k = (i + 1) % 3, (i + 2) % 3
+    c, s = cos_sin_degrees(degrees)
+    m = np.eye(4)
+    m[j, j] = c
+    m[j, k] = -s
+    m[k, j] = s
+    m[k, k] = c
+    return m
+
+
+def rx(degrees):
+    """``Rx(degrees)``, shape (4, 4)."""
+    return elementary(0, degrees)
+
+
+def ry(degrees):
+    """``Ry(degrees)``, shape (4, 4)."""
+    return elementary(1, degrees)
+
+
+def rz(degrees):
+    """``Rz(degrees)``, shape (4, 4)."""
+    return elementary(2, degrees)
+
+
+def translation(offset):
+    """Translation ``T(offset)``, shape (4, 4), for an ``offset`` of shape (3,)."""
+    m = np.eye(4)
+    m[:3, 3] = np.asarray(offset, dtype=np.float64)
+    return m

@@ -1,0 +1,160 @@
+"""File formats: one module per format family, each with the same small interface.
+
+A native format module (``stl``, ``obj``, ``gltf``) rotates a file of its own
+format losslessly, changing only what the rotation changes (DESIGN §4). Every
+other input format and every cross-format run goes through trimesh
+(:mod:`rotcli.formats.convert`).
+
+Interface of a native format module
+-----------------------------------
+``NAMES``
+    The format names it handles (``("stl",)``, ``("gltf", "glb")``).
+``world_positions(source) -> ndarray, shape (n, 3), float64``
+    World-space vertex positions of the file as it is (node transforms
+    applied for glTF), for pivots (``center``, ``centroid``) and checks.
+``rotate(source, matrix, *, mode, output_name) -> RotatedFile``
+    ``matrix`` is the 4x4 float64 rigid transform to apply (column vectors,
+    ``p' = M @ p``); ``mode`` is ``"node"`` or ``"bake"`` (formats without a
+    scene graph accept only ``"bake"``); ``output_name`` is the file name of
+    the main output (``"-"`` for stdout), used to name new companion files.
+
+Library code here never prints: problems are :class:`rotcli.errors.InputError`
+(malformed/unsupported input, exit 3), notes and losses are
+``warnings.warn(..., RotcliWarning)`` or ``RotatedFile.losses``.
+"""
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rotcli.errors import InputError
+
+#: Format name for each file extension rotcli knows natively or through trimesh.
+EXTENSION_FORMATS = {
+    ".stl": "stl",
+    ".obj": "obj",
+    ".gltf": "gltf",
+    ".glb": "glb",
+    ".ply": "ply",
+    ".off": "off",
+    ".3mf": "3mf",
+    ".dae": "dae",
+}
+
+#: Format name -> module (under rotcli.formats) with the native lossless path.
+NATIVE_MODULES = {"stl": "stl", "obj": "obj", "gltf": "gltf", "glb": "gltf"}
+
+
+@dataclass
+class Source:
+    """One input file's bytes and where it came from.
+
+    Attributes
+    ----------
+    data : bytes
+        The whole file.
+    path : pathlib.Path or None
+        The file's path, or ``None`` for standard input.
+    format : str
+        Format name, a value of :data:`EXTENSION_FORMATS`.
+    """
+
+    data: bytes
+    path: Path | None
+    format: str
+
+    @property
+    def name(self):
+        """The name to use in messages: the path, or ``<stdin>``."""
+        return str(self.path) if self.path is not None else "<stdin>"
+
+    @property
+    def base_dir(self):
+        """Folder against which relative references (``.bin``, ``.mtl``, textures) resolve."""
+        return self.path.parent if self.path is not None else Path.cwd()
+
+
+@dataclass
+class RotatedFile:
+    """What a format module produced for one input.
+
+    Attributes
+    ----------
+    data : bytes
+        The main output file.
+    files : dict of str to bytes
+        New companion files to write beside the output, by relative POSIX path
+        (e.g. a baked ``.bin`` of a ``.gltf``).
+    copies : dict of str to pathlib.Path
+        Unchanged companions (``.mtl``, textures, ``.bin``) that must sit beside
+        the output at the given relative path; copied only when the output is in
+        another folder than the input.
+    counts : dict of str to int
+        ``vertices``, ``faces`` and whatever else the format counts.
+    losses : list of str
+        What could not be carried over (cross-format runs); ``--strict`` makes
+        any loss an error.
+    """
+
+    data: bytes
+    files: dict = field(default_factory=dict)
+    copies: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)
+    losses: list = field(default_factory=list)
+
+
+def format_from_name(name):
+    """Format name for a file name or a ``--from``/``--to`` value.
+
+    Parameters
+    ----------
+    name : str
+        ``"x.stl"``, ``".stl"`` or ``"stl"`` (case-insensitive).
+
+    Raises
+    ------
+    InputError
+        For an extension rotcli does not know.
+    """
+    text = str(name).lower()
+    ext = os.path.splitext(text)[1] or "." + text.lstrip(".")
+    try:
+        return EXTENSION_FORMATS[ext]
+    except KeyError:
+        known = ", ".join(sorted({v for v in EXTENSION_FORMATS.values()}))
+        raise InputError(f"{name}: unsupported format {ext!r} (known: {known})") from None
+
+
+def read_source(path, fmt=None):
+    """Read an input file (or ``-`` for stdin) into a :class:`Source`.
+
+    Raises
+    ------
+    InputError
+        Missing, unreadable or a folder.
+    """
+    import sys
+
+    if str(path) == "-":
+        if fmt is None:
+            raise InputError("<stdin>: the format of standard input must be given (--from FORMAT)")
+        return Source(sys.stdin.buffer.read(), None, format_from_name(fmt))
+    path = Path(path)
+    fmt = format_from_name(fmt if fmt is not None else path.name)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, not a mesh file")
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    return Source(data, path, fmt)
+
+
+def native_module(fmt):
+    """The native format module for ``fmt``, or ``None`` when trimesh must be used."""
+    import importlib
+
+    name = NATIVE_MODULES.get(fmt)
+    return importlib.import_module(f"rotcli.formats.{name}") if name else None

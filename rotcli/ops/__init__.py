@@ -1,0 +1,1 @@
+"""Scene operations: applying rotations, checks, rendering and image comparison."""

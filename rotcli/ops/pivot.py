@@ -1,0 +1,83 @@
+"""Pivot points for ``--pivot origin|center|centroid|X,Y,Z``.
+
+A pivot ``c`` turns the rotation ``M`` into ``T(c) · M · T(−c)``
+(:func:`rotcli.core.matrix.about_pivot`).
+"""
+
+import math
+
+import numpy as np
+
+from rotcli.errors import InputError, UsageError
+
+PIVOT_WORDS = ("origin", "center", "centroid")
+
+
+def parse_pivot(text):
+    """Parse a ``--pivot`` value.
+
+    Parameters
+    ----------
+    text : str
+        ``origin``, ``center``, ``centroid`` or ``X,Y,Z``.
+
+    Returns
+    -------
+    str or ndarray, shape (3,)
+        The word, or the point as float64.
+
+    Raises
+    ------
+    UsageError
+        When it is neither a word above nor three finite numbers.
+    """
+    word = text.strip().lower()
+    if word in PIVOT_WORDS:
+        return word
+    parts = text.split(",")
+    try:
+        point = [float(p) for p in parts]
+    except ValueError:
+        point = []
+    if len(point) != 3 or not all(math.isfinite(v) for v in point):
+        raise UsageError(f"bad pivot {text!r}: expected origin, center, centroid or X,Y,Z")
+    return np.array(point, dtype=np.float64)
+
+
+def pivot_point(pivot, positions=None):
+    """The pivot as a point.
+
+    Parameters
+    ----------
+    pivot : str or array_like, shape (3,)
+        A value returned by :func:`parse_pivot`.
+    positions : ndarray, shape (n, 3), optional
+        World-space vertex positions; needed for ``center`` and ``centroid``.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        ``origin`` → 0; ``center`` → centre of the axis-aligned bounding box;
+        ``centroid`` → mean of the distinct vertex positions (so a triangle soup
+        that repeats each corner is not weighted by repetition).
+
+    Raises
+    ------
+    InputError
+        ``center``/``centroid`` of a file without vertices.
+    """
+    if not isinstance(pivot, str):
+        return np.asarray(pivot, dtype=np.float64)
+    if pivot == "origin":
+        return np.zeros(3)
+    points = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    if len(points) == 0:
+        raise InputError(f"--pivot {pivot} needs geometry, and the input has no vertices")
+    if pivot == "center":
+        return (points.min(axis=0) + points.max(axis=0)) / 2.0
+    return np.unique(points, axis=0).mean(axis=0)
+
+
+def needs_positions(pivot):
+    """Whether :func:`pivot_point` needs the input's vertex positions for ``pivot``."""
+    return isinstance(pivot, str) and pivot != "origin"
