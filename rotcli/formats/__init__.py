@@ -27,7 +27,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rotcli.errors import InputError
+from rotcli.errors import InputError, UsageError
 
 #: Format name for each file extension rotcli knows natively or through trimesh.
 EXTENSION_FORMATS = {
@@ -158,3 +158,15 @@ def native_module(fmt):
 
     name = NATIVE_MODULES.get(fmt)
     return importlib.import_module(f"rotcli.formats.{name}") if name else None
+
+
+def require_bake(mode, source):
+    """Refuse ``--mode node`` for formats that have no scene graph.
+
+    Raises
+    ------
+    UsageError
+        Unless ``mode`` is ``"bake"``.
+    """
+    if mode != "bake":
+        raise UsageError(f"{source.name}: --mode {mode} needs a glTF output; STL/OBJ are always baked")

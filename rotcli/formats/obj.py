@@ -1,0 +1,467 @@
+"""Wavefront OBJ: rotate ``v`` and ``vn`` lines in place, leave every other byte alone.
+
+Only the first three numbers of each ``v`` line (rotated with the full 4x4) and
+of each ``vn`` line (rotated with the 3x3 part, not renormalised) are rewritten.
+The text between and after them (separators, ``w``, vertex colours, comments,
+``\\r``) and every other line are kept byte for byte, so faces, groups,
+materials and line endings survive exactly. The file is handled as bytes, never
+decoded, so no byte outside the rewritten numbers can change. A
+``v x y z w`` line is the point ``xyz / w``: ``w`` is kept and the translation
+is scaled by it; three or more numbers after ``z`` are vertex colours.
+
+Numbers are read as float64 (decimal with optional sign, fraction and exponent:
+``+1``, ``2.``, ``.5``, ``1E2``; not ``nan``/``inf``) and written back in the
+shortest form that round-trips the float64 result (Python ``repr``), with
+integral values written without ``.0`` and ``-0`` written as ``0``. A ``v``/``vn``
+line whose first three fields are not such numbers is an
+:class:`~rotcli.errors.InputError` naming the file and line: writing it back
+unrotated would silently corrupt the mesh. Faces are not rewritten and are not
+validated (a 2-vertex face passes through as it is).
+
+The ``.mtl`` files named by ``mtllib`` and the texture maps they name are
+reported as :attr:`RotatedFile.copies <rotcli.formats.RotatedFile>` so that an
+output in another folder stays complete; missing ones and ones outside the
+input folder are warnings, not errors.
+
+The hot path does no per-line Python work: lines are classified with numpy,
+numbers are parsed and formatted in bulk, and the ``v``/``vn`` lines are read
+with one ``bytes.split`` when all are written ``KW x y z`` with single spaces
+(the common case), else with one regular-expression split that keeps every
+separator.
+"""
+
+import re
+import warnings
+from pathlib import Path, PurePosixPath
+
+import numpy as np
+
+from rotcli.errors import InputError, RotcliWarning
+from rotcli.formats import require_bake
+from rotcli.formats.textnum import NUMBER, format_numbers, parse_numbers
+
+NAMES = ("obj",)
+
+
+# One v/vn line (the text is known to hold only such lines): groups are the
+# prefix, x, separator, y, separator, z; what follows z stays outside the match.
+_VERTEX_LINE = re.compile(
+    rb"(?m)^([ \t]*vn?[ \t]+)(" + NUMBER + rb")([ \t]+)(" + NUMBER + rb")([ \t]+)(" + NUMBER + rb")(?=[ \t\r#]|$)"
+)
+_GROUPS = 6
+
+_BLANK = (ord(" "), ord("\t"))
+#: Bytes that may follow a keyword (what ends a token).
+_TOKEN_END = (ord(" "), ord("\t"), ord("\r"), ord("\n"))
+
+#: MTL statements whose last argument is a texture file.
+_MAP_KEYWORDS = {
+    b"map_ka", b"map_kd", b"map_ks", b"map_ke", b"map_ns", b"map_d", b"map_bump", b"bump",
+    b"disp", b"decal", b"norm", b"refl", b"map_pr", b"map_pm", b"map_ps", b"map_rma", b"map_orm",
+}
+#: MTL texture options and how many arguments each takes (``-o/-s/-t`` take 1 to 3 numbers).
+_MAP_OPTIONS = {
+    b"-blendu": 1, b"-blendv": 1, b"-bm": 1, b"-boost": 1, b"-cc": 1, b"-clamp": 1,
+    b"-imfchan": 1, b"-texres": 1, b"-type": 1, b"-mm": 2, b"-o": 3, b"-s": 3, b"-t": 3,
+}
+
+
+def _line_keywords(data, lines):
+    """First-token codes of every line, found with numpy on the line starts.
+
+    Returns
+    -------
+    is_v, is_vn, is_f : ndarray of bool, shape (len(lines),)
+    other : list of int
+        Lines starting with ``m`` or with blanks, whose keyword may be ``mtllib``
+        (checked by the caller).
+    """
+    raw = np.frombuffer(data, dtype=np.uint8)
+    starts = np.zeros(len(lines), dtype=np.int64)
+    if len(lines) > 1:
+        starts[1:] = np.flatnonzero(raw == ord("\n")) + 1
+    padded = np.concatenate([raw, np.full(3, ord("\n"), dtype=np.uint8)])
+    b0, b1, b2 = padded[starts], padded[starts + 1], padded[starts + 2]
+    is_v = (b0 == ord("v")) & np.isin(b1, _TOKEN_END)
+    is_vn = (b0 == ord("v")) & (b1 == ord("n")) & np.isin(b2, _TOKEN_END)
+    is_f = (b0 == ord("f")) & np.isin(b1, _TOKEN_END)
+    indented = np.flatnonzero(np.isin(b0, _BLANK))
+    for i in indented.tolist():  # rare: only lines that start with blanks
+        word = lines[i].split(None, 1)[:1]
+        is_v[i] = word == [b"v"]
+        is_vn[i] = word == [b"vn"]
+        is_f[i] = word == [b"f"]
+    other = np.union1d(np.flatnonzero(b0 == ord("m")), indented).tolist()
+    return is_v, is_vn, is_f, other
+
+
+def _simple_values(block, count):
+    """Numbers of ``count`` joined ``v``/``vn`` lines when all are written ``KW x y z``.
+
+    The common layout (one space between fields, nothing after ``z`` but an
+    optional ``\r`` on every line) is read with one ``bytes.split`` instead of
+    a regular expression; any other layout returns ``None`` and takes the
+    general path, which keeps every separator and trailing field.
+
+    Parameters
+    ----------
+    block : bytes
+        The lines joined with ``\n``; each starts with ``v`` or ``vn``.
+    count : int
+        How many lines ``block`` holds.
+
+    Returns
+    -------
+    (ndarray, shape (count, 3), float64; bool) or None
+        The numbers and whether every line ends with ``\r``.
+    """
+    # only keyword letters, digits, signs, points, exponents, spaces and line ends
+    # (numpy would also read "nan", "inf" and "1_0", which the general path rejects)
+    if block.translate(None, b"0123456789+-.eEvn \r\n") or block.count(b" ") != 3 * count:
+        return None
+    returns = block.count(b"\r")
+    crlf = returns == count and block.count(b"\r\n") == count - 1 and block.endswith(b"\r")
+    if returns and not crlf:
+        return None
+    tokens = block.split()
+    # With 3 spaces per line on average and 4 tokens per line on average, every
+    # line has exactly 4 tokens once the keywords sit at every fourth token and
+    # the other tokens are numbers (a keyword is never a number).
+    if len(tokens) != 4 * count or not set(tokens[0::4]) <= {b"v", b"vn"}:
+        return None
+    try:
+        values = np.stack([np.array(tokens[k::4], dtype=np.float64) for k in (1, 2, 3)], axis=1)
+    except ValueError:
+        return None
+    return values, crlf
+
+
+def _simple_lines(keyword, values, crlf):
+    """``KW x y z`` lines for rows of values, the numbers as :func:`format_numbers` writes them.
+
+    Parameters
+    ----------
+    keyword : bytes
+        ``b"v"`` or ``b"vn"``.
+    values : ndarray, shape (m, 3), float64
+        Finite values, ``m >= 1``.
+    crlf : bool
+        End every line with ``\r``.
+
+    Returns
+    -------
+    list of bytes
+        One line per row, without ``\n``.
+    """
+    rows = repr((values + 0.0).tolist())[2:-2].replace("], [", "\n").replace(", ", " ") + "\n"
+    rows = rows.replace(".0 ", " ").replace(".0\n", "\n")[:-1].encode("ascii")
+    end = b"\r\n" if crlf else b"\n"
+    text = keyword + b" " + rows.replace(b"\n", end + keyword + b" ") + end
+    return text.split(b"\n")[:-1]
+
+
+def _weights(rests, is_vn):
+    """The ``w`` of each ``v`` line (1 unless the line is ``v x y z w``).
+
+    Parameters
+    ----------
+    rests : list of bytes
+        For each line, the text after its ``z`` (up to and with the next ``\\n``).
+    is_vn : ndarray of bool
+
+    Returns
+    -------
+    ndarray, shape (len(rests),), float64
+        Exactly one number after ``z`` (before any ``#`` comment) is a weight;
+        three or more are vertex colours and leave the weight at 1.
+    """
+    weights = np.ones(len(rests))
+    lengths = np.fromiter(map(len, rests), dtype=np.int64, count=len(rests))
+    for i in np.flatnonzero((lengths > 2) & ~is_vn).tolist():  # only lines with trailing fields
+        fields = rests[i].split(b"\n", 1)[0].split(b"#", 1)[0].split()
+        if len(fields) == 1 and re.fullmatch(NUMBER, fields[0]):
+            weights[i] = float(fields[0])
+    return weights
+
+
+class _Layout:
+    """An OBJ split into its lines, with the ``v``/``vn`` numbers located.
+
+    Attributes
+    ----------
+    prefix : bytes
+        A UTF-8 byte-order mark, kept as it is, or ``b""``.
+    lines : list of bytes
+        The rest of the file split at ``\\n`` (each line keeps its ``\\r``).
+    index : ndarray of int, shape (k,)
+        Line numbers (0-based) of the ``v`` and ``vn`` lines, in file order.
+    is_vn : ndarray of bool, shape (k,)
+    parts : list of bytes
+        ``re.split`` of the joined ``v``/``vn`` lines; numbers at 2, 4, 6 mod 7.
+    values : ndarray, shape (k, 3), float64
+    counts : dict
+    mtllibs : list of (int, bytes)
+        Line number (1-based) and argument text of each ``mtllib`` line.
+    """
+
+    def __init__(self, source):
+        data = source.data
+        name = source.name
+        if b"\x00" in data:
+            raise InputError(f"{name}: contains NUL bytes; not a text OBJ file")
+        # a UTF-8 byte-order mark is kept aside so that the first line's keyword is seen
+        self.prefix = data[:3] if data.startswith(b"\xef\xbb\xbf") else b""
+        data = data[len(self.prefix):]
+        self.lines = data.split(b"\n")
+        is_v, is_vn, is_f, other = _line_keywords(data, self.lines)
+        self.index = np.flatnonzero(is_v | is_vn)
+        if self.index.size == 0:
+            raise InputError(f"{name}: no vertices ('v' lines); not an OBJ mesh")
+        self.is_vn = is_vn[self.index]
+        self.line_array = np.empty(len(self.lines), dtype=object)
+        self.line_array[:] = self.lines
+        selected = self.line_array[self.index].tolist()
+        block = b"\n".join(selected)
+        self.simple = _simple_values(block, len(selected))
+        if self.simple is not None:
+            self.values, self.crlf = self.simple
+            self.weights = np.ones(len(selected))
+        else:
+            self.parts = _VERTEX_LINE.split(block)
+            if len(self.parts) // (_GROUPS + 1) != len(selected):
+                self._raise_bad_line(name, selected)
+            self.values = np.stack(
+                [parse_numbers(self.parts[k::_GROUPS + 1]) for k in (2, 4, 6)], axis=1
+            )
+            self.weights = _weights(self.parts[_GROUPS + 1::_GROUPS + 1], self.is_vn)
+        if not np.isfinite(self.values).all():
+            row = int(np.flatnonzero(~np.isfinite(self.values).all(axis=1))[0])
+            raise InputError(f"{name}: line {self.index[row] + 1}: number out of float64 range")
+        self.counts = {
+            "vertices": int(np.count_nonzero(is_v)),
+            "faces": int(np.count_nonzero(is_f)),
+            "normals": int(np.count_nonzero(is_vn)),
+        }
+        self.mtllibs = []
+        for i in other:
+            words = self.lines[i].split(None, 1)
+            if words and words[0] == b"mtllib" and len(words) == 2:
+                self.mtllibs.append((i + 1, words[1].strip()))
+
+    def _raise_bad_line(self, name, selected):
+        for i, line in zip(self.index.tolist(), selected):
+            if not _VERTEX_LINE.match(line):
+                keyword = line.split(None, 1)[0].decode("latin-1")
+                shown = line.rstrip(b"\r").decode("latin-1")
+                raise InputError(
+                    f"{name}: line {i + 1}: expected 3 numbers after {keyword!r}, got {shown!r}"
+                )
+        raise InputError(f"{name}: malformed 'v'/'vn' lines")  # pragma: no cover - split and match agree
+
+    def positions(self):
+        """The ``v`` points (xyz, divided by ``w`` where given), shape (n, 3), float64."""
+        v = ~self.is_vn
+        return self.values[v] / self.weights[v, None]
+
+    def rewrite(self, matrix):
+        """The whole file with the numbers of every ``v``/``vn`` line rotated.
+
+        Parameters
+        ----------
+        matrix : ndarray, shape (4, 4), float64
+
+        Returns
+        -------
+        bytes
+        """
+        matrix = np.asarray(matrix, dtype=np.float64)
+        rotation, translation = matrix[:3, :3], matrix[:3, 3]
+        vn = self.is_vn
+        out = np.einsum("ij,kj->ik", self.values, rotation)  # steadier than BLAS for k = 3
+        # a homogeneous v x y z w stands for xyz / w: the translation scales with w
+        out[~vn] += self.weights[~vn, None] * translation
+        lines = self.line_array.copy()
+        if self.simple is not None:
+            for keyword, rows in ((b"v", ~vn), (b"vn", vn)):
+                if rows.any():
+                    replacement = np.empty(np.count_nonzero(rows), dtype=object)
+                    replacement[:] = _simple_lines(keyword, out[rows], self.crlf)
+                    lines[self.index[rows]] = replacement
+            return self.prefix + b"\n".join(lines.tolist())
+        stride = _GROUPS + 1
+        parts = list(self.parts)
+        for column, k in enumerate((2, 4, 6)):
+            parts[k::stride] = format_numbers(out[:, column])
+        replacement = np.empty(self.index.size, dtype=object)
+        replacement[:] = b"".join(parts).split(b"\n")
+        lines[self.index] = replacement
+        return self.prefix + b"\n".join(lines.tolist())
+
+
+def world_positions(source):
+    """Vertex positions of an OBJ: the ``v`` xyz (divided by ``w`` on ``v x y z w`` lines).
+
+    Parameters
+    ----------
+    source : rotcli.formats.Source
+
+    Returns
+    -------
+    ndarray, shape (n, 3), float64
+    """
+    return _Layout(source).positions()
+
+
+def rotate(source, matrix, *, mode, output_name):
+    """Rotate an OBJ, rewriting only the numbers of its ``v`` and ``vn`` lines.
+
+    Parameters
+    ----------
+    source : rotcli.formats.Source
+    matrix : ndarray, shape (4, 4), float64
+        Rigid transform, column vectors (``p' = M @ p``); normals get its 3x3 part.
+    mode : str
+        Must be ``"bake"``.
+    output_name : str
+        Unused: an OBJ output has no new companion files.
+
+    Returns
+    -------
+    rotcli.formats.RotatedFile
+        ``copies`` holds the ``.mtl`` files and their textures by relative path.
+
+    Raises
+    ------
+    UsageError
+        ``mode`` other than ``"bake"``.
+    InputError
+        Binary data, no ``v`` lines, or a ``v``/``vn`` line without 3 numbers.
+    """
+    from rotcli.formats import RotatedFile
+
+    require_bake(mode, source)
+    layout = _Layout(source)
+    # a no-op rotation keeps the input bytes (no reformatted numbers)
+    data = source.data if np.array_equal(matrix, np.eye(4)) else layout.rewrite(matrix)
+    return RotatedFile(data=data, copies=companions(source, layout.mtllibs), counts=layout.counts)
+
+
+def _relative_reference(text, folder, base):
+    """Resolve a file reference from a ``.obj``/``.mtl``.
+
+    Parameters
+    ----------
+    text : str
+        The reference as written.
+    folder : pathlib.Path
+        Folder the reference is relative to.
+    base : pathlib.Path
+        The input folder; references must stay inside it.
+
+    Returns
+    -------
+    (str or None, pathlib.Path or None, str or None)
+        Relative POSIX path under ``base``, the absolute path, and a reason when
+        it cannot be copied (``"absolute"`` or ``"outside"``).
+    """
+    posix = text.replace("\\", "/") if "\\" in text and not (folder / text).exists() else text
+    if PurePosixPath(posix).is_absolute() or Path(posix).is_absolute() or re.match(r"^[A-Za-z]:/", posix):
+        return None, Path(posix), "absolute"
+    base = base.resolve()
+    full = (folder / posix).resolve()
+    try:
+        relative = full.relative_to(base)
+    except ValueError:
+        return None, full, "outside"
+    return relative.as_posix(), full, None
+
+
+def _mtllib_names(argument, folder):
+    """File names on one ``mtllib`` line: the whole text if such a file exists, else each word."""
+    text = argument.decode("utf-8", errors="surrogateescape")
+    if " " in text.strip() and not (folder / text).is_file():
+        return text.split()
+    return [text]
+
+
+def _texture_names(mtl_bytes):
+    """Texture file names referenced by an ``.mtl`` file (options skipped), in order."""
+    names = []
+    for raw in mtl_bytes.split(b"\n"):
+        words = raw.strip().split()
+        if len(words) < 2 or words[0].lower() not in _MAP_KEYWORDS:
+            continue
+        k = 1
+        while k < len(words) - 1 and words[k].lower() in _MAP_OPTIONS:
+            limit = _MAP_OPTIONS[words[k].lower()]
+            k += 1
+            taken = 0
+            while taken < limit and k < len(words) - 1 and (taken == 0 or re.fullmatch(NUMBER, words[k])):
+                k += 1
+                taken += 1
+        # the rest of the line is the name (it may hold spaces)
+        rest = raw.strip()
+        for word in words[:k]:
+            rest = rest[len(word):].lstrip()
+        if rest:
+            names.append(rest.decode("utf-8", errors="surrogateescape"))
+    return names
+
+
+def companions(source, mtllibs):
+    """The ``.mtl`` files and textures an OBJ needs beside it.
+
+    Parameters
+    ----------
+    source : rotcli.formats.Source
+    mtllibs : list of (int, bytes)
+        Line number and argument of each ``mtllib`` line.
+
+    Returns
+    -------
+    dict of str to pathlib.Path
+        Relative POSIX path (as the output must hold it) -> absolute source file.
+        Missing files and references that are absolute or leave the input folder
+        are left out with a :class:`~rotcli.errors.RotcliWarning`.
+    """
+    base = source.base_dir
+    name = source.name
+    copies = {}
+    for _line, argument in mtllibs:
+        for mtl_name in _mtllib_names(argument, base):
+            relative, full, reason = _relative_reference(mtl_name, base, base)
+            if not _usable(name, "mtllib", mtl_name, full, reason, "materials"):
+                continue
+            copies[relative] = full
+            for texture in _texture_names(full.read_bytes()):
+                relative_t, full_t, reason_t = _relative_reference(texture, full.parent, base)
+                what = f"texture (from {mtl_name})"
+                if _usable(name, what, texture, full_t, reason_t, "this texture"):
+                    copies.setdefault(relative_t, full_t)
+    return copies
+
+
+def _usable(name, what, reference, full, reason, loses):
+    """Warn and return False when a companion cannot be copied beside the output."""
+    if reason == "absolute":
+        warnings.warn(
+            f"{name}: {what} {reference!r} is an absolute path; it is not copied beside the output",
+            RotcliWarning,
+            stacklevel=3,
+        )
+        return False
+    if reason == "outside":
+        warnings.warn(
+            f"{name}: {what} {reference!r} is outside the input folder; it is not copied beside the output",
+            RotcliWarning,
+            stacklevel=3,
+        )
+        return False
+    if not full.is_file():
+        warnings.warn(
+            f"{name}: {what} {reference!r} not found; the output will lack {loses}",
+            RotcliWarning,
+            stacklevel=3,
+        )
+        return False
+    return True
