@@ -35,6 +35,11 @@ EXIT_CODES = (
 )
 
 
+def exit_code_for(exc):
+    """The documented exit code of a library error."""
+    return next(code for cls, code in EXIT_CODES if isinstance(exc, cls))
+
+
 class LazyGroup(click.Group):
     """A click group whose subcommands are imported on first use."""
 
@@ -98,7 +103,7 @@ def main(argv=None):
 
                 traceback.print_exc()
             _print_error(str(exc))
-            return next(code for cls, code in EXIT_CODES if isinstance(exc, cls))
+            return exit_code_for(exc)
         except BrokenPipeError:
             # The reader went away (e.g. `| head`); exit quietly like other Unix tools.
             sys.stderr.close()

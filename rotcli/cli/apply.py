@@ -1,0 +1,164 @@
+"""``rotcli apply``: rotate mesh files."""
+
+import json
+import sys
+import warnings
+
+import click
+
+from rotcli.cli.output import format_number
+
+MODES = ("node", "bake")
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
+@click.option("-r", "--rotate", "specs", multiple=True, required=True, metavar="SPEC",
+              help="A rotation spec (see 'rotcli matrix --help'); repeat to compose, first applied first.")
+@click.option("-o", "--output", metavar="OUTPUT", help="Output file ('-' for standard output); its extension picks the format.")
+@click.option("--out-dir", metavar="DIR", help="Write each output into DIR under its input's file name (created if missing).")
+@click.option("--in-place", is_flag=True, help="Replace each input (atomically).")
+@click.option("--pivot", default="origin", show_default=True, metavar="origin|center|centroid|X,Y,Z",
+              help="Rotate about the origin, the bounding-box centre, the vertex centroid, or a point.")
+@click.option("--mode", type=click.Choice(MODES), help="glTF: node adds a root node (default), bake rewrites vertex data. STL/OBJ are always baked.")
+@click.option("--check", is_flag=True, help="Re-read each output and verify it independently (exit 1 on failure).")
+@click.option("--render", "render_path", metavar="IMAGE", help="Also write the before/after picture (one input only).")
+@click.option("--strict", is_flag=True, help="Fail (exit 3) when a cross-format run cannot carry something over.")
+@click.option("--dry-run", is_flag=True, help="Print the plan and the matrix; write nothing.")
+@click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True, help="Process files in parallel.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON record per file on stdout.")
+@click.option("--from", "input_format", metavar="FORMAT", help="Format of the input (needed for '-').")
+@click.option("--to", "output_format", metavar="FORMAT", help="Format of the output (default for '-': the input's).")
+def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render_path, strict, dry_run, jobs,
+            as_json, input_format, output_format):
+    """Rotate mesh files (STL, OBJ, glTF/GLB; PLY, OFF, 3MF through trimesh).
+
+    Same-format runs change only what the rotation changes; cross-format runs
+    go through trimesh and say on stderr what could not be carried over.
+    Outputs are written atomically; inputs are never modified without
+    --in-place.
+
+    Example:
+
+    \b
+        rotcli apply part.stl -r zup-to-yup -o part-yup.stl
+        rotcli apply scene.glb -r y:90 --pivot center -o turned.glb --check
+        rotcli apply *.obj -r x:-90 --out-dir yup/ --jobs 2
+        cat in.stl | rotcli apply - --from stl -r x:90 -o - > out.stl
+    """
+    from rotcli.core.spec import parse_specs
+    from rotcli.errors import UsageError
+    from rotcli.ops.apply import plan_outputs
+    from rotcli.ops.pivot import parse_pivot
+
+    matrix = parse_specs(specs)
+    pivot_value = parse_pivot(pivot)
+    if output is None and out_dir is None and not in_place and not dry_run:
+        raise UsageError("say where the result goes: -o OUTPUT, --out-dir DIR or --in-place")
+    plan = plan_outputs(list(inputs), output=output, out_dir=out_dir, in_place=in_place,
+                        input_format=input_format, output_format=output_format, mode=mode)
+    to_stdout = output == "-"
+    if to_stdout and (as_json or dry_run):
+        raise UsageError("-o - writes the mesh to standard output; it cannot be combined with --json or --dry-run")
+    if check and ("-" in inputs or to_stdout):
+        raise UsageError("--check needs a file input and a file output")
+    if render_path and (len(inputs) != 1 or "-" in inputs):
+        raise UsageError("--render draws one input file; give exactly one")
+    options = {"pivot": pivot_value, "strict": strict, "write": not dry_run, "check": check and not dry_run}
+    tasks = [(job, matrix, options) for job in plan]
+    exit_code = 0
+    records = []
+    for outcome in _outcomes(tasks, jobs, show_progress=len(tasks) > 1 and sys.stderr.isatty()):
+        for message in outcome["warnings"]:
+            click.echo(f"rotcli: warning: {message}", err=True)
+        if "error" in outcome:
+            click.echo(f"rotcli: error: {outcome['error']}", err=True)
+            exit_code = exit_code or outcome["code"]
+            if as_json and "record" in outcome:
+                click.echo(json.dumps(outcome["record"]))
+            continue
+        record = outcome["record"]
+        records.append(record)
+        if outcome["data"] is not None:
+            sys.stdout.buffer.write(outcome["data"])
+            sys.stdout.buffer.flush()
+        elif as_json:
+            click.echo(json.dumps(record))
+        elif dry_run:
+            _print_plan(record)
+    if render_path and records and not dry_run:
+        from rotcli.ops.render import render_before_after
+
+        render_before_after(plan[0].input, _array(records[0]["matrix"]), render_path)
+    return exit_code
+
+
+def _array(rows):
+    import numpy as np
+
+    return np.array(rows, dtype=np.float64)
+
+
+def _print_plan(record):
+    destination = record["output"] or "(no output named)"
+    click.echo(f"{record['input']} -> {destination}  [{record['format']} -> {record['output_format']}, "
+               f"{record['mode']}, {record['path']}, {record['counts'].get('vertices', 0)} vertices]")
+    for row in record["matrix"]:
+        click.echo("  " + " ".join(format_number(v) for v in row))
+    for loss in record["losses"]:
+        click.echo(f"  would lose: {loss}")
+
+
+def _outcomes(tasks, jobs, show_progress):
+    """Run the tasks (in a process pool for --jobs > 1), yielding outcomes in input order."""
+    if jobs > 1 and len(tasks) > 1:
+        import concurrent.futures
+        import multiprocessing
+
+        context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+        with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=context) as pool:
+            results = pool.map(run_task, tasks, chunksize=max(1, len(tasks) // (8 * jobs)))
+            yield from _progress(results, len(tasks), show_progress)
+    else:
+        yield from _progress(map(run_task, tasks), len(tasks), show_progress)
+
+
+def _progress(outcomes, total, show):
+    if not show:
+        yield from outcomes
+        return
+    with click.progressbar(outcomes, length=total, label="rotating", file=sys.stderr) as bar:
+        yield from bar
+
+
+def run_task(task):
+    """Apply one job, catching library errors (picklable result for process pools).
+
+    Returns
+    -------
+    dict
+        ``record`` and ``data`` on success, or ``error`` (one line) and
+        ``code`` (exit code); ``warnings`` either way.
+    """
+    from rotcli.cli import exit_code_for
+    from rotcli.errors import CheckFailed, RotcliError, RotcliWarning
+    from rotcli.ops.apply import apply_file
+
+    job, matrix, options = task
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RotcliWarning)
+        try:
+            record, data = apply_file(job, matrix, pivot=options["pivot"], strict=options["strict"], write=options["write"])
+            if options["check"]:
+                from rotcli.ops.check import verify_rotation
+
+                record["check"] = verify_rotation(job.input, job.output, _array(record["matrix"]),
+                                                  input_format=job.input_format, output_format=job.output_format)
+            outcome = {"record": record, "data": data}
+        except CheckFailed as exc:
+            record["check"] = getattr(exc, "report", None)
+            outcome = {"error": " ".join(str(exc).split("\n")), "code": exit_code_for(exc), "record": record}
+        except RotcliError as exc:
+            outcome = {"error": " ".join(str(exc).split("\n")), "code": exit_code_for(exc)}
+    outcome["warnings"] = [str(w.message) for w in caught if issubclass(w.category, RotcliWarning)]
+    return outcome

@@ -1,0 +1,238 @@
+"""Rotate one mesh file: read, pick the lossless or the trimesh path, write atomically.
+
+The flow for one file is ``Source → pivot → matrix → RotatedFile → files on
+disk``; :func:`plan_outputs` decides the destinations for a batch and
+:func:`apply_file` does one file. Neither prints: warnings are
+:class:`~rotcli.errors.RotcliWarning`, problems are
+:class:`~rotcli.errors.RotcliError` subclasses.
+"""
+
+import os
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rotcli.atomic import copy_atomic, write_atomic
+from rotcli.core.matrix import about_pivot
+from rotcli.errors import InputError, OutputError, RotcliWarning, UsageError
+from rotcli.formats import format_from_name, native_module, read_source
+from rotcli.ops.pivot import needs_positions, pivot_point
+
+#: Formats that carry a scene graph, where ``--mode node`` is the default.
+SCENE_FORMATS = ("gltf", "glb")
+#: Format families whose native module rotates between the members losslessly.
+FAMILIES = {"gltf": "gltf", "glb": "gltf"}
+
+
+@dataclass
+class Job:
+    """One input and where its result goes.
+
+    Attributes
+    ----------
+    input : str
+        A path, or ``-`` for standard input.
+    output : str or None
+        A path, ``-`` for standard output, or ``None`` (dry run without a destination).
+    input_format, output_format : str
+        Format names (see :data:`rotcli.formats.EXTENSION_FORMATS`).
+    mode : str
+        ``node`` or ``bake``.
+    in_place : bool
+        The output replaces the input (allowed to overwrite it and its companions).
+    """
+
+    input: str
+    output: str | None
+    input_format: str
+    output_format: str
+    mode: str
+    in_place: bool = False
+    options: dict = field(default_factory=dict)
+
+
+def plan_outputs(inputs, *, output=None, out_dir=None, in_place=False, input_format=None,
+                 output_format=None, mode=None):
+    """Turn the command line's inputs and destination into one :class:`Job` per input.
+
+    Parameters
+    ----------
+    inputs : list of str
+        Paths, or ``["-"]`` for standard input.
+    output : str, optional
+        ``-o``: one output file, or ``-`` for standard output.
+    out_dir : str, optional
+        ``--out-dir``: outputs keep their file names in this folder.
+    in_place : bool
+        ``--in-place``: each output replaces its input.
+    input_format, output_format : str, optional
+        ``--from`` / ``--to``; otherwise taken from the file names (standard
+        output defaults to the input's format).
+    mode : str, optional
+        ``node`` or ``bake``; default ``node`` for glTF/GLB outputs, ``bake`` otherwise.
+
+    Raises
+    ------
+    UsageError
+        For destinations that contradict each other or the inputs.
+    """
+    chosen = [name for name, value in (("-o", output), ("--out-dir", out_dir), ("--in-place", in_place)) if value]
+    if len(chosen) > 1:
+        raise UsageError(f"give only one of -o, --out-dir and --in-place (got {' and '.join(chosen)})")
+    if "-" in inputs and len(inputs) > 1:
+        raise UsageError("'-' (standard input) must be the only input")
+    if output is not None and len(inputs) > 1:
+        raise UsageError(f"-o names one output but there are {len(inputs)} inputs; use --out-dir DIR")
+    if in_place and "-" in inputs:
+        raise UsageError("--in-place needs a file input, not '-'")
+    if out_dir is not None and "-" in inputs:
+        raise UsageError("--out-dir needs file inputs (standard input has no file name); use -o")
+    seen = {}
+    jobs = []
+    for name in inputs:
+        fmt_in = format_from_name(input_format if input_format else name) if (input_format or name != "-") else None
+        if fmt_in is None:
+            raise UsageError("the format of standard input must be given: --from FORMAT")
+        if in_place:
+            dest = name
+        elif out_dir is not None:
+            dest = os.path.join(out_dir, os.path.basename(name))
+        else:
+            dest = output
+        if dest is None:
+            fmt_out = format_from_name(output_format) if output_format else fmt_in
+        elif dest == "-":
+            fmt_out = format_from_name(output_format) if output_format else fmt_in
+        else:
+            fmt_out = format_from_name(output_format if output_format else dest)
+            if output_format and format_from_name(dest) != fmt_out:
+                raise UsageError(f"--to {output_format} does not match the output's extension: {dest}")
+        if dest not in (None, "-"):
+            key = os.path.realpath(dest)
+            if key in seen:
+                raise UsageError(f"{seen[key]} and {name} would both be written to {dest}")
+            seen[key] = name
+            if not in_place and name != "-" and os.path.exists(dest) and os.path.samefile(dest, name):
+                raise UsageError(f"{dest}: the output would overwrite the input; use --in-place to mean that")
+        job_mode = mode or ("node" if fmt_out in SCENE_FORMATS else "bake")
+        jobs.append(Job(name, dest, fmt_in, fmt_out, job_mode, in_place))
+    return jobs
+
+
+def apply_file(job, matrix, *, pivot="origin", strict=False, write=True):
+    """Rotate one file as planned.
+
+    Parameters
+    ----------
+    job : Job
+    matrix : ndarray, shape (4, 4)
+        The composed rotation, before the pivot.
+    pivot : str or ndarray, shape (3,)
+        A value of :func:`rotcli.ops.pivot.parse_pivot`, resolved for this file.
+    strict : bool
+        Make any loss of a cross-format run an error.
+    write : bool
+        False for a dry run: compute everything, write nothing.
+
+    Returns
+    -------
+    record : dict
+        ``input``, ``output``, ``format``, ``output_format``, ``mode``,
+        ``path`` (``native`` or ``trimesh``), ``matrix`` (rows, pivot applied),
+        ``counts``, ``losses``, ``written`` (paths), ``seconds``.
+    data : bytes or None
+        The main output's bytes when it goes to standard output, else ``None``.
+
+    Raises
+    ------
+    InputError
+        Unreadable or malformed input, or a loss under ``strict``.
+    OutputError
+        A destination that cannot be written.
+    """
+    start = time.perf_counter()
+    source = read_source(job.input, job.input_format)
+    module, path_kind = _module_for(job)
+    m = matrix
+    if needs_positions(pivot):
+        m = about_pivot(matrix, pivot_point(pivot, module.world_positions(source)))
+    elif not isinstance(pivot, str):
+        m = about_pivot(matrix, pivot_point(pivot))
+    output_name = os.path.basename(job.output) if job.output not in (None, "-") else "-"
+    if path_kind == "native":
+        kwargs = {"output_format": job.output_format} if FAMILIES.get(job.input_format) else {}
+        rotated = module.rotate(source, m, mode=job.mode, output_name=output_name, **kwargs)
+    else:
+        rotated = module.convert(source, m, to_format=job.output_format, output_name=output_name)
+    if rotated.losses:
+        lost = ", ".join(rotated.losses)
+        if strict:
+            raise InputError(f"{source.name}: --strict: the {job.output_format} output cannot carry {lost}")
+        warnings.warn(f"{source.name} -> {job.output or '-'}: not carried over to {job.output_format}: {lost}", RotcliWarning)
+    record = {
+        "input": job.input,
+        "output": job.output,
+        "format": job.input_format,
+        "output_format": job.output_format,
+        "mode": job.mode,
+        "path": path_kind,
+        "matrix": [[float(v) + 0.0 for v in row] for row in m],
+        "counts": dict(rotated.counts),
+        "losses": list(rotated.losses),
+        "written": [],
+    }
+    data = None
+    if write and job.output == "-":
+        if rotated.files:
+            raise OutputError(f"{source.name}: the {job.output_format} output needs companion files ({', '.join(rotated.files)}), which standard output cannot carry; write to a file")
+        data = rotated.data
+    elif write and job.output is not None:
+        record["written"] = _write_outputs(job, source, rotated)
+    record["seconds"] = time.perf_counter() - start
+    return record, data
+
+
+def _module_for(job):
+    """The native module when input and output are one family, else the trimesh converter."""
+    family_in = FAMILIES.get(job.input_format, job.input_format)
+    family_out = FAMILIES.get(job.output_format, job.output_format)
+    module = native_module(job.input_format) if family_in == family_out else None
+    if module is not None:
+        return module, "native"
+    from rotcli.formats import convert
+
+    return convert, "trimesh"
+
+
+def _write_outputs(job, source, rotated):
+    """Write companions, then the main file; return the paths written."""
+    destination = Path(job.output)
+    folder = destination.parent
+    same_folder = source.path is not None and _same_folder(folder, source.path.parent)
+    protected = {os.path.realpath(p) for p in rotated.copies.values()}
+    if source.path is not None:
+        protected.add(os.path.realpath(source.path))
+    new_files = [(folder / relative, data) for relative, data in sorted(rotated.files.items())]
+    for target, _ in new_files:
+        if not job.in_place and os.path.realpath(target) in protected:
+            raise UsageError(f"{target}: writing it would overwrite a file the input uses; choose another output name or use --in-place")
+    written = []
+    for target, data in new_files:
+        write_atomic(target, data)
+        written.append(str(target))
+    if not same_folder:
+        for relative, origin in sorted(rotated.copies.items()):
+            target = folder / relative
+            copy_atomic(origin, target)
+            written.append(str(target))
+    write_atomic(destination, rotated.data)
+    written.append(str(destination))
+    return written
+
+
+def _same_folder(a, b):
+    try:
+        return os.path.samefile(a, b)
+    except FileNotFoundError:
+        return False

@@ -1,0 +1,415 @@
+"""``apply --check``: re-read a written file and verify it is the input rotated by M.
+
+Both files are read with :func:`rotcli.ops.meshes.load` (trimesh, plus a
+numpy binary-STL reader), never with the native writers' code in
+:mod:`rotcli.formats`. Files of one format family are compared mesh by mesh
+in file order (the native writers keep meshes, vertices and faces in place).
+A cross-format run goes through a converter that may split, merge and reorder
+meshes, vertices and faces, so all faces of each file are compared as one set,
+matched by position (every input face must have an output face with the same
+corners within the position tolerance, and the other way round). The tests,
+in the order a failure is reported:
+
+``counts``
+    Same number of meshes; per mesh the same number of faces, and of vertices
+    when both files are of one indexed format family (glTF, OBJ). An STL is a
+    triangle soup, so only its facets are counted; a cross-format run only
+    needs the same total number of faces.
+``positions``
+    Every world-space vertex ``p_out`` is within ``tol`` (max-norm) of
+    ``M · p_in``: by vertex index for indexed formats, by facet corner for
+    STL, by matched faces for cross-format runs (a face listing its corners
+    in another order is the same triangle here; its orientation is the
+    winding test's).
+    ``tol = 16 · 2⁻²⁴ · S`` with ``S`` the largest coordinate magnitude of the
+    mesh before or after and of M's translation: storing a coordinate in
+    float32 is exact to ``2⁻²⁴ |x|``; a writer that computes ``M · p`` in
+    float32 adds at most about 6 more such roundings (three products and two
+    sums with ‖row‖₁ ≤ √3), so 16 leaves a margin of two. Float32 rounding is
+    relative to the coordinates' magnitude, not to the mesh's size, which is
+    why ``S`` is a magnitude and not the bounding-box diagonal. Text formats
+    written with round-trip formatting are far inside this bound.
+``winding``
+    No face's normal points against ``M`` times its input normal (cosine
+    below −0.5; slivers too thin for their orientation to survive rounding
+    are skipped), and a closed mesh's signed volume keeps its sign (unless
+    the volume is within its tolerance of zero).
+``closed``
+    A mesh that was a closed oriented manifold (manifold3d) still is.
+``volume``
+    For closed meshes ``|V_out − V_in| ≤ max(1e-6 |V_in|, √3 · tol · A_in)``;
+    the second term is the most that moving every vertex by the position
+    tolerance can change the volume (first order: area × displacement), the
+    absolute floor that keeps tiny or far-from-origin meshes from failing on
+    float32 rounding. Volumes of open meshes depend on the reference point
+    and are not compared.
+``area``
+    ``|A_out − A_in| ≤ max(1e-6 A_in, √3 · tol · P_in)`` with ``P`` the sum of
+    all face perimeters (the area's sensitivity to vertex displacement).
+``faces``
+    The triangles index the same vertices in the same order (indexed formats
+    of one family only).
+
+Volumes and areas are computed in float64 from the files' values
+(:func:`rotcli.ops.manifold.surface_measures`). Draco/meshopt glTF geometry
+cannot be decoded here: counts come from the accessors and ``positions``
+compares every mesh instance's world matrix with ``M ·`` the input's (within
+``1e-9`` of the largest entry); the other tests are reported ``skipped``.
+"""
+
+import numpy as np
+
+from rotcli.errors import CheckFailed
+from rotcli.ops import meshes as mesh_io
+from rotcli.ops.manifold import analyse, surface_measures
+
+#: Test names in the order a failure is reported.
+TESTS = ("counts", "positions", "winding", "closed", "volume", "area", "faces")
+#: Relative tolerance on volume and area (DESIGN §5).
+RELATIVE = 1e-6
+#: Position tolerance as a multiple of the largest coordinate magnitude (see module docstring).
+POSITION_FACTOR = 16.0 * 2.0**-24
+#: Tolerance on world matrices of compressed meshes, relative to their largest entry.
+MATRIX_RELATIVE = 1e-9
+
+_FAMILY = {"glb": "gltf"}
+
+
+def verify_rotation(input_path, output_path, matrix, *, input_format=None, output_format=None):
+    """Check that ``output_path`` holds ``input_path`` transformed by ``matrix``.
+
+    Parameters
+    ----------
+    input_path, output_path : str or os.PathLike
+        The original and the written file.
+    matrix : array_like, shape (4, 4)
+        The rigid transform that was applied (column vectors, ``p' = M p``,
+        pivot included).
+    input_format, output_format : str, optional
+        Format names overriding the extensions.
+
+    Returns
+    -------
+    dict
+        ``input``, ``output``, ``passed`` (True), ``failed`` ([]), ``tests``
+        (test name → ``"pass"``, or ``"skipped"`` where it applied to no
+        mesh: ``closed``/``volume`` for open meshes, ``faces`` for STL); the
+        summary numbers ``max_position_error`` with ``position_tolerance`` (the
+        tolerance of the mesh where that error is), ``volume_before`` /
+        ``volume_after`` (sums of the closed meshes' signed volumes),
+        ``area_before`` / ``area_after``, ``max_volume_rel_error``,
+        ``max_area_rel_error``; and ``meshes``: one record per mesh pair with
+        its own numbers, ``closed_before`` / ``closed_after`` and
+        ``faces_turned``.
+
+    Raises
+    ------
+    CheckFailed
+        A test failed; the message names the output file and the first failed
+        test (and lists the others). The exception's ``report`` attribute holds
+        the dict above with ``passed`` False and ``failed`` listing every
+        failed test.
+    InputError
+        Either file cannot be read.
+    """
+    matrix = np.asarray(matrix, dtype=np.float64).reshape(4, 4)
+    before = mesh_io.load(input_path, input_format)
+    after = mesh_io.load(output_path, output_format)
+    report = {"input": before.name, "output": after.name, "passed": True, "failed": []}
+    failures, applied = {}, {"counts"}
+    if before.compressed or after.compressed:
+        records = _check_compressed(before, after, matrix, failures, applied)
+    else:
+        records = _check_meshes(before, after, matrix, failures, applied)
+    tests = {test: "fail" if test in failures else "pass" if test in applied else "skipped" for test in TESTS}
+    report["tests"] = tests
+    report.update(_summary(records))
+    report["meshes"] = records
+    failed = [test for test in TESTS if test in failures]
+    if failed:
+        report["passed"] = False
+        report["failed"] = failed
+        first = failed[0]
+        message = f"{after.name}: check failed: {first}: {failures[first]}"
+        if len(failed) > 1:
+            message += f" (also failed: {', '.join(failed[1:])})"
+        error = CheckFailed(message)
+        error.report = report
+        raise error
+    return report
+
+
+def _check_meshes(before, after, matrix, failures, applied):
+    same_family = _FAMILY.get(before.format, before.format) == _FAMILY.get(after.format, after.format)
+    # An STL is a triangle soup: its welded vertices are not stored data, so compare facet corners.
+    soup = "stl" in (before.format, after.format)
+    if not same_family:
+        # A converter may split, merge and reorder meshes and faces: compare all faces
+        # of each file as one set, matched by position.
+        mesh_in, mesh_out = _concatenate(before.meshes), _concatenate(after.meshes)
+        return [_check_pair(0, mesh_in, mesh_out, matrix, "match", failures, applied)]
+    if len(before.meshes) != len(after.meshes):
+        _fail(failures, "counts", f"{len(after.meshes)} meshes, the input has {len(before.meshes)}")
+        return []
+    mode = "corner" if soup else "index"
+    return [
+        _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied)
+        for index, (mesh_in, mesh_out) in enumerate(zip(before.meshes, after.meshes))
+    ]
+
+
+def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
+    """Run the tests on one mesh pair; ``mode`` pairs vertices by ``index``, faces by
+    ``corner`` in file order, or faces by ``match``-ing positions in any order."""
+    indexed = mode == "index"
+    label = f"mesh {index} ({mesh_out.name})" if mesh_out.name else f"mesh {index}"
+    record = {
+        "name": mesh_out.name,
+        "vertices": [len(mesh_in.vertices), len(mesh_out.vertices)],
+        "faces": [len(mesh_in.faces), len(mesh_out.faces)],
+    }
+    if len(mesh_in.faces) != len(mesh_out.faces) or (indexed and len(mesh_in.vertices) != len(mesh_out.vertices)):
+        _fail(
+            failures,
+            "counts",
+            f"{label} has {len(mesh_out.vertices)} vertices and {len(mesh_out.faces)} faces, "
+            f"the input {len(mesh_in.vertices)} and {len(mesh_in.faces)}",
+        )
+        return record
+    applied.update(("positions", "winding", "area"))
+    rotation = matrix[:3, :3]
+    expected = mesh_in.vertices @ rotation.T + matrix[:3, 3]
+    scale = max(_magnitude(mesh_in.vertices), _magnitude(mesh_out.vertices), float(np.abs(matrix[:3, 3]).max()))
+    tolerance = POSITION_FACTOR * scale
+    want, got = expected[mesh_in.faces], mesh_out.vertices[mesh_out.faces]
+    where = "face {}"
+    if indexed:
+        errors = np.abs(mesh_out.vertices - expected).max(axis=1) if len(expected) else np.zeros(0)
+        where = "vertex {}"
+    elif mode == "corner":
+        errors = _corner_errors(want, got, tolerance)
+    else:
+        found, unfound = _match_faces(want, got, tolerance), _match_faces(got, want, tolerance)
+        if (found < 0).any() or (unfound < 0).any():
+            side, face = ("input", np.argmax(found < 0)) if (found < 0).any() else ("output", np.argmax(unfound < 0))
+            _fail(failures, "positions", f"{side} face {int(face)} has no counterpart within {tolerance:.3g} "
+                  "in the other file (M·input vs output, faces matched by position)")
+            found = np.where(found < 0, 0, found)
+        got = got[found]
+        errors = _corner_errors(want, got, tolerance)
+    worst = int(np.argmax(errors)) if len(errors) else 0
+    max_error = float(errors[worst]) if len(errors) else 0.0
+    record["max_position_error"] = max_error
+    record["position_tolerance"] = tolerance
+    if not max_error <= tolerance:
+        _fail(failures, "positions", f"{label} {where.format(worst)} is {max_error:.3g} from M·input "
+              f"(tolerance {tolerance:.3g})")
+
+    turned = _turned_faces(want, got, tolerance)
+    record["faces_turned"] = int(len(turned))
+    if len(turned):
+        _fail(failures, "winding", f"{label} face {int(turned[0])} is turned over ({len(turned)} faces in all)")
+
+    state_in = analyse(mesh_in.vertices, mesh_in.faces, welded=mesh_in.welded)
+    state_out = analyse(mesh_out.vertices, mesh_out.faces, welded=mesh_out.welded)
+    volume_in, area_in, perimeter_in = surface_measures(mesh_in.vertices, mesh_in.faces)
+    volume_out, area_out, _ = surface_measures(mesh_out.vertices, mesh_out.faces)
+    closed = state_in["closed"]
+    record.update(closed_before=closed, closed_after=state_out["closed"])
+    if closed:
+        applied.update(("closed", "volume"))
+    if closed and not state_out["closed"]:
+        _fail(failures, "closed",
+              f"{label} was a closed manifold and is not any more (manifold3d: {state_out['status']})")
+
+    record["signed_volume_before"] = volume_in if closed else None
+    record["signed_volume_after"] = volume_out if closed else None
+    record["volume_rel_error"] = _relative(volume_out, volume_in) if closed else None
+    record["volume_tolerance"] = max(RELATIVE * abs(volume_in), np.sqrt(3.0) * tolerance * area_in) if closed else None
+    meaningful = closed and abs(volume_in) > record["volume_tolerance"]
+    if meaningful and state_out["closed"] and np.sign(volume_in) != np.sign(volume_out):
+        _fail(failures, "winding", f"{label}'s signed volume changed sign ({volume_in:.9g} -> {volume_out:.9g}): "
+              "turned inside out")
+    if closed and not abs(volume_out - volume_in) <= record["volume_tolerance"]:
+        _fail(failures, "volume", f"{label}'s volume changed from {volume_in:.9g} to {volume_out:.9g} "
+              f"(relative {record['volume_rel_error']:.3g})")
+
+    area_tolerance = max(RELATIVE * area_in, np.sqrt(3.0) * tolerance * perimeter_in)
+    record.update(area_before=area_in, area_after=area_out, area_rel_error=_relative(area_out, area_in),
+                  area_tolerance=area_tolerance)
+    if not abs(area_out - area_in) <= area_tolerance:
+        _fail(failures, "area", f"{label}'s surface area changed from {area_in:.9g} to {area_out:.9g} "
+              f"(relative {record['area_rel_error']:.3g})")
+
+    if indexed:
+        applied.add("faces")
+    if indexed and not np.array_equal(mesh_in.faces, mesh_out.faces):
+        face = int(np.flatnonzero((mesh_in.faces != mesh_out.faces).any(axis=1))[0])
+        _fail(failures, "faces", f"{label} face {face} indexes vertices {mesh_out.faces[face].tolist()}, "
+              f"the input {mesh_in.faces[face].tolist()}")
+    return record
+
+
+_CYCLIC = ((1, 2, 0), (2, 0, 1))
+_REVERSED = ((0, 2, 1), (2, 1, 0), (1, 0, 2))
+
+
+def _corner_errors(want, got, tolerance, orders=_CYCLIC + _REVERSED):
+    """Per face, the largest corner distance (max-norm) under the best corner order.
+
+    A face whose corners are listed in another order is the same triangle (its
+    orientation is the winding test's business), so faces that do not match in
+    the stored order are tried in the other five orders.
+    """
+    errors = np.abs(got - want).max(axis=(1, 2)) if len(want) else np.zeros(0)
+    bad = np.flatnonzero(~(errors <= tolerance))
+    for order in orders:
+        if not len(bad):
+            break
+        tried = np.abs(got[bad][:, order] - want[bad]).max(axis=(1, 2))
+        errors[bad] = np.minimum(errors[bad], tried)
+        bad = bad[~(errors[bad] <= tolerance)]
+    return errors
+
+
+def _match_faces(want, got, tolerance):
+    """For each face of ``want``, the index of a face of ``got`` with the same corners.
+
+    Parameters
+    ----------
+    want, got : ndarray, shape (m, 3, 3) and (k, 3, 3)
+        Face corners.
+    tolerance : float
+        Largest allowed corner distance (max-norm), any corner order.
+
+    Returns
+    -------
+    ndarray, shape (m,), int64
+        Index into ``got``, or −1 where no face matches.
+
+    Notes
+    -----
+    Face centroids are binned in cubes of ``4 · tolerance``; a matching face's
+    centroid moves by at most ``tolerance``, so it lies in the same or a
+    neighbouring cube. The own cube is searched first, the 26 neighbours
+    only for faces still unmatched; corners in the same cyclic order first,
+    then reversed ones.
+    """
+    import itertools
+
+    found = np.full(len(want), -1, dtype=np.int64)
+    if not len(want) or not len(got):
+        return found
+    cell = 4.0 * tolerance if tolerance > 0 else 1.0
+    cells_want = np.floor(want.mean(axis=1) / cell).astype(np.int64)
+    cells_got = np.floor(got.mean(axis=1) / cell).astype(np.int64)
+    keys = mesh_io.hash_rows(cells_got.view(np.uint64))
+    order = np.argsort(keys, kind="stable")
+    keys = keys[order]
+    offsets = sorted(itertools.product((-1, 0, 1), repeat=3), key=lambda o: o != (0, 0, 0))
+    # Same-winding matches first, so that a double-sided pair of faces is not cross-matched.
+    for orders, offset in itertools.product((_CYCLIC, _CYCLIC + _REVERSED), offsets):
+        rows = np.flatnonzero(found < 0)
+        if not len(rows):
+            break
+        query = mesh_io.hash_rows(np.ascontiguousarray(cells_want[rows] + offset).view(np.uint64))
+        low, high = np.searchsorted(keys, query, "left"), np.searchsorted(keys, query, "right")
+        for k in range(int((high - low).max(initial=0))):
+            take = (high - low > k) & (found[rows] < 0)
+            candidates = order[low[take] + k]
+            ok = _corner_errors(want[rows[take]], got[candidates], tolerance, orders) <= tolerance
+            found[rows[take][ok]] = candidates[ok]
+    return found
+
+
+def _turned_faces(want, got, tolerance):
+    """Indices of faces whose normal points against the expected one (cosine below −0.5).
+
+    Only faces whose orientation survives rounding are judged: moving each
+    corner by up to ``√3 · tolerance`` changes ``(b − a) × (c − a)`` by at most
+    about ``2√3 · tolerance · perimeter``, so slivers and zero-area faces whose
+    doubled area is below four times that are skipped.
+    """
+    if not len(want):
+        return np.zeros(0, dtype=np.int64)
+    n_want = np.cross(want[:, 1] - want[:, 0], want[:, 2] - want[:, 0])
+    n_got = np.cross(got[:, 1] - got[:, 0], got[:, 2] - got[:, 0])
+    size_want, size_got = np.linalg.norm(n_want, axis=1), np.linalg.norm(n_got, axis=1)
+    perimeter = sum(np.linalg.norm(want[:, i] - want[:, (i + 1) % 3], axis=1) for i in range(3))
+    judged = size_want > 8.0 * np.sqrt(3.0) * tolerance * perimeter
+    dots = np.einsum("ij,ij->i", n_want, n_got)
+    return np.flatnonzero(judged & (dots < -0.5 * size_want * size_got))
+
+
+def _check_compressed(before, after, matrix, failures, applied):
+    if not (before.compressed and after.compressed):
+        _fail(failures, "counts", "one of input and output has compressed geometry and the other not")
+        return []
+    try:
+        instances_in = mesh_io.gltf_instances(before.gltf)
+        instances_out = mesh_io.gltf_instances(after.gltf)
+        counts_in = [mesh_io.gltf_mesh_counts(before.gltf, mesh) for _, mesh, _ in instances_in]
+        counts_out = [mesh_io.gltf_mesh_counts(after.gltf, mesh) for _, mesh, _ in instances_out]
+    except (KeyError, IndexError, TypeError, ValueError) as exc:
+        _fail(failures, "counts", f"cannot follow the glTF nodes and accessors ({exc!r})")
+        return []
+    if counts_in != counts_out:
+        _fail(failures, "counts", f"mesh instances (vertices, faces) {counts_out}, the input {counts_in}")
+        return []
+    records = []
+    applied.add("positions")
+    for index, ((_, _, world_in), (_, _, world_out), (vertices, faces)) in enumerate(
+        zip(instances_in, instances_out, counts_in)
+    ):
+        want = matrix @ world_in
+        error = float(np.abs(world_out - want).max())
+        tolerance = MATRIX_RELATIVE * max(1.0, float(np.abs(want).max()))
+        records.append({"name": str(index), "vertices": [vertices, vertices], "faces": [faces, faces],
+                        "max_position_error": error, "position_tolerance": tolerance})
+        if not error <= tolerance:
+            _fail(failures, "positions", f"mesh instance {index}'s world matrix is {error:.3g} from M·input "
+                  f"(tolerance {tolerance:.3g}; geometry compressed, not decoded)")
+    return records
+
+
+def _summary(records):
+    def values(key):
+        return [r[key] for r in records if r.get(key) is not None]
+
+    measured = [r for r in records if "max_position_error" in r]
+    worst = max(measured, key=lambda r: r["max_position_error"], default={})
+    return {
+        "max_position_error": worst.get("max_position_error", 0.0),
+        "position_tolerance": worst.get("position_tolerance", 0.0),
+        "volume_before": float(sum(values("signed_volume_before"))),
+        "volume_after": float(sum(values("signed_volume_after"))),
+        "area_before": float(sum(values("area_before"))),
+        "area_after": float(sum(values("area_after"))),
+        "max_volume_rel_error": max(values("volume_rel_error"), default=0.0),
+        "max_area_rel_error": max(values("area_rel_error"), default=0.0),
+    }
+
+
+def _concatenate(meshes):
+    vertices, faces, offset = [], [], 0
+    for mesh in meshes:
+        vertices.append(mesh.vertices)
+        faces.append(mesh.faces + offset)
+        offset += len(mesh.vertices)
+    if not meshes:
+        return mesh_io.WorldMesh("", None, np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
+    return mesh_io.WorldMesh("all meshes", None, np.concatenate(vertices), np.concatenate(faces),
+                             welded=all(m.welded for m in meshes) and len(meshes) == 1)
+
+
+def _magnitude(vertices):
+    return float(np.abs(vertices).max()) if len(vertices) else 0.0
+
+
+def _relative(value, reference):
+    scale = abs(reference)
+    return float(abs(value - reference) / scale) if scale > 0 else float(abs(value - reference))
+
+
+def _fail(failures, test, message):
+    failures.setdefault(test, message)

@@ -1,0 +1,170 @@
+"""``rotcli info``: what a mesh file holds, as a stable JSON-able dict.
+
+Schema (every key always present; numbers are float64, non-finite ones become
+``None``)::
+
+    {"file": str, "format": "stl"|"obj"|"gltf"|"glb"|..., "encoding": str|None,
+     "geometry": "decoded" | "compressed (not decoded): EXT[, EXT]",
+     "counts": {"vertices", "faces", "meshes", "instances", "nodes",
+                "materials", "textures", "animations", "skins"},
+     "bounds": {"min", "max", "center", "centroid"} | None,
+     "meshes": [{"name", "node", "vertices", "faces", "closed", "volume",
+                 "signed_volume", "area", "genus", "components", "status"}]}
+
+- ``meshes`` has one row per triangle-mesh instance in world space (a glTF
+  primitive placed by a node, an OBJ object, an STL solid); ``counts.meshes``
+  is the number of glTF meshes in the JSON (for other formats, the number of
+  rows) and ``counts.instances`` the number of rows.
+- ``vertices`` are the vertices as stored (glTF/OBJ as trimesh loads them,
+  split along seams); an STL has no shared vertices, so its count is the
+  distinct corner positions. ``faces`` are triangles.
+- Bounds are world space; ``center`` is the bounding-box centre and
+  ``centroid`` the mean of the distinct positions
+  (:func:`rotcli.ops.pivot.pivot_point`, the same points ``--pivot`` uses).
+- Compressed glTF (Draco, meshopt) is not decoded: counts come from the
+  accessors, the rows carry ``status`` ``"compressed (not decoded)"`` and
+  ``None`` measures, and ``bounds`` is ``None``.
+"""
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+
+from rotcli.errors import InputError
+from rotcli.ops import meshes as mesh_io
+from rotcli.ops.manifold import analyse
+from rotcli.ops.pivot import pivot_point
+
+COUNT_KEYS = ("vertices", "faces", "meshes", "instances", "nodes", "materials", "textures", "animations", "skins")
+COMPRESSED_STATUS = "compressed (not decoded)"
+
+
+def file_info(path, fmt=None):
+    """Describe a mesh file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    fmt : str, optional
+        Format name overriding the extension.
+
+    Returns
+    -------
+    dict
+        See the module docstring; ``json.dumps`` works on it as is.
+
+    Raises
+    ------
+    InputError
+        Missing, unreadable, malformed or unsupported input.
+    """
+    loaded = mesh_io.load(path, fmt)
+    counts = dict.fromkeys(COUNT_KEYS, 0)
+    if loaded.compressed:
+        rows = _compressed_rows(loaded)
+        geometry = "compressed (not decoded): " + ", ".join(loaded.compressed)
+    else:
+        rows = [_mesh_row(mesh) for mesh in loaded.meshes]
+        geometry = "decoded"
+    counts["vertices"] = sum(row["vertices"] for row in rows)
+    counts["faces"] = sum(row["faces"] for row in rows)
+    counts["instances"] = counts["meshes"] = len(rows)
+    if loaded.gltf is not None:
+        for key in ("meshes", "nodes", "materials", "textures", "animations", "skins"):
+            counts[key] = len(loaded.gltf.get(key, []))
+    elif loaded.format == "obj":
+        counts["materials"], counts["textures"] = _obj_materials(loaded)
+    positions = mesh_io.all_positions(loaded.meshes)
+    bounds = None
+    if len(positions):
+        bounds = {
+            "min": _floats(positions.min(axis=0)),
+            "max": _floats(positions.max(axis=0)),
+            "center": _floats(pivot_point("center", positions)),
+            "centroid": _floats(pivot_point("centroid", positions)),
+        }
+    return {
+        "file": loaded.name,
+        "format": loaded.format,
+        "encoding": loaded.encoding,
+        "geometry": geometry,
+        "counts": counts,
+        "bounds": bounds,
+        "meshes": rows,
+    }
+
+
+def _mesh_row(mesh):
+    result = analyse(mesh.vertices, mesh.faces, welded=mesh.welded)
+    return {
+        "name": mesh.name,
+        "node": mesh.node,
+        "vertices": int(len(mesh.vertices)),
+        "faces": int(len(mesh.faces)),
+        "closed": bool(result["closed"]),
+        "volume": _float(result["volume"]),
+        "signed_volume": _float(result["signed_volume"]),
+        "area": _float(result["area"]),
+        "genus": result["genus"],
+        "components": int(result["components"]),
+        "status": result["status"],
+    }
+
+
+def _compressed_rows(loaded):
+    document = loaded.gltf
+    rows = []
+    try:
+        for node_index, mesh_index, _ in mesh_io.gltf_instances(document):
+            vertices, faces = mesh_io.gltf_mesh_counts(document, mesh_index)
+            node = document["nodes"][node_index]
+            rows.append(
+                {
+                    "name": str(document["meshes"][mesh_index].get("name", mesh_index)),
+                    "node": str(node.get("name", node_index)),
+                    "vertices": int(vertices),
+                    "faces": int(faces),
+                    "closed": None,
+                    "volume": None,
+                    "signed_volume": None,
+                    "area": None,
+                    "genus": None,
+                    "components": None,
+                    "status": COMPRESSED_STATUS,
+                }
+            )
+    except (KeyError, IndexError, TypeError, ValueError) as exc:
+        raise InputError(f"{loaded.name}: malformed glTF: bad node, mesh or accessor reference ({exc!r})") from None
+    return rows
+
+
+def _obj_materials(loaded):
+    # Materials defined in the .mtl files the OBJ names (missing ones count nothing).
+    base = Path(loaded.name).parent
+    names, textures = set(), set()
+    for match in re.finditer(rb"^[ \t]*mtllib[ \t]+([^\r\n#]+)", loaded.data, re.M):
+        mtl = base / match.group(1).decode("utf-8", "replace").strip()
+        try:
+            text = mtl.read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            continue
+        for line in text.splitlines():
+            parts = line.split(None, 1)
+            if len(parts) == 2 and parts[0] == "newmtl":
+                names.add(parts[1].strip())
+            elif len(parts) == 2 and parts[0].lower().startswith(("map_", "bump", "disp", "decal", "norm")):
+                textures.add(parts[1].split()[-1])
+    return len(names), len(textures)
+
+
+def _float(value):
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _floats(values):
+    return [_float(v) for v in np.asarray(values, dtype=np.float64)]

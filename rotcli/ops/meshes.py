@@ -1,0 +1,467 @@
+"""Read any supported mesh file into world-space triangle meshes, through trimesh.
+
+This is the *independent* reader used by ``rotcli info`` and ``apply --check``:
+it shares no code with the native writers in :mod:`rotcli.formats`, so a
+writer bug cannot hide itself by being read back the same wrong way.
+
+- glTF/GLB, OBJ, PLY, …: ``trimesh.load_scene(..., process=False)``; one
+  :class:`WorldMesh` per instance of a triangle geometry in the scene graph
+  (a glTF mesh primitive placed by a node, an OBJ object), in the graph's
+  order, with the node's world transform applied here (never ``force='mesh'``,
+  which drops normals, and nothing that makes trimesh recompute normals).
+- STL: encoding decided by the size rule (``84 + 50·n == size``, a few
+  trailing bytes tolerated, a ``solid`` header does not make a file ASCII);
+  binary read with numpy (trimesh reads a binary STL with trailing bytes as
+  empty), ASCII through trimesh's parser. One mesh per ``solid``; the triangle
+  soup is welded by exactly coincident positions so that topology (closed,
+  genus) can be measured.
+- Draco / meshopt compressed glTF is detected from the JSON and not decoded
+  (trimesh without DracoPy yields zeros): :attr:`LoadedFile.compressed` names
+  the extensions and :attr:`LoadedFile.meshes` is empty.
+
+Positions are float64 (file values, float32 or text, converted exactly, then
+the world transform applied in float64).
+"""
+
+import json
+import logging
+import re
+import struct
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from io import BytesIO
+
+import numpy as np
+
+from rotcli.errors import InputError
+from rotcli.formats import read_source
+
+#: glTF extensions whose geometry trimesh cannot decode here.
+COMPRESSION_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression")
+
+_STL_RECORD = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
+_GLB_MAGIC = b"glTF"
+_JSON_CHUNK = 0x4E4F534A
+
+# An OBJ face line naming fewer than three vertices ("f 1 2"): trimesh drops it silently.
+_SHORT_OBJ_FACE = re.compile(rb"^[ \t]*f(?:[ \t]+[^ \t\r\n#]+){0,2}[ \t]*(?:#[^\r\n]*)?\r?$", re.M)
+
+
+@dataclass
+class WorldMesh:
+    """One triangle mesh instance in world space.
+
+    Attributes
+    ----------
+    name : str
+        The geometry's name (glTF mesh/primitive, OBJ object, STL solid).
+    node : str or None
+        The scene-graph node placing it (``None`` for STL).
+    vertices : ndarray, shape (n, 3), float64
+        World-space positions.
+    faces : ndarray, shape (m, 3), int64
+        Triangles as indices into ``vertices``, counter-clockwise seen from
+        outside (flipped here when the node transform mirrors).
+    welded : bool
+        Exactly coincident vertices are already merged (STL).
+    """
+
+    name: str
+    node: str | None
+    vertices: np.ndarray
+    faces: np.ndarray
+    welded: bool = False
+
+
+@dataclass
+class LoadedFile:
+    """A mesh file as :func:`load` read it.
+
+    Attributes
+    ----------
+    name : str
+        The path, for messages.
+    format : str
+        Format name (``stl``, ``obj``, ``gltf``, ``glb``, ``ply``, …).
+    encoding : str or None
+        ``binary``/``ascii`` (STL, PLY), ``ascii`` (OBJ), ``json`` (.gltf),
+        ``binary`` (GLB); ``None`` when not known.
+    meshes : list of WorldMesh
+        Triangle mesh instances, in the file's scene order.
+    gltf : dict or None
+        The glTF JSON document (glTF/GLB only).
+    compressed : tuple of str
+        Compression extensions used by a glTF (geometry then not decoded).
+    data : bytes
+        The main file's bytes.
+    """
+
+    name: str
+    format: str
+    encoding: str | None
+    meshes: list = field(default_factory=list)
+    gltf: dict | None = None
+    compressed: tuple = ()
+    data: bytes = b""
+
+
+def load(path, fmt=None):
+    """Read a mesh file into world-space triangle meshes.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file (companions such as ``.bin``, ``.mtl`` resolve beside it).
+    fmt : str, optional
+        Format name overriding the extension.
+
+    Returns
+    -------
+    LoadedFile
+
+    Raises
+    ------
+    InputError
+        Missing, unreadable, malformed or unsupported input; one line naming
+        the file.
+    """
+    source = read_source(path, fmt)
+    name, data = source.name, source.data
+    if source.format == "stl":
+        encoding = stl_encoding(data, name)
+        meshes = _load_stl(data, name, encoding)
+        return LoadedFile(name, "stl", encoding, meshes, data=data)
+    if source.format in ("gltf", "glb"):
+        document = read_gltf_json(data, name)
+        encoding = "binary" if data[:4] == _GLB_MAGIC else "json"
+        used = {str(e) for key in ("extensionsUsed", "extensionsRequired") for e in _list(document.get(key))}
+        compressed = tuple(ext for ext in COMPRESSION_EXTENSIONS if ext in used)
+        meshes = [] if compressed else _load_trimesh(source)
+        return LoadedFile(name, source.format, encoding, meshes, document, compressed, data)
+    if source.format == "obj":
+        short = _SHORT_OBJ_FACE.search(data)
+        if short is not None:
+            line = data.count(b"\n", 0, short.start()) + 1
+            raise InputError(f"{name}: malformed OBJ: line {line}: a face needs at least 3 vertices")
+        return LoadedFile(name, "obj", "ascii", _load_trimesh(source), data=data)
+    encoding = _ply_encoding(data) if source.format == "ply" else None
+    return LoadedFile(name, source.format, encoding, _load_trimesh(source), data=data)
+
+
+def stl_encoding(data, name="<stl>"):
+    """``"binary"`` or ``"ascii"`` for STL bytes, by the size rule.
+
+    A file is binary when ``84 + 50·n`` bytes (``n`` = the facet count at
+    offset 80) fit in it with fewer than 50 bytes left over, whatever its
+    header says; otherwise it is ASCII when it starts with ``solid``.
+
+    Raises
+    ------
+    InputError
+        Neither (e.g. a truncated binary file).
+    """
+    size = len(data)
+    if size >= 84:
+        count = struct.unpack_from("<I", data, 80)[0]
+        needed = 84 + 50 * count
+        if needed <= size < needed + 50:
+            return "binary"
+    if data.lstrip()[:5].lower() == b"solid":
+        return "ascii"
+    if size < 84:
+        raise InputError(f"{name}: not an STL file: {size} bytes, shorter than a binary STL header")
+    raise InputError(
+        f"{name}: malformed binary STL: header says {count} facets ({needed} bytes) but the file has {size} bytes"
+    )
+
+
+def read_stl_binary(data):
+    """Corner positions of a binary STL, read with numpy.
+
+    Parameters
+    ----------
+    data : bytes
+        The whole file (trailing bytes after the last record are ignored).
+
+    Returns
+    -------
+    ndarray, shape (n, 3, 3), float32
+        ``[facet, corner, xyz]``.
+    """
+    count = struct.unpack_from("<I", data, 80)[0]
+    records = np.frombuffer(data, dtype=_STL_RECORD, count=count, offset=84)
+    return records["corners"]
+
+
+def weld(vertices, faces):
+    """Merge exactly coincident positions, keeping first-occurrence order.
+
+    First-occurrence order (not sorted order) makes the welded vertex ``i`` of
+    a rotated copy correspond to the welded vertex ``i`` of the original.
+
+    Parameters
+    ----------
+    vertices : ndarray, shape (n, 3)
+    faces : ndarray, shape (m, 3), int
+
+    Returns
+    -------
+    vertices : ndarray, shape (k, 3), same dtype
+        Distinct positions, ``k <= n``.
+    faces : ndarray, shape (m, 3), int64
+        Faces re-indexed into them.
+    """
+    vertices = np.asarray(vertices)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if len(vertices) == 0:
+        return vertices.reshape(0, 3), faces
+    # Bit patterns, with -0.0 folded into 0.0 so that equal numbers weld.
+    bits = np.ascontiguousarray(vertices + 0.0, dtype=np.float64).view(np.uint64).reshape(-1, 3)
+    # Sorting one 64-bit hash is ~5x faster than sorting 24-byte rows; a collision
+    # would merge distinct points, so the result is verified and redone exactly if so.
+    first, inverse = _groups(hash_rows(bits))
+    if not np.array_equal(bits[first][inverse], bits):
+        keys = bits.view(np.dtype((np.void, 24))).ravel()
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return vertices[first[order]], rank[inverse][faces]
+
+
+def _groups(keys):
+    # Like np.unique(keys, return_index=True, return_inverse=True), with a stable sort
+    # so that each group's first sorted member is its first occurrence.
+    order = np.argsort(keys, kind="stable")
+    ordered = keys[order]
+    starts = np.concatenate([[True], ordered[1:] != ordered[:-1]])
+    inverse = np.empty(len(keys), dtype=np.int64)
+    inverse[order] = np.cumsum(starts) - 1
+    return order[starts], inverse
+
+
+def hash_rows(bits):
+    """A 64-bit hash of each row of a (n, 3) uint64 array (equal rows, equal hashes).
+
+    splitmix64's finaliser chained over the three columns (uint64 arithmetic wraps).
+    """
+    def mix(x):
+        x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        return x ^ (x >> np.uint64(31))
+
+    with np.errstate(over="ignore"):
+        return mix(mix(mix(bits[:, 0]) ^ bits[:, 1]) ^ bits[:, 2])
+
+
+def all_positions(meshes):
+    """World-space positions of all meshes stacked, shape (n, 3) float64."""
+    if not meshes:
+        return np.zeros((0, 3))
+    return np.concatenate([m.vertices for m in meshes]).reshape(-1, 3)
+
+
+def read_gltf_json(data, name="<gltf>"):
+    """The JSON document of a ``.gltf`` or ``.glb`` file.
+
+    Raises
+    ------
+    InputError
+        Malformed GLB container or JSON.
+    """
+    if data[:4] == _GLB_MAGIC:
+        if len(data) < 20:
+            raise InputError(f"{name}: malformed GLB: {len(data)} bytes, shorter than its headers")
+        _, _, total = struct.unpack_from("<4sII", data, 0)
+        length, kind = struct.unpack_from("<II", data, 12)
+        if kind != _JSON_CHUNK:
+            raise InputError(f"{name}: malformed GLB: the first chunk is not JSON")
+        if total > len(data) or 20 + length > len(data):
+            raise InputError(
+                f"{name}: malformed GLB: header says {max(total, 20 + length)} bytes but the file has {len(data)}"
+            )
+        text = data[20 : 20 + length]
+    else:
+        text = data
+    try:
+        document = json.loads(text.decode("utf-8-sig"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise InputError(f"{name}: malformed glTF JSON: {_one_line(exc)}") from None
+    if not isinstance(document, dict):
+        raise InputError(f"{name}: malformed glTF JSON: the document is not an object")
+    return document
+
+
+def gltf_instances(document):
+    """Mesh instances of a glTF document's default scene, from the JSON alone.
+
+    Used where the geometry cannot be decoded (compressed): counts come from
+    the accessors and placements from the node transforms.
+
+    Parameters
+    ----------
+    document : dict
+        The glTF JSON.
+
+    Returns
+    -------
+    list of tuple (int, int, ndarray (4, 4) float64)
+        ``(node index, mesh index, world matrix)`` in depth-first scene order.
+    """
+    nodes = document.get("nodes", [])
+    scenes = document.get("scenes", [])
+    if scenes:
+        roots = scenes[document.get("scene", 0)].get("nodes", [])
+    else:
+        children = {c for node in nodes for c in node.get("children", [])}
+        roots = [i for i in range(len(nodes)) if i not in children]
+    found = []
+    stack = [(i, np.eye(4)) for i in reversed(roots)]
+    while stack:
+        index, parent = stack.pop()
+        node = nodes[index]
+        world = parent @ node_matrix(node)
+        if "mesh" in node:
+            found.append((index, node["mesh"], world))
+        stack.extend((c, world) for c in reversed(node.get("children", [])))
+    return found
+
+
+def node_matrix(node):
+    """The local 4x4 transform of a glTF node (``matrix`` or translation·rotation·scale)."""
+    if "matrix" in node:
+        return np.asarray(node["matrix"], dtype=np.float64).reshape(4, 4).T
+    x, y, z, w = node.get("rotation", (0.0, 0.0, 0.0, 1.0))
+    rotation = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    matrix = np.eye(4)
+    matrix[:3, :3] = rotation * np.asarray(node.get("scale", (1.0, 1.0, 1.0)), dtype=np.float64)
+    matrix[:3, 3] = node.get("translation", (0.0, 0.0, 0.0))
+    return matrix
+
+
+def gltf_mesh_counts(document, mesh_index):
+    """``(vertices, faces)`` of a glTF mesh from its accessors' counts (triangle primitives only)."""
+    accessors = document.get("accessors", [])
+    vertices = faces = 0
+    for primitive in document["meshes"][mesh_index].get("primitives", []):
+        if primitive.get("mode", 4) != 4 or "POSITION" not in primitive.get("attributes", {}):
+            continue
+        count = accessors[primitive["attributes"]["POSITION"]]["count"]
+        vertices += count
+        corners = accessors[primitive["indices"]]["count"] if "indices" in primitive else count
+        faces += corners // 3
+    return vertices, faces
+
+
+def _load_stl(data, name, encoding):
+    if encoding == "binary":
+        corners = read_stl_binary(data).astype(np.float64).reshape(-1, 3)
+        solids = [("", corners)]
+    else:
+        solids = _read_stl_ascii(data, name)
+    meshes = []
+    for solid_name, corners in solids:
+        if len(corners) == 0:
+            continue
+        faces = np.arange(len(corners), dtype=np.int64).reshape(-1, 3)
+        vertices, faces = weld(corners, faces)
+        meshes.append(WorldMesh(solid_name, None, vertices, faces, welded=True))
+    return meshes
+
+
+def _read_stl_ascii(data, name):
+    from trimesh.exchange.stl import load_stl_ascii
+
+    try:
+        with _quiet_trimesh():
+            loaded = load_stl_ascii(BytesIO(data))
+    except Exception as exc:
+        raise InputError(f"{name}: malformed ASCII STL: {_one_line(exc)}") from None
+    parts = loaded["geometry"] if "geometry" in loaded else {loaded["metadata"]["name"]: loaded}
+    if not parts and re.search(rb"(?i)\bvertex\b", data):
+        raise InputError(f"{name}: malformed ASCII STL: facets outside a complete 'solid … endsolid' block")
+    solids = []
+    for solid_name, part in parts.items():
+        corners = np.asarray(part["vertices"], dtype=np.float64).reshape(-1, 3)
+        solids.append((str(part.get("metadata", {}).get("name", solid_name)), corners))
+    return solids
+
+
+def _load_trimesh(source):
+    import trimesh
+
+    file_type = source.format
+    if source.format in ("gltf", "glb"):
+        file_type = "glb" if source.data[:4] == _GLB_MAGIC else "gltf"
+    try:
+        with _quiet_trimesh():
+            if source.path is not None:
+                scene = trimesh.load_scene(str(source.path), file_type=file_type, process=False)
+            else:
+                scene = trimesh.load_scene(BytesIO(source.data), file_type=file_type, process=False)
+    except Exception as exc:
+        raise InputError(f"{source.name}: cannot read {source.format.upper()}: {_one_line(exc)}") from None
+    meshes = []
+    for node in scene.graph.nodes_geometry:
+        transform, geometry_name = scene.graph[node]
+        geometry = scene.geometry.get(geometry_name)
+        if not isinstance(geometry, trimesh.Trimesh):
+            continue
+        vertices = np.asarray(geometry.vertices, dtype=np.float64).reshape(-1, 3)
+        faces = np.asarray(geometry.faces, dtype=np.int64).reshape(-1, 3)
+        if len(faces) == 0:
+            continue
+        rotation = np.asarray(transform, dtype=np.float64)[:3, :3]
+        world = vertices @ rotation.T + np.asarray(transform, dtype=np.float64)[:3, 3]
+        if np.linalg.det(rotation) < 0:
+            # A mirroring node turns the front faces inside out (glTF §3.7.4): restore outward winding.
+            faces = faces[:, ::-1]
+        meshes.append(WorldMesh(str(geometry_name), _node_name(scene, node), world, faces))
+    return meshes
+
+
+def _node_name(scene, node):
+    # trimesh gives the 2nd, 3rd, ... primitive of a glTF node a child frame named
+    # "<node>_<6 random hex digits>": report the glTF node so that output is deterministic.
+    parent = scene.graph.transforms.parents.get(node)
+    name = str(node)
+    if parent is not None and re.fullmatch(re.escape(str(parent)) + r"_[0-9a-f]{6}", name):
+        return str(parent)
+    return name
+
+
+def _list(value):
+    return value if isinstance(value, list) else []
+
+
+def _ply_encoding(data):
+    match = re.search(rb"^format[ \t]+(\w+)", data[:4096], re.M)
+    if match is None:
+        return None
+    word = match.group(1).decode("ascii", "replace")
+    return "ascii" if word == "ascii" else word
+
+
+def _one_line(exc):
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+@contextmanager
+def _quiet_trimesh():
+    # trimesh logs tracebacks for things it recovers from (e.g. a missing texture);
+    # rotcli reports problems itself, one line each.
+    logger = logging.getLogger("trimesh")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)

@@ -1,0 +1,68 @@
+"""Atomic writes: the destination is the old file or the complete new one, never a temp file."""
+
+import os
+
+import pytest
+
+from rotcli.atomic import copy_atomic, write_atomic
+from rotcli.errors import OutputError
+
+
+def leftovers(folder):
+    return [p.name for p in folder.iterdir() if p.name.startswith(".rotcli-")]
+
+
+def test_write_creates_folders_and_replaces(tmp_path):
+    target = tmp_path / "a" / "b" / "out.bin"
+    write_atomic(target, b"one")
+    write_atomic(target, b"two")
+    assert target.read_bytes() == b"two"
+    assert leftovers(target.parent) == []
+
+
+def test_failed_rename_keeps_old_content_and_no_temp(tmp_path, monkeypatch):
+    target = tmp_path / "out.bin"
+    target.write_bytes(b"old")
+
+    def broken_replace(src, dst):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", broken_replace)
+    with pytest.raises(OutputError, match="No space left"):
+        write_atomic(target, b"new")
+    assert target.read_bytes() == b"old"
+    assert leftovers(tmp_path) == []
+
+
+def test_error_while_writing_removes_temp(tmp_path):
+    target = tmp_path / "out.bin"
+    target.write_bytes(b"old")
+    with pytest.raises(TypeError):
+        write_atomic(target, object())
+    assert target.read_bytes() == b"old"
+    assert leftovers(tmp_path) == []
+
+
+def test_unwritable_destination_is_an_output_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_bytes(b"")
+    with pytest.raises(OutputError, match="cannot write"):
+        write_atomic(blocker / "sub" / "out.bin", b"x")
+
+
+def test_keeps_permissions_of_the_replaced_file(tmp_path):
+    target = tmp_path / "out.bin"
+    target.write_bytes(b"old")
+    target.chmod(0o640)
+    write_atomic(target, b"new")
+    assert target.stat().st_mode & 0o777 == 0o640
+
+
+def test_copy_atomic(tmp_path):
+    src = tmp_path / "src.png"
+    src.write_bytes(b"\x89PNG" * 1000)
+    copy_atomic(src, tmp_path / "out" / "copy.png")
+    assert (tmp_path / "out" / "copy.png").read_bytes() == src.read_bytes()
+    with pytest.raises(OutputError):
+        copy_atomic(tmp_path / "missing.png", tmp_path / "out" / "x.png")
+    assert leftovers(tmp_path / "out") == []

@@ -1,0 +1,140 @@
+"""Known answers for :mod:`rotcli.ops.manifold`: closedness, volume, area, genus, components."""
+
+import numpy as np
+import pytest
+
+from conftest import corpus_path
+from rotcli.ops import meshes
+from rotcli.ops.manifold import analyse, count_components, surface_measures
+
+
+def box(size=(1.0, 2.0, 3.0), offset=(0.0, 0.0, 0.0)):
+    """An axis-aligned box as 8 vertices and 12 outward (counter-clockwise) triangles."""
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=np.float64)
+    vertices = corners * np.asarray(size) + np.asarray(offset)
+    faces = np.array(
+        [
+            [0, 1, 3], [0, 3, 2],  # x = 0
+            [4, 6, 7], [4, 7, 5],  # x = 1
+            [0, 4, 5], [0, 5, 1],  # y = 0
+            [2, 3, 7], [2, 7, 6],  # y = 1
+            [0, 2, 6], [0, 6, 4],  # z = 0
+            [1, 5, 7], [1, 7, 3],  # z = 1
+        ]
+    )
+    return vertices, faces
+
+
+def torus(major=2.0, minor=0.5, rings=48, sides=24):
+    """A closed torus grid (genus 1) with outward triangles."""
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, rings, endpoint=False),
+                       np.linspace(0, 2 * np.pi, sides, endpoint=False), indexing="ij")
+    radius = major + minor * np.cos(v)
+    vertices = np.stack([radius * np.cos(u), radius * np.sin(u), minor * np.sin(v)], axis=-1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(rings), np.arange(sides), indexing="ij")
+    a = i * sides + j
+    b = ((i + 1) % rings) * sides + j
+    c = ((i + 1) % rings) * sides + (j + 1) % sides
+    d = i * sides + (j + 1) % sides
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return vertices, faces
+
+
+def test_box_1x2x3_is_closed_with_volume_6_area_22_genus_0():
+    result = analyse(*box())
+    assert result == {
+        "closed": True, "volume": pytest.approx(6.0), "signed_volume": pytest.approx(6.0),
+        "area": pytest.approx(22.0), "genus": 0, "status": "NoError", "components": 1,
+    }
+
+
+def test_box_as_triangle_soup_is_welded_and_still_closed():
+    vertices, faces = box()
+    soup = vertices[faces].reshape(-1, 3)
+    result = analyse(soup, np.arange(len(soup)).reshape(-1, 3))
+    assert result["closed"] and result["genus"] == 0 and result["volume"] == pytest.approx(6.0)
+
+
+def test_torus_has_genus_1_and_its_volume():
+    vertices, faces = torus()
+    result = analyse(vertices, faces)
+    assert result["closed"] and result["genus"] == 1 and result["components"] == 1
+    # An inscribed polyhedral torus is a little smaller than 2π²Rr².
+    assert result["volume"] == pytest.approx(2 * np.pi**2 * 2.0 * 0.5**2, rel=0.02)
+    assert result["volume"] == pytest.approx(result["signed_volume"], rel=1e-6)
+
+
+def test_open_box_is_not_closed_but_measured_with_numpy():
+    vertices, faces = box()
+    result = analyse(vertices, faces[:-2])
+    assert result["closed"] is False and result["status"] == "NotManifold"
+    assert result["volume"] is None and result["genus"] is None
+    assert result["area"] == pytest.approx(22.0 - 2.0)
+
+
+def test_two_component_mesh_sums_volumes_and_genera():
+    v1, f1 = box()
+    v2, f2 = box((1.0, 1.0, 1.0), offset=(5.0, 0.0, 0.0))
+    result = analyse(np.concatenate([v1, v2]), np.concatenate([f1, f2 + len(v1)]))
+    assert result["closed"] and result["components"] == 2
+    assert result["genus"] == 0  # manifold3d's own genus() says -1 here (1 - χ/2)
+    assert result["volume"] == pytest.approx(7.0) and result["area"] == pytest.approx(28.0)
+
+
+def test_inside_out_box_is_closed_with_negative_volume():
+    vertices, faces = box()
+    result = analyse(vertices, faces[:, ::-1])
+    assert result["closed"] and result["volume"] == pytest.approx(-6.0)
+    assert result["signed_volume"] == pytest.approx(-6.0)
+
+
+def test_one_flipped_face_is_not_an_oriented_manifold():
+    vertices, faces = box()
+    faces = faces.copy()
+    faces[4] = faces[4][::-1]
+    assert analyse(vertices, faces)["status"] == "NotManifold"
+
+
+def test_empty_mesh_and_bad_indices():
+    empty = analyse(np.zeros((0, 3)), np.zeros((0, 3), dtype=int))
+    assert empty["closed"] is False and empty["area"] == 0.0 and empty["components"] == 0
+    vertices, faces = box()
+    assert analyse(vertices, faces + 100)["status"] == "VertexOutOfBounds"
+
+
+def test_non_finite_vertex_is_refused():
+    vertices, faces = box()
+    vertices = vertices.copy()
+    vertices[0, 0] = np.nan
+    result = analyse(vertices, faces)
+    assert result["closed"] is False and result["status"] == "NonFiniteVertex"
+
+
+def test_surface_measures_do_not_change_with_translation_and_rotation_for_open_meshes():
+    vertices, faces = box()
+    faces = faces[:-2]
+    rotation = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    moved = vertices @ rotation.T + [10.0, -3.0, 7.0]
+    assert surface_measures(moved, faces)[:2] == pytest.approx(surface_measures(vertices, faces)[:2])
+    # Two of each 1x2, 2x3, 1x3 rectangle, each two triangles with perimeter a + b + diagonal.
+    diagonals = np.hypot(1, 2) + np.hypot(2, 3) + np.hypot(1, 3)
+    assert surface_measures(*box())[2] == pytest.approx(4 * (2 * (1 + 2 + 3) + diagonals))
+
+
+def test_count_components_on_chains_of_pieces():
+    faces = np.array([[0, 1, 2], [2, 3, 4], [10, 11, 12], [20, 21, 22], [22, 23, 20]])
+    assert count_components(faces) == 3
+    assert count_components(np.zeros((0, 3), dtype=int)) == 0
+
+
+@pytest.mark.parametrize("relative, genus", [("stl/cylinder.stl", 0), ("stl/round.stl", 1), ("obj/quadknot.obj", 1)])
+def test_closed_corpus_meshes(relative, genus):
+    (mesh,) = meshes.load(corpus_path(relative)).meshes
+    result = analyse(mesh.vertices, mesh.faces)
+    assert result["closed"] and result["genus"] == genus and result["volume"] > 0
+    assert result["volume"] == pytest.approx(result["signed_volume"], rel=1e-5)
+
+
+def test_inconsistently_wound_corpus_stl_is_refused():
+    loaded = meshes.load(corpus_path("stl/multibody.stl"))
+    assert [analyse(m.vertices, m.faces)["status"] for m in loaded.meshes] == ["NotManifold", "NotManifold"]
