@@ -24,14 +24,18 @@ node_modules/.installed: package.json package-lock.json
 	touch $@
 
 demo: $(VENV)/.installed
-	$(ROTCLI) explain axis:0,1,0:90
 	$(ROTCLI) matrix y:90
+	$(ROTCLI) explain axis:0,1,0:90
+	$(ROTCLI) apply sample_meshes/bracket.obj -r zup-to-yup -o $(OUT)/bracket-yup.obj --check --json
+	$(ROTCLI) render sample_meshes/bracket.obj -r zup-to-yup -o $(OUT)/bracket-before-after.png
+	@echo "wrote $(OUT)/bracket-yup.obj (with its .mtl and texture) and $(OUT)/bracket-before-after.png"
 
 test: $(VENV)/.test-installed node_modules/.installed
 	$(PY) -m pytest -q -n 2
 
 bench: $(VENV)/.test-installed
 	$(PY) benchmarks/bench_startup.py
+	$(PY) benchmarks/bench_render.py
 
 clean:
 	rm -rf $(VENV) node_modules build .pytest_cache

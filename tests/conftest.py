@@ -72,3 +72,6 @@ def assert_one_error_line(result, code):
     assert len(lines) == 1, result.stderr
     assert lines[0].startswith("rotcli: error: "), result.stderr
     assert "Traceback" not in result.stderr
+
+
+pytest_plugins = ["golden_plugin"]
