@@ -123,10 +123,11 @@ def test_number_formats():
 
 def test_companions_capsule_and_box():
     capsule = rotate_quietly(read_source(corpus_path("obj/capsule/capsule.obj")), X90)
-    folder = corpus_path("obj/capsule")
-    assert capsule.copies == {"capsule.mtl": folder / "capsule.mtl", "capsule0.jpg": folder / "capsule0.jpg"}
+    folder = corpus_path("obj/capsule").resolve()
+    resolved = {name: path.resolve() for name, path in capsule.copies.items()}
+    assert resolved == {"capsule.mtl": folder / "capsule.mtl", "capsule0.jpg": folder / "capsule0.jpg"}
     box = rotate_quietly(read_source(corpus_path("obj/box/box.obj")), X90)
-    assert box.copies == {"box.mtl": corpus_path("obj/box/box.mtl")}
+    assert {name: path.resolve() for name, path in box.copies.items()} == {"box.mtl": corpus_path("obj/box/box.mtl").resolve()}
 
 
 @pytest.mark.parametrize("rel, mtl", [("obj/jacked.obj", "nonexistent.mtl"), ("obj/polygonfaces.obj", "surface.mtl")])
