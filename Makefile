@@ -36,6 +36,7 @@ test: $(VENV)/.test-installed node_modules/.installed
 bench: $(VENV)/.test-installed
 	$(PY) benchmarks/bench_startup.py
 	$(PY) benchmarks/bench_render.py
+	$(PY) benchmarks/bench_apply.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) node_modules build .pytest_cache

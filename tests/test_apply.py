@@ -168,3 +168,14 @@ def test_check_passes_on_good_output(tmp_path):
             result = run("apply", src, "-r", "euler:zyx:10,20,30", "--pivot", "centroid", "-o", tmp_path / "out" / name, "--check", "--json", *extra)
             assert result.code == 0, (name, result.stderr)
             assert json.loads(result.stdout)["check"]["passed"] is True
+
+
+def test_apply_render_writes_the_same_picture_as_render(tmp_path, gl):
+    (src,) = sample(tmp_path, "bracket.glb")
+    picture = tmp_path / "apply.png"
+    result = run("apply", src, "-r", "y:90", "--pivot", "center", "-o", tmp_path / "o.glb", "--render", picture)
+    assert result.code == 0, result.stderr
+    direct = tmp_path / "render.png"
+    assert run("render", src, "-r", "y:90", "--pivot", "center", "-o", direct).code == 0
+    assert picture.read_bytes() == direct.read_bytes()
+    assert_one_error_line(run("apply", src, src, "-r", "y:90", "--out-dir", tmp_path / "d", "--render", picture), 2)

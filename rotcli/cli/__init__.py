@@ -11,7 +11,11 @@ import os
 import sys
 import warnings
 
-import click
+# rotcli's matrix products are (n, 3) @ (3, 3): BLAS threads only add start-up and
+# contention (measured: GLB bake 1.10 s -> 0.57 s single-threaded on 2 busy cores).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import click  # noqa: E402
 
 from rotcli import errors
 

@@ -1,0 +1,215 @@
+"""Generate (and cache) the benchmark meshes: icospheres as STL, ASCII STL, OBJ and GLB.
+
+The files live outside the repository, in ``$ROTCLI_BENCH_CACHE`` or
+``~/.cache/rotcli-bench``, and are reused while they exist with the expected
+size. An icosphere of ``subdivisions=s`` has ``20 * 4**s`` triangles and
+``10 * 4**s + 2`` vertices (``s=8``: 1,310,720 triangles).
+
+Files for one subdivision level (``ico8-binary.stl`` and so on):
+
+``binary.stl``
+    Binary STL, 84 + 50 * n bytes (65.5 MB at s=8), zero attribute words.
+``ascii.stl``
+    ASCII STL as trimesh writes it (389 MB at s=8).
+``normals.obj``
+    OBJ with ``v`` and ``vn`` lines and ``f a//a`` faces (109 MB at s=8).
+``mesh.glb``
+    GLB with POSITION, NORMAL and uint32 indices (31 MB at s=8).
+
+The vertex normals are area-weighted face-normal sums computed here with
+numpy (never trimesh's normal code). They differ from the positions in the
+last bits, so trimesh's GLB writer cannot fold POSITION and NORMAL into one
+buffer view and the GLB carries both (31 MB at s=8, as in issue 7).
+
+Usage: ``python benchmarks/gen_meshes.py [--kinds stl,obj] [--small PATH] [--batch DIR] [LEVEL ...]``
+prints the paths. Importing this module is cheap (numpy and trimesh load
+only inside the generating functions), so the harness can compute paths
+without growing: it runs the generation in a child process.
+"""
+
+import os
+import sys
+from pathlib import Path
+
+#: File kind -> file name suffix; the kinds the harness asks for.
+KINDS = {
+    "stl": "binary.stl",
+    "stla": "ascii.stl",
+    "obj": "normals.obj",
+    "glb": "mesh.glb",
+}
+
+
+def cache_dir():
+    """The cache folder (created if missing): ``$ROTCLI_BENCH_CACHE`` or ``~/.cache/rotcli-bench``."""
+    folder = Path(os.environ.get("ROTCLI_BENCH_CACHE") or Path.home() / ".cache" / "rotcli-bench")
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def triangle_count(subdivisions):
+    """Triangles of ``trimesh.creation.icosphere(subdivisions)``."""
+    return 20 * 4 ** subdivisions
+
+
+def icosphere(subdivisions):
+    """The icosphere with its vertex normals set from numpy (no trimesh normals code).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        ``20 * 4**s`` faces on the unit sphere; ``vertex_normals`` are the
+        normalised area-weighted sums of the adjacent face normals.
+    """
+    import numpy as np
+    import trimesh
+
+    mesh = trimesh.creation.icosphere(subdivisions=subdivisions)
+    positions = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces)
+    corners = positions[faces]
+    weighted = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    sums = np.stack([np.bincount(faces.ravel(), np.repeat(weighted[:, axis], 3), minlength=len(positions))
+                     for axis in range(3)], axis=1)
+    mesh.vertex_normals = sums / np.linalg.norm(sums, axis=1, keepdims=True)
+    return mesh
+
+
+def _write_binary_stl(mesh, path):
+    import numpy as np
+
+    record = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attr", "<u2")])
+    faces = np.asarray(mesh.faces)
+    data = np.zeros(len(faces), dtype=record)
+    data["normal"] = mesh.face_normals
+    data["vertices"] = np.asarray(mesh.vertices)[faces]
+    header = b"rotcli benchmark icosphere".ljust(80, b" ")
+    with open(path, "wb") as handle:
+        handle.write(header)
+        handle.write(np.uint32(len(faces)).tobytes())
+        handle.write(data.tobytes())
+
+
+def _write(kind, mesh, path):
+    import trimesh
+
+    if kind == "stl":
+        _write_binary_stl(mesh, path)
+    elif kind == "stla":
+        path.write_text(trimesh.exchange.stl.export_stl_ascii(mesh))
+    elif kind == "obj":
+        path.write_text(trimesh.exchange.obj.export_obj(mesh, include_normals=True, include_texture=False))
+    elif kind == "glb":
+        path.write_bytes(trimesh.Scene(mesh).export(file_type="glb", include_normals=True))
+    else:
+        raise ValueError(f"unknown mesh kind {kind!r}")
+
+
+def mesh_path(kind, subdivisions, folder=None):
+    """Path of one cached file (not generated)."""
+    return Path(folder or cache_dir()) / f"ico{subdivisions}-{KINDS[kind]}"
+
+
+def ensure(kinds, subdivisions, folder=None, log=None):
+    """Generate the missing files of ``kinds`` for ``subdivisions`` and return their paths.
+
+    Parameters
+    ----------
+    kinds : iterable of str
+        Keys of :data:`KINDS`.
+    subdivisions : int
+        Icosphere subdivision level.
+    folder : path-like, optional
+        Cache folder (default :func:`cache_dir`).
+    log : callable, optional
+        Called with a one-line message for each file generated.
+
+    Returns
+    -------
+    dict of str to pathlib.Path
+    """
+    paths = {kind: mesh_path(kind, subdivisions, folder) for kind in kinds}
+    missing = {kind: path for kind, path in paths.items() if not _valid(kind, path, subdivisions)}
+    if missing:
+        mesh = icosphere(subdivisions)
+        for kind, path in missing.items():
+            if log:
+                log(f"generating {path} ({triangle_count(subdivisions):,} triangles)")
+            partial = path.with_name(path.name + ".part")
+            _write(kind, mesh, partial)
+            os.replace(partial, path)
+    return paths
+
+
+def _valid(kind, path, subdivisions):
+    if not path.is_file():
+        return False
+    if kind == "stl":
+        return path.stat().st_size == 84 + 50 * triangle_count(subdivisions)
+    return path.stat().st_size > 0
+
+
+def small_stl(path, faces=200):
+    """Write a binary STL of the first ``faces`` triangles of icosphere(2) (10,084 bytes for 200)."""
+    path = Path(path)
+    if path.is_file() and path.stat().st_size == 84 + 50 * faces:
+        return path
+    mesh = icosphere(2)
+    part = mesh.submesh([list(range(faces))], append=True)
+    _write_binary_stl(part, path)
+    return path
+
+
+#: The batch: this many files, cycling these kinds, of this icosphere level (5,120 triangles).
+BATCH_COUNT, BATCH_KINDS, BATCH_LEVEL = 200, ("stl", "obj", "glb"), 4
+
+
+def batch_paths(folder):
+    """The paths of the batch files in ``folder`` (not generated): ``part000.stl``, ``part001.obj``, …"""
+    folder = Path(folder)
+    return [folder / f"part{i:03d}{Path(KINDS[BATCH_KINDS[i % len(BATCH_KINDS)]]).suffix}" for i in range(BATCH_COUNT)]
+
+
+def small_batch(folder):
+    """Write the batch files (copies of icosphere(4) as STL, OBJ, GLB in turn) into ``folder``.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files, in order.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    templates = ensure(BATCH_KINDS, BATCH_LEVEL, folder=folder.parent)
+    paths = batch_paths(folder)
+    for index, target in enumerate(paths):
+        template = templates[BATCH_KINDS[index % len(BATCH_KINDS)]]
+        if not target.is_file() or target.stat().st_size != template.stat().st_size:
+            target.write_bytes(template.read_bytes())
+    return paths
+
+
+def main(argv):
+    import argparse
+
+    parser = argparse.ArgumentParser(description="Generate the cached benchmark meshes and print their paths.")
+    parser.add_argument("levels", nargs="*", type=int, help="icosphere subdivision levels (default 8)")
+    parser.add_argument("--folder", help="cache folder (default $ROTCLI_BENCH_CACHE or ~/.cache/rotcli-bench)")
+    parser.add_argument("--kinds", default=",".join(KINDS), help="comma-separated: " + ",".join(KINDS))
+    parser.add_argument("--small", metavar="PATH", help="also write the 10 KB STL here")
+    parser.add_argument("--batch", metavar="DIR", help="also write the 200 small files here")
+    args = parser.parse_args(argv)
+    folder = args.folder or cache_dir()
+    kinds = [k for k in args.kinds.split(",") if k]
+    log = lambda msg: print(f"[gen] {msg}", file=sys.stderr, flush=True)  # noqa: E731
+    for level in args.levels or ([] if args.small or args.batch else [8]):
+        for kind, path in ensure(kinds, level, folder=folder, log=log).items():
+            print(f"{kind:5} {path} {path.stat().st_size:,} bytes")
+    if args.small:
+        print(f"small {small_stl(args.small)}")
+    if args.batch:
+        print(f"batch {len(small_batch(args.batch))} files in {args.batch}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
