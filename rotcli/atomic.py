@@ -32,6 +32,26 @@ def write_atomic(path, data):
         handle.write(data)
 
 
+def open_atomic(path):
+    """A context manager yielding a binary handle whose content replaces ``path`` on success.
+
+    For output written piece by piece (streamed rotation). Same guarantees as
+    :func:`write_atomic`: on any exception in the ``with`` block the temporary
+    file is removed and ``path`` keeps its old content (or stays absent).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The destination file; missing parent folders are created.
+
+    Raises
+    ------
+    OutputError
+        When the folder cannot be created or the file cannot be written.
+    """
+    return _temporary_beside(path)
+
+
 def copy_atomic(source, path):
     """Copy the file ``source`` to ``path`` atomically (same guarantees as :func:`write_atomic`)."""
     try:

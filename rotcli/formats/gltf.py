@@ -29,9 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
+from rotcli.core.quaternion import matrix_from_quaternion
 from rotcli.errors import RotcliWarning
 from rotcli.formats import RotatedFile
 from rotcli.formats import gltf_document as gd
+from rotcli.formats.byte_spans import Span, shared_ids
 
 NAMES = ("gltf", "glb")
 NODE_NAME = "rotcli"
@@ -46,15 +48,9 @@ def _local_matrix(node):
     if "matrix" in node:
         return np.array(node["matrix"], dtype=np.float64).reshape(4, 4).T
     x, y, z, w = node.get("rotation", (0.0, 0.0, 0.0, 1.0))
-    norm = np.sqrt(x * x + y * y + z * z + w * w) or 1.0
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    rot = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-    out = np.eye(4)
-    out[:3, :3] = rot * np.asarray(node.get("scale", (1.0, 1.0, 1.0)), dtype=np.float64)
+    # A zero quaternion is no rotation at all: keep it singular so baking refuses it.
+    out = matrix_from_quaternion((w, x, y, z)) if any((x, y, z, w)) else np.diag([0.0, 0.0, 0.0, 1.0])
+    out[:3, :3] *= np.asarray(node.get("scale", (1.0, 1.0, 1.0)), dtype=np.float64)
     out[:3, 3] = node.get("translation", (0.0, 0.0, 0.0))
     return out
 
@@ -181,7 +177,7 @@ def world_positions(source):
             _check_type(doc, prim["attributes"]["POSITION"], "VEC3", f"{where}.attributes.POSITION")
             pos = gd.read_accessor(doc, prim["attributes"]["POSITION"])
             world = graph.world[n]
-            out.append(pos @ world[:3, :3].T + world[:3, 3])
+            out.append(_product(pos, world[:3, :3]) + world[:3, 3])
     return np.concatenate(out) if out else np.zeros((0, 3))
 
 
@@ -262,11 +258,37 @@ def _transform(kind, local):
     return lin, shift, kind in ("NORMAL", "TANGENT") and not orthogonal
 
 
+#: Rows per matrix product: m·3·3 stays under OpenBLAS's threading threshold
+#: (262,144), so it runs on one thread; its threads stall for k = 3 when other
+#: processes hold the cores (0.25 s instead of 0.006 s for 655k rows). Each
+#: element is the same kernel's dot product either way, so the bits are the same.
+_PRODUCT_ROWS = 16384
+
+
+def _product(xyz, lin):
+    """``xyz @ lin.T`` computed in row blocks (float64).
+
+    Parameters
+    ----------
+    xyz : ndarray, shape (n, 3), float64
+    lin : ndarray, shape (3, 3), float64
+
+    Returns
+    -------
+    ndarray, shape (n, 3), float64
+    """
+    out = np.empty((len(xyz), 3))
+    for first in range(0, len(xyz), _PRODUCT_ROWS):
+        rows = slice(first, first + _PRODUCT_ROWS)
+        np.matmul(xyz[rows], lin.T, out=out[rows])
+    return out
+
+
 def _apply(values, kind, local):
     """Transformed float32 values (count, ncomp) of one baked accessor (computed in float64)."""
     lin, shift, renorm = _transform(kind, local)
     out = values.astype(np.float64)
-    xyz = out[:, :3] @ lin.T + shift
+    xyz = _product(out[:, :3], lin) + shift
     if renorm:
         length = np.linalg.norm(xyz, axis=1, keepdims=True)
         xyz = np.divide(xyz, length, out=xyz, where=length > 0)
@@ -385,10 +407,12 @@ class _Baker:
     def write_in_place(self):
         """Rewrite claimed accessors in their own bytes unless other data shares any of them.
 
-        Every byte of every buffer holding a claimed accessor is labelled with the
-        class of the data stored there (one class = one byte layout + one
-        requirement, so aliased copies of identical bytes are rotated once); a
-        class whose bytes another class also uses is moved to a new bufferView.
+        Every byte range of every buffer holding a claimed accessor is labelled
+        with the class of the data stored there (one class = one byte layout +
+        one requirement, so aliased copies of identical bytes are rotated once);
+        a class whose bytes another class also uses is moved to a new bufferView.
+        The ranges are compared as strided intervals (:func:`rotcli.formats.byte_spans.shared_ids`), not
+        byte by byte, so the bookkeeping costs nothing per byte.
         """
         doc = self.doc
         classes, members = {}, {}
@@ -397,21 +421,13 @@ class _Baker:
             key = tuple((f["buffer"], f["start"], f["stride"], f["elem"], f["count"]) for f in values)
             cid = classes.setdefault((key, req[:2]), len(classes))
             members.setdefault(cid, []).append(acc)
-        owner = {f["buffer"]: None for acc in self.requests for f in self._footprints(acc)[0]}
-        owner = {b: np.full(doc.buffer_size(b), -1, dtype=np.int32) for b in owner}
-        conflicted = set()
+        held = {f["buffer"] for acc in self.requests for f in self._footprints(acc)[0]}
+        marks = []
         fresh = iter(range(len(classes), 2**31 - 1))
 
         def mark(cid, f):
-            if f["buffer"] not in owner:
-                return
-            view = np.lib.stride_tricks.as_strided(
-                owner[f["buffer"]][f["start"]:], (f["count"], f["elem"]), (f["stride"] * 4, 4))
-            bad = (view != -1) & (view != cid)
-            if bad.any():
-                conflicted.update(int(o) for o in np.unique(view[bad]))
-                conflicted.add(cid)
-            view[...] = cid
+            if f["buffer"] in held:
+                marks.append(Span(f, cid))
 
         for cid, accs in members.items():
             values, others = self._footprints(accs[0])
@@ -436,6 +452,7 @@ class _Baker:
                 n = view["byteLength"]
                 mark(next(fresh), {"buffer": view["buffer"], "start": view.get("byteOffset", 0),
                                    "stride": n, "elem": n, "count": 1})
+        conflicted = shared_ids(marks, len(classes))
         for (_, _), cid in classes.items():
             accs = members[cid]
             req = self.requests[accs[0]]
@@ -472,9 +489,14 @@ def _bake(doc, graph, matrix):
             continue
         if n in reachable:
             world = graph.world[n]
-            if abs(np.linalg.det(world[:3, :3])) < 1e-300:
+            try:
+                singular = not abs(np.linalg.det(world[:3, :3])) >= 1e-300  # NaN counts as singular
+                local = None if singular else np.linalg.solve(world, matrix @ world)
+            except np.linalg.LinAlgError:
+                local = None
+            # local = W^-1 M W is a rotation (det 1) unless W is too close to singular to invert
+            if local is None or not np.isfinite(local).all() or abs(np.linalg.det(local[:3, :3]) - 1) > 1e-6:
                 raise doc.error(f"nodes[{n}]", f"world transform is singular (zero scale); cannot bake; {_NODE_HINT}")
-            local = np.linalg.solve(world, matrix @ world)
         else:
             local = np.eye(4)
         key = (np.round(local, 12) + 0.0).tobytes()

@@ -314,6 +314,8 @@ def load(source):
                               parse_float=_finite_float)
     except (UnicodeDecodeError, ValueError) as exc:
         raise InputError(f"{name}: malformed glTF JSON: {exc}") from None
+    except RecursionError:
+        raise InputError(f"{name}: malformed glTF JSON: nested too deeply") from None
     if not isinstance(doc_json, dict):
         raise InputError(f"{name}: glTF JSON must be an object")
     doc = Document(doc_json, container, name, source.base_dir)
@@ -350,7 +352,9 @@ def _load_buffers(doc):
             doc._sizes[i] = doc.external[i][1].stat().st_size
     for i, image in enumerate(doc.items("images")):
         uri = image.get("uri")
-        if isinstance(uri, str) and not uri.startswith("data:"):
+        if isinstance(uri, str) and uri.startswith("data:"):
+            _decode_data_uri(doc, uri, f"images[{i}]")
+        elif isinstance(uri, str):
             doc.image_files[i] = _resolve_uri(doc, uri, f"images[{i}]")
 
 
@@ -361,13 +365,23 @@ def _check_references(doc):
     for s, scene in enumerate(doc.items("scenes")):
         for k, n in enumerate(scene.get("nodes", [])):
             _index(doc, n, "nodes", f"scenes[{s}].nodes[{k}]")
+    parents = {}
     for n, node in enumerate(doc.items("nodes")):
         _check_node_transform(doc, n, node)
         for k, c in enumerate(node.get("children", [])):
             _index(doc, c, "nodes", f"nodes[{n}].children[{k}]")
+            if c in parents:
+                raise doc.error(f"nodes[{n}].children[{k}]", f"nodes[{c}] already has the parent nodes[{parents[c]}]"
+                                " (the node hierarchy must be a set of trees)")
+            parents[c] = n
         for key, array in (("mesh", "meshes"), ("skin", "skins"), ("camera", "cameras")):
             if key in node:
                 _index(doc, node[key], array, f"nodes[{n}].{key}")
+    _check_acyclic(doc, parents)
+    for s, scene in enumerate(doc.items("scenes")):
+        for k, n in enumerate(scene.get("nodes", [])):
+            if n in parents:
+                raise doc.error(f"scenes[{s}].nodes[{k}]", f"nodes[{n}] is not a root node (its parent is nodes[{parents[n]}])")
     for m, mesh in enumerate(doc.items("meshes")):
         prims = mesh.get("primitives")
         if not isinstance(prims, list) or not all(isinstance(p, dict) for p in prims):
@@ -389,6 +403,19 @@ def _check_references(doc):
             node = (chan.get("target") or {}).get("node")
             if node is not None:
                 _index(doc, node, "nodes", f"animations[{a}].channels[{c}].target.node")
+
+
+def _check_acyclic(doc, parents):
+    """No node is its own ancestor (each node has at most one parent, so follow parents up)."""
+    done = set()
+    for start in parents:
+        path, n = set(), start
+        while n in parents and n not in done:
+            if n in path:
+                raise doc.error(f"nodes[{n}]", "the node hierarchy has a cycle (a node is its own ancestor)")
+            path.add(n)
+            n = parents[n]
+        done |= path
 
 
 def _int(doc, value, where, minimum=0):
@@ -461,6 +488,8 @@ def accessor_layout(doc, index):
     elem = dtype.itemsize * ncomp
     layout = {"dtype": dtype, "ncomp": ncomp, "count": count, "elem": elem, "buffer": None}
     if "bufferView" not in acc:
+        if count * ncomp > MAX_ZERO_ELEMENTS:
+            raise doc.error(where, f"count {count} is implausibly large for an accessor without a bufferView")
         return layout
     v = _index(doc, acc["bufferView"], "bufferViews", f"{where}.bufferView")
     view = doc.items("bufferViews")[v]
@@ -535,6 +564,38 @@ def read_accessor(doc, index):
         info = np.iinfo(layout["dtype"])
         out = np.maximum(out / info.max, -1.0)
     return out
+
+
+def check_data(doc):
+    """The data-level checks the lossless paths skip, for readers that interpret the geometry.
+
+    Node mode copies buffers and bake mode never reads faces, so :func:`load`
+    does not look inside the buffers; trimesh, which ``info``, ``--check``,
+    ``render`` and cross-format runs use, indexes with whatever it finds.
+
+    Raises
+    ------
+    InputError
+        A sparse index past its accessor, a NaN/infinite POSITION, or a
+        primitive index past its POSITION count.
+    """
+    for a, acc in enumerate(doc.items("accessors")):
+        if acc.get("sparse") is not None:
+            sparse_parts(doc, a)
+    for m, mesh in enumerate(doc.items("meshes")):
+        for p, prim in enumerate(mesh.get("primitives", [])):
+            where = f"meshes[{m}].primitives[{p}]"
+            attributes = prim.get("attributes") or {}
+            if "POSITION" not in attributes:
+                continue
+            positions = read_accessor(doc, attributes["POSITION"])
+            if not np.isfinite(positions).all():
+                raise doc.error(f"{where}.attributes.POSITION", "has NaN or infinite values")
+            if "indices" in prim:
+                indices = read_accessor(doc, prim["indices"])
+                if indices.size and indices.max() >= len(positions):
+                    raise doc.error(f"{where}.indices", f"index {int(indices.max())} is out of range "
+                                    f"({len(positions)} vertices)")
 
 
 def json_number(value):

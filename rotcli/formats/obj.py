@@ -23,11 +23,13 @@ reported as :attr:`RotatedFile.copies <rotcli.formats.RotatedFile>` so that an
 output in another folder stays complete; missing ones and ones outside the
 input folder are warnings, not errors.
 
-The hot path does no per-line Python work: lines are classified with numpy,
-numbers are parsed and formatted in bulk, and the ``v``/``vn`` lines are read
-with one ``bytes.split`` when all are written ``KW x y z`` with single spaces
-(the common case), else with one regular-expression split that keeps every
-separator.
+The hot path does no per-line Python work: lines are located and classified
+with numpy, and when all ``v``/``vn`` lines are written ``KW x y z`` with
+single spaces (the common case) each run of consecutive such lines is read as
+one block (numbers parsed in C by orjson when installed, else with one
+``bytes.split``) and written back as one block, every other byte of the file
+copied as it is. Other layouts are read line by line with one
+regular-expression split that keeps every separator.
 """
 
 import re
@@ -38,7 +40,7 @@ import numpy as np
 
 from rotcli.errors import InputError, RotcliWarning
 from rotcli.formats import require_bake
-from rotcli.formats.textnum import NUMBER, format_numbers, parse_numbers
+from rotcli.formats.textnum import NUMBER, format_numbers, format_table, parse_joined, parse_numbers
 
 NAMES = ("obj",)
 
@@ -66,33 +68,88 @@ _MAP_OPTIONS = {
 }
 
 
-def _line_keywords(data, lines):
+def _line_keywords(data, starts, ends):
     """First-token codes of every line, found with numpy on the line starts.
+
+    Parameters
+    ----------
+    data : bytes
+    starts, ends : ndarray of int
+        Line ``i`` is ``data[starts[i]:ends[i]]`` (without its ``\\n``).
 
     Returns
     -------
-    is_v, is_vn, is_f : ndarray of bool, shape (len(lines),)
+    is_v, is_vn, is_f : ndarray of bool, shape (len(starts),)
     other : list of int
         Lines starting with ``m`` or with blanks, whose keyword may be ``mtllib``
         (checked by the caller).
     """
     raw = np.frombuffer(data, dtype=np.uint8)
-    starts = np.zeros(len(lines), dtype=np.int64)
-    if len(lines) > 1:
-        starts[1:] = np.flatnonzero(raw == ord("\n")) + 1
-    padded = np.concatenate([raw, np.full(3, ord("\n"), dtype=np.uint8)])
-    b0, b1, b2 = padded[starts], padded[starts + 1], padded[starts + 2]
+
+    def at(offset):  # the byte ``offset`` into each line, "\n" past the end of the data
+        index = starts + offset
+        inside = index < len(raw)
+        out = np.full(len(starts), ord("\n"), dtype=np.uint8)
+        out[inside] = raw[index[inside]]
+        return out
+
+    b0, b1, b2 = at(0), at(1), at(2)
     is_v = (b0 == ord("v")) & np.isin(b1, _TOKEN_END)
     is_vn = (b0 == ord("v")) & (b1 == ord("n")) & np.isin(b2, _TOKEN_END)
     is_f = (b0 == ord("f")) & np.isin(b1, _TOKEN_END)
     indented = np.flatnonzero(np.isin(b0, _BLANK))
     for i in indented.tolist():  # rare: only lines that start with blanks
-        word = lines[i].split(None, 1)[:1]
+        word = data[starts[i]:ends[i]].split(None, 1)[:1]
         is_v[i] = word == [b"v"]
         is_vn[i] = word == [b"vn"]
         is_f[i] = word == [b"f"]
     other = np.union1d(np.flatnonzero(b0 == ord("m")), indented).tolist()
     return is_v, is_vn, is_f, other
+
+
+def _line_bounds(data):
+    """``(starts, ends)`` of the lines of ``data`` split at ``\\n``, as int64 arrays."""
+    newlines = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
+    starts = np.concatenate(([0], newlines + 1))
+    ends = np.concatenate((newlines, [len(data)]))
+    return starts, ends
+
+
+def _runs(index, is_vn):
+    """Runs of consecutive lines of one keyword: (first, last) positions into ``index``."""
+    breaks = np.flatnonzero((np.diff(index) != 1) | (is_vn[1:] != is_vn[:-1])) + 1
+    firsts = np.concatenate(([0], breaks))
+    lasts = np.concatenate((breaks - 1, [len(index) - 1]))
+    return list(zip(firsts.tolist(), lasts.tolist()))
+
+
+def _json_values(block, count):
+    """The numbers of ``KW x y z`` lines that all have one keyword, parsed in C, or ``None``.
+
+    After a check that every line has exactly three spaces, the keywords, line
+    ends and ``\\r`` are deleted and the spaces become commas: a JSON list for
+    orjson (:func:`rotcli.formats.textnum.parse_joined`), which refuses any
+    token that is not a number. Numbers written ``+1``, ``.5`` or ``2.``
+    (valid OBJ, not JSON) give ``None`` and the token path.
+    """
+    keyword = b"vn" if block.startswith(b"vn") else b"v"
+    if block.count(b"v") != count or block.count(b"n") != (count if keyword == b"vn" else 0):
+        return None  # a "v" or "n" anywhere but in the keywords
+    raw = np.frombuffer(block, dtype=np.uint8)
+    layout = raw[(raw == ord(" ")) | (raw == ord("\n"))]
+    if not np.array_equal(layout, np.tile(_LINE_LAYOUT, count)[:-1]):
+        return None
+    text = block.translate(_SPACE_TO_COMMA, b"vn\r\n")
+    if not text.startswith(b","):
+        return None
+    values = parse_joined(text[1:])
+    return values.reshape(count, 3) if values is not None and values.size == 3 * count else None
+
+
+#: The spaces and line end of one ``KW x y z`` line.
+_LINE_LAYOUT = np.frombuffer(b"   \n", dtype=np.uint8)
+#: Spaces to commas, for :func:`_json_values`.
+_SPACE_TO_COMMA = bytes.maketrans(b" ", b",")
 
 
 def _simple_values(block, count):
@@ -123,6 +180,9 @@ def _simple_values(block, count):
     crlf = returns == count and block.count(b"\r\n") == count - 1 and block.endswith(b"\r")
     if returns and not crlf:
         return None
+    values = _json_values(block, count)
+    if values is not None:
+        return values, crlf
     tokens = block.split()
     # With 3 spaces per line on average and 4 tokens per line on average, every
     # line has exactly 4 tokens once the keywords sit at every fourth token and
@@ -153,11 +213,14 @@ def _simple_lines(keyword, values, crlf):
     list of bytes
         One line per row, without ``\n``.
     """
-    rows = repr((values + 0.0).tolist())[2:-2].replace("], [", "\n").replace(", ", " ") + "\n"
-    rows = rows.replace(".0 ", " ").replace(".0\n", "\n")[:-1].encode("ascii")
+    return (_simple_text(keyword, values, crlf) + b"\n").split(b"\n")[:-1]
+
+
+def _simple_text(keyword, values, crlf):
+    """The lines of :func:`_simple_lines` joined with ``\\n`` (no ``\\n`` after the last)."""
+    rows = format_table(values, b" ", b"\n")
     end = b"\r\n" if crlf else b"\n"
-    text = keyword + b" " + rows.replace(b"\n", end + keyword + b" ") + end
-    return text.split(b"\n")[:-1]
+    return keyword + b" " + rows.replace(b"\n", end + keyword + b" ") + end[:-1]
 
 
 def _weights(rests, is_vn):
@@ -191,8 +254,14 @@ class _Layout:
     ----------
     prefix : bytes
         A UTF-8 byte-order mark, kept as it is, or ``b""``.
-    lines : list of bytes
-        The rest of the file split at ``\\n`` (each line keeps its ``\\r``).
+    data : bytes
+        The rest of the file.
+    starts, ends : ndarray of int
+        Line ``i`` (split at ``\\n``, keeping its ``\\r``) is ``data[starts[i]:ends[i]]``.
+    runs : list of (int, int) or None
+        Runs of consecutive ``v``/``vn`` lines in the simple layout, rewritten
+        as whole blocks; ``None`` when the lines are read one by one
+        (``lines``, ``line_array`` and, for the general layout, ``parts``).
     index : ndarray of int, shape (k,)
         Line numbers (0-based) of the ``v`` and ``vn`` lines, in file order.
     is_vn : ndarray of bool, shape (k,)
@@ -204,6 +273,9 @@ class _Layout:
         Line number (1-based) and argument text of each ``mtllib`` line.
     """
 
+    #: Most runs of ``v``/``vn`` lines rewritten as whole blocks; more go line by line.
+    MAX_RUNS = 256
+
     def __init__(self, source):
         data = source.data
         name = source.name
@@ -212,12 +284,62 @@ class _Layout:
         # a UTF-8 byte-order mark is kept aside so that the first line's keyword is seen
         self.prefix = data[:3] if data.startswith(b"\xef\xbb\xbf") else b""
         data = data[len(self.prefix):]
-        self.lines = data.split(b"\n")
-        is_v, is_vn, is_f, other = _line_keywords(data, self.lines)
+        self.data = data
+        self.starts, self.ends = _line_bounds(data)
+        is_v, is_vn, is_f, other = _line_keywords(data, self.starts, self.ends)
         self.index = np.flatnonzero(is_v | is_vn)
         if self.index.size == 0:
             raise InputError(f"{name}: no vertices ('v' lines); not an OBJ mesh")
         self.is_vn = is_vn[self.index]
+        self.runs = self._simple_runs()
+        if self.runs is None:
+            self._read_lines(name)
+        if not np.isfinite(self.values).all():
+            row = int(np.flatnonzero(~np.isfinite(self.values).all(axis=1))[0])
+            raise InputError(f"{name}: line {self.index[row] + 1}: number out of float64 range")
+        self.counts = {
+            "vertices": int(np.count_nonzero(is_v)),
+            "faces": int(np.count_nonzero(is_f)),
+            "normals": int(np.count_nonzero(is_vn)),
+        }
+        self.mtllibs = []
+        for i in other:
+            words = data[self.starts[i]:self.ends[i]].split(None, 1)
+            if words and words[0] == b"mtllib" and len(words) == 2:
+                self.mtllibs.append((i + 1, words[1].strip()))
+
+    def _simple_runs(self):
+        """Read the ``v``/``vn`` lines run by run when every run is in the simple layout.
+
+        Returns
+        -------
+        list of (int, int) or None
+            (first, last) positions into :attr:`index` of each run of
+            consecutive lines with one keyword; ``None`` (and nothing set) when
+            there are too many runs or one is not ``KW x y z`` throughout, as
+            :func:`_simple_values` of all lines joined would say.
+        """
+        runs = _runs(self.index, self.is_vn)
+        if len(runs) > self.MAX_RUNS:
+            return None
+        values, ends = [], set()
+        for first, last in runs:
+            block = self.data[self.starts[self.index[first]]:self.ends[self.index[last]]]
+            simple = _simple_values(block, last - first + 1)
+            if simple is None:
+                return None
+            values.append(simple[0])
+            ends.add(simple[1])
+        if len(ends) != 1:
+            return None
+        self.values, self.crlf = np.concatenate(values), ends.pop()
+        self.simple = True
+        self.weights = np.ones(len(self.index))
+        return runs
+
+    def _read_lines(self, name):
+        """The general reading, line by line (any layout the format allows)."""
+        self.lines = self.data.split(b"\n")
         self.line_array = np.empty(len(self.lines), dtype=object)
         self.line_array[:] = self.lines
         selected = self.line_array[self.index].tolist()
@@ -234,19 +356,6 @@ class _Layout:
                 [parse_numbers(self.parts[k::_GROUPS + 1]) for k in (2, 4, 6)], axis=1
             )
             self.weights = _weights(self.parts[_GROUPS + 1::_GROUPS + 1], self.is_vn)
-        if not np.isfinite(self.values).all():
-            row = int(np.flatnonzero(~np.isfinite(self.values).all(axis=1))[0])
-            raise InputError(f"{name}: line {self.index[row] + 1}: number out of float64 range")
-        self.counts = {
-            "vertices": int(np.count_nonzero(is_v)),
-            "faces": int(np.count_nonzero(is_f)),
-            "normals": int(np.count_nonzero(is_vn)),
-        }
-        self.mtllibs = []
-        for i in other:
-            words = self.lines[i].split(None, 1)
-            if words and words[0] == b"mtllib" and len(words) == 2:
-                self.mtllibs.append((i + 1, words[1].strip()))
 
     def _raise_bad_line(self, name, selected):
         for i, line in zip(self.index.tolist(), selected):
@@ -280,6 +389,15 @@ class _Layout:
         out = np.einsum("ij,kj->ik", self.values, rotation)  # steadier than BLAS for k = 3
         # a homogeneous v x y z w stands for xyz / w: the translation scales with w
         out[~vn] += self.weights[~vn, None] * translation
+        if self.runs is not None:
+            pieces, done = [self.prefix], 0
+            for first, last in self.runs:
+                start, end = self.starts[self.index[first]], self.ends[self.index[last]]
+                keyword = b"vn" if self.is_vn[first] else b"v"
+                pieces += [self.data[done:start], _simple_text(keyword, out[first:last + 1], self.crlf)]
+                done = end
+            pieces.append(self.data[done:])
+            return b"".join(pieces)
         lines = self.line_array.copy()
         if self.simple is not None:
             for keyword, rows in ((b"v", ~vn), (b"vn", vn)):

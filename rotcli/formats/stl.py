@@ -25,15 +25,23 @@ ASCII
     holds. The structure (``solid``/``facet``/``outer loop``/3 ``vertex``/
     ``endloop``/``endfacet``/``endsolid``) is checked; a malformed file is an
     InputError naming the line.
+
+Streaming
+    :func:`open_stream` / :class:`BinaryStream` rotate a binary STL file into
+    another file :data:`STREAM_RECORDS` facets at a time, so memory stays flat
+    whatever the file size; the bytes and the checks are those of
+    :func:`rotate`. Exact right-angle turns take a float32 permutation that
+    gives the same bytes as the float64 product (see :func:`_rotate_records`).
 """
 
+import os
 import re
 
 import numpy as np
 
 from rotcli.errors import InputError
 from rotcli.formats import require_bake
-from rotcli.formats.textnum import NUMBER, format_numbers, parse_numbers
+from rotcli.formats.textnum import NUMBER, format_grid, format_numbers, parse_joined, parse_numbers
 
 NAMES = ("stl",)
 
@@ -146,6 +154,118 @@ class _Ascii:
         return self.prefix + b"".join(parts)
 
 
+def _ascii(source, start):
+    """The ASCII STL parsed: :class:`_RegularAscii` when its layout allows, else :class:`_Ascii`."""
+    return _RegularAscii.parse(source, start) or _Ascii(source, start)
+
+
+class _RegularAscii:
+    """An ASCII STL whose text between numbers repeats facet after facet (most exporters' output).
+
+    Such a file is ``head, n, S1, v, S2, v, S2', v, (S3, n, S1, v, S2, v, S2', v)…, tail``
+    where each ``n``/``v`` is three numbers separated by single spaces and the
+    separators ``S…`` (keywords, indentation, line ends) are byte-identical in
+    every facet. It is read without per-line work: the separators are found
+    in the first facets, checked to occur in exactly that order everywhere
+    (with exactly two spaces per number line), and the numbers between them
+    are parsed in C (:func:`rotcli.formats.textnum.parse_joined`). The checks of
+    :class:`_Ascii` hold for the whole file because they hold for the same
+    layout with 2 and with 3 facets (every count they make grows linearly
+    with the facets). :meth:`parse` returns ``None`` for any other file, which
+    then takes the general path (and its error messages).
+
+    Attributes
+    ----------
+    values : ndarray, shape (4 * facets, 3), float64
+    facets, solids : int
+    """
+
+    #: Bytes searched for the first facets and for the last one.
+    PROBE = 1 << 16
+
+    @classmethod
+    def parse(cls, source, start):
+        data = source.data
+        text = data[start:] if start else data
+        for marker in (b"\x01", b"\x02", b"\x03", b"\x04"):
+            if marker in text:
+                return None
+        first = []
+        for match in _NUMBER_LINE.finditer(text[:cls.PROBE]):
+            first.append(match)
+            if len(first) == 5:
+                break
+        tail_from = max(0, len(text) - cls.PROBE)
+        if tail_from:
+            tail_from = text.find(b"\n", tail_from) + 1
+        last = None
+        for last in _NUMBER_LINE.finditer(text, tail_from):
+            pass
+        if len(first) < 5 or last is None or any(m[3] != b" " or m[5] != b" " for m in first + [last]):
+            return None
+        head = text[:first[0].start(2)]
+        s1, s2, s2b, s3 = (text[a.end(6):b.start(2)] for a, b in zip(first, first[1:]))
+        tail = text[last.end(6):]
+        self = cls()
+        self.prefix, self.head, self.tail, self.seps = data[:start], head, tail, (s1, s2, s2b, s3)
+        if not self._read(text[len(head):len(text) - len(tail)]):
+            return None
+        # the general checks, on the same layout with 2 and with 3 facets
+        from rotcli.formats import Source
+
+        counts = []
+        for n in (2, 3):
+            try:
+                skeleton = _Ascii(Source(self.prefix + self._skeleton(n), source.path, "stl"), start)
+            except InputError:
+                return None
+            counts.append((skeleton.facets, skeleton.solids))
+        if counts != [(2, counts[0][1]), (3, counts[0][1])]:
+            return None
+        self.solids = counts[0][1]
+        return self
+
+    def _read(self, body):
+        """Check the body's layout and parse its numbers; False when it is not regular."""
+        s1, s2, s2b, s3 = self.seps
+        marks = {s3: b"\x04", s1: b"\x01", s2: b"\x02", s2b: b"\x03" if s2b != s2 else b"\x02"}
+        if len(marks) != 4 - (s2b == s2):
+            return False
+        for sep in sorted(marks, key=len, reverse=True):
+            body = body.replace(sep, marks[sep])
+        # what is left without the number characters: the spaces and marks, in facet order
+        layout = body.translate(None, b"0123456789.+-eE")
+        facets = (len(layout) + 1) // 12
+        pattern = b"  \x01  \x02  " + marks[s2b] + b"  \x04"
+        if facets < 2 or layout != (pattern * facets)[:-1]:
+            return False
+        values = parse_joined(body.translate(_TO_COMMAS))
+        if values is None or values.size != 12 * facets or not np.isfinite(values).all():
+            return False
+        self.values, self.facets = values.reshape(-1, 3), facets
+        return True
+
+    def _skeleton(self, facets):
+        s1, s2, s2b, s3 = self.seps
+        one = b"0 0 0" + s1 + b"0 0 0" + s2 + b"0 0 0" + s2b + b"0 0 0"
+        return self.head + s3.join([one] * facets) + self.tail
+
+    def rewrite(self, matrix):
+        """The file with every normal and vertex rotated (bytes)."""
+        out = _transform(self.values.reshape(-1, 4, 3), matrix).reshape(-1, 12)
+        s1, s2, s2b, s3 = self.seps
+        third = b"\x02" if s2b == s2 else b"\x03"
+        body = format_grid(out, [b" ", b" ", b"\x01", b" ", b" ", b"\x02", b" ", b" ", third, b" ", b" ", b"\x04"])
+        for mark, sep in ((b"\x01", s1), (b"\x02", s2), (b"\x03", s2b), (b"\x04", s3)):
+            if mark != b"\x03" or third == b"\x03":
+                body = body.replace(mark, sep)
+        return b"".join((self.prefix, self.head, body, self.tail))
+
+
+#: Spaces and separator marks to commas, for :func:`rotcli.formats.textnum.parse_joined`.
+_TO_COMMAS = bytes.maketrans(b" \x01\x02\x03\x04", b",,,,,")
+
+
 def _transform(records, matrix):
     """Rotate normals (3x3 part) and vertices (full matrix) of facet records.
 
@@ -167,6 +287,73 @@ def _transform(records, matrix):
     out = np.einsum("ij,kj->ik", flat, matrix[:3, :3]).reshape(-1, 4, 3)
     out[:, 1:, :] += matrix[:3, 3]
     return out
+
+
+def _signed_permutation(matrix):
+    """``(columns, signs)`` when ``matrix`` is an exact right-angle turn about the origin, else ``None``.
+
+    Such a matrix has one entry ``±1`` per row and column, zeros elsewhere and
+    no translation, so each rotated component is one input component with its
+    sign flipped or not.
+    """
+    lin = matrix[:3, :3]
+    if matrix[:3, 3].any() or not np.isin(lin, (-1.0, 0.0, 1.0)).all():
+        return None
+    nonzero = lin != 0
+    if not (nonzero.sum(axis=0) == 1).all() or not (nonzero.sum(axis=1) == 1).all():
+        return None
+    columns = np.argmax(nonzero, axis=1)
+    return columns, lin[np.arange(3), columns].astype(np.float32)
+
+
+def _rotate_records(named, floats, matrix):
+    """Rotate binary STL records in place, as :func:`_transform` then a float32 cast would.
+
+    Parameters
+    ----------
+    named : object with ``name``
+        Names the file in messages.
+    floats : ndarray, shape (m, 12), ``<f4``
+        Writeable view of the records' normal and three vertices.
+    matrix : ndarray, shape (4, 4), float64
+
+    Raises
+    ------
+    InputError
+        Non-finite rotated vertices (before anything of ``floats`` changes).
+
+    Notes
+    -----
+    For exact right-angle turns (:func:`_signed_permutation`) the float64
+    products are exact, so a float32 permutation gives the same bytes, except
+    where the float64 sum of the two zero products matters: a zero result
+    (its sign depends on all three terms) and non-finite inputs (``inf · 0``
+    is NaN). Those rows are recomputed the general way.
+    """
+    records = floats.reshape(-1, 4, 3)
+    matrix = np.asarray(matrix, dtype=np.float64)
+    turn = _signed_permutation(matrix)
+    if turn is None:
+        rotated = _transform(records, matrix)
+        _require_finite_vertices(named, rotated)
+        floats[...] = rotated.reshape(-1, 12)
+        return
+    columns, signs = turn
+    out = floats[:, (np.arange(0, 12, 3)[:, None] + columns).ravel()] * np.tile(signs, 4)
+    # zero (the magnitude bits wrap below 0) or inf/NaN (exponent all ones), in one comparison
+    magnitude = out.view(np.uint32) & np.uint32(0x7FFFFFFF)
+    bad = (magnitude - np.uint32(1)) >= np.uint32(0x7F7FFFFF)
+    if bad.any():
+        out3 = out.reshape(-1, 4, 3)
+        # a row is finite exactly when its input row is (a permutation), as for the rotated float64 values
+        _require_finite_vertices(named, out3)
+        bad = bad.reshape(-1, 4, 3)
+        special = bad[:, :, 0] | bad[:, :, 1] | bad[:, :, 2]
+        redo = np.einsum("ij,kj->ik", records[special].astype(np.float64), matrix[:3, :3])
+        vertex = np.broadcast_to(np.arange(4) > 0, special.shape)[special]
+        redo[vertex] += matrix[:3, 3]
+        out3[special] = redo
+    floats[...] = out
 
 
 def _ascii_problem(name, text, data):
@@ -228,6 +415,12 @@ def _first_ascii_problem(name, text):
     return f"{name}: malformed ASCII STL"  # not reached: the fast checks and this walk agree
 
 
+def _require_finite_vertices(source, records):
+    """Refuse NaN/infinite vertices (NaN normals, which some exporters write for degenerate facets, pass)."""
+    if not np.isfinite(records[:, 1:, :]).all():
+        raise InputError(f"{source.name}: vertex coordinates are not all finite (NaN or infinity)")
+
+
 def read_facets(source):
     """The facets of an STL, for the trimesh path (cross-format runs).
 
@@ -250,7 +443,7 @@ def read_facets(source):
         raw = np.frombuffer(source.data, dtype=np.uint8, count=RECORD_BYTES * value, offset=HEADER_BYTES + 4)
         attributes = raw.reshape(value, RECORD_BYTES)[:, 48:].copy().view("<u2").ravel()
         return records[:, 3:].astype(np.float64).reshape(-1, 3, 3), attributes, 1
-    ascii_file = _Ascii(source, value)
+    ascii_file = _ascii(source, value)
     triangles = ascii_file.values.reshape(-1, 4, 3)[:, 1:, :]
     return triangles, np.zeros(len(triangles), dtype=np.uint16), ascii_file.solids
 
@@ -269,7 +462,7 @@ def world_positions(source):
     kind, value = _kind(source)
     if kind == "binary":
         return _records(source.data, value)[:, 3:].astype(np.float64).reshape(-1, 3)
-    return _Ascii(source, value).values.reshape(-1, 4, 3)[:, 1:, :].reshape(-1, 3)
+    return _ascii(source, value).values.reshape(-1, 4, 3)[:, 1:, :].reshape(-1, 3)
 
 
 def rotate(source, matrix, *, mode, output_name):
@@ -309,14 +502,165 @@ def rotate(source, matrix, *, mode, output_name):
     kind, value = _kind(source)
     identity = np.array_equal(matrix, np.eye(4))
     if kind == "binary" and identity:
+        _require_finite_vertices(source, _records(source.data, value).reshape(-1, 4, 3))
         data, facets = source.data, value
     elif kind == "binary":
         out = bytearray(source.data)
         records = _records(out, value)
-        records[...] = _transform(records.reshape(-1, 4, 3), matrix).reshape(-1, 12)
+        for first in range(0, value, STREAM_RECORDS):
+            _rotate_records(source, records[first:first + STREAM_RECORDS], matrix)
         data, facets = bytes(out), value
     else:
-        ascii_file = _Ascii(source, value)
+        ascii_file = _ascii(source, value)
         data = source.data if identity else ascii_file.rewrite(matrix)
         facets = ascii_file.facets
     return RotatedFile(data=data, counts={"vertices": 3 * facets, "faces": facets})
+
+
+# ---------------------------------------------------------------- streaming (binary files on disk)
+
+#: Facet records read, rotated and written at a time by :class:`BinaryStream`:
+#: 6.5 MB of file and about 40 MB of float64 working arrays, so peak memory
+#: stays flat whatever the file size.
+STREAM_RECORDS = 1 << 17
+
+
+def open_stream(path):
+    """A binary STL on disk that can be rotated chunk by chunk, or ``None``.
+
+    Only the size and the 84-byte header are read. ``None`` means the file must
+    go the in-memory way (:func:`rotate`), which also reports why a file is not
+    an STL: an ASCII STL, a size that does not match the facet count, or a file
+    that cannot be opened.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    BinaryStream or None
+    """
+    try:
+        with open(path, "rb") as handle:
+            size = os.fstat(handle.fileno()).st_size
+            head = handle.read(HEADER_BYTES + 4)
+    except OSError:
+        return None
+    if len(head) < HEADER_BYTES + 4:
+        return None
+    count = int.from_bytes(head[HEADER_BYTES:], "little")
+    extra = size - (HEADER_BYTES + 4 + RECORD_BYTES * count)
+    if not 0 <= extra < RECORD_BYTES:
+        return None
+    return BinaryStream(path, count, size)
+
+
+class BinaryStream:
+    """A binary STL file rotated in chunks of :data:`STREAM_RECORDS` facets.
+
+    Produces the same bytes as :func:`rotate` on the whole file (the same
+    float64 arithmetic per record) and makes the same checks, without holding
+    the file in memory.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+    name : str
+        The name used in messages.
+    count : int
+        Facets, from the header (the file size matches it).
+    size : int
+        File size in bytes.
+    """
+
+    def __init__(self, path, count, size):
+        from pathlib import Path
+
+        self.path = Path(path)
+        self.name = str(self.path)
+        self.count = count
+        self.size = size
+
+    @property
+    def counts(self):
+        """``vertices`` (3 per facet) and ``faces``, as :func:`rotate` reports them."""
+        return {"vertices": 3 * self.count, "faces": self.count}
+
+    def _chunks(self, handle):
+        """Yield (records, raw) per chunk: a (m, 50) uint8 view and its bytes to write."""
+        buffer = np.empty(RECORD_BYTES * min(self.count, STREAM_RECORDS), dtype=np.uint8)
+        remaining = self.count
+        while remaining:
+            m = min(remaining, STREAM_RECORDS)
+            raw = buffer[:RECORD_BYTES * m]
+            if _read_exactly(handle, raw) != raw.size:
+                raise InputError(f"{self.name}: the file got shorter while it was read")
+            yield raw.reshape(m, RECORD_BYTES), raw
+            remaining -= m
+
+    def extreme_positions(self):
+        """Per-axis minima and maxima of the vertices of each chunk.
+
+        Returns
+        -------
+        ndarray, shape (2 * chunks, 3), float64
+            Enough for ``--pivot center``: their bounding box is that of all
+            vertices (NaN and infinities carry over, so the pivot's checks see
+            them).
+        """
+        rows = []
+        with open(self.path, "rb") as handle:
+            handle.seek(HEADER_BYTES + 4)
+            for records, _ in self._chunks(handle):
+                vertices = records[:, 12:48].view("<f4").reshape(-1, 3)
+                rows += [vertices.min(axis=0), vertices.max(axis=0)]
+        return np.array(rows, dtype=np.float64).reshape(-1, 3)
+
+    def write_rotated(self, out, matrix):
+        """Rotate the file into ``out`` chunk by chunk.
+
+        Parameters
+        ----------
+        out : binary file object or None
+            Where the rotated file goes; ``None`` only checks (dry run).
+        matrix : ndarray, shape (4, 4), float64
+            Rigid transform, column vectors (``p' = M @ p``).
+
+        Raises
+        ------
+        InputError
+            Non-finite vertices (as :func:`rotate`), or a file that changed
+            size while it was read. Bytes already written to ``out`` are then
+            garbage; the caller discards them (atomic writes).
+        """
+        identity = np.array_equal(matrix, np.eye(4))
+        with open(self.path, "rb") as handle:
+            head = handle.read(HEADER_BYTES + 4)
+            if out is not None:
+                out.write(head)
+            for records, raw in self._chunks(handle):
+                floats = records[:, :48].view("<f4")
+                if identity:
+                    _require_finite_vertices(self, floats.reshape(-1, 4, 3))
+                else:
+                    _rotate_records(self, floats, matrix)
+                if out is not None:
+                    out.write(raw)
+            tail = handle.read(RECORD_BYTES)
+            if len(tail) != self.size - (HEADER_BYTES + 4 + RECORD_BYTES * self.count) or handle.read(1):
+                raise InputError(f"{self.name}: the file changed size while it was read")
+            if out is not None:
+                out.write(tail)
+
+
+def _read_exactly(handle, array):
+    """Fill the uint8 ``array`` from ``handle``; return how many bytes were read."""
+    view = memoryview(array).cast("B")
+    done = 0
+    while done < len(view):
+        got = handle.readinto(view[done:])
+        if not got:
+            break
+        done += got
+    return done

@@ -13,7 +13,7 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rotcli.atomic import copy_atomic, write_atomic
+from rotcli.atomic import copy_atomic, open_atomic, write_atomic
 from rotcli.core.matrix import about_pivot
 from rotcli.errors import InputError, OutputError, RotcliWarning, UsageError
 from rotcli.formats import format_from_name, native_module, read_source
@@ -152,6 +152,9 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True):
         A destination that cannot be written.
     """
     start = time.perf_counter()
+    stream = _stream_for(job, pivot)
+    if stream is not None:
+        return _apply_streamed(job, stream, matrix, pivot, write, start)
     source = read_source(job.input, job.input_format)
     module, path_kind = _module_for(job)
     m = matrix
@@ -191,6 +194,54 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True):
         record["written"] = _write_outputs(job, source, rotated)
     record["seconds"] = time.perf_counter() - start
     return record, data
+
+
+def _stream_for(job, pivot):
+    """The format module's stream of a file that can be rotated without holding it, or ``None``.
+
+    Streaming applies to a file input rotated into a file (or a dry run) of the
+    same format whose module offers ``open_stream`` (binary STL); standard
+    input and output, ``--pivot centroid`` (it needs every distinct vertex at
+    once) and everything else take the in-memory path, which also reports
+    every malformed input.
+    """
+    if job.input == "-" or job.output == "-" or job.input_format != job.output_format or job.mode != "bake":
+        return None
+    if isinstance(pivot, str) and pivot == "centroid":
+        return None
+    module = native_module(job.input_format)
+    opener = getattr(module, "open_stream", None)
+    return opener(job.input) if opener is not None else None
+
+
+def _apply_streamed(job, stream, matrix, pivot, write, start):
+    """:func:`apply_file` for a streamed input: the same record, the output written chunk by chunk."""
+    m = matrix
+    if needs_positions(pivot):
+        m = about_pivot(matrix, pivot_point(pivot, stream.extreme_positions()))
+    elif not isinstance(pivot, str):
+        m = about_pivot(matrix, pivot_point(pivot))
+    record = {
+        "input": job.input,
+        "output": job.output,
+        "format": job.input_format,
+        "output_format": job.output_format,
+        "mode": job.mode,
+        "path": "native",
+        "matrix": [[float(v) + 0.0 for v in row] for row in m],
+        "counts": dict(stream.counts),
+        "losses": [],
+        "written": [],
+    }
+    if write and job.output is not None:
+        destination = Path(job.output)
+        with open_atomic(destination) as handle:
+            stream.write_rotated(handle, m)
+        record["written"] = [str(destination)]
+    else:
+        stream.write_rotated(None, m)
+    record["seconds"] = time.perf_counter() - start
+    return record, None
 
 
 def _module_for(job):
@@ -234,5 +285,5 @@ def _write_outputs(job, source, rotated):
 def _same_folder(a, b):
     try:
         return os.path.samefile(a, b)
-    except FileNotFoundError:
+    except OSError:  # missing, or a path through a regular file: the write reports it as exit 4
         return False
