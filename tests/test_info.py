@@ -132,6 +132,7 @@ def test_edge_cases_give_zero_counts(relative):
     "broken/gltf-MissingBin/BoxTextured.gltf",
     "broken/gltf-invalid-primitive-indices/invalid-primitive-indices.gltf",
     "broken/obj/notenoughindices.obj",
+    "obj/number_formats.obj",  # 'v 1e+2 2.e+1 3.1+e2' is refused as apply refuses it
 ])
 def test_broken_input_exits_3_with_one_line(relative):
     path = corpus_path(relative)
@@ -155,7 +156,7 @@ def test_missing_truncated_and_unknown_inputs(tmp_path):
     assert_one_error_line(run("info", tmp_path / "x.xyz"), 3)
 
 
-@pytest.mark.parametrize("relative", corpus_files("stl/*") + corpus_files("obj/**/*.obj")
+@pytest.mark.parametrize("relative", corpus_files("stl/*") + [f for f in corpus_files("obj/**/*.obj") if f != "obj/number_formats.obj"]
                          + corpus_files("gltf/*/*.gl*") + corpus_files("ply/*.ply"))
 def test_every_good_corpus_file_reports(relative):
     result = run("info", corpus_path(relative), "--json")

@@ -90,6 +90,10 @@ def main(argv=None):
     debug = "--debug" in args or os.environ.get("ROTCLI_DEBUG") not in (None, "", "0")
     with warnings.catch_warnings():
         warnings.simplefilter("always", errors.RotcliWarning)
+        if not debug:
+            # numpy's floating-point notes (a NaN cast, an overflow) are not messages for users:
+            # stderr holds only rotcli: lines, and bad values are refused as input errors
+            warnings.simplefilter("ignore", RuntimeWarning)
         warnings.showwarning = _show_warning
         try:
             result = cli.main(args, prog_name="rotcli", standalone_mode=False)

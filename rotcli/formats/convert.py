@@ -71,7 +71,7 @@ def gltf_json(data):
                 return None
             return json.loads(data[20:20 + length])
         return json.loads(data)
-    except (ValueError, UnicodeDecodeError):
+    except (ValueError, UnicodeDecodeError, RecursionError):
         return None
 
 
@@ -120,6 +120,70 @@ def reject_compressed(source):
             f"{source.name}: is {kind}-compressed ({extension}); trimesh would load it as zeros;"
             " use --mode node with a glTF output"
         )
+
+
+def validate(source):
+    """Run rotcli's own checks on an input before trimesh reads it.
+
+    trimesh trusts much of what it reads: it crashes on node cycles and short
+    ``v`` lines, indexes with out-of-range glTF indices, reads OBJ face ``0``
+    as the last vertex, and whether it refuses URIs outside the asset's folder
+    depends on its version. The native readers check sizes, URIs and the node
+    tree against the bytes present, so every path that hands a file to trimesh
+    (cross-format ``apply``, ``info``, ``--check``, ``render``) calls this
+    first and reports the same one-line error as the lossless path.
+
+    Parameters
+    ----------
+    source : rotcli.formats.Source
+
+    Raises
+    ------
+    InputError
+        Empty file, or what the native reader of the format refuses.
+    """
+    if not source.data.strip():
+        raise InputError(f"{source.name}: empty file")
+    if source.format in ("gltf", "glb"):
+        from rotcli.formats import gltf_document
+
+        document = gltf_document.load(source)
+        if compression(document.json) is None:
+            gltf_document.check_data(document)
+    elif source.format == "obj":
+        from rotcli.formats import obj
+
+        _check_obj_faces(source, len(obj.world_positions(source)))
+
+
+_OBJ_FACE = re.compile(rb"(?m)^[ \t]*f[ \t]+([^\r\n#]*)")
+_AFTER_SLASH = re.compile(rb"/[^ ]*")
+
+
+def _check_obj_faces(source, vertices):
+    """Every ``f`` corner names an existing vertex (1..n, or -n..-1 counted back)."""
+    text = b" ".join(_OBJ_FACE.findall(source.data)).replace(b"\t", b" ")
+    firsts = _AFTER_SLASH.sub(b"", text)  # each corner up to its first "/"
+    expected = len(firsts.split())
+    if not expected:
+        return
+    try:
+        numbers = np.fromstring(firsts, dtype=np.int64, sep=" ")
+    except ValueError:
+        numbers = None
+    if numbers is None or len(numbers) != expected:
+        raise InputError(f"{source.name}: malformed OBJ: a face refers to a vertex by something other than a number")
+    bad = (numbers == 0) | (numbers > vertices) | (numbers < -vertices)
+    if bad.any():
+        raise InputError(f"{source.name}: malformed OBJ: a face refers to vertex {int(numbers[bad][0])}, "
+                         f"but the file has {vertices} vertices")
+
+
+def require_finite(name, arrays):
+    """Raise :class:`InputError` unless every array holds only finite numbers."""
+    for values in arrays:
+        if not np.isfinite(np.asarray(values, dtype=np.float64)).all():
+            raise InputError(f"{name}: vertex coordinates are not all finite (NaN or infinity)")
 
 
 class _Collect(logging.Handler):
@@ -173,8 +237,11 @@ def load_scene(source):
     from trimesh.resolvers import FilePathResolver
 
     reject_compressed(source)
+    validate(source)
     if source.format == "stl":
-        return _stl_scene(source)
+        scene = _stl_scene(source)
+        require_finite(source.name, [g.vertices for g in scene.geometry.values()])
+        return scene
     resolver = FilePathResolver(str(source.base_dir))
     with _quiet_trimesh(source.name):
         try:
@@ -185,6 +252,7 @@ def load_scene(source):
             text = str(exc).strip().splitlines()
             detail = text[0] if text else type(exc).__name__
             raise InputError(f"{source.name}: cannot load as {source.format.upper()}: {detail}") from None
+    require_finite(source.name, [g.vertices for g in scene.geometry.values() if hasattr(g, "vertices")])
     return scene
 
 
@@ -444,7 +512,8 @@ def convert(source, matrix, *, to_format, output_name):
         raise UsageError(f"{output_name}: cannot write {to_format!r} output (can: {', '.join(OUTPUT_FORMATS)})")
     scene = load_scene(source)
     triangles = [g for g in scene.geometry.values() if isinstance(g, trimesh.Trimesh)]
-    if not triangles:
+    # trimesh writes an empty mesh as an OBJ with bare "v"/"f" lines that nothing can read back.
+    if not any(len(g.faces) for g in triangles):
         raise InputError(f"{source.name}: no triangle mesh to convert")
     present = _present(scene, source)
     scene.apply_transform(np.asarray(matrix, dtype=np.float64))

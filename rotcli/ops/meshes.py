@@ -35,6 +35,7 @@ import numpy as np
 
 from rotcli.errors import InputError
 from rotcli.formats import read_source
+from rotcli.formats.convert import require_finite, validate
 
 #: glTF extensions whose geometry trimesh cannot decode here.
 COMPRESSION_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression")
@@ -125,14 +126,22 @@ def load(path, fmt=None):
         Missing, unreadable, malformed or unsupported input; one line naming
         the file.
     """
-    source = read_source(path, fmt)
+    loaded = _load(read_source(path, fmt))
+    require_finite(loaded.name, [m.vertices for m in loaded.meshes])
+    return loaded
+
+
+def _load(source):
     name, data = source.name, source.data
+    if not data.strip():
+        raise InputError(f"{name}: empty file")
     if source.format == "stl":
         encoding = stl_encoding(data, name)
         meshes = _load_stl(data, name, encoding)
         return LoadedFile(name, "stl", encoding, meshes, data=data)
     if source.format in ("gltf", "glb"):
         document = read_gltf_json(data, name)
+        validate(source)
         encoding = "binary" if data[:4] == _GLB_MAGIC else "json"
         used = {str(e) for key in ("extensionsUsed", "extensionsRequired") for e in _list(document.get(key))}
         compressed = tuple(ext for ext in COMPRESSION_EXTENSIONS if ext in used)
@@ -143,6 +152,7 @@ def load(path, fmt=None):
         if short is not None:
             line = data.count(b"\n", 0, short.start()) + 1
             raise InputError(f"{name}: malformed OBJ: line {line}: a face needs at least 3 vertices")
+        validate(source)
         return LoadedFile(name, "obj", "ascii", _load_trimesh(source), data=data)
     encoding = _ply_encoding(data) if source.format == "ply" else None
     return LoadedFile(name, source.format, encoding, _load_trimesh(source), data=data)
@@ -288,6 +298,8 @@ def read_gltf_json(data, name="<gltf>"):
         document = json.loads(text.decode("utf-8-sig"))
     except (UnicodeDecodeError, ValueError) as exc:
         raise InputError(f"{name}: malformed glTF JSON: {_one_line(exc)}") from None
+    except RecursionError:
+        raise InputError(f"{name}: malformed glTF JSON: nested too deeply") from None
     if not isinstance(document, dict):
         raise InputError(f"{name}: malformed glTF JSON: the document is not an object")
     return document
@@ -362,7 +374,8 @@ def gltf_mesh_counts(document, mesh_index):
 
 def _load_stl(data, name, encoding):
     if encoding == "binary":
-        corners = read_stl_binary(data).astype(np.float64).reshape(-1, 3)
+        with np.errstate(invalid="ignore"):  # signalling NaNs; refused by require_finite after loading
+            corners = read_stl_binary(data).astype(np.float64).reshape(-1, 3)
         solids = [("", corners)]
     else:
         solids = _read_stl_ascii(data, name)

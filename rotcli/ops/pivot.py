@@ -73,6 +73,8 @@ def pivot_point(pivot, positions=None):
     points = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     if len(points) == 0:
         raise InputError(f"--pivot {pivot} needs geometry, and the input has no vertices")
+    if not np.isfinite(points).all():
+        raise InputError(f"--pivot {pivot} needs finite vertex positions, and the input has NaN or infinite ones")
     if pivot == "center":
         return (points.min(axis=0) + points.max(axis=0)) / 2.0
     return np.unique(points, axis=0).mean(axis=0)

@@ -199,6 +199,8 @@ def load_meshes(path):
     import trimesh
 
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, not a mesh file")
     if not path.is_file():
         raise InputError(f"cannot read {path}: no such file")
     if path.suffix.lower() == ".stl":
@@ -208,6 +210,7 @@ def load_meshes(path):
         skipped = 0
     else:
         _refuse_compressed(path)
+        _validate(path)
         meshes, skipped = _load_scene(trimesh, path)
     if not meshes:
         only = " (only lines or points)" if skipped else ""
@@ -247,6 +250,18 @@ def _load_scene(trimesh, path):
             continue
         meshes.append(_baked(geometry, np.asarray(world, dtype=np.float64)))
     return meshes, skipped
+
+
+def _validate(path):
+    """The native readers' checks (URIs inside the asset's folder, sizes, node trees) before trimesh reads it."""
+    from rotcli.formats import read_source
+    from rotcli.formats.convert import validate
+
+    try:
+        source = read_source(path)
+    except InputError:
+        return  # a format rotcli does not know natively: trimesh alone decides
+    validate(source)
 
 
 def _refuse_compressed(path):

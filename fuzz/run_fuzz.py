@@ -1,0 +1,351 @@
+"""Mutation fuzzing of rotcli's readers and the spec language.
+
+Each target feeds inputs to the library and accepts exactly two outcomes: the
+call returns, or it raises :class:`rotcli.errors.RotcliError` (the CLI turns
+that into one ``rotcli: error:`` line with the documented exit code). Any other
+exception -- including ``MemoryError`` under the address-space limit and
+``RecursionError`` -- and any input that takes longer than ``--slow`` seconds
+is a failure; failing inputs are saved under ``fuzz/crashes/<target>/``.
+
+Targets
+-------
+``stl``, ``obj``, ``glb``
+    Seed files (the corpus under ``../shared/corpus`` when present, the sample
+    meshes, small generated files) mutated by bit flips, interesting-value
+    overwrites, truncations, insertions, deletions, duplicated chunks and
+    splices of two seeds; GLB also by edits of its JSON chunk with the
+    container rebuilt, so the mutation reaches past the size checks. Each input
+    goes through the native reader (``world_positions``, ``rotate`` in every
+    mode) and the independent reader used by ``info``/``--check``
+    (:func:`rotcli.formats.convert.validate`).
+``spec``
+    Random strings mixing spec keywords, numbers, units, separators and any
+    character, through :func:`rotcli.core.spec.parse_specs`.
+
+Usage::
+
+    python fuzz/run_fuzz.py                       # every target for 600 s
+    python fuzz/run_fuzz.py --seconds 60 stl glb  # some targets, shorter
+
+Exit status: 0 when no target found a failure, 1 otherwise.
+"""
+
+import argparse
+import hashlib
+import json
+import os
+import random
+import re
+import resource
+import struct
+import sys
+import time
+import traceback
+import warnings
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+import numpy as np  # noqa: E402
+
+from rotcli.errors import RotcliError  # noqa: E402
+from rotcli.formats import Source  # noqa: E402
+
+CORPUS = REPO.parent / "shared" / "corpus"
+CRASHES = REPO / "fuzz" / "crashes"
+#: Seeds larger than this are skipped: mutation throughput matters more than size.
+MAX_SEED_BYTES = 256 * 1024
+TARGETS = ("stl", "obj", "glb", "spec")
+INTERESTING = [0, 1, 2, 3, 0x7F, 0x80, 0xFF, 0x7FFF, 0x8000, 0xFFFF, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFF]
+INTERESTING_TEXT = [b"0", b"-1", b"1e999", b"-1e999", b"nan", b"inf", b"4294967295", b"1099511627776",
+                    b"1e308", b"", b" ", b"[", b"{", b"\"", b"null", b"true", b"-0", b"1.5", b"999999999999"]
+MATRIX = np.array([[0.0, -1.0, 0.0, 1.5], [1.0, 0.0, 0.0, -2.0], [0.0, 0.0, 1.0, 0.25], [0.0, 0.0, 0.0, 1.0]])
+
+
+# --------------------------------------------------------------------------- seeds
+
+
+def _generated_seeds(fmt):
+    """Small valid files built in code, so the fuzzer works without the corpus."""
+    tri = np.array([[0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0]] * 3, dtype="<f4")
+    if fmt == "stl":
+        records = np.zeros(3, dtype=[("f", "<f4", (12,)), ("a", "<u2")])
+        records["f"] = tri
+        binary = b"solid but binary".ljust(80) + struct.pack("<I", 3) + records.tobytes()
+        ascii_ = (b"solid s\n" + b" facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 0 0\n"
+                  b"   vertex 0 1 0\n  endloop\n endfacet\nendsolid s\n")
+        return [binary, ascii_, ascii_.replace(b"\n", b"\r\n")]
+    if fmt == "obj":
+        return [b"# c\nmtllib m.mtl\no a\nv 0 0 0\nv 1 0 0 1\nv 0 1 0 0.5 0.5 0.5\nvt 0 0\nvn 0 0 1\n"
+                b"usemtl x\nf 1/1/1 2/1/1 3/1/1\nf -1 -2 -3\n"]
+    if fmt == "glb":
+        pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype="<f4").tobytes()
+        idx = np.array([0, 1, 2, 0], dtype="<u2").tobytes()
+        doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+               "nodes": [{"children": [1], "rotation": [0, 0, 0.7071068, 0.7071068]}, {"mesh": 0}],
+               "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 0}, "indices": 1}]}],
+               "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                              "min": [0, 0, 0], "max": [1, 1, 0]},
+                             {"bufferView": 1, "componentType": 5123, "count": 3, "type": "SCALAR"}],
+               "bufferViews": [{"buffer": 0, "byteLength": 36}, {"buffer": 0, "byteOffset": 36, "byteLength": 6}],
+               "buffers": [{"byteLength": 44}]}
+        return [build_glb(json.dumps(doc).encode(), pos + idx)]
+    return []
+
+
+def seeds(fmt):
+    """Seed inputs for a format: generated files, sample meshes and small corpus files."""
+    found = list(_generated_seeds(fmt))
+    patterns = {"stl": ("*.stl", "*.STL"), "obj": ("*.obj",), "glb": ("*.glb",)}[fmt]
+    for folder in (REPO / "sample_meshes", CORPUS):
+        if not folder.is_dir():
+            continue
+        for pattern in patterns:
+            for path in sorted(folder.rglob(pattern)):
+                if path.is_file() and path.stat().st_size <= MAX_SEED_BYTES:
+                    found.append(path.read_bytes())
+    return found
+
+
+# --------------------------------------------------------------------------- GLB helpers
+
+
+def build_glb(json_bytes, bin_chunk=b""):
+    json_bytes = json_bytes + b" " * (-len(json_bytes) % 4)
+    body = struct.pack("<II", len(json_bytes), 0x4E4F534A) + json_bytes
+    if bin_chunk:
+        bin_chunk = bin_chunk + b"\0" * (-len(bin_chunk) % 4)
+        body += struct.pack("<II", len(bin_chunk), 0x004E4942) + bin_chunk
+    return struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body
+
+
+def split_glb(data):
+    """(json bytes, bin bytes) of a well-formed GLB, or ``None``."""
+    if len(data) < 20 or data[:4] != b"glTF":
+        return None
+    length = struct.unpack_from("<I", data, 12)[0]
+    if 20 + length > len(data):
+        return None
+    json_bytes = data[20:20 + length]
+    rest = data[20 + length:]
+    bin_chunk = b""
+    if len(rest) >= 8:
+        size = struct.unpack_from("<I", rest, 0)[0]
+        bin_chunk = rest[8:8 + size]
+    return json_bytes, bin_chunk
+
+
+# --------------------------------------------------------------------------- mutations
+
+_NUMBER = re.compile(rb"-?\d+(?:\.\d+)?(?:[eE][+-]?\d+)?")
+
+
+def mutate(rng, data, pool, fmt):
+    """One mutated input from ``data`` (1-4 stacked byte/text mutations, sometimes structural)."""
+    if fmt == "glb" and rng.random() < 0.5:
+        parts = split_glb(data)
+        if parts is not None:
+            json_bytes, bin_chunk = parts
+            json_bytes = _mutate_text(rng, json_bytes)
+            if rng.random() < 0.3:
+                bin_chunk = _mutate_bytes(rng, bin_chunk, pool)
+            return build_glb(json_bytes, bin_chunk)
+    if fmt in ("stl", "obj") and rng.random() < 0.3 and data[:1].isascii():
+        return _mutate_text(rng, data)
+    out = data
+    for _ in range(rng.randint(1, 4)):
+        out = _mutate_bytes(rng, out, pool)
+    return out
+
+
+def _mutate_text(rng, text):
+    """Replace numbers and tokens of a text (JSON, OBJ, ASCII STL) by interesting ones."""
+    out = bytearray(text)
+    for _ in range(rng.randint(1, 3)):
+        numbers = list(_NUMBER.finditer(out))
+        choice = rng.random()
+        if numbers and choice < 0.7:
+            m = rng.choice(numbers)
+            out[m.start():m.end()] = rng.choice(INTERESTING_TEXT)
+        elif out and choice < 0.85:
+            k = rng.randrange(len(out))
+            out[k:k] = rng.choice(INTERESTING_TEXT)
+        elif out:
+            k = rng.randrange(len(out))
+            del out[k:k + rng.randint(1, 16)]
+    return bytes(out)
+
+
+def _mutate_bytes(rng, data, pool):
+    out = bytearray(data)
+    kind = rng.randrange(8)
+    if not out:
+        return bytes(rng.getrandbits(8) for _ in range(rng.randint(0, 100)))
+    k = rng.randrange(len(out))
+    if kind == 0:  # bit flips
+        for _ in range(rng.randint(1, 8)):
+            j = rng.randrange(len(out))
+            out[j] ^= 1 << rng.randrange(8)
+    elif kind == 1:  # interesting little-endian integer
+        width = rng.choice((1, 2, 4))
+        value = rng.choice(INTERESTING) & ((1 << (8 * width)) - 1)
+        out[k:k + width] = value.to_bytes(width, "little")
+    elif kind == 2:  # truncation
+        del out[k:]
+    elif kind == 3:  # delete a chunk
+        del out[k:k + rng.randint(1, 64)]
+    elif kind == 4:  # insert random bytes
+        out[k:k] = bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 32)))
+    elif kind == 5:  # duplicate a chunk
+        n = rng.randint(1, 256)
+        out[k:k] = out[k:k + n]
+    elif kind == 6:  # splice with another seed
+        other = rng.choice(pool)
+        j = rng.randrange(len(other) + 1)
+        out = out[:k] + other[j:]
+    else:  # the count / length fields at fixed offsets (STL count, GLB lengths)
+        offset = rng.choice((8, 12, 16, 80))
+        if offset + 4 <= len(out):
+            out[offset:offset + 4] = rng.choice(INTERESTING).to_bytes(4, "little")
+    return bytes(out)
+
+
+# --------------------------------------------------------------------------- executors
+
+
+def exercise_mesh(fmt, data, folder):
+    """Feed one mesh input through every reader; RotcliError is fine, anything else raises."""
+    from rotcli.formats import convert, native_module
+
+    name = {"stl": "fuzz.stl", "obj": "fuzz.obj", "glb": "fuzz.glb"}[fmt]
+    source = Source(data, Path(folder) / name, fmt)
+    module = native_module(fmt)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for step in _steps(fmt, module, source, convert):
+            try:
+                step()
+            except RotcliError:
+                pass
+
+
+def _steps(fmt, module, source, convert):
+    yield lambda: module.world_positions(source)
+    if fmt == "glb":
+        yield lambda: module.rotate(source, MATRIX, mode="node", output_name="o.glb", output_format="glb")
+        yield lambda: module.rotate(source, MATRIX, mode="bake", output_name="o.gltf", output_format="gltf")
+    else:
+        yield lambda: module.rotate(source, MATRIX, mode="bake", output_name="o." + fmt)
+    yield lambda: convert.validate(source)
+
+
+_SPEC_WORDS = ["x", "y", "z", "axis", "euler", "quat", "quat-xyzw", "rotvec", "matrix", "align", "zup-to-yup",
+               "yup-to-zup", "XYZ", "zxz", "ZXZ", "xyw", "deg", "rad", "turn", "°", ":", ",", "-", "+", "e",
+               "1e999", "nan", "inf", "0", "90", "-45.5", "1e-320", ".", "0x10", " ", "\n", "\0", "1_000"]
+
+
+def random_spec(rng):
+    """A string mixing spec vocabulary and arbitrary characters."""
+    parts = []
+    for _ in range(rng.randint(0, 12)):
+        r = rng.random()
+        if r < 0.6:
+            parts.append(rng.choice(_SPEC_WORDS))
+        elif r < 0.85:
+            parts.append(repr(rng.uniform(-1e3, 1e3)) if rng.random() < 0.5 else str(rng.randint(-400, 400)))
+        else:
+            parts.append(chr(rng.randint(0, 0x2FFF)))
+    return "".join(parts)
+
+
+def exercise_spec(text):
+    """Parse one spec (alone and composed); SpecError/UsageError are fine."""
+    from rotcli.core.spec import parse_specs
+
+    for specs in ([text], [text, "x:90"]):
+        try:
+            matrix = parse_specs(specs)
+        except RotcliError:
+            continue
+        if matrix.shape != (4, 4) or not np.isfinite(matrix).all():
+            raise AssertionError(f"parse_specs({specs!r}) returned a bad matrix {matrix!r}")
+
+
+# --------------------------------------------------------------------------- driver
+
+
+def fuzz_target(target, seconds, *, seed=0, slow=10.0, save=True, folder=None, max_inputs=None):
+    """Run one target for ``seconds`` (or ``max_inputs``); return (inputs tried, list of failures).
+
+    Each failure is ``(digest, summary)``; with ``save`` the input is written to
+    ``fuzz/crashes/<target>/<digest>`` and the traceback beside it.
+    """
+    rng = random.Random(seed)
+    folder = folder or (REPO / "build" / "fuzz-scratch")
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    pool = seeds(target) if target != "spec" else []
+    tried, failures = 0, []
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and (max_inputs is None or tried < max_inputs):
+        if target == "spec":
+            payload = random_spec(rng)
+            data = payload.encode("utf-8", "surrogatepass")
+            call = lambda: exercise_spec(payload)  # noqa: E731
+        else:
+            data = mutate(rng, rng.choice(pool), pool, target)
+            call = lambda: exercise_mesh(target, data, folder)  # noqa: E731
+        tried += 1
+        start = time.monotonic()
+        try:
+            call()
+            problem = None
+        except Exception as exc:  # anything but RotcliError is a bug
+            problem = f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
+            detail = traceback.format_exc()
+        elapsed = time.monotonic() - start
+        if problem is None and elapsed > slow:
+            problem, detail = f"slow: {elapsed:.1f} s", ""
+        if problem is not None:
+            digest = hashlib.sha1(data).hexdigest()[:16]
+            failures.append((digest, problem))
+            if save:
+                out = CRASHES / target
+                out.mkdir(parents=True, exist_ok=True)
+                (out / digest).write_bytes(data)
+                (out / f"{digest}.txt").write_text(f"{problem}\n\n{detail}")
+    return tried, failures
+
+
+def limit_address_space(gib):
+    limit = int(gib * (1 << 30))
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("targets", nargs="*", metavar="TARGET", help=f"some of {', '.join(TARGETS)} (default: all)")
+    parser.add_argument("--seconds", type=float, default=600.0, help="time per target (default 600)")
+    parser.add_argument("--seed", type=int, default=int(os.environ.get("ROTCLI_FUZZ_SEED", "0")))
+    parser.add_argument("--slow", type=float, default=10.0, help="seconds after which one input counts as a hang")
+    parser.add_argument("--memory-gib", type=float, default=8.0, help="address-space limit (0: none)")
+    args = parser.parse_args(argv)
+    unknown = [t for t in args.targets if t not in TARGETS]
+    if unknown:
+        parser.error(f"unknown target(s) {', '.join(unknown)}; choose from {', '.join(TARGETS)}")
+    if args.memory_gib:
+        limit_address_space(args.memory_gib)
+    total_failures = 0
+    for target in args.targets or TARGETS:
+        start = time.monotonic()
+        tried, failures = fuzz_target(target, args.seconds, seed=args.seed, slow=args.slow)
+        total_failures += len(failures)
+        print(f"{target}: {tried} inputs in {time.monotonic() - start:.0f} s, {len(failures)} failures", flush=True)
+        for digest, problem in failures[:20]:
+            print(f"  fuzz/crashes/{target}/{digest}: {problem}", flush=True)
+    return 1 if total_failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,131 @@
+"""Short fuzzing runs (part of ``make test``; ``make fuzz`` runs the long ones).
+
+- The spec language: any string given to ``rotcli matrix`` / ``explain`` exits
+  0 or 2 with no traceback (hypothesis: arbitrary text and spec-shaped text).
+- The STL, OBJ and GLB readers: seeded mutation fuzzing (bit flips,
+  interesting values, truncations, insertions, splices of corpus files, JSON
+  edits with the GLB rebuilt) through the native readers in every mode and the
+  checks that guard trimesh; only :class:`rotcli.errors.RotcliError` may come
+  out. A sample of the mutants also goes through the CLI (``apply``, ``info``)
+  and must exit 0 or 3 with at most one error line.
+
+``ROTCLI_FUZZ_SECONDS`` sets the time per mesh target (default 8 s, so the
+whole file runs in about a minute); ``ROTCLI_FUZZ_SEED`` the seed.
+"""
+
+import importlib.util
+import os
+import random
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from conftest import REPO, run
+
+SECONDS = float(os.environ.get("ROTCLI_FUZZ_SECONDS", "8"))
+SEED = int(os.environ.get("ROTCLI_FUZZ_SEED", "0"))
+
+
+def _load_runner():
+    spec = importlib.util.spec_from_file_location("run_fuzz", REPO / "fuzz" / "run_fuzz.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+fuzz = _load_runner()
+
+# --------------------------------------------------------------------------- spec language
+
+_WORDS = ["x", "y", "z", "axis", "euler", "quat", "quat-xyzw", "rotvec", "matrix", "align", "zup-to-yup",
+          "yup-to-zup", "XYZ", "zyx", "ZXZ", "xyw", "deg", "rad", "turn", "°", "nan", "inf", "-inf", "1e999",
+          "1e-400", "0", "-0", "90", "1.5", ".5", "5.", "+3", "1_0", "0x1"]
+_SEPARATORS = [":", ",", " ", "", "::", ",,"]
+
+spec_shaped = st.lists(
+    st.one_of(st.sampled_from(_WORDS), st.sampled_from(_SEPARATORS),
+              st.floats(allow_nan=True, allow_infinity=True).map(repr),
+              st.integers(-10**30, 10**30).map(str), st.text(max_size=3)),
+    max_size=14,
+).map("".join)
+
+_SETTINGS = settings(max_examples=500, deadline=None, derandomize=True, database=None,
+                     suppress_health_check=[HealthCheck.too_slow])
+
+
+def assert_spec_outcome(result, text):
+    context = f"{text!r}: exit {result.code}\n{result.stderr}"
+    assert result.code in (0, 2), context
+    assert "Traceback" not in result.stderr and "internal error" not in result.stderr, context
+    if result.code == 2:
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("rotcli: error: "), context
+
+
+@_SETTINGS
+@given(st.one_of(st.text(), spec_shaped))
+def test_matrix_accepts_or_refuses_any_spec(text):
+    result = run("matrix", "--", text)
+    assert_spec_outcome(result, text)
+    if result.code == 0:
+        rows = result.stdout.strip().splitlines()
+        assert len(rows) == 4 and all(len(row.split()) == 4 for row in rows), result.stdout
+
+
+@_SETTINGS
+@given(spec_shaped, spec_shaped)
+def test_explain_and_composition_accept_or_refuse_any_spec(first, second):
+    assert_spec_outcome(run("explain", "--json", "--", first, second), (first, second))
+
+
+@settings(_SETTINGS, max_examples=150)
+@given(st.one_of(st.text(max_size=40), spec_shaped))
+def test_apply_dry_run_accepts_or_refuses_any_spec(text):
+    result = run("apply", REPO / "sample_meshes" / "bracket.stl", "-r", text, "--dry-run")
+    assert_spec_outcome(result, text)
+    assert (result.code == 0) == bool(result.stdout), result.stdout
+
+
+# --------------------------------------------------------------------------- mesh readers
+
+
+@pytest.mark.parametrize("target", ["stl", "obj", "glb"])
+def test_mutated_files_raise_only_input_errors(tmp_path, target):
+    tried, failures = fuzz.fuzz_target(target, SECONDS, seed=SEED, save=False, folder=tmp_path)
+    assert tried > 50, f"only {tried} inputs in {SECONDS} s"
+    assert not failures, f"{len(failures)} of {tried} inputs failed, e.g. {failures[:3]}"
+
+
+def test_fuzz_runner_reports_and_saves_failures(tmp_path, monkeypatch):
+    """The long runner counts inputs, flags non-RotcliError exceptions and saves the input."""
+    monkeypatch.setattr(fuzz, "CRASHES", tmp_path / "crashes")
+
+    def broken(text):
+        raise KeyError("planted bug")
+
+    monkeypatch.setattr(fuzz, "exercise_spec", broken)
+    tried, failures = fuzz.fuzz_target("spec", 5, seed=1, max_inputs=3, folder=tmp_path)
+    assert tried == 3 and len(failures) == 3
+    assert all("KeyError" in problem for _, problem in failures)
+    saved = sorted(p.name for p in (tmp_path / "crashes" / "spec").iterdir())
+    assert len(saved) == 2 * len({d for d, _ in failures})
+
+
+@pytest.mark.parametrize("target, ext", [("stl", ".stl"), ("obj", ".obj"), ("glb", ".glb")])
+def test_mutated_files_through_the_cli(tmp_path, target, ext):
+    """A sample of mutants: exit 0 or 3, at most one error line, never an internal error."""
+    rng = random.Random(SEED + 17)
+    pool = fuzz.seeds(target)
+    for k in range(12):
+        path = tmp_path / f"m{k}{ext}"
+        path.write_bytes(fuzz.mutate(rng, rng.choice(pool), pool, target))
+        for argv in (["apply", path, "-r", "x:90", "--mode", "bake", "-o", tmp_path / f"o{k}{ext}"],
+                     ["info", path]):
+            result = run(*argv)
+            context = f"{argv[0]} of mutant {k}: exit {result.code}\n{result.stderr}"
+            assert result.code in (0, 3), context
+            assert "Traceback" not in result.stderr and "internal error" not in result.stderr, context
+            errors = [line for line in result.stderr.splitlines() if not line.startswith("rotcli: warning: ")]
+            assert len(errors) == (result.code != 0), context
+    assert not list(tmp_path.glob(".rotcli-*"))
