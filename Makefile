@@ -9,6 +9,8 @@ OUT    ?= build/demo
 
 .PHONY: demo test bench fuzz clean
 
+FUZZ_SECONDS ?= 600
+
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
@@ -37,6 +39,9 @@ bench: $(VENV)/.test-installed
 	$(PY) benchmarks/bench_startup.py
 	$(PY) benchmarks/bench_render.py
 	$(PY) benchmarks/bench_apply.py $(BENCH_ARGS)
+
+fuzz: $(VENV)/.test-installed
+	$(PY) fuzz/run_fuzz.py --seconds $(FUZZ_SECONDS)
 
 clean:
 	rm -rf $(VENV) node_modules build .pytest_cache

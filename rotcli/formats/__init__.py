@@ -130,12 +130,14 @@ def format_from_name(name):
         For an extension rotcli does not know.
     """
     text = str(name).lower()
-    ext = os.path.splitext(text)[1] or "." + text.lstrip(".")
-    try:
+    bare = "/" not in text and "." not in text.lstrip(".")
+    ext = "." + text.lstrip(".") if bare else os.path.splitext(text)[1]
+    if ext in EXTENSION_FORMATS:
         return EXTENSION_FORMATS[ext]
-    except KeyError:
-        known = ", ".join(sorted({v for v in EXTENSION_FORMATS.values()}))
-        raise InputError(f"{name}: unsupported format {ext!r} (known: {known})") from None
+    known = ", ".join(sorted(set(EXTENSION_FORMATS.values())))
+    if not ext:
+        raise InputError(f"{name}: no file extension to tell the format; name it with --from/--to (known: {known})")
+    raise InputError(f"{name}: unsupported format {ext!r} (known: {known})")
 
 
 def read_source(path, fmt=None):

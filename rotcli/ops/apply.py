@@ -91,23 +91,16 @@ def plan_outputs(inputs, *, output=None, out_dir=None, in_place=False, input_for
     seen = {}
     jobs = []
     for name in inputs:
-        fmt_in = format_from_name(input_format if input_format else name) if (input_format or name != "-") else None
-        if fmt_in is None:
+        if name == "-" and not input_format:
             raise UsageError("the format of standard input must be given: --from FORMAT")
+        fmt_in = _named_format(input_format, "--from") if input_format else format_from_name(name)
         if in_place:
             dest = name
         elif out_dir is not None:
             dest = os.path.join(out_dir, os.path.basename(name))
         else:
             dest = output
-        if dest is None:
-            fmt_out = format_from_name(output_format) if output_format else fmt_in
-        elif dest == "-":
-            fmt_out = format_from_name(output_format) if output_format else fmt_in
-        else:
-            fmt_out = format_from_name(output_format if output_format else dest)
-            if output_format and format_from_name(dest) != fmt_out:
-                raise UsageError(f"--to {output_format} does not match the output's extension: {dest}")
+        fmt_out = _output_format(dest, output_format, fmt_in)
         if dest not in (None, "-"):
             key = os.path.realpath(dest)
             if key in seen:
@@ -118,6 +111,24 @@ def plan_outputs(inputs, *, output=None, out_dir=None, in_place=False, input_for
         job_mode = mode or ("node" if fmt_out in SCENE_FORMATS else "bake")
         jobs.append(Job(name, dest, fmt_in, fmt_out, job_mode, in_place))
     return jobs
+
+
+def _named_format(name, option):
+    """A format named on the command line; an unknown one is a usage error (exit 2)."""
+    try:
+        return format_from_name(name)
+    except InputError as exc:
+        raise UsageError(f"{option}: {exc}") from None
+
+
+def _output_format(dest, output_format, input_format):
+    """The output's format: ``--to``, else the destination's extension, else the input's (stdout, dry run)."""
+    if dest in (None, "-"):
+        return _named_format(output_format, "--to") if output_format else input_format
+    fmt = _named_format(dest, "-o")
+    if output_format and _named_format(output_format, "--to") != fmt:
+        raise UsageError(f"--to {output_format} does not match the output's extension: {dest}")
+    return fmt
 
 
 def apply_file(job, matrix, *, pivot="origin", strict=False, write=True):
