@@ -117,7 +117,7 @@ def _outcomes(tasks, jobs, show_progress):
 
         context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=context) as pool:
-            results = pool.map(run_task, tasks, chunksize=max(1, len(tasks) // (8 * jobs)))
+            results = pool.map(run_task, tasks, chunksize=max(1, len(tasks) // (2 * jobs)))
             yield from _progress(results, len(tasks), show_progress)
     else:
         yield from _progress(map(run_task, tasks), len(tasks), show_progress)
