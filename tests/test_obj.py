@@ -8,30 +8,14 @@ import numpy as np
 import pytest
 
 from conftest import corpus_files, corpus_path
+from matrices import X90, about_pivot, random_rotation
 from rotcli.errors import InputError, RotcliWarning, UsageError
 from rotcli.formats import Source, obj, read_source, textnum
 
-X90 = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=float)
-
-
-def _random_rotation(seed):
-    from scipy.spatial.transform import Rotation
-
-    m = np.eye(4)
-    m[:3, :3] = Rotation.random(random_state=seed).as_matrix()
-    return m
-
-
-def _about_pivot(m, c):
-    t, back = np.eye(4), np.eye(4)
-    t[:3, 3], back[:3, 3] = c, -np.asarray(c)
-    return t @ m @ back
-
-
 MATRICES = {
     "x90": X90,
-    "random": _random_rotation(3),
-    "pivot": _about_pivot(_random_rotation(4), [-2.5, 100.0, 0.125]),
+    "random": random_rotation(3),
+    "pivot": about_pivot(random_rotation(4), [-2.5, 100.0, 0.125]),
 }
 BAD_NUMBERS = {"obj/number_formats.obj"}  # holds '3.1+e2': an InputError, tested below
 OBJ_FILES = [f for f in corpus_files("obj/**/*.obj") + corpus_files("broken/obj/*") if f not in BAD_NUMBERS]

@@ -9,30 +9,14 @@ import numpy as np
 import pytest
 
 from conftest import corpus_files, corpus_path
+from matrices import X90, about_pivot, random_rotation
 from rotcli.errors import InputError, UsageError
 from rotcli.formats import Source, read_source, stl
 
-X90 = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=float)
-
-
-def _random_rotation(seed):
-    from scipy.spatial.transform import Rotation
-
-    m = np.eye(4)
-    m[:3, :3] = Rotation.random(random_state=seed).as_matrix()
-    return m
-
-
-def _about_pivot(m, c):
-    t, back = np.eye(4), np.eye(4)
-    t[:3, 3], back[:3, 3] = c, -np.asarray(c)
-    return t @ m @ back
-
-
 MATRICES = {
     "x90": X90,
-    "random": _random_rotation(1),
-    "pivot": _about_pivot(_random_rotation(2), [10.5, -3.0, 7.25]),
+    "random": random_rotation(1),
+    "pivot": about_pivot(random_rotation(2), [10.5, -3.0, 7.25]),
 }
 STL_FILES = corpus_files("stl/*") + corpus_files("broken/stl/*")
 
