@@ -168,11 +168,7 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True):
         return _apply_streamed(job, stream, matrix, pivot, write, start)
     source = read_source(job.input, job.input_format)
     module, path_kind = _module_for(job)
-    m = matrix
-    if needs_positions(pivot):
-        m = about_pivot(matrix, pivot_point(pivot, module.world_positions(source)))
-    elif not isinstance(pivot, str):
-        m = about_pivot(matrix, pivot_point(pivot))
+    m = _pivoted(matrix, pivot, lambda: module.world_positions(source))
     output_name = os.path.basename(job.output) if job.output not in (None, "-") else "-"
     if path_kind == "native":
         kwargs = {"output_format": job.output_format} if FAMILIES.get(job.input_format) else {}
@@ -184,18 +180,7 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True):
         if strict:
             raise InputError(f"{source.name}: --strict: the {job.output_format} output cannot carry {lost}")
         warnings.warn(f"{source.name} -> {job.output or '-'}: not carried over to {job.output_format}: {lost}", RotcliWarning)
-    record = {
-        "input": job.input,
-        "output": job.output,
-        "format": job.input_format,
-        "output_format": job.output_format,
-        "mode": job.mode,
-        "path": path_kind,
-        "matrix": [[float(v) + 0.0 for v in row] for row in m],
-        "counts": dict(rotated.counts),
-        "losses": list(rotated.losses),
-        "written": [],
-    }
+    record = _record(job, path_kind, m, rotated.counts, rotated.losses)
     data = None
     if write and job.output == "-":
         if rotated.files:
@@ -227,23 +212,8 @@ def _stream_for(job, pivot):
 
 def _apply_streamed(job, stream, matrix, pivot, write, start):
     """:func:`apply_file` for a streamed input: the same record, the output written chunk by chunk."""
-    m = matrix
-    if needs_positions(pivot):
-        m = about_pivot(matrix, pivot_point(pivot, stream.extreme_positions()))
-    elif not isinstance(pivot, str):
-        m = about_pivot(matrix, pivot_point(pivot))
-    record = {
-        "input": job.input,
-        "output": job.output,
-        "format": job.input_format,
-        "output_format": job.output_format,
-        "mode": job.mode,
-        "path": "native",
-        "matrix": [[float(v) + 0.0 for v in row] for row in m],
-        "counts": dict(stream.counts),
-        "losses": [],
-        "written": [],
-    }
+    m = _pivoted(matrix, pivot, stream.extreme_positions)
+    record = _record(job, "native", m, stream.counts, [])
     if write and job.output is not None:
         destination = Path(job.output)
         with open_atomic(destination) as handle:
@@ -253,6 +223,29 @@ def _apply_streamed(job, stream, matrix, pivot, write, start):
         stream.write_rotated(None, m)
     record["seconds"] = time.perf_counter() - start
     return record, None
+
+
+def _pivoted(matrix, pivot, positions):
+    """``matrix`` about the pivot; ``positions()`` is read only when the pivot needs geometry."""
+    if isinstance(pivot, str) and pivot == "origin":
+        return matrix
+    return about_pivot(matrix, pivot_point(pivot, positions() if needs_positions(pivot) else None))
+
+
+def _record(job, path_kind, matrix, counts, losses):
+    """The JSON-ready record of one file (``written`` and ``seconds`` are filled in later)."""
+    return {
+        "input": job.input,
+        "output": job.output,
+        "format": job.input_format,
+        "output_format": job.output_format,
+        "mode": job.mode,
+        "path": path_kind,
+        "matrix": [[float(v) + 0.0 for v in row] for row in matrix],
+        "counts": dict(counts),
+        "losses": list(losses),
+        "written": [],
+    }
 
 
 def _module_for(job):
