@@ -179,3 +179,12 @@ def test_apply_render_writes_the_same_picture_as_render(tmp_path, gl):
     assert run("render", src, "-r", "y:90", "--pivot", "center", "-o", direct).code == 0
     assert picture.read_bytes() == direct.read_bytes()
     assert_one_error_line(run("apply", src, src, "-r", "y:90", "--out-dir", tmp_path / "d", "--render", picture), 2)
+
+
+def test_stdout_output_with_companions_warns(tmp_path):
+    (src,) = sample(tmp_path, "bracket.gltf")
+    result = run("apply", src, "-r", "x:90", "-o", "-")
+    assert result.code == 0, result.stderr
+    assert result.stderr.startswith("rotcli: warning:")
+    assert "bracket.bin" in result.stderr and "textures/checker.png" in result.stderr
+    assert b'"uri": "bracket.bin"' in result.stdout_bytes

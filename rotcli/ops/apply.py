@@ -186,6 +186,9 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True):
         if rotated.files:
             raise OutputError(f"{source.name}: the {job.output_format} output needs companion files ({', '.join(rotated.files)}), which standard output cannot carry; write to a file")
         data = rotated.data
+        if rotated.copies:
+            warnings.warn(f"{source.name}: the output on standard output refers to {', '.join(sorted(rotated.copies))}; "
+                          "keep those files beside wherever it is saved", RotcliWarning)
     elif write and job.output is not None:
         record["written"] = _write_outputs(job, source, rotated)
     record["seconds"] = time.perf_counter() - start
