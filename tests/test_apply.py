@@ -188,3 +188,22 @@ def test_stdout_output_with_companions_warns(tmp_path):
     assert result.stderr.startswith("rotcli: warning:")
     assert "bracket.bin" in result.stderr and "textures/checker.png" in result.stderr
     assert b'"uri": "bracket.bin"' in result.stdout_bytes
+
+
+def test_progress_bar_on_a_terminal_only(tmp_path):
+    import os
+    import pty
+    import subprocess
+    import sys
+
+    inputs = sample(tmp_path, "bracket.stl", "bracket_ascii.stl", "bracket.obj")
+    args = [sys.executable, "-m", "rotcli", "apply", *map(str, inputs), "-r", "x:90", "--out-dir", str(tmp_path / "o")]
+    leader, follower = pty.openpty()
+    done = subprocess.run(args, stderr=follower, stdout=subprocess.DEVNULL, timeout=120)
+    os.close(follower)
+    shown = os.read(leader, 65536).decode(errors="replace")
+    os.close(leader)
+    assert done.returncode == 0
+    assert "rotating" in shown and "100%" in shown
+    piped = subprocess.run(args, capture_output=True, timeout=120)
+    assert piped.returncode == 0 and piped.stderr == b""
