@@ -635,3 +635,22 @@ def build_glb(json_bytes, bin_chunk, extra_chunks=()):
 def data_uri(data):
     """A base64 ``data:`` URI for buffer bytes."""
     return "data:application/octet-stream;base64," + base64.b64encode(bytes(data)).decode("ascii")
+
+
+def undecodable(doc, prim, semantic, where):
+    """Why a primitive's ``semantic`` accessor cannot be read or rewritten, else ``None``."""
+    if "KHR_draco_mesh_compression" in (prim.get("extensions") or {}):
+        return f"{where} is Draco-compressed (KHR_draco_mesh_compression)"
+    acc = doc.items("accessors")[prim["attributes"][semantic]]
+    views = [acc.get("bufferView")] + [(acc.get("sparse") or {}).get(k, {}).get("bufferView") for k in ("indices", "values")]
+    for v in views:
+        if v is not None and "EXT_meshopt_compression" in (doc.items("bufferViews")[v].get("extensions") or {}):
+            return f"{where} is meshopt-compressed (EXT_meshopt_compression)"
+    return None
+
+
+def check_type(doc, acc, expected, where):
+    """Raise the document's InputError unless ``accessors[acc]`` has glTF type ``expected`` (``"VEC3"``…)."""
+    found = doc.items("accessors")[acc]["type"]
+    if found != expected:
+        raise doc.error(where, f"accessors[{acc}] has type {found}, expected {expected}")

@@ -1,0 +1,390 @@
+"""``--mode bake`` for glTF/GLB: rewrite vertex data so the world-space result equals node mode.
+
+A mesh drawn by a node with world matrix ``N`` gets the mesh-space transform
+``L = N^-1 M N``: POSITION takes all of ``L``, NORMAL its inverse transpose
+(renormalised only when ``L`` is not orthogonal), TANGENT xyz its 3x3 part
+(w kept), morph-target deltas the 3x3 part only. A mesh or accessor needed
+with several different ``L`` is duplicated; byte ranges shared by several
+accessors (writers that deduplicate buffers) are rotated once. Skins, animated
+transforms at or above geometry, GPU instancing and compressed or quantised
+data cannot be baked and raise :class:`rotcli.errors.InputError` suggesting
+``--mode node``.
+"""
+
+import copy
+import re
+import warnings
+
+import numpy as np
+
+from rotcli.errors import RotcliWarning
+from rotcli.formats import gltf_document as gd
+from rotcli.formats.byte_spans import Span, shared_ids
+
+_BAKED = ("POSITION", "NORMAL", "TANGENT")
+_NODE_HINT = "use --mode node, which keeps the data untouched"
+
+
+def _check_bakeable(doc, graph, instances):
+    """Raise InputError for what baking cannot reproduce; warn about unrotated cameras/lights."""
+    nodes = doc.items("nodes")
+    for n in instances:
+        if "skin" in nodes[n]:
+            raise doc.error(f"nodes[{n}]", f"the mesh is skinned (skins[{nodes[n]['skin']}]): "
+                            f"baking cannot rotate skinned geometry; {_NODE_HINT}")
+        if "EXT_mesh_gpu_instancing" in (nodes[n].get("extensions") or {}):
+            raise doc.error(f"nodes[{n}]", f"uses EXT_mesh_gpu_instancing, which baking cannot rotate; {_NODE_HINT}")
+    above = set()
+    for n in instances:
+        while n is not None and n not in above:
+            above.add(n)
+            n = graph.parent[n]
+    for a, anim in enumerate(doc.items("animations")):
+        for c, chan in enumerate(anim.get("channels", [])):
+            target = chan.get("target") or {}
+            node, path = target.get("node"), target.get("path")
+            pointer = ((target.get("extensions") or {}).get("KHR_animation_pointer") or {}).get("pointer", "")
+            match = re.match(r"/nodes/(\d+)/(translation|rotation|scale|matrix)$", pointer)
+            if match:
+                node, path = int(match.group(1)), match.group(2)
+            if node in above and path in ("translation", "rotation", "scale", "matrix"):
+                raise doc.error(f"animations[{a}].channels[{c}]", f"animates the {path} of nodes[{node}], "
+                                f"at or above geometry, so baked vertices would not match; {_NODE_HINT}")
+    for n in set(graph.descendants([r for roots in graph.wrapped_roots(doc) for r in roots])):
+        ext = nodes[n].get("extensions") or {}
+        if "camera" in nodes[n] or "KHR_lights_punctual" in ext:
+            warnings.warn(f"{doc.name}: nodes[{n}] holds a camera or light, which --mode bake does not rotate "
+                          "(only mesh data is baked)", RotcliWarning, stacklevel=3)
+
+
+def _transform(kind, local):
+    """(3x3 linear part, translation, renormalise) for one attribute kind under ``local``."""
+    lin = local[:3, :3]
+    orthogonal = np.allclose(lin @ lin.T, np.eye(3), rtol=0, atol=1e-12)
+    if kind in ("NORMAL", "d:NORMAL") and not orthogonal:
+        lin = np.linalg.inv(lin).T
+    shift = local[:3, 3] if kind == "POSITION" else np.zeros(3)
+    return lin, shift, kind in ("NORMAL", "TANGENT") and not orthogonal
+
+
+#: Rows per matrix product: m·3·3 stays under OpenBLAS's threading threshold
+#: (262,144), so it runs on one thread; its threads stall for k = 3 when other
+#: processes hold the cores (0.25 s instead of 0.006 s for 655k rows). Each
+#: element is the same kernel's dot product either way, so the bits are the same.
+_PRODUCT_ROWS = 16384
+
+
+def product(xyz, lin):
+    """``xyz @ lin.T`` computed in row blocks (float64).
+
+    Parameters
+    ----------
+    xyz : ndarray, shape (n, 3), float64
+    lin : ndarray, shape (3, 3), float64
+
+    Returns
+    -------
+    ndarray, shape (n, 3), float64
+    """
+    out = np.empty((len(xyz), 3))
+    for first in range(0, len(xyz), _PRODUCT_ROWS):
+        rows = slice(first, first + _PRODUCT_ROWS)
+        np.matmul(xyz[rows], lin.T, out=out[rows])
+    return out
+
+
+def _apply(values, kind, local):
+    """Transformed float32 values (count, ncomp) of one baked accessor (computed in float64)."""
+    lin, shift, renorm = _transform(kind, local)
+    out = values.astype(np.float64)
+    xyz = product(out[:, :3], lin) + shift
+    if renorm:
+        length = np.linalg.norm(xyz, axis=1, keepdims=True)
+        xyz = np.divide(xyz, length, out=xyz, where=length > 0)
+    out[:, :3] = xyz
+    return out.astype(np.float32)
+
+
+class _Baker:
+    """Rewrites the geometry of one document; see :func:`rotate`.
+
+    Each use of an accessor *claims* it with a requirement: ``("keep", None)`` or
+    ``(kind, key, L)`` (attribute kind, rounded matrix bytes, mesh-space matrix).
+    The first claim keeps the accessor index; a different later requirement gets
+    a duplicate in a new bufferView. Kept-but-rewritten accessors are rewritten in
+    place by :meth:`write_in_place` where their bytes are theirs alone.
+    """
+
+    def __init__(self, doc):
+        self.doc = doc
+        self.writable = {}
+        self.claims = {}
+        self.dups = {}
+        self.requests = {}
+        self.n_accessors = len(doc.items("accessors"))
+        self.n_views = len(doc.items("bufferViews"))
+
+    # -- buffers
+    def _bytes(self, b):
+        if b not in self.writable:
+            self.writable[b] = bytearray(self.doc.buffer(b))
+        return self.writable[b]
+
+    def _append(self, hint, data):
+        """Append ``data`` as a new bufferView (4-byte aligned); return its index."""
+        doc = self.doc
+        buffers = doc.json.setdefault("buffers", [])
+        if doc.container == "glb" and doc.bin_chunk is not None and buffers and "uri" not in buffers[0]:
+            b = 0
+        elif hint is not None:
+            b = hint
+        else:
+            b = len(buffers)
+            buffers.append({"byteLength": 0})
+            doc._data[b] = b""
+            if doc.container == "glb" and b == 0:
+                doc.bin_chunk = b""
+        buf = self._bytes(b)
+        buf.extend(b"\0" * (-len(buf) % 4))
+        offset = len(buf)
+        buf.extend(data)
+        buffers[b]["byteLength"] = len(buf)
+        views = doc.json.setdefault("bufferViews", [])
+        views.append({"buffer": b, "byteOffset": offset, "byteLength": len(data)})
+        return len(views) - 1
+
+    # -- claims
+    def claim(self, acc, req):
+        """The accessor index that serves requirement ``req`` for this use of accessor ``acc``."""
+        first = self.claims.setdefault(acc, req)
+        if first[:2] == req[:2]:
+            if req[0] != "keep":
+                self.requests[acc] = req
+            return acc
+        if req[0] == "keep":
+            return acc
+        if (acc, req[:2]) not in self.dups:
+            self.dups[(acc, req[:2])] = self._materialize(acc, req, new=True)
+        return self.dups[(acc, req[:2])]
+
+    def _materialize(self, acc, req, new):
+        """Write the transformed dense values of ``acc`` into a new bufferView."""
+        doc = self.doc
+        values = _apply(gd.read_accessor(doc, acc), req[0], req[2])
+        layout = gd.accessor_layout(doc, acc)
+        hint = layout["buffer"]
+        if hint is None and "sparse" in doc.items("accessors")[acc]:
+            hint = doc.items("bufferViews")[doc.items("accessors")[acc]["sparse"]["values"]["bufferView"]]["buffer"]
+        view = self._append(hint, values.tobytes())
+        old = doc.items("accessors")[acc]
+        doc.items("bufferViews")[view]["target"] = 34962  # ARRAY_BUFFER: vertex attribute data
+        entry = {k: v for k, v in old.items() if k not in ("sparse", "byteOffset")} if new else old
+        entry.pop("sparse", None)
+        entry.pop("byteOffset", None)
+        entry["bufferView"] = view
+        self._minmax(entry, req[0], values)
+        if new:
+            doc.json["accessors"].append(entry)
+            return len(doc.json["accessors"]) - 1
+        return acc
+
+    def _minmax(self, entry, kind, values):
+        """Refresh ``min``/``max`` (required for POSITION, optional elsewhere) from the new values."""
+        if ("min" in entry or "max" in entry) and not np.isfinite(values).all():
+            raise self.doc.error("", f"a {kind.removeprefix('d:')} accessor holds non-finite values (NaN/inf)")
+        for key, fn in (("min", np.min), ("max", np.max)):
+            if key in entry:
+                entry[key] = [gd.json_number(v) for v in fn(values, axis=0)]
+
+    # -- in-place rewriting
+    def _footprints(self, acc):
+        """Layouts of the byte regions an accessor's values occupy: (base, sparse values, sparse indices)."""
+        doc = self.doc
+        layout = gd.accessor_layout(doc, acc)
+        values = [layout] if layout["buffer"] is not None else []
+        parts = gd.sparse_parts(doc, acc)
+        others = []
+        if parts is not None:
+            values.append(parts[1])
+            ind = doc.items("accessors")[acc]["sparse"]["indices"]
+            iv = doc.items("bufferViews")[ind["bufferView"]]
+            n = parts[0].size * gd.COMPONENT_DTYPES[ind["componentType"]].itemsize
+            start = iv.get("byteOffset", 0) + ind.get("byteOffset", 0)
+            others.append({"buffer": iv["buffer"], "start": start, "stride": n, "elem": n, "count": 1})
+        return values, others
+
+    def write_in_place(self):
+        """Rewrite claimed accessors in their own bytes unless other data shares any of them.
+
+        Every byte range of every buffer holding a claimed accessor is labelled
+        with the class of the data stored there (one class = one byte layout +
+        one requirement, so aliased copies of identical bytes are rotated once);
+        a class whose bytes another class also uses is moved to a new bufferView.
+        The ranges are compared as strided intervals (:func:`rotcli.formats.byte_spans.shared_ids`), not
+        byte by byte, so the bookkeeping costs nothing per byte.
+        """
+        doc = self.doc
+        classes, members = {}, {}
+        for acc, req in self.requests.items():
+            values, _ = self._footprints(acc)
+            key = tuple((f["buffer"], f["start"], f["stride"], f["elem"], f["count"]) for f in values)
+            cid = classes.setdefault((key, req[:2]), len(classes))
+            members.setdefault(cid, []).append(acc)
+        held = {f["buffer"] for acc in self.requests for f in self._footprints(acc)[0]}
+        marks = []
+        fresh = iter(range(len(classes), 2**31 - 1))
+
+        def mark(cid, f):
+            if f["buffer"] in held:
+                marks.append(Span(f, cid))
+
+        for cid, accs in members.items():
+            values, others = self._footprints(accs[0])
+            for f in values:
+                mark(cid, f)
+            for f in others:
+                mark(next(fresh), f)
+        referenced = set()
+        for a in range(self.n_accessors):
+            acc = doc.items("accessors")[a]
+            referenced.add(acc.get("bufferView"))
+            sparse = acc.get("sparse") or {}
+            referenced.update(sparse.get(k, {}).get("bufferView") for k in ("indices", "values"))
+            if a in self.requests:
+                continue
+            values, others = self._footprints(a)
+            for f in values + others:
+                mark(next(fresh), f)
+        for v in range(self.n_views):
+            view = doc.items("bufferViews")[v]
+            if v not in referenced:
+                n = view["byteLength"]
+                mark(next(fresh), {"buffer": view["buffer"], "start": view.get("byteOffset", 0),
+                                   "stride": n, "elem": n, "count": 1})
+        conflicted = shared_ids(marks, len(classes))
+        for (_, _), cid in classes.items():
+            accs = members[cid]
+            req = self.requests[accs[0]]
+            shifted = req[0] == "POSITION" and np.any(req[2][:3, 3])
+            if cid in conflicted or ("bufferView" not in doc.items("accessors")[accs[0]] and shifted):
+                for a in accs:
+                    self._materialize(a, req, new=False)
+                continue
+            values = None
+            for f in self._footprints(accs[0])[0]:
+                values = _apply(gd.strided(doc.buffer(f["buffer"]), f), req[0], req[2])
+                gd.strided(self._bytes(f["buffer"]), f)[...] = values
+            if values is None or "sparse" in doc.items("accessors")[accs[0]]:
+                values = _apply(gd.read_accessor(doc, accs[0]), req[0], req[2])
+            for a in accs:
+                self._minmax(doc.items("accessors")[a], req[0], values)
+
+
+def bake(doc, graph, matrix):
+    """Bake ``matrix`` into the mesh data of ``doc``.
+
+    Returns
+    -------
+    dict of int to bytearray
+        The new content of each changed buffer, by buffer index.
+    """
+    nodes, meshes = doc.items("nodes"), doc.items("meshes")
+    reachable = set(graph.descendants([r for roots in graph.wrapped_roots(doc) for r in roots]))
+    instances = [n for n in range(len(nodes)) if "mesh" in nodes[n] and n in reachable]
+    _check_bakeable(doc, graph, instances)
+    groups = {}
+    for n, node in enumerate(nodes):
+        if "mesh" not in node:
+            continue
+        if n in reachable:
+            world = graph.world[n]
+            try:
+                singular = not abs(np.linalg.det(world[:3, :3])) >= 1e-300  # NaN counts as singular
+                local = None if singular else np.linalg.solve(world, matrix @ world)
+            except np.linalg.LinAlgError:
+                local = None
+            # local = W^-1 M W is a rotation (det 1) unless W is too close to singular to invert
+            if local is None or not np.isfinite(local).all() or abs(np.linalg.det(local[:3, :3]) - 1) > 1e-6:
+                raise doc.error(f"nodes[{n}]", f"world transform is singular (zero scale); cannot bake; {_NODE_HINT}")
+        else:
+            local = np.eye(4)
+        key = (np.round(local, 12) + 0.0).tobytes()
+        groups.setdefault(node["mesh"], {}).setdefault(key, (local, []))[1].append(n)
+    baker = _Baker(doc)
+    identity_key = np.eye(4).tobytes()
+    for m in sorted(groups):
+        for key, (local, _) in groups[m].items():
+            if key != identity_key:
+                for p, prim in enumerate(meshes[m]["primitives"]):
+                    for sem in _BAKED:
+                        if sem in (prim.get("attributes") or {}):
+                            _check_attribute(doc, prim, sem, f"meshes[{m}].primitives[{p}]")
+                    for t, target in enumerate(prim.get("targets", [])):
+                        for sem in _BAKED:
+                            if sem in target:
+                                _check_target(doc, target[sem], f"meshes[{m}].primitives[{p}].targets[{t}].{sem}")
+    _keep_claims(doc, baker, groups, identity_key)
+    for m in sorted(groups):
+        ordered = sorted(groups[m].items(), key=lambda kv: kv[0] != identity_key)
+        original = copy.deepcopy(meshes[m])
+        for g, (key, (local, users)) in enumerate(ordered):
+            if key == identity_key:
+                continue
+            mesh = meshes[m] if g == 0 else copy.deepcopy(original)
+            for prim in mesh["primitives"]:
+                attrs = prim.get("attributes") or {}
+                for sem in _BAKED:
+                    if sem in attrs:
+                        attrs[sem] = baker.claim(attrs[sem], (sem, key, local))
+                for target in prim.get("targets", []):
+                    for sem in _BAKED:
+                        if sem in target:
+                            target[sem] = baker.claim(target[sem], ("d:" + sem, key, local))
+            if g > 0:
+                meshes.append(mesh)
+                for n in users:
+                    nodes[n]["mesh"] = len(meshes) - 1
+    baker.write_in_place()
+    return baker.writable
+
+
+def _keep_claims(doc, baker, groups, identity_key):
+    """Claim, unchanged, every accessor that is used other than as a baked attribute."""
+    for m, mesh in enumerate(doc.items("meshes")):
+        keep_baked = m not in groups or identity_key in groups[m]
+        for prim in mesh["primitives"]:
+            for sem, a in (prim.get("attributes") or {}).items():
+                if sem not in _BAKED or keep_baked:
+                    baker.claim(a, ("keep", None))
+            if "indices" in prim:
+                baker.claim(prim["indices"], ("keep", None))
+            for target in prim.get("targets", []):
+                for sem, a in target.items():
+                    if sem not in _BAKED or keep_baked:
+                        baker.claim(a, ("keep", None))
+    for anim in doc.items("animations"):
+        for sampler in anim.get("samplers", []):
+            for key in ("input", "output"):
+                if isinstance(sampler.get(key), int):
+                    baker.claim(sampler[key], ("keep", None))
+    for skin in doc.items("skins"):
+        if isinstance(skin.get("inverseBindMatrices"), int):
+            baker.claim(skin["inverseBindMatrices"], ("keep", None))
+
+
+def _check_attribute(doc, prim, sem, where):
+    reason = gd.undecodable(doc, prim, sem, where)
+    if reason:
+        raise doc.error("", f"{reason}: baking needs the raw vertex data; {_NODE_HINT}")
+    _check_target(doc, prim["attributes"][sem], f"{where}.attributes.{sem}")
+
+
+def _check_target(doc, acc, where):
+    entry = doc.items("accessors")[acc]
+    gd.check_type(doc, acc, "VEC4" if where.endswith("attributes.TANGENT") else "VEC3", where)
+    if entry["componentType"] != gd.FLOAT:
+        raise doc.error(where, f"accessors[{acc}] is quantised (componentType {entry['componentType']}, "
+                        f"KHR_mesh_quantization): only FLOAT data can be baked; {_NODE_HINT}")
+    for ref in (entry.get("bufferView"), (entry.get("sparse") or {}).get("values", {}).get("bufferView")):
+        if ref is not None and "EXT_meshopt_compression" in (doc.items("bufferViews")[ref].get("extensions") or {}):
+            raise doc.error(where, f"accessors[{acc}] is meshopt-compressed (EXT_meshopt_compression); {_NODE_HINT}")
