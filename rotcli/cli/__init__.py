@@ -145,4 +145,4 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
         text = " ".join(str(message).split("\n"))
         click.echo(f"rotcli: warning: {text}", err=True)
     else:
-        warnings._showwarnmsg_impl(warnings.WarningMessage(message, category, filename, lineno, file, line))
+        (file or sys.stderr).write(warnings.formatwarning(message, category, filename, lineno, line))
