@@ -136,19 +136,25 @@ def test_file_that_shrinks_while_read_is_an_input_error(tmp_path):
         stream.write_rotated(None, np.eye(4))
 
 
-def test_peak_memory_is_bounded_by_the_chunk(tmp_path, monkeypatch):
-    monkeypatch.setattr(stl, "STREAM_RECORDS", 2000)
-    src = tmp_path / "in.stl"
-    _binary_stl(src, 60000)  # 3 MB
-    stream = stl.open_stream(src)
+def _traced_peak(stream, out_path):
+    """Peak traced memory (bytes) of a general rotation streamed into ``out_path``, then ``extreme_positions``."""
     matrix = np.eye(4)
     matrix[:3, :3] = [[0.6, -0.8, 0], [0.8, 0.6, 0], [0, 0, 1]]
-    with open(tmp_path / "out.stl", "wb") as out:
+    with open(out_path, "wb") as out:
         tracemalloc.start()
         stream.write_rotated(out, matrix)
         stream.extreme_positions()
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
+    return peak
+
+
+def test_peak_memory_is_bounded_by_the_chunk(tmp_path, monkeypatch):
+    monkeypatch.setattr(stl, "STREAM_RECORDS", 2000)
+    src = tmp_path / "in.stl"
+    _binary_stl(src, 60000)  # 3 MB
+    stream = stl.open_stream(src)
+    peak = _traced_peak(stream, tmp_path / "out.stl")
     assert peak < 1_000_000  # a whole-file path would hold several copies of 3 MB
     assert (tmp_path / "out.stl").stat().st_size == src.stat().st_size
 
@@ -194,3 +200,109 @@ def test_apply_streams_without_reading_the_file_whole(tmp_path, monkeypatch):
     result = run("apply", src, "-r", "x:90", "--pivot", "center", "-o", tmp_path / "o.stl", "--json")
     assert result.code == 0, result.stderr
     assert '"path": "native"' in result.stdout_bytes.decode()
+
+
+# ---------------------------------------------------------------- ASCII STL
+
+
+def _ascii_stl(path, facets, seed=0, eol=b"\n", bom=b"", middle=None):
+    """A regular ASCII STL of random facets (exponents, zeros, 17-digit numbers); ``middle`` replaces facet facets//2."""
+    rng = np.random.default_rng(seed)
+    numbers = rng.standard_normal((facets, 4, 3)) * 10.0 ** rng.integers(-7, 7, (facets, 4, 3))
+    numbers[rng.random(numbers.shape) < 0.1] = 0.0
+    out = [bom + b"solid streamed" + eol]
+    for index, facet in enumerate(numbers):
+        text = [repr(float(v)).encode() for v in facet.ravel()]
+        block = [b"  facet normal " + b" ".join(text[:3]), b"    outer loop"]
+        block += [b"      vertex " + b" ".join(text[k:k + 3]) for k in (3, 6, 9)]
+        block += [b"    endloop", b"  endfacet"]
+        if middle is not None and index == facets // 2:
+            block = middle
+        out.append(eol.join(block) + eol)
+    out.append(b"endsolid streamed" + eol)
+    data = b"".join(out)
+    path.write_bytes(data)
+    return data
+
+
+@pytest.mark.parametrize("variant", [{}, {"eol": b"\r\n"}, {"bom": b"\xef\xbb\xbf"}])
+@pytest.mark.parametrize("pivot", PIVOTS)
+@pytest.mark.parametrize("spec", sorted(SPECS))
+def test_ascii_streamed_equals_in_memory(tmp_path, monkeypatch, spec, pivot, variant):
+    # small pieces, so the file spans dozens of them
+    monkeypatch.setattr(stl._RegularAscii, "PIECE", 700)
+    src = tmp_path / "in.stl"
+    _ascii_stl(src, 120, **variant)
+    assert isinstance(stl.open_stream(src), stl.AsciiStream)
+    args = [*SPECS[spec], "--pivot", pivot]
+    want = _in_memory(tmp_path, src, args)
+    out = tmp_path / "out.stl"
+    result = run("apply", src, *args, "-o", out, "--json")
+    assert result.code == 0, result.stderr
+    assert '"faces": 120' in result.stdout_bytes.decode()
+    assert out.read_bytes() == want
+    if spec == "identity" and pivot == "origin":
+        assert want == src.read_bytes()
+
+
+@pytest.mark.parametrize("middle, message", [
+    ([b" facet normal 0 0 1", b"outer loop", b"vertex 1 2 3", b"vertex 4 5 6", b"vertex 7 8 9", b"endloop", b"endfacet"], None),
+    ([b"facet normal 0 0 1", b"outer loop", b"vertex 1 2", b"vertex 4 5 6", b"vertex 7 8 9", b"endloop", b"endfacet"],
+     "expected 3 numbers after 'vertex'"),
+    ([b"facet normal 0 0 1", b"outer loop", b"vertex 1 2 1e999", b"vertex 4 5 6", b"vertex 7 8 9", b"endloop", b"endfacet"],
+     "out of float64 range"),
+    ([b"facet normal 0 0 1", b"outer loop", b"vertex 1 2 3", b"vertex 4 5 6", b"endloop", b"endfacet"],
+     "expected 'vertex', got 'endloop'"),
+])
+def test_ascii_irregular_piece_gives_the_in_memory_result(tmp_path, monkeypatch, middle, message):
+    monkeypatch.setattr(stl._RegularAscii, "PIECE", 500)
+    src = tmp_path / "in.stl"
+    data = _ascii_stl(src, 60, middle=middle)
+    assert isinstance(stl.open_stream(src), stl.AsciiStream)  # its first and last facets are regular
+    memory = run("apply", "-", "--from", "stl", "-r", "x:30", "-o", "-", input=data)
+    out = tmp_path / "out" / "o.stl"
+    result = run("apply", src, "-r", "x:30", "-o", out)
+    if message is None:
+        assert result.code == 0, result.stderr
+        assert out.read_bytes() == memory.stdout_bytes
+    else:
+        assert_one_error_line(result, 3)
+        assert message in result.stderr
+        assert memory.stderr == result.stderr.replace(str(src), "<stdin>")
+        assert os.listdir(out.parent) == []
+
+
+def test_ascii_file_that_shrinks_while_read_takes_the_general_path(tmp_path):
+    src = tmp_path / "in.stl"
+    data = _ascii_stl(src, 100)
+    stream = stl.open_stream(src)
+    src.write_bytes(data[:len(data) // 2])
+    with pytest.raises(InputError, match="ends inside the facet|expected"):
+        stream.write_rotated(None, np.eye(4))
+
+
+def test_ascii_peak_memory_is_bounded_by_the_piece(tmp_path, monkeypatch):
+    monkeypatch.setattr(stl._RegularAscii, "PIECE", 1 << 16)
+    src = tmp_path / "in.stl"
+    _ascii_stl(src, 12000)  # about 3.5 MB
+    stream = stl.open_stream(src)
+    peak = _traced_peak(stream, tmp_path / "out.stl")
+    assert src.stat().st_size > 3_000_000
+    assert peak < 1_500_000  # the in-memory path holds the text and several copies of it
+    assert stream.counts == {"vertices": 36000, "faces": 12000}
+
+
+def test_apply_streams_ascii_without_reading_the_file_whole(tmp_path, monkeypatch):
+    import rotcli.formats
+    import rotcli.ops.apply as apply_module
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the streamed path must not read the whole file")
+
+    monkeypatch.setattr(apply_module, "read_source", refuse)
+    monkeypatch.setattr(rotcli.formats, "read_source", refuse)
+    src = tmp_path / "in.stl"
+    _ascii_stl(src, 40)
+    result = run("apply", src, "-r", "x:37", "--pivot", "center", "-o", tmp_path / "o.stl", "--json")
+    assert result.code == 0, result.stderr
+    assert '"faces": 40' in result.stdout_bytes.decode()

@@ -19,17 +19,18 @@ Interface of a native format module
     the main output (``"-"`` for stdout), used to name new companion files.
 
 Optional, for formats that can be rotated without holding the file in memory
-(binary STL):
+(STL):
 
 ``open_stream(path) -> stream or None``
-    Look at a file on disk (its size and header only) and return a stream
-    when it can be rotated chunk by chunk, else ``None`` (the caller then takes
+    Look at a file on disk (its size and a few kilobytes) and return a stream
+    when it can be rotated piece by piece, else ``None`` (the caller then takes
     the in-memory path, which also reports malformed input). A stream has
-    ``counts`` (as ``RotatedFile.counts``), ``extreme_positions()`` (an
-    ``(k, 3)`` float64 array whose bounding box is that of all world positions,
-    for ``--pivot center``) and ``write_rotated(handle, matrix)`` (write the
-    rotated file to a binary handle, or only check it when ``handle`` is
-    ``None``), producing the same bytes and errors as ``rotate``.
+    ``extreme_positions()`` (an ``(k, 3)`` float64 array whose bounding box is
+    that of all world positions, for ``--pivot center``),
+    ``write_rotated(handle, matrix)`` (write the rotated file to a seekable
+    binary handle, or only check it when ``handle`` is ``None``), producing
+    the same bytes and errors as ``rotate``, and ``counts`` (as
+    ``RotatedFile.counts``, valid after ``write_rotated``).
 
 Library code here never prints: problems are :class:`rotcli.errors.InputError`
 (malformed/unsupported input, exit 3), notes and losses are

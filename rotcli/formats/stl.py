@@ -27,13 +27,16 @@ ASCII
     InputError naming the line.
 
 Streaming
-    :func:`open_stream` / :class:`BinaryStream` rotate a binary STL file into
-    another file :data:`STREAM_RECORDS` facets at a time, so memory stays flat
-    whatever the file size; the bytes and the checks are those of
-    :func:`rotate`. Exact right-angle turns take a float32 permutation that
-    gives the same bytes as the float64 product (see :func:`_rotate_records`).
+    :func:`open_stream` rotates a file on disk into another file without
+    holding it in memory: :class:`BinaryStream` :data:`STREAM_RECORDS` facets
+    at a time, :class:`AsciiStream` (a regular ASCII layout, most exporters'
+    output) about a megabyte of text at a time. Memory stays flat whatever the
+    file size; the bytes and the checks are those of :func:`rotate`. Exact
+    right-angle turns of binary records take a float32 permutation that gives
+    the same bytes as the float64 product (see :func:`_rotate_records`).
 """
 
+import io
 import os
 import re
 
@@ -159,56 +162,86 @@ def _ascii(source, start):
     return _RegularAscii.parse(source, start) or _Ascii(source, start)
 
 
+class _Irregular(Exception):
+    """A piece of an ASCII STL that does not follow the layout of its first facets."""
+
+
 class _RegularAscii:
     """An ASCII STL whose text between numbers repeats facet after facet (most exporters' output).
 
     Such a file is ``head, n, S1, v, S2, v, S2', v, (S3, n, S1, v, S2, v, S2', v)…, tail``
     where each ``n``/``v`` is three numbers separated by single spaces and the
     separators ``S…`` (keywords, indentation, line ends) are byte-identical in
-    every facet. It is read without per-line work: the separators are found
-    in the first facets, checked to occur in exactly that order everywhere
-    (with exactly two spaces per number line), and the numbers between them
-    are parsed in C (:func:`rotcli.formats.textnum.parse_joined`). The checks of
-    :class:`_Ascii` hold for the whole file because they hold for the same
-    layout with 2 and with 3 facets (every count they make grows linearly
-    with the facets). :meth:`parse` returns ``None`` for any other file, which
-    then takes the general path (and its error messages).
+    every facet. The layout (head, separators, tail) is found in the first and
+    the last :data:`PROBE` bytes; the facets between them are read, checked,
+    rotated and written in pieces of about :data:`PIECE` bytes, without
+    per-line work: each piece must hold the separators in exactly that order
+    (with exactly two spaces per number line), and its numbers are parsed in C
+    (:func:`rotcli.formats.textnum.parse_joined`). The checks of :class:`_Ascii`
+    hold for the whole file because they hold for the same layout with 2 and
+    with 3 facets (every count they make grows linearly with the facets). A
+    file or piece that is not regular raises :class:`_Irregular` inside, and
+    the caller takes the general path (and its error messages).
 
     Attributes
     ----------
+    prefix : bytes
+        A byte-order mark, kept as it is.
+    head, tail : bytes
+        The text before the first number and after the last one.
+    seps : tuple of 4 bytes
+        ``S1, S2, S2', S3``.
+    solids : int
     values : ndarray, shape (4 * facets, 3), float64
-    facets, solids : int
+        Only after :meth:`parse` (the in-memory path).
+    facets : int
+        After :meth:`parse` or a streamed pass.
     """
 
     #: Bytes searched for the first facets and for the last one.
     PROBE = 1 << 16
+    #: Text handled at a time: small enough to stay in the CPU caches and to
+    #: keep memory flat (whole-text passes over a 392 MB file spent more time
+    #: in page faults than in parsing).
+    PIECE = 1 << 20
+
+    def __init__(self, prefix, head, seps, tail):
+        self.prefix, self.head, self.seps, self.tail = prefix, head, seps, tail
+        s1, s2, s2b, s3 = seps
+        self._marks = {s3: b"\x04", s1: b"\x01", s2: b"\x02", s2b: b"\x03" if s2b != s2 else b"\x02"}
+        self._pattern = b"  \x01  \x02  " + self._marks[s2b] + b"  \x04"
+        self._after = [b" ", b" ", b"\x01", b" ", b" ", b"\x02", b" ", b" ", self._marks[s2b], b" ", b" ", b"\x04"]
+        self.solids = self.facets = 0
 
     @classmethod
-    def parse(cls, source, start):
-        data = source.data
-        text = data[start:] if start else data
-        for marker in (b"\x01", b"\x02", b"\x03", b"\x04"):
-            if marker in text:
-                return None
-        first = []
-        for match in _NUMBER_LINE.finditer(text[:cls.PROBE]):
-            first.append(match)
-            if len(first) == 5:
+    def detect(cls, prefix, first, last, last_from):
+        """The layout of an ASCII STL's text from its first and last bytes, or ``None``.
+
+        Parameters
+        ----------
+        prefix : bytes
+            The byte-order mark before the text, or ``b""``.
+        first : bytes
+            The text's first :data:`PROBE` bytes (or all of it).
+        last : bytes
+            The text from ``last_from`` to its end (at most :data:`PROBE` bytes).
+        last_from : int
+            Where ``last`` starts in the text.
+        """
+        matches = []
+        for match in _NUMBER_LINE.finditer(first):
+            matches.append(match)
+            if len(matches) == 5:
                 break
-        tail_from = max(0, len(text) - cls.PROBE)
-        if tail_from:
-            tail_from = text.find(b"\n", tail_from) + 1
-        last = None
-        for last in _NUMBER_LINE.finditer(text, tail_from):
+        tail_from = last.find(b"\n") + 1 if last_from else 0
+        final = None
+        for final in _NUMBER_LINE.finditer(last, tail_from):
             pass
-        if len(first) < 5 or last is None or any(m[3] != b" " or m[5] != b" " for m in first + [last]):
+        if len(matches) < 5 or final is None or any(m[3] != b" " or m[5] != b" " for m in matches + [final]):
             return None
-        head = text[:first[0].start(2)]
-        s1, s2, s2b, s3 = (text[a.end(6):b.start(2)] for a, b in zip(first, first[1:]))
-        tail = text[last.end(6):]
-        self = cls()
-        self.prefix, self.head, self.tail, self.seps = data[:start], head, tail, (s1, s2, s2b, s3)
-        if not self._read(text[len(head):len(text) - len(tail)]):
+        seps = tuple(first[a.end(6):b.start(2)] for a, b in zip(matches, matches[1:]))
+        self = cls(prefix, first[:matches[0].start(2)], seps, last[final.end(6):])
+        if len(self._marks) != 4 - (seps[2] == seps[1]) or any(m in s for s in seps for m in _MARKS):
             return None
         # the general checks, on the same layout with 2 and with 3 facets
         from rotcli.formats import Source
@@ -216,7 +249,7 @@ class _RegularAscii:
         counts = []
         for n in (2, 3):
             try:
-                skeleton = _Ascii(Source(self.prefix + self._skeleton(n), source.path, "stl"), start)
+                skeleton = _Ascii(Source(prefix + self._skeleton(n), None, "stl"), len(prefix))
             except InputError:
                 return None
             counts.append((skeleton.facets, skeleton.solids))
@@ -225,25 +258,93 @@ class _RegularAscii:
         self.solids = counts[0][1]
         return self
 
-    def _read(self, body):
-        """Check the body's layout and parse its numbers; False when it is not regular."""
-        s1, s2, s2b, s3 = self.seps
-        marks = {s3: b"\x04", s1: b"\x01", s2: b"\x02", s2b: b"\x03" if s2b != s2 else b"\x02"}
-        if len(marks) != 4 - (s2b == s2):
-            return False
-        for sep in sorted(marks, key=len, reverse=True):
-            body = body.replace(sep, marks[sep])
+    @classmethod
+    def parse(cls, source, start):
+        """The whole file read from memory, or ``None`` when it is not regular."""
+        data = source.data
+        length = len(data) - start
+        last_from = max(0, length - cls.PROBE)
+        self = cls.detect(data[:start], data[start:start + cls.PROBE], data[start + last_from:], last_from)
+        if self is None:
+            return None
+        handle = io.BytesIO(data)
+        handle.seek(start + len(self.head))
+        pieces = []
+        try:
+            for body in self.pieces(handle, length):
+                pieces.append(self._parse(body))
+        except _Irregular:
+            return None
+        self.values = np.concatenate(pieces)
+        self._piece_facets = [len(p) // 4 for p in pieces]
+        self.facets = sum(self._piece_facets)
+        return self
+
+    def pieces(self, handle, length):
+        """Yield the text of the facets in pieces of whole facets, without the S3 between pieces.
+
+        Parameters
+        ----------
+        handle : binary file object
+            Positioned just after the head.
+        length : int
+            Length of the text (head to tail included).
+
+        Raises
+        ------
+        _Irregular
+            The file is shorter than ``length``, does not end in the tail, or
+            runs :data:`PIECE` × 4 bytes without an S3.
+        """
+        remaining = length - len(self.head) - len(self.tail)
+        s3 = self.seps[3]
+        carry = b""
+        while remaining > 0:
+            block = handle.read(min(self.PIECE, remaining))
+            if not block:
+                raise _Irregular
+            remaining -= len(block)
+            text = carry + block if carry else block
+            if not remaining:
+                carry = text
+                break
+            cut = text.rfind(s3)
+            if cut < 0:
+                if len(text) > 4 * self.PIECE:
+                    raise _Irregular
+                carry = text
+                continue
+            yield text[:cut]
+            carry = text[cut + len(s3):]
+        if remaining < 0 or handle.read(len(self.tail) + 1) != self.tail:
+            raise _Irregular
+        yield carry
+
+    def _parse(self, body):
+        """The numbers of one piece, shape (4 * facets, 3); raises :class:`_Irregular`."""
+        if any(mark in body for mark in _MARKS):
+            raise _Irregular
+        for sep in sorted(self._marks, key=len, reverse=True):
+            body = body.replace(sep, self._marks[sep])
         # what is left without the number characters: the spaces and marks, in facet order
         layout = body.translate(None, b"0123456789.+-eE")
         facets = (len(layout) + 1) // 12
-        pattern = b"  \x01  \x02  " + marks[s2b] + b"  \x04"
-        if facets < 2 or layout != (pattern * facets)[:-1]:
-            return False
+        if facets < 1 or layout != (self._pattern * facets)[:-1]:
+            raise _Irregular
         values = parse_joined(body.translate(_TO_COMMAS))
         if values is None or values.size != 12 * facets or not np.isfinite(values).all():
-            return False
-        self.values, self.facets = values.reshape(-1, 3), facets
-        return True
+            raise _Irregular
+        return values.reshape(-1, 3)
+
+    def _text(self, values, matrix):
+        """The text of one piece with its numbers rotated (``values`` as :meth:`_parse` returns them)."""
+        out = _transform(values.reshape(-1, 4, 3), matrix).reshape(-1, 12)
+        body = format_grid(out, self._after)
+        s1, s2, s2b, s3 = self.seps
+        for mark, sep in ((b"\x01", s1), (b"\x02", s2), (b"\x03", s2b), (b"\x04", s3)):
+            if mark in self._after:
+                body = body.replace(mark, sep)
+        return body
 
     def _skeleton(self, facets):
         s1, s2, s2b, s3 = self.seps
@@ -251,15 +352,50 @@ class _RegularAscii:
         return self.head + s3.join([one] * facets) + self.tail
 
     def rewrite(self, matrix):
-        """The file with every normal and vertex rotated (bytes)."""
-        out = _transform(self.values.reshape(-1, 4, 3), matrix).reshape(-1, 12)
-        s1, s2, s2b, s3 = self.seps
-        third = b"\x02" if s2b == s2 else b"\x03"
-        body = format_grid(out, [b" ", b" ", b"\x01", b" ", b" ", b"\x02", b" ", b" ", third, b" ", b" ", b"\x04"])
-        for mark, sep in ((b"\x01", s1), (b"\x02", s2), (b"\x03", s2b), (b"\x04", s3)):
-            if mark != b"\x03" or third == b"\x03":
-                body = body.replace(mark, sep)
-        return b"".join((self.prefix, self.head, body, self.tail))
+        """The file (read by :meth:`parse`) with every normal and vertex rotated (bytes)."""
+        out, first = [], 0
+        for facets in self._piece_facets:
+            out.append(self._text(self.values[4 * first:4 * (first + facets)], matrix))
+            first += facets
+        return b"".join((self.prefix, self.head, self.seps[3].join(out), self.tail))
+
+    def stream(self, handle, length, out, matrix):
+        """Rotate the file from ``handle`` (just after the head) into ``out`` piece by piece.
+
+        ``out`` is a binary file object or ``None`` (only check). The identity
+        writes the input text unchanged. Sets :attr:`facets`.
+
+        Raises
+        ------
+        _Irregular
+            Bytes already written to ``out`` are then garbage.
+        """
+        identity = np.array_equal(matrix, np.eye(4))
+        facets = 0
+        if out is not None:
+            out.write(self.prefix + self.head)
+        for k, body in enumerate(self.pieces(handle, length)):
+            values = self._parse(body)
+            facets += len(values) // 4
+            if out is not None:
+                if k:
+                    out.write(self.seps[3])
+                out.write(body if identity else self._text(values, matrix))
+        if out is not None:
+            out.write(self.tail)
+        self.facets = facets
+
+    def extremes(self, handle, length):
+        """Per-axis minima and maxima of the vertices of each piece, shape (2 * pieces, 3)."""
+        rows = []
+        for body in self.pieces(handle, length):
+            vertices = self._parse(body).reshape(-1, 4, 3)[:, 1:, :].reshape(-1, 3)
+            rows += [vertices.min(axis=0), vertices.max(axis=0)]
+        return np.array(rows, dtype=np.float64).reshape(-1, 3)
+
+
+#: Bytes that stand for separators while a piece is parsed or written.
+_MARKS = (b"\x01", b"\x02", b"\x03", b"\x04")
 
 
 #: Spaces and separator marks to commas, for :func:`rotcli.formats.textnum.parse_joined`.
@@ -517,7 +653,7 @@ def rotate(source, matrix, *, mode, output_name):
     return RotatedFile(data=data, counts={"vertices": 3 * facets, "faces": facets})
 
 
-# ---------------------------------------------------------------- streaming (binary files on disk)
+# ---------------------------------------------------------------- streaming (files on disk)
 
 #: Facet records read, rotated and written at a time by :class:`BinaryStream`:
 #: 6.5 MB of file and about 40 MB of float64 working arrays, so peak memory
@@ -526,12 +662,14 @@ STREAM_RECORDS = 1 << 17
 
 
 def open_stream(path):
-    """A binary STL on disk that can be rotated chunk by chunk, or ``None``.
+    """A file on disk that can be rotated piece by piece, or ``None``.
 
-    Only the size and the 84-byte header are read. ``None`` means the file must
-    go the in-memory way (:func:`rotate`), which also reports why a file is not
-    an STL: an ASCII STL, a size that does not match the facet count, or a file
-    that cannot be opened.
+    Binary STL: only the size and the 84-byte header are read. ASCII STL: the
+    first and last :data:`_RegularAscii.PROBE` bytes, which must show a
+    regular layout. ``None`` means the file must go the in-memory way
+    (:func:`rotate`), which also reports why a file is not an STL: a size that
+    does not match the facet count, a malformed ASCII STL, or a file that
+    cannot be opened.
 
     Parameters
     ----------
@@ -539,21 +677,93 @@ def open_stream(path):
 
     Returns
     -------
-    BinaryStream or None
+    BinaryStream or AsciiStream or None
     """
     try:
         with open(path, "rb") as handle:
             size = os.fstat(handle.fileno()).st_size
-            head = handle.read(HEADER_BYTES + 4)
+            head = handle.read(max(HEADER_BYTES + 4, _RegularAscii.PROBE + len(_BOM)))
+            if len(head) >= HEADER_BYTES + 4:
+                count = int.from_bytes(head[HEADER_BYTES:HEADER_BYTES + 4], "little")
+                if 0 <= size - (HEADER_BYTES + 4 + RECORD_BYTES * count) < RECORD_BYTES:
+                    return BinaryStream(path, count, size)
+            start = len(_BOM) if head.startswith(_BOM) else 0
+            if head[start:].lstrip()[:5].lower() != b"solid":
+                return None
+            length = size - start
+            last_from = max(0, length - _RegularAscii.PROBE)
+            handle.seek(start + last_from)
+            last = handle.read()
     except OSError:
         return None
-    if len(head) < HEADER_BYTES + 4:
-        return None
-    count = int.from_bytes(head[HEADER_BYTES:], "little")
-    extra = size - (HEADER_BYTES + 4 + RECORD_BYTES * count)
-    if not 0 <= extra < RECORD_BYTES:
-        return None
-    return BinaryStream(path, count, size)
+    first = head[start:start + _RegularAscii.PROBE]
+    layout = _RegularAscii.detect(head[:start], first, last, last_from)
+    return AsciiStream(path, layout, start, length) if layout is not None else None
+
+
+class AsciiStream:
+    """A regular ASCII STL file (see :class:`_RegularAscii`) rotated piece by piece.
+
+    Produces the same bytes and errors as :func:`rotate` on the whole file: a
+    piece that is not regular (or a file that changed since
+    :func:`open_stream`) makes it start over on the in-memory path.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+    name : str
+    counts : dict
+        ``vertices`` (3 per facet) and ``faces``, known after a pass
+        (:meth:`write_rotated` or :meth:`extreme_positions`).
+    """
+
+    def __init__(self, path, layout, start, length):
+        from pathlib import Path
+
+        self.path = Path(path)
+        self.name = str(self.path)
+        self._layout, self._start, self._length = layout, start, length
+        self.counts = {}
+
+    def _open(self):
+        handle = open(self.path, "rb")
+        handle.seek(self._start + len(self._layout.head))
+        return handle
+
+    def _source(self):
+        from rotcli.formats import read_source
+
+        return read_source(self.path, "stl")
+
+    def extreme_positions(self):
+        """Per-axis minima and maxima of the vertices of each piece, shape (2 * pieces, 3), float64."""
+        try:
+            with self._open() as handle:
+                return self._layout.extremes(handle, self._length)
+        except _Irregular:
+            return world_positions(self._source())
+
+    def write_rotated(self, out, matrix):
+        """Rotate the file into ``out`` (a binary file object, or ``None`` to only check).
+
+        Raises
+        ------
+        InputError
+            As :func:`rotate`. Bytes already written to ``out`` are then
+            garbage; the caller discards them (atomic writes).
+        """
+        try:
+            with self._open() as handle:
+                self._layout.stream(handle, self._length, out, matrix)
+            facets = self._layout.facets
+        except _Irregular:
+            rotated = rotate(self._source(), matrix, mode="bake", output_name="")
+            if out is not None:
+                out.seek(0)
+                out.truncate()
+                out.write(rotated.data)
+            facets = rotated.counts["faces"]
+        self.counts = {"vertices": 3 * facets, "faces": facets}
 
 
 class BinaryStream:

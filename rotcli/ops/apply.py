@@ -199,7 +199,7 @@ def _stream_for(job, pivot):
     """The format module's stream of a file that can be rotated without holding it, or ``None``.
 
     Streaming applies to a file input rotated into a file (or a dry run) of the
-    same format whose module offers ``open_stream`` (binary STL); standard
+    same format whose module offers ``open_stream`` (STL); standard
     input and output, ``--pivot centroid`` (it needs every distinct vertex at
     once) and everything else take the in-memory path, which also reports
     every malformed input.
@@ -216,14 +216,16 @@ def _stream_for(job, pivot):
 def _apply_streamed(job, stream, matrix, pivot, write, start):
     """:func:`apply_file` for a streamed input: the same record, the output written chunk by chunk."""
     m = _pivoted(matrix, pivot, stream.extreme_positions)
-    record = _record(job, "native", m, stream.counts, [])
+    written = []
     if write and job.output is not None:
         destination = Path(job.output)
         with open_atomic(destination) as handle:
             stream.write_rotated(handle, m)
-        record["written"] = [str(destination)]
+        written = [str(destination)]
     else:
         stream.write_rotated(None, m)
+    record = _record(job, "native", m, stream.counts, [])
+    record["written"] = written
     record["seconds"] = time.perf_counter() - start
     return record, None
 
