@@ -11,14 +11,18 @@ OUT    ?= build/demo
 
 FUZZ_SECONDS ?= 600
 
+# editable_mode=compat: a plain path entry instead of setuptools' import hook,
+# which cost every rotcli start 10 ms that an installed rotcli does not pay
+# (falls back to the default mode on a setuptools that has dropped compat)
+EDITABLE := --config-settings editable_mode=compat
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e .
+	$(PY) -m pip install -q -e . $(EDITABLE) 2>/dev/null || $(PY) -m pip install -q -e .
 	touch $@
 
 $(VENV)/.test-installed: $(VENV)/.installed pyproject.toml
-	$(PY) -m pip install -q -e '.[test]'
+	$(PY) -m pip install -q -e '.[test]' $(EDITABLE) 2>/dev/null || $(PY) -m pip install -q -e '.[test]'
 	touch $@
 
 node_modules/.installed: package.json package-lock.json

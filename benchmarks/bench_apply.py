@@ -12,7 +12,8 @@ Rows (see benchmarks/README.md):
 
 * ``rotcli apply IN -r x:90 -o OUT`` per format (binary STL, ASCII STL, OBJ
   with normals, GLB in ``--mode node`` and ``--mode bake``), the rotcli next to
-  ``sys.executable``;
+  ``sys.executable``, and binary STL once more with ``--fsync`` (what the
+  flush to disk costs; the other rows, like the bounds and peers, do not flush);
 * raw numpy lower bounds (read, one float32 matmul on a contiguous copy,
   write; BLAS on one thread) for binary STL and GLB bake, as small inline
   scripts;
@@ -216,6 +217,8 @@ def build_cases(groups, level, big_level, work):
             suffix = f" --mode {mode}" if mode else ""
             add(kind, f"{kind}:rotcli{'-' + mode if mode else ''}", f"rotcli apply{suffix}", argv, dst)
         if kind == "stl":
+            argv = [rotcli, "apply", str(src), "-r", "x:90", "-o", str(dst), "--fsync"]
+            add(kind, "stl:rotcli-fsync", "rotcli apply --fsync", argv, dst)
             add(kind, "stl:numpy", "raw numpy bound", [py, "-c", NUMPY_STL, str(src), str(dst)], dst)
         if kind == "glb":
             add(kind, "glb:numpy", "raw numpy bake bound", [py, "-c", NUMPY_GLB, str(src), str(dst)], dst)

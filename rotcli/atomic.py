@@ -3,17 +3,20 @@
 On any error the destination keeps its old content (or stays absent) and no
 temporary file remains. A SIGKILL between the write and the rename can leave a
 ``.rotcli-*.tmp`` file, never a half-written destination.
+
+Durability against power loss is opt-in (``durable=True``: ``fsync`` before the
+rename), as in ``gzip --synchronous``: it is not needed for the guarantees above
+(the page cache outlives the process) and it made up most of the time of
+small files and a sixth of a large binary STL's.
 """
 
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 from rotcli.errors import OutputError
 
 
-def write_atomic(path, data):
+def write_atomic(path, data, *, durable=False):
     """Write ``data`` to ``path`` atomically, creating missing parent folders.
 
     Parameters
@@ -22,17 +25,19 @@ def write_atomic(path, data):
         The destination file.
     data : bytes or bytes-like
         The complete new content.
+    durable : bool
+        ``fsync`` the file before renaming it into place.
 
     Raises
     ------
     OutputError
         When the folder cannot be created or the file cannot be written.
     """
-    with _temporary_beside(path) as handle:
+    with _temporary_beside(path, durable) as handle:
         handle.write(data)
 
 
-def open_atomic(path):
+def open_atomic(path, *, durable=False):
     """A context manager yielding a binary handle whose content replaces ``path`` on success.
 
     For output written piece by piece (streamed rotation). Same guarantees as
@@ -43,36 +48,41 @@ def open_atomic(path):
     ----------
     path : str or os.PathLike
         The destination file; missing parent folders are created.
+    durable : bool
+        ``fsync`` the file before renaming it into place.
 
     Raises
     ------
     OutputError
         When the folder cannot be created or the file cannot be written.
     """
-    return _temporary_beside(path)
+    return _temporary_beside(path, durable)
 
 
-def copy_atomic(source, path):
-    """Copy the file ``source`` to ``path`` atomically (same guarantees as :func:`write_atomic`)."""
+def copy_atomic(source, path, *, durable=False):
+    """Copy the file ``source`` to ``path`` atomically (same guarantees and options as :func:`write_atomic`)."""
     try:
         src = open(source, "rb")
     except OSError as exc:
         raise OutputError(f"cannot read {source}: {exc.strerror or exc}") from exc
-    with src, _temporary_beside(path) as handle:
+    import shutil
+
+    with src, _temporary_beside(path, durable) as handle:
         shutil.copyfileobj(src, handle, 1 << 20)
 
 
 class _temporary_beside:
     """Context manager yielding a binary handle whose content replaces ``path`` on success."""
 
-    def __init__(self, path):
+    def __init__(self, path, durable):
         self.path = Path(path)
+        self.durable = durable
 
     def __enter__(self):
         folder = self.path.parent
         try:
             folder.mkdir(parents=True, exist_ok=True)
-            fd, self.tmp = tempfile.mkstemp(prefix=".rotcli-", suffix=".tmp", dir=folder)
+            fd, self.tmp = _create_temporary(folder)
         except OSError as exc:
             raise OutputError(f"cannot write {self.path}: {exc.strerror or exc}") from exc
         self.handle = os.fdopen(fd, "wb")
@@ -82,7 +92,8 @@ class _temporary_beside:
         try:
             if exc_type is None:
                 self.handle.flush()
-                os.fsync(self.handle.fileno())
+                if self.durable:
+                    os.fsync(self.handle.fileno())
             self.handle.close()
             if exc_type is None:
                 _keep_mode(self.path, self.tmp)
@@ -98,6 +109,22 @@ class _temporary_beside:
         if isinstance(exc, OSError):
             raise OutputError(f"cannot write {self.path}: {exc.strerror or exc}") from exc
         return False
+
+
+def _create_temporary(folder):
+    """Create ``folder/.rotcli-XXXXXXXXXXXX.tmp`` exclusively (mode 0600); return ``(fd, path)``.
+
+    What ``tempfile.mkstemp`` does, without importing ``tempfile`` (and
+    ``random``, ``shutil``) on every start.
+    """
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
+    for _ in range(100):
+        path = os.path.join(folder, f".rotcli-{os.urandom(6).hex()}.tmp")
+        try:
+            return os.open(path, flags, 0o600), path
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no unused temporary name in {folder}")
 
 
 def _keep_mode(path, tmp):

@@ -1,9 +1,12 @@
 """Atomic writes: the destination is the old file or the complete new one, never a temp file."""
 
+import json
 import os
+from pathlib import Path
 
 import pytest
 
+from rotcli import atomic
 from rotcli.atomic import copy_atomic, write_atomic
 from rotcli.errors import OutputError
 
@@ -66,3 +69,39 @@ def test_copy_atomic(tmp_path):
     with pytest.raises(OutputError):
         copy_atomic(tmp_path / "missing.png", tmp_path / "out" / "x.png")
     assert leftovers(tmp_path / "out") == []
+
+
+def _count_fsyncs(monkeypatch):
+    calls = []
+    real = os.fsync
+    monkeypatch.setattr(atomic.os, "fsync", lambda fd: (calls.append(fd), real(fd))[1])
+    return calls
+
+
+def test_fsync_only_when_durable(tmp_path, monkeypatch):
+    calls = _count_fsyncs(monkeypatch)
+    atomic.write_atomic(tmp_path / "a", b"x")
+    atomic.copy_atomic(tmp_path / "a", tmp_path / "b")
+    with atomic.open_atomic(tmp_path / "c") as handle:
+        handle.write(b"y")
+    assert calls == []
+    atomic.write_atomic(tmp_path / "a", b"x", durable=True)
+    atomic.copy_atomic(tmp_path / "a", tmp_path / "b", durable=True)
+    with atomic.open_atomic(tmp_path / "c", durable=True) as handle:
+        handle.write(b"y")
+    assert len(calls) == 3
+    assert (tmp_path / "b").read_bytes() == b"x" and (tmp_path / "c").read_bytes() == b"y"
+
+
+@pytest.mark.parametrize("name", ["bracket.obj", "bracket.stl", "bracket_ascii.stl", "bracket.gltf", "bracket.glb"])
+def test_apply_fsync_flushes_every_file_it_writes(tmp_path, monkeypatch, name):
+    from conftest import run
+
+    src = Path(__file__).resolve().parents[1] / "sample_meshes" / name
+    calls = _count_fsyncs(monkeypatch)
+    result = run("apply", src, "-r", "x:90", "--out-dir", tmp_path / "plain", "--json")
+    assert result.code == 0 and calls == []
+    result = run("apply", src, "-r", "x:90", "--out-dir", tmp_path / "durable", "--fsync", "--json")
+    assert result.code == 0, result.stderr
+    written = json.loads(result.stdout_bytes)["written"]
+    assert len(calls) == len(written) >= 1

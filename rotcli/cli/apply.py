@@ -27,10 +27,12 @@ MODES = ("node", "bake")
 @click.option("--dry-run", is_flag=True, help="Print the plan and the matrix; write nothing.")
 @click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True, help="Process files in parallel.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON record per file on stdout.")
+@click.option("--fsync", "durable", is_flag=True,
+              help="Flush each output to disk before renaming it into place (survives power loss; slower).")
 @click.option("--from", "input_format", metavar="FORMAT", help="Format of the input (needed for '-').")
 @click.option("--to", "output_format", metavar="FORMAT", help="Format of the output (default for '-': the input's).")
 def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render_path, strict, dry_run, jobs,
-            as_json, input_format, output_format):
+            as_json, durable, input_format, output_format):
     """Rotate mesh files (STL, OBJ, glTF/GLB; PLY, OFF, 3MF through trimesh).
 
     Same-format runs change only what the rotation changes; cross-format runs
@@ -64,7 +66,8 @@ def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render
         raise UsageError("--check needs a file input and a file output")
     if render_path and (len(inputs) != 1 or "-" in inputs):
         raise UsageError("--render draws one input file; give exactly one")
-    options = {"pivot": pivot_value, "strict": strict, "write": not dry_run, "check": check and not dry_run}
+    options = {"pivot": pivot_value, "strict": strict, "write": not dry_run, "check": check and not dry_run,
+               "durable": durable}
     tasks = [(job, matrix, options) for job in plan]
     exit_code = 0
     records = []
@@ -148,7 +151,8 @@ def run_task(task):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RotcliWarning)
         try:
-            record, data = apply_file(job, matrix, pivot=options["pivot"], strict=options["strict"], write=options["write"])
+            record, data = apply_file(job, matrix, pivot=options["pivot"], strict=options["strict"],
+                                      write=options["write"], durable=options["durable"])
             if options["check"]:
                 from rotcli.ops.check import verify_rotation
 

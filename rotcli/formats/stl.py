@@ -417,12 +417,12 @@ def _transform(records, matrix):
     """
     matrix = np.asarray(matrix, dtype=np.float64)
     flat = np.asarray(records, dtype=np.float64).reshape(-1, 3)
-    # one contiguous (4n, 3) product is much faster than a batched one; einsum's
-    # single-threaded loop is as fast as BLAS here and does not stall when other
-    # processes hold the cores (multithreaded dgemm with k = 3 did, 5-10x)
-    out = np.einsum("ij,kj->ik", flat, matrix[:3, :3]).reshape(-1, 4, 3)
-    out[:, 1:, :] += matrix[:3, 3]
-    return out
+    # one contiguous (4n, 3) product is much faster than a batched one. einsum,
+    # not BLAS: its loop gives the same bits on every CPU (BLAS kernels differ in
+    # FMA use) and never stalls on busy cores (multithreaded dgemm with k = 3 did)
+    out = np.einsum("ij,kj->ik", flat, matrix[:3, :3], order="C")
+    out.reshape(-1, 12)[:, 3:] += np.tile(matrix[:3, 3], 3)  # 2x faster than adding to out[:, 1:, :]
+    return out.reshape(-1, 4, 3)
 
 
 def _signed_permutation(matrix):
@@ -461,10 +461,11 @@ def _rotate_records(named, floats, matrix):
     Notes
     -----
     For exact right-angle turns (:func:`_signed_permutation`) the float64
-    products are exact, so a float32 permutation gives the same bytes, except
-    where the float64 sum of the two zero products matters: a zero result
-    (its sign depends on all three terms) and non-finite inputs (``inf · 0``
-    is NaN). Those rows are recomputed the general way.
+    products are exact, so a float32 permutation gives the same values. Two
+    things differ: a zero result, which the float64 sum always gives as
+    ``+0`` (adding ``+0.0`` to the permutation's possible ``-0`` makes it so
+    and changes nothing else), and non-finite inputs (``inf · 0`` is NaN):
+    rows holding those are recomputed the general way.
     """
     records = floats.reshape(-1, 4, 3)
     matrix = np.asarray(matrix, dtype=np.float64)
@@ -475,16 +476,15 @@ def _rotate_records(named, floats, matrix):
         floats[...] = rotated.reshape(-1, 12)
         return
     columns, signs = turn
-    out = floats[:, (np.arange(0, 12, 3)[:, None] + columns).ravel()] * np.tile(signs, 4)
-    # zero (the magnitude bits wrap below 0) or inf/NaN (exponent all ones), in one comparison
-    magnitude = out.view(np.uint32) & np.uint32(0x7FFFFFFF)
-    bad = (magnitude - np.uint32(1)) >= np.uint32(0x7F7FFFFF)
-    if bad.any():
+    out = floats[:, (np.arange(0, 12, 3)[:, None] + columns).ravel()]
+    out *= np.tile(signs, 4)
+    out += np.float32(0.0)
+    finite = np.isfinite(out)
+    if not finite.all():
         out3 = out.reshape(-1, 4, 3)
         # a row is finite exactly when its input row is (a permutation), as for the rotated float64 values
         _require_finite_vertices(named, out3)
-        bad = bad.reshape(-1, 4, 3)
-        special = bad[:, :, 0] | bad[:, :, 1] | bad[:, :, 2]
+        special = ~finite.reshape(-1, 4, 3).all(axis=2)
         redo = np.einsum("ij,kj->ik", records[special].astype(np.float64), matrix[:3, :3])
         vertex = np.broadcast_to(np.arange(4) > 0, special.shape)[special]
         redo[vertex] += matrix[:3, 3]
@@ -682,11 +682,12 @@ def open_stream(path):
     try:
         with open(path, "rb") as handle:
             size = os.fstat(handle.fileno()).st_size
-            head = handle.read(max(HEADER_BYTES + 4, _RegularAscii.PROBE + len(_BOM)))
-            if len(head) >= HEADER_BYTES + 4:
-                count = int.from_bytes(head[HEADER_BYTES:HEADER_BYTES + 4], "little")
+            head = handle.read(HEADER_BYTES + 4)
+            if len(head) == HEADER_BYTES + 4:
+                count = int.from_bytes(head[HEADER_BYTES:], "little")
                 if 0 <= size - (HEADER_BYTES + 4 + RECORD_BYTES * count) < RECORD_BYTES:
                     return BinaryStream(path, count, size)
+            head += handle.read(_RegularAscii.PROBE + len(_BOM) - len(head))
             start = len(_BOM) if head.startswith(_BOM) else 0
             if head[start:].lstrip()[:5].lower() != b"solid":
                 return None

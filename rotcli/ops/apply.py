@@ -131,7 +131,7 @@ def _output_format(dest, output_format, input_format):
     return fmt
 
 
-def apply_file(job, matrix, *, pivot="origin", strict=False, write=True):
+def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable=False):
     """Rotate one file as planned.
 
     Parameters
@@ -145,6 +145,9 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True):
         Make any loss of a cross-format run an error.
     write : bool
         False for a dry run: compute everything, write nothing.
+    durable : bool
+        ``fsync`` every file written before renaming it into place
+        (:mod:`rotcli.atomic`).
 
     Returns
     -------
@@ -165,7 +168,7 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True):
     start = time.perf_counter()
     stream = _stream_for(job, pivot)
     if stream is not None:
-        return _apply_streamed(job, stream, matrix, pivot, write, start)
+        return _apply_streamed(job, stream, matrix, pivot, write, durable, start)
     source = read_source(job.input, job.input_format)
     module, path_kind = _module_for(job)
     m = _pivoted(matrix, pivot, lambda: module.world_positions(source))
@@ -190,7 +193,7 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True):
             warnings.warn(f"{source.name}: the output on standard output refers to {', '.join(sorted(rotated.copies))}; "
                           "keep those files beside wherever it is saved", RotcliWarning)
     elif write and job.output is not None:
-        record["written"] = _write_outputs(job, source, rotated)
+        record["written"] = _write_outputs(job, source, rotated, durable)
     record["seconds"] = time.perf_counter() - start
     return record, data
 
@@ -213,13 +216,13 @@ def _stream_for(job, pivot):
     return opener(job.input) if opener is not None else None
 
 
-def _apply_streamed(job, stream, matrix, pivot, write, start):
+def _apply_streamed(job, stream, matrix, pivot, write, durable, start):
     """:func:`apply_file` for a streamed input: the same record, the output written chunk by chunk."""
     m = _pivoted(matrix, pivot, stream.extreme_positions)
     written = []
     if write and job.output is not None:
         destination = Path(job.output)
-        with open_atomic(destination) as handle:
+        with open_atomic(destination, durable=durable) as handle:
             stream.write_rotated(handle, m)
         written = [str(destination)]
     else:
@@ -265,7 +268,7 @@ def _module_for(job):
     return convert, "trimesh"
 
 
-def _write_outputs(job, source, rotated):
+def _write_outputs(job, source, rotated, durable):
     """Write companions, then the main file; return the paths written."""
     destination = Path(job.output)
     folder = destination.parent
@@ -279,14 +282,14 @@ def _write_outputs(job, source, rotated):
             raise UsageError(f"{target}: writing it would overwrite a file the input uses; choose another output name or use --in-place")
     written = []
     for target, data in new_files:
-        write_atomic(target, data)
+        write_atomic(target, data, durable=durable)
         written.append(str(target))
     if not same_folder:
         for relative, origin in sorted(rotated.copies.items()):
             target = folder / relative
-            copy_atomic(origin, target)
+            copy_atomic(origin, target, durable=durable)
             written.append(str(target))
-    write_atomic(destination, rotated.data)
+    write_atomic(destination, rotated.data, durable=durable)
     written.append(str(destination))
     return written
 
