@@ -19,6 +19,7 @@ $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e . $(EDITABLE) 2>/dev/null || $(PY) -m pip install -q -e .
+	$(PY) -m compileall -q rotcli  # bytecode, as pip writes it for an installed package
 	touch $@
 
 $(VENV)/.test-installed: $(VENV)/.installed pyproject.toml

@@ -335,6 +335,17 @@ def measure(cases, repeats, small_repeats, env, timeout):
         print(f"[bench] round {index + 1}/{rounds} done", file=sys.stderr, flush=True)
 
 
+def compile_rotcli():
+    """Write rotcli's bytecode, as ``pip install`` does for an installed package.
+
+    An editable checkout has none when ``PYTHONDONTWRITEBYTECODE`` is set (it
+    is on this project's machines), and every child would then compile the
+    modules it imports again (20-30 ms per start).
+    """
+    package = Path(__file__).resolve().parents[1] / "rotcli"
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(package)], check=True, stdout=subprocess.DEVNULL)
+
+
 def warm_inputs(paths):
     """Read each input once so the first timed run does not pay for the disk."""
     buffer = bytearray(1 << 20)  # small and reused: this process's peak RSS is every child's floor
@@ -494,6 +505,7 @@ def main(argv=None):
     inputs = {Path(a) for c in cases if c.argv for a in c.argv
               if a.startswith(str(work)) and Path(a).is_file() and Path(a) != c.output}
     warm_inputs(sorted(inputs))
+    compile_rotcli()
     measure(cases, args.repeats, small_repeats, env, args.timeout)
     floor = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     header.append(f"load average at end {os.getloadavg()[0]:.2f}; harness peak RSS {floor:.0f} MiB"

@@ -92,3 +92,18 @@ def test_composition_is_associative(angles):
     b = ry(angles[3]) @ rz(angles[4]) @ rx(angles[5])
     c = rz(angles[6]) @ rx(angles[7]) @ ry(angles[8])
     np.testing.assert_allclose(compose(compose(a, b), c), compose(a, compose(b, c)), atol=1e-14)
+
+
+def test_column_bounds_equal_numpy_axis_reductions():
+    from rotcli.core.bounds import column_bounds
+
+    rng = np.random.default_rng(5)
+    for points in (rng.standard_normal((1000, 3)).astype(np.float32), rng.standard_normal((7, 4)),
+                   rng.standard_normal((50, 12))[:, 3:6]):
+        lo, hi = column_bounds(points)
+        assert lo.dtype == points.dtype and lo.tobytes() == points.min(axis=0).tobytes()
+        assert hi.tobytes() == points.max(axis=0).tobytes()
+    with_nan = rng.standard_normal((10, 3))
+    with_nan[4, 1] = np.nan
+    lo, hi = column_bounds(with_nan)
+    assert np.isnan(lo[1]) and np.isnan(hi[1]) and np.isfinite(lo[[0, 2]]).all()

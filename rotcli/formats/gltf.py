@@ -223,7 +223,7 @@ def _finish(doc, changed, output_name, output_format):
         if embedded_bin and not glb_out and b not in changed:
             changed = {**changed, b: doc.bin_chunk}
         if b in changed:
-            data = bytes(changed[b])
+            data = changed[b]  # bytes-like, written or joined as it is
             if embedded_bin and glb_out:
                 bin_chunk = data
             elif output_name == "-" or not (b in doc.external or embedded_bin):

@@ -17,6 +17,7 @@ import warnings
 
 import numpy as np
 
+from rotcli.core.bounds import column_bounds
 from rotcli.errors import RotcliWarning
 from rotcli.formats import gltf_document as gd
 from rotcli.formats.byte_spans import Span, shared_ids
@@ -94,15 +95,24 @@ def product(xyz, lin):
 
 
 def _apply(values, kind, local):
-    """Transformed float32 values (count, ncomp) of one baked accessor (computed in float64)."""
+    """Transformed float32 values (count, ncomp) of one baked accessor (computed in float64).
+
+    Row blocks of :data:`_PRODUCT_ROWS`: the float64 temporaries stay in the
+    CPU caches instead of costing fresh pages (a third of a 31 MB GLB's time).
+    """
     lin, shift, renorm = _transform(kind, local)
-    out = values.astype(np.float64)
-    xyz = product(out[:, :3], lin) + shift
-    if renorm:
-        length = np.linalg.norm(xyz, axis=1, keepdims=True)
-        xyz = np.divide(xyz, length, out=xyz, where=length > 0)
-    out[:, :3] = xyz
-    return out.astype(np.float32)
+    out = np.empty(values.shape, dtype=np.float32)
+    for first in range(0, len(values), _PRODUCT_ROWS):
+        rows = slice(first, first + _PRODUCT_ROWS)
+        block = values[rows].astype(np.float64)
+        xyz = np.matmul(block[:, :3], lin.T)
+        xyz += shift
+        if renorm:
+            length = np.linalg.norm(xyz, axis=1, keepdims=True)
+            xyz = np.divide(xyz, length, out=xyz, where=length > 0)
+        block[:, :3] = xyz
+        out[rows] = block
+    return out
 
 
 class _Baker:
@@ -192,9 +202,10 @@ class _Baker:
         """Refresh ``min``/``max`` (required for POSITION, optional elsewhere) from the new values."""
         if ("min" in entry or "max" in entry) and not np.isfinite(values).all():
             raise self.doc.error("", f"a {kind.removeprefix('d:')} accessor holds non-finite values (NaN/inf)")
-        for key, fn in (("min", np.min), ("max", np.max)):
+        bounds = dict(zip(("min", "max"), column_bounds(values.reshape(len(values), -1))))
+        for key in ("min", "max"):
             if key in entry:
-                entry[key] = [gd.json_number(v) for v in fn(values, axis=0)]
+                entry[key] = [gd.json_number(v) for v in bounds[key]]
 
     # -- in-place rewriting
     def _footprints(self, acc):

@@ -58,9 +58,10 @@ class Document:
         The file name used in messages.
     base_dir : pathlib.Path
         Folder against which relative URIs resolve.
-    bin_chunk : bytes or None
-        The GLB BIN chunk exactly as stored (padding included), else ``None``.
-    extra_chunks : list of (int, bytes)
+    bin_chunk : memoryview or bytes-like or None
+        The GLB BIN chunk exactly as stored (padding included; a view into the
+        file's bytes), else ``None``.
+    extra_chunks : list of (int, memoryview)
         GLB chunks after BIN of unknown type, kept verbatim.
     external : dict of int to (str, pathlib.Path)
         Buffers with a relative URI: index -> (normalised relative POSIX path, resolved file).
@@ -115,7 +116,7 @@ def _index(doc, value, key, where):
 
 
 def _parse_glb(data, name):
-    """Split a GLB into (json bytes, BIN chunk or None, unknown chunks)."""
+    """Split a GLB into (JSON, BIN chunk or None, unknown chunks), as memoryviews of ``data``."""
     if len(data) < 12:
         raise InputError(f"{name}: too short for a GLB header ({len(data)} bytes)")
     magic, version, length = struct.unpack_from("<4sII", data, 0)
@@ -126,13 +127,14 @@ def _parse_glb(data, name):
     if length != len(data):
         raise InputError(f"{name}: GLB header says {length} bytes, the file has {len(data)}")
     chunks, pos = [], 12
+    view = memoryview(data)  # chunks are views: a 30 MB BIN chunk is not copied
     while pos < length:
         if pos + 8 > length:
             raise InputError(f"{name}: GLB chunk header at byte {pos} runs past the end of the file")
         size, kind = struct.unpack_from("<II", data, pos)
         if pos + 8 + size > length:
             raise InputError(f"{name}: GLB chunk at byte {pos} says {size} bytes, only {length - pos - 8} remain")
-        chunks.append((kind, data[pos + 8 : pos + 8 + size]))
+        chunks.append((kind, view[pos + 8 : pos + 8 + size]))
         pos += 8 + size
     if not chunks or chunks[0][0] != CHUNK_JSON:
         raise InputError(f"{name}: GLB does not start with a JSON chunk")
@@ -310,7 +312,7 @@ def load(source):
     else:
         container, json_bytes = "gltf", data
     try:
-        doc_json = json.loads(json_bytes.decode("utf-8-sig").rstrip(" \0\t\r\n"), parse_constant=_no_constant,
+        doc_json = json.loads(str(json_bytes, "utf-8-sig").rstrip(" \0\t\r\n"), parse_constant=_no_constant,
                               parse_float=_finite_float)
     except (UnicodeDecodeError, ValueError) as exc:
         raise InputError(f"{name}: malformed glTF JSON: {exc}") from None
@@ -615,21 +617,17 @@ def dump_json(doc_json, container):
     return text.encode("utf-8")
 
 
-def _pad(data, fill):
-    return bytes(data) + fill * (-len(data) % 4)
-
-
 def build_glb(json_bytes, bin_chunk, extra_chunks=()):
-    """A GLB from JSON bytes (space-padded) and an optional BIN chunk (zero-padded)."""
-    chunks = [(CHUNK_JSON, _pad(json_bytes, b" "))]
+    """A GLB from JSON bytes (space-padded) and an optional BIN chunk (zero-padded); all bytes-like."""
+    chunks = [(CHUNK_JSON, json_bytes, b" ")]
     if bin_chunk is not None:
-        chunks.append((CHUNK_BIN, _pad(bin_chunk, b"\0")))
-    chunks += [(kind, _pad(data, b"\0")) for kind, data in extra_chunks]
-    total = 12 + sum(8 + len(data) for _, data in chunks)
-    out = [struct.pack("<4sII", GLB_MAGIC, 2, total)]
-    for kind, data in chunks:
-        out += [struct.pack("<II", len(data), kind), data]
-    return b"".join(out)
+        chunks.append((CHUNK_BIN, bin_chunk, b"\0"))
+    chunks += [(kind, data, b"\0") for kind, data in extra_chunks]
+    sizes = [len(data) + -len(data) % 4 for _, data, _ in chunks]
+    out = [struct.pack("<4sII", GLB_MAGIC, 2, 12 + sum(8 + size for size in sizes))]
+    for (kind, data, fill), size in zip(chunks, sizes):
+        out += [struct.pack("<II", size, kind), data, fill * (size - len(data))]
+    return b"".join(out)  # the one copy of the (large) BIN chunk
 
 
 def data_uri(data):

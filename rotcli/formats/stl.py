@@ -42,6 +42,7 @@ import re
 
 import numpy as np
 
+from rotcli.core.bounds import column_bounds
 from rotcli.errors import InputError
 from rotcli.formats import require_bake
 from rotcli.formats.textnum import NUMBER, format_grid, format_numbers, parse_joined, parse_numbers
@@ -390,7 +391,7 @@ class _RegularAscii:
         rows = []
         for body in self.pieces(handle, length):
             vertices = self._parse(body).reshape(-1, 4, 3)[:, 1:, :].reshape(-1, 3)
-            rows += [vertices.min(axis=0), vertices.max(axis=0)]
+            rows += column_bounds(vertices)
         return np.array(rows, dtype=np.float64).reshape(-1, 3)
 
 
@@ -825,7 +826,7 @@ class BinaryStream:
             handle.seek(HEADER_BYTES + 4)
             for records, _ in self._chunks(handle):
                 vertices = records[:, 12:48].view("<f4").reshape(-1, 3)
-                rows += [vertices.min(axis=0), vertices.max(axis=0)]
+                rows += column_bounds(vertices)
         return np.array(rows, dtype=np.float64).reshape(-1, 3)
 
     def write_rotated(self, out, matrix):

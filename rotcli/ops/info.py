@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rotcli.core.bounds import column_bounds
 from rotcli.errors import InputError
 from rotcli.ops import meshes as mesh_io
 from rotcli.ops.manifold import analyse
@@ -79,9 +80,10 @@ def file_info(path, fmt=None):
     positions = mesh_io.all_positions(loaded.meshes)
     bounds = None
     if len(positions):
+        lo, hi = column_bounds(positions)
         bounds = {
-            "min": _floats(positions.min(axis=0)),
-            "max": _floats(positions.max(axis=0)),
+            "min": _floats(lo),
+            "max": _floats(hi),
             "center": _floats(pivot_point("center", positions)),
             "centroid": _floats(pivot_point("centroid", positions)),
         }

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from rotcli.core.bounds import column_bounds
 from rotcli.errors import InputError, UsageError
 
 PIVOT_WORDS = ("origin", "center", "centroid")
@@ -76,7 +77,8 @@ def pivot_point(pivot, positions=None):
     if not np.isfinite(points).all():
         raise InputError(f"--pivot {pivot} needs finite vertex positions, and the input has NaN or infinite ones")
     if pivot == "center":
-        return (points.min(axis=0) + points.max(axis=0)) / 2.0
+        lo, hi = column_bounds(points)
+        return (lo + hi) / 2.0
     return np.unique(points, axis=0).mean(axis=0)
 
 
