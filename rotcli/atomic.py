@@ -23,8 +23,8 @@ def write_atomic(path, data, *, durable=False):
     ----------
     path : str or os.PathLike
         The destination file.
-    data : bytes or bytes-like
-        The complete new content.
+    data : bytes-like or list of bytes-like
+        The complete new content, or its pieces in order.
     durable : bool
         ``fsync`` the file before renaming it into place.
 
@@ -34,7 +34,10 @@ def write_atomic(path, data, *, durable=False):
         When the folder cannot be created or the file cannot be written.
     """
     with _temporary_beside(path, durable) as handle:
-        handle.write(data)
+        if isinstance(data, list):
+            handle.writelines(data)
+        else:
+            handle.write(data)
 
 
 def open_atomic(path, *, durable=False):

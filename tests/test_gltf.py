@@ -740,3 +740,26 @@ def test_scenes_with_same_roots_share_one_rotation_node():
     out = Ref(gltf.rotate(Source(_glb(doc, data), None, "glb"), X90, mode="node").data, "/tmp")
     assert [s["nodes"] for s in out.json["scenes"]] == [[2], [2], [3]]
     assert out.json["nodes"][2]["children"] == [0, 1] and "children" not in out.json["nodes"][3]
+
+
+def test_edited_buffer_equals_edits_of_a_full_copy():
+    from rotcli.formats.gltf_bake import _EditedBuffer
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        original = rng.integers(0, 256, int(rng.integers(1, 200)), dtype=np.uint8).tobytes()
+        edited, reference = _EditedBuffer(original), bytearray(original)
+        for _ in range(int(rng.integers(0, 6))):
+            start = int(rng.integers(0, len(original)))
+            stop = int(rng.integers(start, len(original) + 1))
+            region, offset = edited.region(start, stop)
+            assert bytes(region[offset:offset + stop - start]) == bytes(reference[start:stop])
+            new = rng.integers(0, 256, stop - start, dtype=np.uint8).tobytes()
+            region[offset:offset + stop - start] = new
+            reference[start:stop] = new
+            if rng.random() < 0.3:
+                extra = rng.integers(0, 256, 5, dtype=np.uint8).tobytes()
+                edited.extend(extra)
+                reference.extend(extra)
+        assert len(edited) == len(reference)
+        assert b"".join(edited.pieces()) == bytes(reference)

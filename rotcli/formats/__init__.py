@@ -38,7 +38,7 @@ Library code here never prints: problems are :class:`rotcli.errors.InputError`
 """
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from rotcli.errors import InputError, UsageError
@@ -88,15 +88,23 @@ class Source:
         return self.path.parent if self.path is not None else Path.cwd()
 
 
-@dataclass
 class RotatedFile:
     """What a format module produced for one input.
 
+    Parameters
+    ----------
+    data : bytes-like or list of bytes-like
+        The main output file, or its pieces in order (a GLB's header, JSON
+        and BIN chunk, so that a large BIN chunk is written without being
+        joined into one more copy).
+
     Attributes
     ----------
-    data : bytes
-        The main output file.
-    files : dict of str to bytes
+    pieces : list of bytes-like
+        The main output file's content, in order (see :func:`rotcli.atomic.write_atomic`).
+    data : bytes-like
+        The same as one object (joined on first access).
+    files : dict of str to bytes-like
         New companion files to write beside the output, by relative POSIX path
         (e.g. a baked ``.bin`` of a ``.gltf``).
     copies : dict of str to pathlib.Path
@@ -110,11 +118,18 @@ class RotatedFile:
         any loss an error.
     """
 
-    data: bytes
-    files: dict = field(default_factory=dict)
-    copies: dict = field(default_factory=dict)
-    counts: dict = field(default_factory=dict)
-    losses: list = field(default_factory=list)
+    def __init__(self, data, *, files=None, copies=None, counts=None, losses=None):
+        self.pieces = list(data) if isinstance(data, list) else [data]
+        self.files = files if files is not None else {}
+        self.copies = copies if copies is not None else {}
+        self.counts = counts if counts is not None else {}
+        self.losses = losses if losses is not None else []
+
+    @property
+    def data(self):
+        if len(self.pieces) != 1:
+            self.pieces = [b"".join(self.pieces)]
+        return self.pieces[0]
 
 
 def format_from_name(name):

@@ -221,12 +221,13 @@ def _finish(doc, changed, output_name, output_format):
     for b, buf in enumerate(buffers):
         embedded_bin = doc.container == "glb" and b == 0 and "uri" not in buf
         if embedded_bin and not glb_out and b not in changed:
-            changed = {**changed, b: doc.bin_chunk}
+            changed = {**changed, b: [doc.bin_chunk]}
         if b in changed:
-            data = changed[b]  # bytes-like, written or joined as it is
             if embedded_bin and glb_out:
-                bin_chunk = data
-            elif output_name == "-" or not (b in doc.external or embedded_bin):
+                bin_chunk = changed[b]  # written piece by piece, never joined
+                continue
+            data = b"".join(changed[b])
+            if output_name == "-" or not (b in doc.external or embedded_bin):
                 buf["uri"] = gd.data_uri(data)
             else:
                 name = _companion_name(output_name, b, taken)

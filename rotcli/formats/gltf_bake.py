@@ -94,14 +94,16 @@ def product(xyz, lin):
     return out
 
 
-def _apply(values, kind, local):
+def _apply(values, kind, local, out=None):
     """Transformed float32 values (count, ncomp) of one baked accessor (computed in float64).
 
     Row blocks of :data:`_PRODUCT_ROWS`: the float64 temporaries stay in the
     CPU caches instead of costing fresh pages (a third of a 31 MB GLB's time).
+    ``out`` (any strides) receives the result when given, and is returned.
     """
     lin, shift, renorm = _transform(kind, local)
-    out = np.empty(values.shape, dtype=np.float32)
+    if out is None:
+        out = np.empty(values.shape, dtype=np.float32)
     for first in range(0, len(values), _PRODUCT_ROWS):
         rows = slice(first, first + _PRODUCT_ROWS)
         block = values[rows].astype(np.float64)
@@ -113,6 +115,53 @@ def _apply(values, kind, local):
         block[:, :3] = xyz
         out[rows] = block
     return out
+
+
+class _EditedBuffer:
+    """A buffer's new content as edits of its original bytes: rewritten regions and appended bytes.
+
+    Only the regions that are rewritten are copied (a bake rewrites positions
+    and normals, not indices or texture coordinates), so a large buffer is
+    never copied whole; :meth:`pieces` gives the content as views and copies
+    in order.
+    """
+
+    def __init__(self, original):
+        self.original = memoryview(original).cast("B")
+        self.regions = []  # sorted, disjoint [start, bytearray]
+        self.tail = bytearray()
+
+    def __len__(self):
+        return len(self.original) + len(self.tail)
+
+    def extend(self, data):
+        self.tail.extend(data)
+
+    def region(self, start, stop):
+        """A writable bytearray holding original bytes ``start:stop``, and where ``start`` is in it.
+
+        Regions asked for earlier and overlapping this one are merged into it
+        (their edits kept), so interleaved attributes share one copy.
+        """
+        keep, merged = [], []
+        for region in self.regions:
+            (merged if region[0] < stop and start < region[0] + len(region[1]) else keep).append(region)
+        first = min([start] + [r[0] for r in merged])
+        last = max([stop] + [r[0] + len(r[1]) for r in merged])
+        data = bytearray(self.original[first:last])
+        for at, old in merged:
+            data[at - first:at - first + len(old)] = old
+        self.regions = sorted(keep + [[first, data]], key=lambda r: r[0])
+        return data, start - first
+
+    def pieces(self):
+        """The new content, in order (list of bytes-like)."""
+        out, position = [], 0
+        for start, data in self.regions:
+            out += [self.original[position:start], data]
+            position = start + len(data)
+        out.append(self.original[position:])
+        return out + [self.tail]
 
 
 class _Baker:
@@ -135,9 +184,9 @@ class _Baker:
         self.n_views = len(doc.items("bufferViews"))
 
     # -- buffers
-    def _bytes(self, b):
+    def _edited(self, b):
         if b not in self.writable:
-            self.writable[b] = bytearray(self.doc.buffer(b))
+            self.writable[b] = _EditedBuffer(self.doc.buffer(b))
         return self.writable[b]
 
     def _append(self, hint, data):
@@ -154,7 +203,7 @@ class _Baker:
             doc._data[b] = b""
             if doc.container == "glb" and b == 0:
                 doc.bin_chunk = b""
-        buf = self._bytes(b)
+        buf = self._edited(b)
         buf.extend(b"\0" * (-len(buf) % 4))
         offset = len(buf)
         buf.extend(data)
@@ -283,8 +332,10 @@ class _Baker:
                 continue
             values = None
             for f in self._footprints(accs[0])[0]:
-                values = _apply(gd.strided(doc.buffer(f["buffer"]), f), req[0], req[2])
-                gd.strided(self._bytes(f["buffer"]), f)[...] = values
+                span = f["stride"] * (f["count"] - 1) + f["elem"] if f["count"] else 0
+                region, offset = self._edited(f["buffer"]).region(f["start"], f["start"] + span)
+                values = _apply(gd.strided(doc.buffer(f["buffer"]), f), req[0], req[2],
+                                out=gd.strided(region, {**f, "start": offset}))
             if values is None or "sparse" in doc.items("accessors")[accs[0]]:
                 values = _apply(gd.read_accessor(doc, accs[0]), req[0], req[2])
             for a in accs:
@@ -296,8 +347,9 @@ def bake(doc, graph, matrix):
 
     Returns
     -------
-    dict of int to bytearray
-        The new content of each changed buffer, by buffer index.
+    dict of int to list of bytes-like
+        The new content of each changed buffer, by buffer index, as pieces in
+        order (views of the unchanged bytes and copies of the rewritten ones).
     """
     nodes, meshes = doc.items("nodes"), doc.items("meshes")
     reachable = set(graph.descendants([r for roots in graph.wrapped_roots(doc) for r in roots]))
@@ -356,7 +408,7 @@ def bake(doc, graph, matrix):
                 for n in users:
                     nodes[n]["mesh"] = len(meshes) - 1
     baker.write_in_place()
-    return baker.writable
+    return {b: buf.pieces() for b, buf in baker.writable.items()}
 
 
 def _keep_claims(doc, baker, groups, identity_key):

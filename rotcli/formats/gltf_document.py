@@ -618,16 +618,31 @@ def dump_json(doc_json, container):
 
 
 def build_glb(json_bytes, bin_chunk, extra_chunks=()):
-    """A GLB from JSON bytes (space-padded) and an optional BIN chunk (zero-padded); all bytes-like."""
-    chunks = [(CHUNK_JSON, json_bytes, b" ")]
+    """A GLB from JSON bytes (space-padded) and an optional BIN chunk (zero-padded).
+
+    Parameters
+    ----------
+    json_bytes : bytes-like
+    bin_chunk : bytes-like or list of bytes-like or None
+        The BIN chunk, or its pieces in order.
+    extra_chunks : list of (int, bytes-like)
+
+    Returns
+    -------
+    list of bytes-like
+        The file's pieces in order (headers, chunks, padding): the chunks are
+        not copied. ``b"".join`` them for one bytes object.
+    """
+    chunks = [(CHUNK_JSON, [json_bytes], b" ")]
     if bin_chunk is not None:
-        chunks.append((CHUNK_BIN, bin_chunk, b"\0"))
-    chunks += [(kind, data, b"\0") for kind, data in extra_chunks]
-    sizes = [len(data) + -len(data) % 4 for _, data, _ in chunks]
+        chunks.append((CHUNK_BIN, bin_chunk if isinstance(bin_chunk, list) else [bin_chunk], b"\0"))
+    chunks += [(kind, [data], b"\0") for kind, data in extra_chunks]
+    lengths = [sum(len(piece) for piece in pieces) for _, pieces, _ in chunks]
+    sizes = [length + -length % 4 for length in lengths]
     out = [struct.pack("<4sII", GLB_MAGIC, 2, 12 + sum(8 + size for size in sizes))]
-    for (kind, data, fill), size in zip(chunks, sizes):
-        out += [struct.pack("<II", size, kind), data, fill * (size - len(data))]
-    return b"".join(out)  # the one copy of the (large) BIN chunk
+    for (kind, pieces, fill), length, size in zip(chunks, lengths, sizes):
+        out += [struct.pack("<II", size, kind), *pieces, fill * (size - length)]
+    return out
 
 
 def data_uri(data):

@@ -289,7 +289,7 @@ def _write_outputs(job, source, rotated, durable):
             target = folder / relative
             copy_atomic(origin, target, durable=durable)
             written.append(str(target))
-    write_atomic(destination, rotated.data, durable=durable)
+    write_atomic(destination, rotated.pieces, durable=durable)
     written.append(str(destination))
     return written
 
