@@ -119,6 +119,28 @@ with open(dst, 'wb') as out:
     rest.tofile(out)
 """
 
+#: The least any Python CLI built on click can do for ``--mode node``: start,
+#: import click, read the GLB, add a root node to its JSON, write the file (no
+#: numpy, no checks, no atomic rename). What the node-mode goal is held against.
+CLICK_NODE_FLOOR = """
+import sys, json, struct, click
+src, dst = sys.argv[1:3]
+with open(src, 'rb') as f:
+    data = f.read()
+size = struct.unpack_from('<I', data, 12)[0]
+doc = json.loads(data[20:20 + size])
+doc['nodes'].append({'matrix': [1, 0, 0, 0, 0, 0, 1, 0, 0, -1, 0, 0, 0, 0, 0, 1], 'children': doc['scenes'][0]['nodes']})
+doc['scenes'][0]['nodes'] = [len(doc['nodes']) - 1]
+text = json.dumps(doc, separators=(',', ':')).encode()
+text += b' ' * (-len(text) % 4)
+rest = memoryview(data)[20 + size:]
+with open(dst, 'wb') as out:
+    out.write(struct.pack('<III', 0x46546C67, 2, 20 + len(text) + len(rest)))
+    out.write(struct.pack('<II', len(text), 0x4E4F534A))
+    out.write(text)
+    out.write(rest)
+"""
+
 #: Plain trimesh script: load without processing, bake the rotation into every geometry, export.
 TRIMESH = """
 import sys, numpy as np, trimesh
@@ -222,6 +244,7 @@ def build_cases(groups, level, big_level, work):
             add(kind, "stl:numpy", "raw numpy bound", [py, "-c", NUMPY_STL, str(src), str(dst)], dst)
         if kind == "glb":
             add(kind, "glb:numpy", "raw numpy bake bound", [py, "-c", NUMPY_GLB, str(src), str(dst)], dst)
+            add(kind, "glb:floor", "floor: python + click + JSON edit + copy", [py, "-c", CLICK_NODE_FLOOR, str(src), str(dst)], dst)
         if kind in ("stl", "stla"):
             flag = "-b" if kind == "stl" else "-a"
             argv = [admesh, "-c", "--x-rotate=90", flag, str(dst), str(src)] if admesh else None
@@ -432,6 +455,24 @@ def print_report(cases, header, big_triangles):
             print(f"{text:<{wide}}{a:>11}{b:>11}{ratio:>7}{best:>8}  {verdict}")
         print("\n'ratio' = rotcli median / reference median; 'of min' = the same with the fastest runs"
               " (steadier on a busy machine).")
+    for line in limit_lines({c.key: c for c in cases}):
+        print(line)
+
+
+def limit_lines(by_key):
+    """What bounds the two goals that the start-up of Python itself decides (node mode, --jobs scaling)."""
+    lines = []
+    floor, bound = by_key.get("glb:floor"), by_key.get("glb:numpy")
+    if floor and bound and floor.ok and bound.ok:
+        lines.append(f"GLB node floor (python + import click + JSON edit + copy, no numpy): {floor.median:.3f} s"
+                     f" = {floor.median / bound.median:.2f}x the raw numpy bake bound (goal for rotcli: 0.6x)")
+    start, one, two = by_key.get("small:rotcli"), by_key.get("batch:j1"), by_key.get("batch:j2")
+    if start and one and two and start.ok and one.ok and two.ok:
+        serial = start.median  # one process start, imports and a tiny file: what no worker can share
+        best = one.median / (serial + (one.median - serial) / 2)
+        lines.append(f"--jobs 2 ceiling (Amdahl, with the serial start-up of one rotcli process, {serial:.3f} s):"
+                     f" {best:.2f}x; measured {one.median / two.median:.2f}x (goal 1.7x)")
+    return ["", *lines] if lines else []
 
 
 def _source_of(members):
