@@ -88,3 +88,24 @@ def test_corpus_file(tmp_path, rel, target, mode):
             (after,) = validate_many([out])
             new_errors = error_codes(after)
         assert not new_errors, new_errors
+
+
+def _glb_bake_cases():
+    for rel in corpus_files("**/*.glb"):
+        if rel not in BROKEN and rel not in UNBAKEABLE:
+            yield rel
+
+
+@pytest.mark.skipif(not CORPUS.is_dir(), reason=f"corpus folder {CORPUS} is absent")
+@pytest.mark.parametrize("rel", list(_glb_bake_cases()))
+def test_glb_bake_in_place_equals_bake_of_a_copy(tmp_path, rel):
+    # a GLB read from a file is baked where its BIN chunk lies; from standard input, into copies
+    src = corpus_path(rel)
+    out = tmp_path / "o.glb"
+    result = run("apply", src, *SPEC, "--mode", "bake", "-o", out)
+    piped = run("apply", "-", "--from", "glb", *SPEC, "--mode", "bake", "-o", "-", input=src.read_bytes())
+    assert result.code == piped.code
+    if result.code == 0:
+        assert out.read_bytes() == piped.stdout_bytes
+    else:
+        assert result.stderr == piped.stderr.replace("<stdin>", str(src))

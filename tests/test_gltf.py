@@ -25,6 +25,21 @@ from validator import error_codes, validate_many
 X90 = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=np.float64)
 
 
+@pytest.fixture(autouse=True)
+def _bake_in_place_agrees(monkeypatch):
+    """Every GLB bake of this module also runs on a writable copy (rewritten in place) and must agree."""
+    real = gltf.rotate
+
+    def both(source, matrix, *, mode="node", **options):
+        result = real(source, matrix, mode=mode, **options)
+        if mode == "bake" and source.format == "glb" and isinstance(source.data, bytes):
+            again = real(Source(bytearray(source.data), source.path, "glb"), matrix, mode=mode, **options)
+            assert again.data == result.data and again.files == result.files
+        return result
+
+    monkeypatch.setattr(gltf, "rotate", both)
+
+
 def _random_matrix(seed=0):
     rng = np.random.default_rng(seed)
     out = np.eye(4)
@@ -742,13 +757,15 @@ def test_scenes_with_same_roots_share_one_rotation_node():
     assert out.json["nodes"][2]["children"] == [0, 1] and "children" not in out.json["nodes"][3]
 
 
-def test_edited_buffer_equals_edits_of_a_full_copy():
+@pytest.mark.parametrize("writable", [False, True])
+def test_edited_buffer_equals_edits_of_a_full_copy(writable):
     from rotcli.formats.gltf_bake import _EditedBuffer
 
     rng = np.random.default_rng(11)
     for _ in range(200):
         original = rng.integers(0, 256, int(rng.integers(1, 200)), dtype=np.uint8).tobytes()
-        edited, reference = _EditedBuffer(original), bytearray(original)
+        edited, reference = _EditedBuffer(bytearray(original) if writable else original), bytearray(original)
+        assert edited.in_place == writable
         for _ in range(int(rng.integers(0, 6))):
             start = int(rng.integers(0, len(original)))
             stop = int(rng.integers(start, len(original) + 1))

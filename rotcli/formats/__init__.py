@@ -156,8 +156,19 @@ def format_from_name(name):
     raise InputError(f"{name}: unsupported format {ext!r} (known: {known})")
 
 
-def read_source(path, fmt=None):
+def read_source(path, fmt=None, *, writable=False):
     """Read an input file (or ``-`` for stdin) into a :class:`Source`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A file, or ``-`` for standard input.
+    fmt : str, optional
+        Format name or extension; by default from the file name.
+    writable : bool
+        Read a file into a ``bytearray``, which its consumer may then rewrite
+        in place (a GLB bake rotates the BIN chunk where it lies); standard
+        input is always ``bytes``.
 
     Raises
     ------
@@ -175,12 +186,28 @@ def read_source(path, fmt=None):
     if path.is_dir():
         raise InputError(f"{path}: is a folder, not a mesh file")
     try:
-        data = path.read_bytes()
+        data = _read_writable(path) if writable else path.read_bytes()
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
     except OSError as exc:
         raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
     return Source(data, path, fmt)
+
+
+def _read_writable(path):
+    with open(path, "rb", buffering=0) as handle:
+        data = bytearray(os.fstat(handle.fileno()).st_size)
+        view, done = memoryview(data), 0
+        while done < len(data):
+            got = handle.readinto(view[done:])
+            if not got:
+                break
+            done += got
+        rest = handle.read()
+    del view
+    if done < len(data):  # the file got shorter since fstat
+        del data[done:]
+    return data + rest if rest else data
 
 
 def native_module(fmt):

@@ -112,22 +112,27 @@ def _apply(values, kind, local, out=None):
         if renorm:
             length = np.linalg.norm(xyz, axis=1, keepdims=True)
             xyz = np.divide(xyz, length, out=xyz, where=length > 0)
-        block[:, :3] = xyz
-        out[rows] = block
+        if block.shape[1] == 3:
+            out[rows] = xyz
+        else:
+            block[:, :3] = xyz  # TANGENT keeps its w
+            out[rows] = block
     return out
 
 
 class _EditedBuffer:
     """A buffer's new content as edits of its original bytes: rewritten regions and appended bytes.
 
-    Only the regions that are rewritten are copied (a bake rewrites positions
-    and normals, not indices or texture coordinates), so a large buffer is
-    never copied whole; :meth:`pieces` gives the content as views and copies
-    in order.
+    A writable original (a GLB read with ``writable=True``) is rewritten in
+    place. Otherwise only the regions that are rewritten are copied (a bake
+    rewrites positions and normals, not indices or texture coordinates), so a
+    large buffer is never copied whole. :meth:`pieces` gives the content as
+    views and copies in order.
     """
 
     def __init__(self, original):
         self.original = memoryview(original).cast("B")
+        self.in_place = not self.original.readonly
         self.regions = []  # sorted, disjoint [start, bytearray]
         self.tail = bytearray()
 
@@ -141,8 +146,11 @@ class _EditedBuffer:
         """A writable bytearray holding original bytes ``start:stop``, and where ``start`` is in it.
 
         Regions asked for earlier and overlapping this one are merged into it
-        (their edits kept), so interleaved attributes share one copy.
+        (their edits kept), so interleaved attributes share one copy. In place,
+        the "region" is the original itself.
         """
+        if self.in_place:
+            return self.original, start
         keep, merged = [], []
         for region in self.regions:
             (merged if region[0] < stop and start < region[0] + len(region[1]) else keep).append(region)
@@ -156,6 +164,8 @@ class _EditedBuffer:
 
     def pieces(self):
         """The new content, in order (list of bytes-like)."""
+        if self.in_place:
+            return [self.original, self.tail]
         out, position = [], 0
         for start, data in self.regions:
             out += [self.original[position:start], data]
@@ -249,12 +259,15 @@ class _Baker:
 
     def _minmax(self, entry, kind, values):
         """Refresh ``min``/``max`` (required for POSITION, optional elsewhere) from the new values."""
-        if ("min" in entry or "max" in entry) and not np.isfinite(values).all():
+        if "min" not in entry and "max" not in entry:
+            return
+        lo, hi = column_bounds(values.reshape(len(values), -1))
+        # a NaN makes both bounds NaN and an infinity is one of them: finite bounds mean finite values
+        if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
             raise self.doc.error("", f"a {kind.removeprefix('d:')} accessor holds non-finite values (NaN/inf)")
-        bounds = dict(zip(("min", "max"), column_bounds(values.reshape(len(values), -1))))
-        for key in ("min", "max"):
+        for key, bound in (("min", lo), ("max", hi)):
             if key in entry:
-                entry[key] = [gd.json_number(v) for v in bounds[key]]
+                entry[key] = [gd.json_number(v) for v in bound]
 
     # -- in-place rewriting
     def _footprints(self, acc):
@@ -330,14 +343,19 @@ class _Baker:
                 for a in accs:
                     self._materialize(a, req, new=False)
                 continue
+            # a class's bytes are its own (or it was materialized above), so rewriting them
+            # in place changes nothing that is read later, except this accessor's own
+            # sparse view, which is therefore read first
+            footprints = self._footprints(accs[0])[0]
             values = None
-            for f in self._footprints(accs[0])[0]:
+            if not footprints or "sparse" in doc.items("accessors")[accs[0]]:
+                values = _apply(gd.read_accessor(doc, accs[0]), req[0], req[2])
+            for f in footprints:
                 span = f["stride"] * (f["count"] - 1) + f["elem"] if f["count"] else 0
                 region, offset = self._edited(f["buffer"]).region(f["start"], f["start"] + span)
-                values = _apply(gd.strided(doc.buffer(f["buffer"]), f), req[0], req[2],
-                                out=gd.strided(region, {**f, "start": offset}))
-            if values is None or "sparse" in doc.items("accessors")[accs[0]]:
-                values = _apply(gd.read_accessor(doc, accs[0]), req[0], req[2])
+                written = _apply(gd.strided(doc.buffer(f["buffer"]), f), req[0], req[2],
+                                 out=gd.strided(region, {**f, "start": offset}))
+                values = written if values is None else values
             for a in accs:
                 self._minmax(doc.items("accessors")[a], req[0], values)
 

@@ -169,8 +169,10 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable
     stream = _stream_for(job, pivot)
     if stream is not None:
         return _apply_streamed(job, stream, matrix, pivot, write, durable, start)
-    source = read_source(job.input, job.input_format)
     module, path_kind = _module_for(job)
+    # a GLB bake rotates the BIN chunk where it lies, instead of in a copy
+    in_place = path_kind == "native" and job.input_format == "glb" and job.mode == "bake"
+    source = read_source(job.input, job.input_format, writable=in_place)
     m = _pivoted(matrix, pivot, lambda: module.world_positions(source))
     output_name = os.path.basename(job.output) if job.output not in (None, "-") else "-"
     if path_kind == "native":
