@@ -780,3 +780,30 @@ def test_edited_buffer_equals_edits_of_a_full_copy(writable):
                 reference.extend(extra)
         assert len(edited) == len(reference)
         assert b"".join(edited.pieces()) == bytes(reference)
+
+
+@pytest.mark.parametrize("kind, ncomp", [("POSITION", 3), ("NORMAL", 3), ("TANGENT", 4), ("d:POSITION", 3)])
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # inf * 0 in the float64 reference
+def test_bake_right_angle_fast_path_gives_the_float64_bits(monkeypatch, kind, ncomp):
+    import itertools
+
+    from rotcli.formats import gltf_bake
+
+    rng = np.random.default_rng(4)
+    values = rng.standard_normal((3000, ncomp)).astype(np.float32) * 10.0 ** rng.integers(-30, 30, (3000, ncomp))
+    values[rng.random(values.shape) < 0.15] = 0.0
+    values[rng.random(values.shape) < 0.15] = -0.0
+    special = values.copy()
+    special[7, 1], special[2500, 0] = np.nan, -np.inf  # blocks with them take the float64 path
+    monkeypatch.setattr(gltf_bake, "_PRODUCT_ROWS", 1024)
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            local = np.eye(4)
+            local[:3, :3] = 0
+            local[np.arange(3), perm] = signs
+            for data in (values, special):
+                fast = gltf_bake._apply(data, kind, local)
+                with monkeypatch.context() as m:
+                    m.setattr(gltf_bake, "signed_permutation", lambda linear: None)
+                    general = gltf_bake._apply(data, kind, local)
+                assert fast.tobytes() == general.tobytes()

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from conftest import assert_one_error_line, corpus_files, corpus_path, run
+from rotcli.core.matrix import signed_permutation
 from rotcli.errors import InputError
 from rotcli.formats import stl
 
@@ -177,15 +178,18 @@ def test_right_angle_fast_path_matches_general_arithmetic():
             matrix = np.eye(4)
             matrix[:3, :3] = 0
             matrix[np.arange(3), perm] = signs
-            assert stl._signed_permutation(matrix) is not None
+            assert signed_permutation(matrix[:3, :3]) is not None
             fast = floats.copy()
             stl._rotate_records(Named, fast, matrix)
             general = stl._transform(floats.reshape(-1, 4, 3), matrix).reshape(-1, 12).astype(np.float32)
             assert fast.tobytes() == general.tobytes()
     shifted = np.eye(4)
     shifted[0, 3] = 1.0
-    assert stl._signed_permutation(shifted) is None
-    assert stl._signed_permutation(np.diag([2.0, 1.0, 1.0, 1.0])) is None
+    fast = floats.copy()
+    stl._rotate_records(Named, fast, shifted)  # a translation takes the general path
+    assert fast.tobytes() == stl._transform(floats.reshape(-1, 4, 3), shifted).reshape(-1, 12).astype(np.float32).tobytes()
+    assert signed_permutation(np.diag([2.0, 1.0, 1.0])) is None
+    assert signed_permutation([[0, 1, 0], [0, 1, 0], [1, 0, 0]]) is None
 
 
 def test_apply_streams_without_reading_the_file_whole(tmp_path, monkeypatch):

@@ -158,3 +158,29 @@ def rotation_errors(matrix):
     """
     r = np.asarray(matrix, dtype=np.float64)[:3, :3]
     return float(np.abs(r @ r.T - np.eye(3)).max()), float(np.linalg.det(r))
+
+
+def signed_permutation(linear):
+    """``(columns, signs)`` when a 3x3 matrix is an exact right-angle turn, else ``None``.
+
+    Such a matrix has one entry ``±1`` per row and column and zeros elsewhere,
+    so each rotated component is one input component, its sign flipped or
+    not: ``(linear @ p)[i] == signs[i] * p[columns[i]]`` exactly, which lets
+    callers rotate float32 data without float64 arithmetic.
+
+    Parameters
+    ----------
+    linear : ndarray, shape (3, 3)
+
+    Returns
+    -------
+    tuple of (ndarray, shape (3,), int; ndarray, shape (3,), float32) or None
+    """
+    linear = np.asarray(linear, dtype=np.float64)
+    if not np.isin(linear, (-1.0, 0.0, 1.0)).all():
+        return None
+    nonzero = linear != 0
+    if not (nonzero.sum(axis=0) == 1).all() or not (nonzero.sum(axis=1) == 1).all():
+        return None
+    columns = np.argmax(nonzero, axis=1)
+    return columns, linear[np.arange(3), columns].astype(np.float32)

@@ -18,6 +18,7 @@ import warnings
 import numpy as np
 
 from rotcli.core.bounds import column_bounds
+from rotcli.core.matrix import signed_permutation
 from rotcli.errors import RotcliWarning
 from rotcli.formats import gltf_document as gd
 from rotcli.formats.byte_spans import Span, shared_ids
@@ -104,8 +105,11 @@ def _apply(values, kind, local, out=None):
     lin, shift, renorm = _transform(kind, local)
     if out is None:
         out = np.empty(values.shape, dtype=np.float32)
+    turn = None if shift.any() or renorm else signed_permutation(lin)
     for first in range(0, len(values), _PRODUCT_ROWS):
         rows = slice(first, first + _PRODUCT_ROWS)
+        if turn is not None and _turned(values[rows], turn, out[rows]):
+            continue
         block = values[rows].astype(np.float64)
         xyz = np.matmul(block[:, :3], lin.T)
         xyz += shift
@@ -118,6 +122,27 @@ def _apply(values, kind, local, out=None):
             block[:, :3] = xyz  # TANGENT keeps its w
             out[rows] = block
     return out
+
+
+def _turned(values, turn, out):
+    """Write an exact right-angle turn of float32 rows into ``out``; False (nothing written) for non-finite rows.
+
+    The float64 product of a signed permutation is exact, so permuting and
+    negating float32 components gives its bits, with zero results as ``+0``
+    (as the product gives them: adding ``+0.0`` turns ``-0`` into ``+0`` and
+    changes nothing else). Non-finite components differ (``inf · 0`` is NaN):
+    such a block takes the float64 path.
+    """
+    columns, signs = turn
+    xyz = values[:, columns]
+    xyz *= signs
+    xyz += np.float32(0.0)
+    if not np.isfinite(xyz).all():
+        return False
+    out[:, :3] = xyz
+    if values.shape[1] > 3:
+        out[:, 3:] = values[:, 3:]  # TANGENT keeps its w
+    return True
 
 
 class _EditedBuffer:

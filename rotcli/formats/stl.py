@@ -43,6 +43,7 @@ import re
 import numpy as np
 
 from rotcli.core.bounds import column_bounds
+from rotcli.core.matrix import signed_permutation
 from rotcli.errors import InputError
 from rotcli.formats import require_bake
 from rotcli.formats.textnum import NUMBER, format_grid, format_numbers, parse_joined, parse_numbers
@@ -426,23 +427,6 @@ def _transform(records, matrix):
     return out.reshape(-1, 4, 3)
 
 
-def _signed_permutation(matrix):
-    """``(columns, signs)`` when ``matrix`` is an exact right-angle turn about the origin, else ``None``.
-
-    Such a matrix has one entry ``±1`` per row and column, zeros elsewhere and
-    no translation, so each rotated component is one input component with its
-    sign flipped or not.
-    """
-    lin = matrix[:3, :3]
-    if matrix[:3, 3].any() or not np.isin(lin, (-1.0, 0.0, 1.0)).all():
-        return None
-    nonzero = lin != 0
-    if not (nonzero.sum(axis=0) == 1).all() or not (nonzero.sum(axis=1) == 1).all():
-        return None
-    columns = np.argmax(nonzero, axis=1)
-    return columns, lin[np.arange(3), columns].astype(np.float32)
-
-
 def _rotate_records(named, floats, matrix):
     """Rotate binary STL records in place, as :func:`_transform` then a float32 cast would.
 
@@ -461,7 +445,7 @@ def _rotate_records(named, floats, matrix):
 
     Notes
     -----
-    For exact right-angle turns (:func:`_signed_permutation`) the float64
+    For exact right-angle turns (:func:`rotcli.core.matrix.signed_permutation`) the float64
     products are exact, so a float32 permutation gives the same values. Two
     things differ: a zero result, which the float64 sum always gives as
     ``+0`` (adding ``+0.0`` to the permutation's possible ``-0`` makes it so
@@ -470,7 +454,7 @@ def _rotate_records(named, floats, matrix):
     """
     records = floats.reshape(-1, 4, 3)
     matrix = np.asarray(matrix, dtype=np.float64)
-    turn = _signed_permutation(matrix)
+    turn = None if matrix[:3, 3].any() else signed_permutation(matrix[:3, :3])
     if turn is None:
         rotated = _transform(records, matrix)
         _require_finite_vertices(named, rotated)
