@@ -6,8 +6,8 @@ temporary file remains. A SIGKILL between the write and the rename can leave a
 
 Durability against power loss is opt-in (``durable=True``: ``fsync`` before the
 rename), as in ``gzip --synchronous``: it is not needed for the guarantees above
-(the page cache outlives the process) and it made up most of the time of
-small files and a sixth of a large binary STL's.
+(the page cache outlives the process) and it cost a sixth of the time of a
+65 MB binary STL.
 """
 
 import os
