@@ -32,6 +32,7 @@ Exit status: 0 when no target found a failure, 1 otherwise.
 
 import argparse
 import hashlib
+import io
 import json
 import os
 import random
@@ -236,9 +237,41 @@ def _steps(fmt, module, source, convert):
     if fmt == "glb":
         yield lambda: module.rotate(source, MATRIX, mode="node", output_name="o.glb", output_format="glb")
         yield lambda: module.rotate(source, MATRIX, mode="bake", output_name="o.gltf", output_format="gltf")
+        yield lambda: _same_outcome(  # a GLB file is baked in place; standard input in copies
+            lambda: module.rotate(source, MATRIX, mode="bake", output_name="o.glb").data,
+            lambda: module.rotate(Source(bytearray(source.data), source.path, "glb"), MATRIX, mode="bake",
+                                  output_name="o.glb").data)
     else:
         yield lambda: module.rotate(source, MATRIX, mode="bake", output_name="o." + fmt)
+    if fmt == "stl":
+        yield lambda: _same_outcome(lambda: module.rotate(source, MATRIX, mode="bake", output_name="o.stl").data,
+                                    lambda: _streamed(module, source))
     yield lambda: convert.validate(source)
+
+
+def _streamed(module, source):
+    """The STL rotated through ``open_stream`` from a file (the in-memory result when it does not stream)."""
+    source.path.write_bytes(source.data)
+    stream = module.open_stream(source.path)
+    if stream is None:
+        return module.rotate(source, MATRIX, mode="bake", output_name="o.stl").data
+    out = io.BytesIO()
+    stream.write_rotated(out, MATRIX)
+    return out.getvalue()
+
+
+def _same_outcome(first, second):
+    """Both give the same bytes, or the same RotcliError message; else AssertionError (a finding)."""
+    results = []
+    for run in (first, second):
+        try:
+            results.append(("ok", bytes(run())))
+        except RotcliError as exc:
+            results.append(("error", str(exc)))
+    if results[0] != results[1]:
+        raise AssertionError(f"paths disagree: {results[0][0]} / {results[1][0]}")
+    if results[0][0] == "error":
+        raise RotcliError(results[0][1])
 
 
 _SPEC_WORDS = ["x", "y", "z", "axis", "euler", "quat", "quat-xyzw", "rotvec", "matrix", "align", "zup-to-yup",
