@@ -127,6 +127,7 @@ class RotatedFile:
 
     @property
     def data(self):
+        """The main output as one bytes-like object (the pieces joined, once)."""
         if len(self.pieces) != 1:
             self.pieces = [b"".join(self.pieces)]
         return self.pieces[0]
@@ -195,6 +196,7 @@ def read_source(path, fmt=None, *, writable=False):
 
 
 def _read_writable(path):
+    """The file's bytes in a ``bytearray`` read in one go (what ``read_bytes`` does, but mutable)."""
     with open(path, "rb", buffering=0) as handle:
         data = bytearray(os.fstat(handle.fileno()).st_size)
         view, done = memoryview(data), 0
