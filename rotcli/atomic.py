@@ -115,7 +115,7 @@ class _temporary_beside:
 
 
 def _create_temporary(folder):
-    """Create ``folder/.rotcli-XXXXXXXXXXXX.tmp`` exclusively (mode 0600); return ``(fd, path)``.
+    """Create ``folder/.rotcli-<12 random hex digits>.tmp`` exclusively (mode 0600); return ``(fd, path)``.
 
     What ``tempfile.mkstemp`` does, without importing ``tempfile`` (and
     ``random``, ``shutil``) on every start.

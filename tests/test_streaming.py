@@ -11,7 +11,7 @@ import pytest
 from conftest import assert_one_error_line, corpus_files, corpus_path, run
 from rotcli.core.matrix import signed_permutation
 from rotcli.errors import InputError
-from rotcli.formats import stl
+from rotcli.formats import stl, stl_ascii
 
 SPECS = {
     "x90": ["-r", "x:90"],
@@ -181,13 +181,13 @@ def test_right_angle_fast_path_matches_general_arithmetic():
             assert signed_permutation(matrix[:3, :3]) is not None
             fast = floats.copy()
             stl._rotate_records(Named, fast, matrix)
-            general = stl._transform(floats.reshape(-1, 4, 3), matrix).reshape(-1, 12).astype(np.float32)
+            general = stl.transform_facets(floats.reshape(-1, 4, 3), matrix).reshape(-1, 12).astype(np.float32)
             assert fast.tobytes() == general.tobytes()
     shifted = np.eye(4)
     shifted[0, 3] = 1.0
     fast = floats.copy()
     stl._rotate_records(Named, fast, shifted)  # a translation takes the general path
-    assert fast.tobytes() == stl._transform(floats.reshape(-1, 4, 3), shifted).reshape(-1, 12).astype(np.float32).tobytes()
+    assert fast.tobytes() == stl.transform_facets(floats.reshape(-1, 4, 3), shifted).reshape(-1, 12).astype(np.float32).tobytes()
     assert signed_permutation(np.diag([2.0, 1.0, 1.0])) is None
     assert signed_permutation([[0, 1, 0], [0, 1, 0], [1, 0, 0]]) is None
 
@@ -234,10 +234,10 @@ def _ascii_stl(path, facets, seed=0, eol=b"\n", bom=b"", middle=None):
 @pytest.mark.parametrize("spec", sorted(SPECS))
 def test_ascii_streamed_equals_in_memory(tmp_path, monkeypatch, spec, pivot, variant):
     # small pieces, so the file spans dozens of them
-    monkeypatch.setattr(stl._RegularAscii, "PIECE", 700)
+    monkeypatch.setattr(stl_ascii._RegularAscii, "PIECE", 700)
     src = tmp_path / "in.stl"
     _ascii_stl(src, 120, **variant)
-    assert isinstance(stl.open_stream(src), stl.AsciiStream)
+    assert isinstance(stl.open_stream(src), stl_ascii.AsciiStream)
     args = [*SPECS[spec], "--pivot", pivot]
     want = _in_memory(tmp_path, src, args)
     out = tmp_path / "out.stl"
@@ -259,10 +259,10 @@ def test_ascii_streamed_equals_in_memory(tmp_path, monkeypatch, spec, pivot, var
      "expected 'vertex', got 'endloop'"),
 ])
 def test_ascii_irregular_piece_gives_the_in_memory_result(tmp_path, monkeypatch, middle, message):
-    monkeypatch.setattr(stl._RegularAscii, "PIECE", 500)
+    monkeypatch.setattr(stl_ascii._RegularAscii, "PIECE", 500)
     src = tmp_path / "in.stl"
     data = _ascii_stl(src, 60, middle=middle)
-    assert isinstance(stl.open_stream(src), stl.AsciiStream)  # its first and last facets are regular
+    assert isinstance(stl.open_stream(src), stl_ascii.AsciiStream)  # its first and last facets are regular
     memory = run("apply", "-", "--from", "stl", "-r", "x:30", "-o", "-", input=data)
     out = tmp_path / "out" / "o.stl"
     result = run("apply", src, "-r", "x:30", "-o", out)
@@ -286,7 +286,7 @@ def test_ascii_file_that_shrinks_while_read_takes_the_general_path(tmp_path):
 
 
 def test_ascii_peak_memory_is_bounded_by_the_piece(tmp_path, monkeypatch):
-    monkeypatch.setattr(stl._RegularAscii, "PIECE", 1 << 16)
+    monkeypatch.setattr(stl_ascii._RegularAscii, "PIECE", 1 << 16)
     src = tmp_path / "in.stl"
     _ascii_stl(src, 12000)  # about 3.5 MB
     stream = stl.open_stream(src)

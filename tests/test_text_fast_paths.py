@@ -5,7 +5,7 @@ import pytest
 
 from conftest import corpus_files, corpus_path
 from rotcli.errors import InputError
-from rotcli.formats import Source, obj, read_source, stl, textnum
+from rotcli.formats import Source, obj, read_source, stl, stl_ascii, textnum
 
 MATRIX = np.array([[0.36, 0.48, -0.8, 1.5], [-0.8, 0.6, 0.0, -2.0], [0.48, 0.64, 0.6, 0.25], [0, 0, 0, 1]])
 
@@ -27,7 +27,7 @@ def _ascii_stl(facets=5, seed=0, indent=(b"", b"  ", b"    "), eol=b"\n", keywor
 
 def _both_ascii(data):
     source = Source(data, None, "stl")
-    return stl._RegularAscii.parse(source, 0), source
+    return stl_ascii._RegularAscii.parse(source, 0), source
 
 
 @pytest.mark.skipif(textnum._orjson is None, reason="the regular ASCII STL path needs orjson")
@@ -38,7 +38,7 @@ def test_regular_ascii_equals_general(variant):
     data = _ascii_stl(**variant)
     fast, source = _both_ascii(data)
     assert fast is not None
-    slow = stl._Ascii(source, 0)
+    slow = stl_ascii._Ascii(source, 0)
     assert fast.values.tobytes() == slow.values.tobytes()
     assert (fast.facets, fast.solids) == (slow.facets, slow.solids)
     assert fast.rewrite(MATRIX) == slow.rewrite(MATRIX)
@@ -49,10 +49,10 @@ def test_corpus_ascii_fast_path_agrees(rel):
     source = read_source(corpus_path(rel))
     if stl.binary_count(source.data) is not None:
         pytest.skip("binary STL")
-    fast = stl._RegularAscii.parse(source, 0)
+    fast = stl_ascii._RegularAscii.parse(source, 0)
     if fast is None:
         pytest.skip("layout not regular; the general path reads it")
-    slow = stl._Ascii(source, 0)
+    slow = stl_ascii._Ascii(source, 0)
     assert fast.values.tobytes() == slow.values.tobytes()
     assert fast.rewrite(MATRIX) == slow.rewrite(MATRIX)
 
@@ -92,7 +92,7 @@ def test_irregular_ascii_takes_the_general_path(kind):
         with pytest.raises(InputError, match=str(error).split(": ", 1)[1][:20]):
             stl.rotate(source, MATRIX, mode="bake", output_name="o.stl")
     else:
-        assert general == stl._Ascii(source, 0).rewrite(MATRIX)
+        assert general == stl_ascii._Ascii(source, 0).rewrite(MATRIX)
 
 
 def _obj_text(rows=50, seed=0, eol=b"\n", interleave=False):
