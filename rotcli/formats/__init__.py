@@ -199,17 +199,26 @@ def _read_writable(path):
     """The file's bytes in a ``bytearray`` read in one go (what ``read_bytes`` does, but mutable)."""
     with open(path, "rb", buffering=0) as handle:
         data = bytearray(os.fstat(handle.fileno()).st_size)
-        view, done = memoryview(data), 0
-        while done < len(data):
-            got = handle.readinto(view[done:])
-            if not got:
-                break
-            done += got
+        done = read_into(handle, data)
         rest = handle.read()
-    del view
     if done < len(data):  # the file got shorter since fstat
         del data[done:]
     return data + rest if rest else data
+
+
+def read_into(handle, buffer):
+    """Fill the writable bytes-like ``buffer`` (e.g. a uint8 array) from ``handle``; return how many bytes were read.
+
+    Fewer than ``len(buffer)`` bytes only at the end of the file.
+    """
+    view = memoryview(buffer).cast("B")
+    done = 0
+    while done < len(view):
+        got = handle.readinto(view[done:])
+        if not got:
+            break
+        done += got
+    return done
 
 
 def native_module(fmt):

@@ -211,8 +211,8 @@ def _companion_name(output_name, b, taken):
     return f"{stem}_{b}_{k}.bin"
 
 
-def _finish(doc, changed, output_name, output_format):
-    """Serialise ``doc`` (with changed buffers ``changed``) into a :class:`RotatedFile`."""
+def _finish(doc, changed, output_name, output_format, counts):
+    """Serialise ``doc`` (with changed buffers ``changed``) into a :class:`RotatedFile` carrying ``counts``."""
     files, copies = {}, {}
     taken = {rel for rel, _ in doc.external.values()} | {rel for rel, _ in doc.image_files.values()}
     bin_chunk = doc.bin_chunk
@@ -244,7 +244,7 @@ def _finish(doc, changed, output_name, output_format):
         data = gd.build_glb(json_bytes, bin_chunk if doc.container == "glb" else None, doc.extra_chunks)
     else:
         data = json_bytes
-    return RotatedFile(data=data, files=files, copies=copies, counts=_counts(doc))
+    return RotatedFile(data=data, files=files, copies=copies, counts=counts)
 
 
 def rotate(source, matrix, *, mode="node", output_name=None, output_format=None):
@@ -294,6 +294,4 @@ def rotate(source, matrix, *, mode="node", output_name=None, output_format=None)
         changed = {}
     else:
         changed = bake(doc, graph, matrix)
-    result = _finish(doc, changed, output_name, output_format)
-    result.counts = counts
-    return result
+    return _finish(doc, changed, output_name, output_format, counts)

@@ -44,7 +44,7 @@ import numpy as np
 from rotcli.core.bounds import column_bounds
 from rotcli.core.matrix import signed_permutation
 from rotcli.errors import InputError
-from rotcli.formats import require_bake
+from rotcli.formats import read_into, require_bake
 
 NAMES = ("stl",)
 
@@ -368,7 +368,7 @@ class BinaryStream:
         while remaining:
             m = min(remaining, STREAM_RECORDS)
             raw = buffer[:RECORD_BYTES * m]
-            if _read_exactly(handle, raw) != raw.size:
+            if read_into(handle, raw) != raw.size:
                 raise InputError(f"{self.name}: the file got shorter while it was read")
             yield raw.reshape(m, RECORD_BYTES), raw
             remaining -= m
@@ -426,15 +426,3 @@ class BinaryStream:
                 raise InputError(f"{self.name}: the file changed size while it was read")
             if out is not None:
                 out.write(tail)
-
-
-def _read_exactly(handle, array):
-    """Fill the uint8 ``array`` from ``handle``; return how many bytes were read."""
-    view = memoryview(array).cast("B")
-    done = 0
-    while done < len(view):
-        got = handle.readinto(view[done:])
-        if not got:
-            break
-        done += got
-    return done
