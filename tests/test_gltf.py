@@ -794,16 +794,21 @@ def test_bake_right_angle_fast_path_gives_the_float64_bits(monkeypatch, kind, nc
     values[rng.random(values.shape) < 0.15] = 0.0
     values[rng.random(values.shape) < 0.15] = -0.0
     special = values.copy()
-    special[7, 1], special[2500, 0] = np.nan, -np.inf  # blocks with them take the float64 path
+    special[7, 1], special[2500, 0] = np.nan, -np.inf  # blocks with them take the float64 path, which refuses them
     monkeypatch.setattr(gltf_bake, "_PRODUCT_ROWS", 1024)
     for perm in itertools.permutations(range(3)):
         for signs in itertools.product((1.0, -1.0), repeat=3):
             local = np.eye(4)
             local[:3, :3] = 0
             local[np.arange(3), perm] = signs
-            for data in (values, special):
-                fast = gltf_bake._apply(data, kind, local)
-                with monkeypatch.context() as m:
-                    m.setattr(gltf_bake, "signed_permutation", lambda linear: None)
-                    general = gltf_bake._apply(data, kind, local)
-                assert fast.tobytes() == general.tobytes()
+            fast = gltf_bake._apply(values, kind, local)
+            with pytest.raises(gltf_bake.NonFiniteValues) as found:
+                gltf_bake._apply(special, kind, local)
+            assert found.value.row == 7 and not found.value.overflow
+            with monkeypatch.context() as m:
+                m.setattr(gltf_bake, "signed_permutation", lambda linear: None)
+                general = gltf_bake._apply(values, kind, local)
+                with pytest.raises(gltf_bake.NonFiniteValues) as found:
+                    gltf_bake._apply(special, kind, local)
+                assert found.value.row == 7
+            assert fast.tobytes() == general.tobytes()

@@ -95,12 +95,32 @@ def product(xyz, lin):
     return out
 
 
+class NonFiniteValues(ValueError):
+    """A baked accessor holds NaN or infinity, or a rotated value overflows float32.
+
+    Attributes
+    ----------
+    row : int
+        The first element (vertex) at fault.
+    overflow : bool
+        The input was finite and the rotated float32 value is not.
+    """
+
+    def __init__(self, row, overflow):
+        super().__init__(row, overflow)
+        self.row = row
+        self.overflow = overflow
+
+
 def _apply(values, kind, local, out=None):
     """Transformed float32 values (count, ncomp) of one baked accessor (computed in float64).
 
     Row blocks of :data:`_PRODUCT_ROWS`: the float64 temporaries stay in the
     CPU caches instead of costing fresh pages (a third of a 31 MB GLB's time).
     ``out`` (any strides) receives the result when given, and is returned.
+    Raises :class:`NonFiniteValues` for a non-finite component it would rewrite
+    (xyz; TANGENT w is kept as it is), before or after the rotation: writing
+    NaN rotated would only spread it (the validator counts each one).
     """
     lin, shift, renorm = _transform(kind, local)
     if out is None:
@@ -111,17 +131,28 @@ def _apply(values, kind, local, out=None):
         if turn is not None and _turned(values[rows], turn, out[rows]):
             continue
         block = values[rows].astype(np.float64)
+        _require_finite(block[:, :3], first, overflow=False)
         xyz = np.matmul(block[:, :3], lin.T)
         xyz += shift
         if renorm:
             length = np.linalg.norm(xyz, axis=1, keepdims=True)
             xyz = np.divide(xyz, length, out=xyz, where=length > 0)
-        if block.shape[1] == 3:
-            out[rows] = xyz
-        else:
-            block[:, :3] = xyz  # TANGENT keeps its w
-            out[rows] = block
+        with np.errstate(over="ignore"):  # an overflow to float32 infinity is reported just below
+            if block.shape[1] == 3:
+                out[rows] = xyz
+            else:
+                block[:, :3] = xyz  # TANGENT keeps its w
+                out[rows] = block
+        _require_finite(out[rows, :3], first, overflow=True)
     return out
+
+
+def _require_finite(xyz, first, *, overflow):
+    """Raise :class:`NonFiniteValues` naming the first non-finite row of a block that starts at row ``first``."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        good = np.isfinite(xyz).all(axis=1)
+    if not good.all():
+        raise NonFiniteValues(first + int(np.argmin(good)), overflow)
 
 
 def _turned(values, turn, out):
@@ -247,6 +278,19 @@ class _Baker:
         views.append({"buffer": b, "byteOffset": offset, "byteLength": len(data)})
         return len(views) - 1
 
+    def rotated(self, acc, values, req, out=None):
+        """:func:`_apply` for requirement ``req`` of accessor ``acc``; non-finite data is an InputError naming it."""
+        try:
+            return _apply(values, req[0], req[2], out=out)
+        except NonFiniteValues as exc:
+            kind = req[0].removeprefix("d:")
+            what = f"accessors[{acc}] ({kind}{' morph-target delta' if req[0].startswith('d:') else ''})"
+            if exc.overflow:
+                problem = f"element {exc.row} overflows float32 once transformed"
+            else:
+                problem = f"holds NaN or infinite values (first at element {exc.row}), which baking cannot transform"
+            raise self.doc.error(what, f"{problem}; fix the file, or {_NODE_HINT}") from None
+
     # -- claims
     def claim(self, acc, req):
         """The accessor index that serves requirement ``req`` for this use of accessor ``acc``."""
@@ -264,7 +308,7 @@ class _Baker:
     def _materialize(self, acc, req, new):
         """Write the transformed dense values of ``acc`` into a new bufferView."""
         doc = self.doc
-        values = _apply(gd.read_accessor(doc, acc), req[0], req[2])
+        values = self.rotated(acc, gd.read_accessor(doc, acc), req)
         layout = gd.accessor_layout(doc, acc)
         hint = layout["buffer"]
         if hint is None and "sparse" in doc.items("accessors")[acc]:
@@ -374,12 +418,12 @@ class _Baker:
             footprints = self._footprints(accs[0])[0]
             values = None
             if not footprints or "sparse" in doc.items("accessors")[accs[0]]:
-                values = _apply(gd.read_accessor(doc, accs[0]), req[0], req[2])
+                values = self.rotated(accs[0], gd.read_accessor(doc, accs[0]), req)
             for f in footprints:
                 span = f["stride"] * (f["count"] - 1) + f["elem"] if f["count"] else 0
                 region, offset = self._edited(f["buffer"]).region(f["start"], f["start"] + span)
-                written = _apply(gd.strided(doc.buffer(f["buffer"]), f), req[0], req[2],
-                                 out=gd.strided(region, {**f, "start": offset}))
+                written = self.rotated(accs[0], gd.strided(doc.buffer(f["buffer"]), f), req,
+                                       out=gd.strided(region, {**f, "start": offset}))
                 values = written if values is None else values
             for a in accs:
                 self._minmax(doc.items("accessors")[a], req[0], values)
