@@ -234,7 +234,8 @@ def load_scene(source):
         Compressed glTF, or trimesh cannot load the file.
     """
     import trimesh
-    from trimesh.resolvers import FilePathResolver
+
+    from rotcli.formats.gltf_resolver import GltfResolver
 
     reject_compressed(source)
     validate(source)
@@ -242,7 +243,7 @@ def load_scene(source):
         scene = _stl_scene(source)
         require_finite(source.name, [g.vertices for g in scene.geometry.values()])
         return scene
-    resolver = FilePathResolver(str(source.base_dir))
+    resolver = GltfResolver(source.base_dir)  # glTF URIs decoded as the native reader does
     with _quiet_trimesh(source.name):
         try:
             scene = trimesh.load_scene(

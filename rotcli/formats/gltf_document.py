@@ -17,6 +17,7 @@ import base64
 import binascii
 import json
 import posixpath
+import re
 import struct
 import urllib.parse
 from pathlib import Path
@@ -160,12 +161,39 @@ def _decode_data_uri(doc, uri, where):
     return urllib.parse.unquote_to_bytes(payload)
 
 
+#: RFC 3986 §3.1: a reference that starts with ``scheme:`` is absolute (``C:/x`` too).
+_SCHEME = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*:")
+
+
+def uri_path(uri):
+    """The file path a relative URI reference names: RFC 3986 percent-decoding and nothing else.
+
+    Everything before the first ``?`` or ``#`` is the path (RFC 3986 §4.2);
+    ``%XX`` sequences are decoded as UTF-8 bytes. Spaces -- leading, trailing,
+    repeated -- and ``+`` are file-name characters, unlike in
+    :func:`urllib.parse.urlsplit` (which strips leading and trailing spaces
+    and control characters) and form decoding (``+`` for space).
+
+    Returns
+    -------
+    str or None
+        The decoded path, or ``None`` when ``uri`` has a scheme or an authority
+        (``//host``), or its percent-encoded bytes are not UTF-8.
+    """
+    if _SCHEME.match(uri) or uri.startswith("//"):
+        return None
+    path = re.split(r"[?#]", uri, maxsplit=1)[0]
+    try:
+        return urllib.parse.unquote_to_bytes(path).decode("utf-8")
+    except UnicodeDecodeError:
+        return None
+
+
 def _resolve_uri(doc, uri, where):
     """(relative POSIX path, resolved path) of an external URI, refusing unsafe ones."""
-    parts = urllib.parse.urlsplit(uri)
-    if parts.scheme or parts.netloc:
-        raise doc.error(where, f"refusing URI {uri!r}: only data: URIs and relative paths are allowed")
-    rel = urllib.parse.unquote(parts.path)
+    rel = uri_path(uri)
+    if rel is None:
+        raise doc.error(where, f"refusing URI {uri!r}: only data: URIs and relative paths (UTF-8) are allowed")
     if not rel or rel.startswith(("/", "\\")) or "\\" in rel or "\0" in rel:
         raise doc.error(where, f"refusing URI {uri!r}: absolute or not a plain relative path")
     base = Path(doc.base_dir).resolve()

@@ -410,15 +410,18 @@ def _read_stl_ascii(data, name):
 def _load_trimesh(source):
     import trimesh
 
-    file_type = source.format
+    file_type, resolver = source.format, None
     if source.format in ("gltf", "glb"):
+        from rotcli.formats.gltf_resolver import GltfResolver
+
         file_type = "glb" if source.data[:4] == _GLB_MAGIC else "gltf"
+        resolver = GltfResolver(source.base_dir)  # URIs decoded as the native reader does
     try:
         with _quiet_trimesh():
             if source.path is not None:
-                scene = trimesh.load_scene(str(source.path), file_type=file_type, process=False)
+                scene = trimesh.load_scene(str(source.path), file_type=file_type, process=False, resolver=resolver)
             else:
-                scene = trimesh.load_scene(BytesIO(source.data), file_type=file_type, process=False)
+                scene = trimesh.load_scene(BytesIO(source.data), file_type=file_type, process=False, resolver=resolver)
     except Exception as exc:
         raise InputError(f"{source.name}: cannot read {source.format.upper()}: {_one_line(exc)}") from None
     meshes = []

@@ -225,6 +225,15 @@ def load_meshes(path):
     return meshes
 
 
+def _resolver(path):
+    """rotcli's URI resolver for glTF (RFC 3986 decoding, as ``apply`` reads it), else trimesh's default."""
+    if path.suffix.lower() not in (".gltf", ".glb"):
+        return None
+    from rotcli.formats.gltf_resolver import GltfResolver
+
+    return GltfResolver(path.parent)
+
+
 def _load_scene(trimesh, path):
     """(world-space meshes, number of non-triangle geometries) of a file trimesh reads."""
     logger = logging.getLogger("trimesh")
@@ -232,7 +241,7 @@ def _load_scene(trimesh, path):
     # trimesh logs tracebacks for what it recovers from (a missing texture); rotcli reports itself.
     logger.setLevel(logging.CRITICAL + 1)
     try:
-        scene = trimesh.load_scene(str(path), process=False)
+        scene = trimesh.load_scene(str(path), process=False, resolver=_resolver(path))
     except FileNotFoundError as exc:
         raise InputError(f"cannot read {path}: a file it refers to is missing: {_one_line(exc)}") from exc
     except Exception as exc:  # trimesh raises many types for malformed input

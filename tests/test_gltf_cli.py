@@ -1,0 +1,206 @@
+"""glTF/GLB through the installed rotcli, as users meet it (a subprocess per run).
+
+- bake refuses non-finite vertex data it would rewrite; node mode carries it through;
+- URIs are RFC 3986 percent-decoded and nothing else (spaces are file-name characters);
+- ``.gltf`` -> ``.glb`` embeds every buffer and image; ``.glb`` -> ``.gltf`` writes them beside;
+- GLB node mode copies the BIN chunk from the input file without holding it, with the
+  same bytes and the same refusals as the in-memory path (``-o -``, stdin).
+
+Every glTF written is checked with the Khronos glTF-Validator (``tests/validator.py``).
+"""
+
+import json
+import os
+import resource
+import shutil
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import REPO, corpus_path
+from validator import error_codes, validate_many
+
+OLD = b"old destination bytes\n"
+
+
+def rotcli(*args, input=None, preexec_fn=None, timeout=120):
+    """``python -m rotcli ARGS`` in a child process (bytes in, bytes out)."""
+    return subprocess.run([sys.executable, "-m", "rotcli", *map(str, args)], input=input, capture_output=True,
+                          timeout=timeout, preexec_fn=preexec_fn, cwd=REPO)
+
+
+def error_line(proc):
+    """The single ``rotcli: error:`` line of a failed run (asserting that shape)."""
+    lines = proc.stderr.decode().strip().splitlines()
+    assert lines and lines[-1].startswith("rotcli: error: "), proc.stderr.decode()
+    assert "Traceback" not in proc.stderr.decode()
+    return lines[-1]
+
+
+def split_glb(data):
+    """(JSON dict, BIN chunk bytes or None) of a GLB, read from the spec."""
+    jlen = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20:20 + jlen])
+    if len(data) <= 20 + jlen:
+        return doc, None
+    blen = struct.unpack_from("<I", data, 20 + jlen)[0]
+    return doc, bytes(data[28 + jlen:28 + jlen + blen])
+
+
+def join_glb(doc, bin_chunk):
+    """A GLB from a JSON dict and a BIN chunk (both padded as the spec says)."""
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    chunks = struct.pack("<II", len(text), 0x4E4F534A) + text
+    if bin_chunk is not None:
+        bin_chunk = bin_chunk + b"\0" * (-len(bin_chunk) % 4)
+        chunks += struct.pack("<II", len(bin_chunk), 0x004E4942) + bin_chunk
+    return struct.pack("<4sII", b"glTF", 2, 12 + len(chunks)) + chunks
+
+
+def poke(doc, bin_chunk, accessor, element, values):
+    """A copy of ``bin_chunk`` with float32 ``values`` written into element ``element`` of an accessor."""
+    acc = doc["accessors"][accessor]
+    view = doc["bufferViews"][acc["bufferView"]]
+    stride = view.get("byteStride", 4 * len(values))
+    at = view.get("byteOffset", 0) + acc.get("byteOffset", 0) + stride * element
+    out = bytearray(bin_chunk)
+    out[at:at + 4 * len(values)] = np.asarray(values, dtype="<f4").tobytes()
+    return bytes(out)
+
+
+# ---------------------------------------------------------------- issue 11 item 5: non-finite bake data
+
+def _box_with(tmp_path, semantic, values, element=5, drop_bounds=True):
+    """Box.glb with ``values`` written into one element of its ``semantic`` accessor."""
+    doc, chunk = split_glb(corpus_path("gltf/Box-glb/Box.glb").read_bytes())
+    accessor = doc["meshes"][0]["primitives"][0]["attributes"][semantic]
+    if drop_bounds:  # NORMAL's min/max are optional; without them the old code baked NaN silently
+        doc["accessors"][accessor].pop("min", None)
+        doc["accessors"][accessor].pop("max", None)
+    path = tmp_path / "in" / f"{semantic.lower()}.glb"
+    path.parent.mkdir(exist_ok=True)
+    path.write_bytes(join_glb(doc, poke(doc, chunk, accessor, element, values)))
+    return path, accessor
+
+
+@pytest.mark.parametrize("semantic, values", [
+    ("NORMAL", [np.nan, 0, 1]),
+    ("NORMAL", [0, np.inf, 0]),
+    ("POSITION", [np.nan, 0.5, 0.5]),
+])
+@pytest.mark.parametrize("spec", ["x:90", "x:33"])  # an exact right-angle turn and the float64 product
+def test_bake_refuses_non_finite_data_naming_the_accessor(tmp_path, semantic, values, spec):
+    """Bake of NaN/inf in an attribute it rewrites: exit 3, one line naming accessors[N], nothing written."""
+    path, accessor = _box_with(tmp_path, semantic, values, drop_bounds=semantic == "NORMAL")
+    out = tmp_path / "out.glb"
+    out.write_bytes(OLD)
+    proc = rotcli("apply", path, "-r", spec, "--mode", "bake", "-o", out)
+    assert proc.returncode == 3, proc.stderr.decode()
+    line = error_line(proc)
+    assert f"accessors[{accessor}] ({semantic})" in line and "element 5" in line and "--mode node" in line, line
+    assert out.read_bytes() == OLD
+    assert not list(tmp_path.glob(".rotcli-*"))
+
+
+def test_bake_refuses_non_finite_tangent(tmp_path):
+    """A NaN in a TANGENT's xyz (NormalTangentMirrorTest) is refused by bake, named, exit 3."""
+    doc, chunk = split_glb(corpus_path("gltf/NormalTangentMirrorTest-glb/NormalTangentMirrorTest.glb").read_bytes())
+    prim = next(p for m in doc["meshes"] for p in m["primitives"] if "TANGENT" in p["attributes"])
+    accessor = prim["attributes"]["TANGENT"]
+    path = tmp_path / "tangent.glb"
+    path.write_bytes(join_glb(doc, poke(doc, chunk, accessor, 3, [np.nan, 0, 0, 1])))
+    proc = rotcli("apply", path, "-r", "y:90", "--mode", "bake", "-o", tmp_path / "out.glb")
+    assert proc.returncode == 3
+    assert f"accessors[{accessor}] (TANGENT)" in error_line(proc)
+    assert not (tmp_path / "out.glb").exists()
+
+
+def test_bake_refuses_float32_overflow(tmp_path):
+    """Finite input that leaves float32 once rotated (3e38 turned by 45 degrees) is refused, not written as inf."""
+    # Box's root node turns the mesh by x:90, so world z:45 turns the mesh's x-z plane
+    path, accessor = _box_with(tmp_path, "NORMAL", [3e38, 0, 3e38])
+    proc = rotcli("apply", path, "-r", "z:45", "--mode", "bake", "-o", tmp_path / "out.glb")
+    assert proc.returncode == 3
+    assert f"accessors[{accessor}] (NORMAL): element 5 overflows float32" in error_line(proc)
+
+
+def test_node_mode_carries_non_finite_data_through(tmp_path):
+    """Node mode does not interpret buffers: the NaN file is rotated, its BIN chunk byte-identical, no new validator errors."""
+    path, _ = _box_with(tmp_path, "POSITION", [np.nan, 0.5, 0.5])
+    out = tmp_path / "out.glb"
+    proc = rotcli("apply", path, "-r", "x:90", "-o", out)
+    assert proc.returncode == 0, proc.stderr.decode()
+    assert split_glb(out.read_bytes())[1] == split_glb(path.read_bytes())[1]
+    before, after = validate_many([path, out])
+    assert error_codes(after) == error_codes(before)
+
+
+# ---------------------------------------------------------------- issue 11 item 6: URIs decoded by RFC 3986 only
+
+#: As the Khronos "Box With Spaces" sample names its files: the buffer with literal spaces
+#: (here leading, trailing and repeated too), the image percent-encoded; "+" is no space.
+SPACED_BIN = "  Box  With Spaces.bin "
+SPACED_PNG = "Box With Spaces+Logo .png"
+
+
+def spaced_box(folder):
+    """BoxTextured's data under file names with spaces; returns the .gltf path."""
+    source = corpus_path("gltf/BoxTextured-gltf/BoxTextured.gltf")
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copy(source.with_name("BoxTextured0.bin"), folder / SPACED_BIN)
+    shutil.copy(source.with_name("CesiumLogoFlat.png"), folder / SPACED_PNG)
+    doc = json.loads(source.read_text())
+    doc["buffers"][0]["uri"] = SPACED_BIN
+    doc["images"][0]["uri"] = "Box%20With%20Spaces+Logo%20.png"
+    path = folder / "Box With Spaces.gltf"
+    path.write_text(json.dumps(doc, indent=2))
+    return path
+
+
+@pytest.mark.parametrize("argv", [
+    ["-r", "x:90", "-o", "{out}/node.gltf"],
+    ["-r", "x:90", "--mode", "bake", "-o", "{out}/bake.gltf"],
+    ["-r", "x:90", "--check", "-o", "{out}/checked.gltf"],
+    ["-r", "x:90", "-o", "{out}/cross.obj"],
+], ids=["node", "bake", "check", "cross-format"])
+def test_uris_with_spaces_are_file_names(tmp_path, argv):
+    """Leading, trailing and repeated spaces, %20 and '+' name the files as written; every apply path reads them."""
+    path = spaced_box(tmp_path / "asset")
+    out = tmp_path / "out"
+    proc = rotcli("apply", path, *[a.format(out=out) for a in argv])
+    assert proc.returncode == 0, proc.stderr.decode()
+    if argv[-1].endswith(".gltf"):
+        written = Path(argv[-1].format(out=out))
+        assert (out / SPACED_PNG).read_bytes() == (path.parent / SPACED_PNG).read_bytes()
+        report, = validate_many([written])
+        assert not error_codes(report), report["issues"]["messages"][:3]
+        assert report["info"]["resources"] and all(r.get("storage") != "missing" for r in report["info"]["resources"])
+
+
+def test_info_and_render_read_spaced_uris(tmp_path):
+    """info reads the buffer; render draws the texture exactly as for the same asset under plain names."""
+    path = spaced_box(tmp_path / "asset")
+    proc = rotcli("info", "--json", path)
+    assert proc.returncode == 0, proc.stderr.decode()
+    assert json.loads(proc.stdout)["meshes"][0]["vertices"] == 24
+    plain = corpus_path("gltf/BoxTextured-gltf/BoxTextured.gltf")
+    pictures = []
+    for source, name in ((path, "spaced.png"), (plain, "plain.png")):
+        proc = rotcli("render", source, "-r", "y:30", "--size", "96", "-o", tmp_path / name)
+        assert proc.returncode == 0, proc.stderr.decode()
+        pictures.append((tmp_path / name).read_bytes())
+    assert pictures[0] == pictures[1]
+
+
+def test_a_space_is_not_trimmed_into_another_file(tmp_path):
+    """A URI ' Box.bin' never reads 'Box.bin': with only the trimmed name present, the file is missing (exit 3)."""
+    path = spaced_box(tmp_path / "asset")
+    (path.parent / SPACED_BIN).rename(path.parent / SPACED_BIN.strip())
+    proc = rotcli("apply", path, "-r", "x:90", "-o", tmp_path / "out.gltf")
+    assert proc.returncode == 3
+    assert f"referenced file {SPACED_BIN!r} is missing" in error_line(proc)
