@@ -591,7 +591,7 @@ def test_gltf_bake_writes_new_bin_never_the_input_one(tmp_path):
     src = read_source(path)
     result = gltf.rotate(src, X90, mode="bake", output_name=str(tmp_path / "a b.gltf"))
     assert list(result.files) == ["a b_0.bin"]
-    assert json.loads(result.data)["buffers"][0]["uri"] == "a b_0.bin"
+    assert json.loads(result.data)["buffers"][0]["uri"] == "a%20b_0.bin"  # RFC 3986: a space is %20
     assert result.copies == {}
     stdout = gltf.rotate(src, X90, mode="bake", output_name="-")
     doc = json.loads(stdout.data)

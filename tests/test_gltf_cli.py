@@ -204,3 +204,134 @@ def test_a_space_is_not_trimmed_into_another_file(tmp_path):
     proc = rotcli("apply", path, "-r", "x:90", "-o", tmp_path / "out.gltf")
     assert proc.returncode == 3
     assert f"referenced file {SPACED_BIN!r} is missing" in error_line(proc)
+
+
+# ---------------------------------------------------------------- issue 11 item 9: a GLB is one file
+
+def gltf_buffers(path):
+    """(JSON, list of buffer bytes) of a .gltf or .glb, read from the spec (external files, data: URIs, BIN)."""
+    import base64
+    import urllib.parse
+
+    data = Path(path).read_bytes()
+    doc, chunk = split_glb(data) if data[:4] == b"glTF" else (json.loads(data), None)
+    buffers = []
+    for b, buf in enumerate(doc.get("buffers", [])):
+        uri = buf.get("uri")
+        if uri is None:
+            buffers.append(chunk if b == 0 else None)
+        elif uri.startswith("data:"):
+            buffers.append(base64.b64decode(uri.split(",", 1)[1]))
+        else:
+            buffers.append((Path(path).parent / urllib.parse.unquote(uri)).read_bytes())
+    return doc, buffers
+
+
+def view_bytes(doc, buffers, v):
+    view = doc["bufferViews"][v]
+    start = view.get("byteOffset", 0)
+    return buffers[view["buffer"]][start:start + view["byteLength"]]
+
+
+def image_file_bytes(doc, buffers, folder, i):
+    import base64
+    import urllib.parse
+
+    image = doc["images"][i]
+    if "bufferView" in image:
+        return view_bytes(doc, buffers, image["bufferView"])
+    if image["uri"].startswith("data:"):
+        return base64.b64decode(image["uri"].split(",", 1)[1])
+    return (Path(folder) / urllib.parse.unquote(image["uri"])).read_bytes()
+
+
+def assert_same_asset(before_path, after_path, mode):
+    """Every original bufferView and image holds the same bytes; every other JSON member is unchanged."""
+    before, bufs_before = gltf_buffers(before_path)
+    after, bufs_after = gltf_buffers(after_path)
+    views = len(before.get("bufferViews", []))
+    for v in range(views):
+        old, new = before["bufferViews"][v], after["bufferViews"][v]
+        assert {k: x for k, x in old.items() if k not in ("buffer", "byteOffset")} == \
+               {k: x for k, x in new.items() if k not in ("buffer", "byteOffset")}
+        if mode == "node":
+            assert view_bytes(after, bufs_after, v) == view_bytes(before, bufs_before, v), v
+    for i in range(len(before.get("images", []))):
+        assert image_file_bytes(after, bufs_after, Path(after_path).parent, i) == \
+               image_file_bytes(before, bufs_before, Path(before_path).parent, i)
+        assert {k: x for k, x in before["images"][i].items() if k not in ("uri", "bufferView", "mimeType")} == \
+               {k: x for k, x in after["images"][i].items() if k not in ("uri", "bufferView", "mimeType")}
+    moved = {"buffers", "bufferViews", "images", "nodes", "scenes", "accessors", "meshes", "asset"}
+    assert {k: v for k, v in before.items() if k not in moved} == {k: v for k, v in after.items() if k not in moved}
+    if mode == "node":
+        assert after["accessors"] == before["accessors"] and after["meshes"] == before["meshes"]
+        assert after["nodes"][:len(before["nodes"])] == before["nodes"]  # node mode only appends its root
+
+
+TO_GLB = ["gltf/BoxTextured-gltf/BoxTextured.gltf", "gltf/SimpleSkin-gltf/SimpleSkin.gltf",
+          "gltf/Suzanne-gltf/Suzanne.gltf", "gltf/TextureCoordinateTest-embedded/TextureCoordinateTest.gltf",
+          "gltf/TestScene-gltf/TestScene.gltf", "gltf/TextureTransformTest-gltf/TextureTransformTest.gltf"]
+
+
+@pytest.mark.parametrize("mode", ["node", "bake"])
+@pytest.mark.parametrize("rel", TO_GLB)
+def test_gltf_to_glb_embeds_every_buffer_and_image(tmp_path, rel, mode):
+    """.gltf -> .glb in another folder writes one self-contained file: no uri left, bytes kept, no new validator errors."""
+    source = corpus_path(rel)
+    if mode == "bake" and "Skin" in rel:
+        pytest.skip("skinned geometry cannot be baked")
+    out = tmp_path / "out" / "asset.glb"
+    proc = rotcli("apply", source, "-r", "x:90", "--mode", mode, "-o", out)
+    assert proc.returncode == 0, proc.stderr.decode()
+    assert sorted(p.name for p in out.parent.iterdir()) == ["asset.glb"]
+    doc, chunk = split_glb(out.read_bytes())
+    assert "uri" not in json.dumps(doc.get("buffers", [])) and all("uri" not in i for i in doc.get("images", []))
+    assert len(doc["buffers"]) == 1 and doc["buffers"][0]["byteLength"] <= len(chunk) < doc["buffers"][0]["byteLength"] + 4
+    assert_same_asset(source, out, mode)
+    before, after = validate_many([source, out])
+    assert not set(error_codes(after)) - set(error_codes(before)), after["issues"]["messages"][:5]
+    assert all(r["storage"] in ("glb", "buffer-view") for r in after["info"]["resources"]), after["info"]["resources"]
+
+
+def test_gltf_to_glb_with_spaced_names(tmp_path):
+    """The Box With Spaces layout embeds into one GLB too, and a spaced output name is fine."""
+    path = spaced_box(tmp_path / "asset")
+    out = tmp_path / "out" / "my box.glb"
+    proc = rotcli("apply", path, "-r", "z:90", "-o", out)
+    assert proc.returncode == 0, proc.stderr.decode()
+    assert sorted(p.name for p in out.parent.iterdir()) == ["my box.glb"]
+    assert_same_asset(path, out, "node")
+    report, = validate_many([out])
+    assert not error_codes(report)
+
+
+def test_glb_to_gltf_writes_bin_and_images_beside(tmp_path):
+    """Fox.glb (embedded PNG) -> .gltf: the BIN chunk and the image become files beside it, round trip to GLB keeps the bytes."""
+    source = corpus_path("gltf/Fox-glb/Fox.glb")
+    out = tmp_path / "out" / "fox rotated.gltf"
+    proc = rotcli("apply", source, "-r", "y:90", "-o", out)
+    assert proc.returncode == 0, proc.stderr.decode()
+    names = sorted(p.name for p in out.parent.iterdir())
+    assert names == ["fox rotated.bin", "fox rotated.gltf", "fox rotated_image0.png"], names
+    doc = json.loads(out.read_text())
+    assert doc["images"][0]["uri"] == "fox%20rotated_image0.png" and "bufferView" not in doc["images"][0]
+    assert doc["buffers"][0]["uri"] == "fox%20rotated.bin"
+    assert_same_asset(source, out, "node")
+    again = tmp_path / "again.glb"
+    assert rotcli("apply", out, "-r", "y:-90", "-o", again).returncode == 0
+    assert_same_asset(source, again, "node")
+    before, after, back = validate_many([source, out, again])
+    assert not error_codes(after) and not error_codes(back) and not error_codes(before)
+
+
+def test_glb_to_gltf_on_stdout_embeds_data_uris(tmp_path):
+    """glb -> gltf on standard output: one document, BIN and image as data: URIs with the image's MIME type."""
+    source = corpus_path("gltf/Fox-glb/Fox.glb")
+    proc = rotcli("apply", source, "-r", "y:90", "--to", "gltf", "-o", "-")
+    assert proc.returncode == 0, proc.stderr.decode()
+    (tmp_path / "fox.gltf").write_bytes(proc.stdout)
+    doc = json.loads(proc.stdout)
+    assert doc["images"][0]["uri"].startswith("data:image/png;base64,")
+    assert_same_asset(source, tmp_path / "fox.gltf", "node")
+    report, = validate_many([tmp_path / "fox.gltf"])
+    assert not error_codes(report)

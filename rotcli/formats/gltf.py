@@ -24,12 +24,14 @@ Conventions: column vectors, ``p' = M @ p``, 4x4 float64; glTF ``node.matrix``
 is column-major and ``node.rotation`` is ``[x, y, z, w]``.
 """
 
+import posixpath
 from pathlib import Path
 
 import numpy as np
 
 from rotcli.core.quaternion import matrix_from_quaternion
 from rotcli.formats import RotatedFile
+from rotcli.formats import gltf_container as gc
 from rotcli.formats import gltf_document as gd
 from rotcli.formats.gltf_bake import bake, product
 
@@ -200,24 +202,54 @@ def _wrap(doc, graph, matrix):
 
 # ---------------------------------------------------------------- output
 
-def _companion_name(output_name, b, taken):
+def _companion_name(output_name, taken, first, numbered):
+    """A new companion file name beside the output: ``first``, else ``numbered``, else ``numbered`` + ``_k``.
+
+    ``first`` and ``numbered`` are ``str.format`` templates of ``stem`` (the
+    output's stem, ``rotated`` for stdout); the name is added to ``taken``.
+    """
     stem = Path(output_name).stem if output_name not in (None, "-") else "rotated"
-    for candidate in (f"{stem}.bin", f"{stem}_{b}.bin"):
-        if candidate not in taken:
-            return candidate
+    root, ext = posixpath.splitext(numbered.format(stem=stem))
+    candidates = [first.format(stem=stem), root + ext] if first else [root + ext]
+    name = next((c for c in candidates if c not in taken), None)
     k = 1
-    while f"{stem}_{b}_{k}.bin" in taken:
+    while name is None:
+        name = f"{root}_{k}{ext}" if f"{root}_{k}{ext}" not in taken else None
         k += 1
-    return f"{stem}_{b}_{k}.bin"
+    taken.add(name)
+    return name
 
 
 def _finish(doc, changed, output_name, output_format, counts):
-    """Serialise ``doc`` (with changed buffers ``changed``) into a :class:`RotatedFile` carrying ``counts``."""
+    """Serialise ``doc`` (with changed buffers ``changed``) into a :class:`RotatedFile` carrying ``counts``.
+
+    Same container: buffers and images stay where they are (changed external
+    buffers become new ``.bin`` files). ``.gltf`` -> GLB embeds every buffer and
+    image in the BIN chunk; GLB -> ``.gltf`` writes the BIN chunk and the images
+    stored in it beside the output (``data:`` URIs for stdout).
+    """
     files, copies = {}, {}
     taken = {rel for rel, _ in doc.external.values()} | {rel for rel, _ in doc.image_files.values()}
     bin_chunk = doc.bin_chunk
     buffers = doc.items("buffers")
     glb_out = output_format == "glb"
+    to_stdout = output_name == "-"
+    if glb_out and doc.container == "gltf":
+        contents = [changed[b] if b in changed else [doc.buffer(b)] if doc.buffer_size(b) is not None else None
+                    for b in range(len(buffers))]
+        bin_chunk = gc.embed(doc, contents)
+        json_bytes = gd.dump_json(doc.json, "glb")
+        return RotatedFile(data=gd.build_glb(json_bytes, bin_chunk), counts=counts)
+    if not glb_out and doc.container == "glb":
+        views = doc.items("bufferViews")
+
+        def view_bytes(v):
+            view = views[v]
+            start = view.get("byteOffset", 0)
+            return memoryview(doc.buffer(view["buffer"])).cast("B")[start:start + view["byteLength"]]
+
+        files.update(gc.extract_images(doc, view_bytes, lambda i, ext: _companion_name(
+            output_name, taken, None, "{stem}_image%d%s" % (i, ext)), to_stdout))
     for b, buf in enumerate(buffers):
         embedded_bin = doc.container == "glb" and b == 0 and "uri" not in buf
         if embedded_bin and not glb_out and b not in changed:
@@ -227,13 +259,12 @@ def _finish(doc, changed, output_name, output_format, counts):
                 bin_chunk = changed[b]  # written piece by piece, never joined
                 continue
             data = b"".join(changed[b])
-            if output_name == "-" or not (b in doc.external or embedded_bin):
+            if to_stdout or not (b in doc.external or embedded_bin):
                 buf["uri"] = gd.data_uri(data)
             else:
-                name = _companion_name(output_name, b, taken)
-                taken.add(name)
+                name = _companion_name(output_name, taken, "{stem}.bin", "{stem}_%d.bin" % b)
                 files[name] = data
-                buf["uri"] = name
+                buf["uri"] = gc.file_uri(name)
         elif b in doc.external:
             rel, path = doc.external[b]
             copies[rel] = path
@@ -241,7 +272,7 @@ def _finish(doc, changed, output_name, output_format, counts):
         copies[rel] = path
     json_bytes = gd.dump_json(doc.json, "glb" if glb_out else "gltf")
     if glb_out:
-        data = gd.build_glb(json_bytes, bin_chunk if doc.container == "glb" else None, doc.extra_chunks)
+        data = gd.build_glb(json_bytes, bin_chunk, doc.extra_chunks)
     else:
         data = json_bytes
     return RotatedFile(data=data, files=files, copies=copies, counts=counts)
@@ -264,8 +295,10 @@ def rotate(source, matrix, *, mode="node", output_name=None, output_format=None)
         for stdout.
     output_format : {"gltf", "glb"}, optional
         Output container; defaults to the input's. A GLB's BIN chunk written as
-        ``.gltf`` becomes the companion file ``<stem>.bin`` (a ``data:`` URI for
-        stdout); a ``.gltf`` written as GLB keeps its buffers' URIs.
+        ``.gltf`` becomes the companion file ``<stem>.bin`` and its embedded
+        images ``<stem>_image<i>.<ext>`` (``data:`` URIs for stdout); a ``.gltf``
+        written as GLB embeds every buffer and image in the BIN chunk
+        (:mod:`rotcli.formats.gltf_container`).
 
     Returns
     -------

@@ -148,7 +148,7 @@ def _parse_glb(data, name):
     return chunks[0][1], bin_chunk, rest
 
 
-def _decode_data_uri(doc, uri, where):
+def decode_data_uri(doc, uri, where):
     """Bytes of a ``data:`` URI."""
     head, sep, payload = uri.partition(",")
     if not sep:
@@ -375,7 +375,7 @@ def _load_buffers(doc):
         if not isinstance(uri, str):
             raise doc.error(where, "uri must be a string")
         if uri.startswith("data:"):
-            doc._data[i] = _decode_data_uri(doc, uri, where)
+            doc._data[i] = decode_data_uri(doc, uri, where)
             doc._sizes[i] = len(doc._data[i])
         else:
             doc.external[i] = _resolve_uri(doc, uri, where)
@@ -383,7 +383,7 @@ def _load_buffers(doc):
     for i, image in enumerate(doc.items("images")):
         uri = image.get("uri")
         if isinstance(uri, str) and uri.startswith("data:"):
-            _decode_data_uri(doc, uri, f"images[{i}]")
+            decode_data_uri(doc, uri, f"images[{i}]")
         elif isinstance(uri, str):
             doc.image_files[i] = _resolve_uri(doc, uri, f"images[{i}]")
 
