@@ -20,6 +20,9 @@ Rows (see benchmarks/README.md):
 * ``admesh -c`` (STL) and ``assimp export`` (all four; load + write only,
   assimp cannot rotate) when installed, otherwise a note;
 * a plain trimesh load (``process=False``) - ``apply_transform`` - export script;
+* GLB node mode against the floor of issue 14: ``rotcli matrix x:90`` and a ``cp``
+  of the file as one shell command, on the 31 MB GLB and on a 315 MB GLB of ten
+  copies of it (group ``glbbig``);
 * start-up on a 10 KB STL against ``python -c "import numpy"``;
 * 200 small files with ``--jobs 1`` and ``--jobs 2``;
 * binary STL peak RSS on a 5.24M-triangle file (``subdivisions=9``).
@@ -29,7 +32,7 @@ The meshes are cached in ``$ROTCLI_BENCH_CACHE`` or ``~/.cache/rotcli-bench``
 
 Usage::
 
-    python benchmarks/bench_apply.py [--quick] [--repeats N] [--only stl,stla,obj,glb,big,small,batch]
+    python benchmarks/bench_apply.py [--quick] [--repeats N] [--only stl,stla,obj,glb,glbbig,big,small,batch]
                                      [--json PATH] [--timeout S] [--keep-openblas-env]
 """
 
@@ -50,7 +53,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import gen_meshes  # noqa: E402
 
-GROUPS = ("stl", "stla", "obj", "glb", "big", "small", "batch")
+GROUPS = ("stl", "stla", "obj", "glb", "glbbig", "big", "small", "batch")
 #: Variables some hosts set for old OpenBLAS builds; they slow a current numpy.
 OPENBLAS_VARS = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")
 
@@ -220,6 +223,8 @@ def build_cases(groups, level, big_level, work):
     generate(work, kinds, [level] if kinds else [], small="small" in groups, batch="batch" in groups)
     if "big" in groups:
         generate(work, ["stl"], [big_level])
+    if "glbbig" in groups:
+        generate(work, ["glb"], [level], glb_copies=gen_meshes.GLB_COPIES)
     meshes = {kind: gen_meshes.mesh_path(kind, level, work) for kind in kinds}
     admesh, assimp = _peer("admesh"), _peer("assimp")
     cases = []
@@ -245,6 +250,7 @@ def build_cases(groups, level, big_level, work):
         if kind == "glb":
             add(kind, "glb:numpy", "raw numpy bake bound", [py, "-c", NUMPY_GLB, str(src), str(dst)], dst)
             add(kind, "glb:floor", "floor: python + click + JSON edit + copy", [py, "-c", CLICK_NODE_FLOOR, str(src), str(dst)], dst)
+            add(kind, "glb:cp-floor", "rotcli matrix x:90 + cp (one shell)", _matrix_and_cp(rotcli, src, dst), dst)
         if kind in ("stl", "stla"):
             flag = "-b" if kind == "stl" else "-a"
             argv = [admesh, "-c", "--x-rotate=90", flag, str(dst), str(src)] if admesh else None
@@ -253,6 +259,13 @@ def build_cases(groups, level, big_level, work):
         argv = [assimp, "export", str(src), str(dst), f"-f{fmt}"] if assimp else None
         add(kind, f"{kind}:assimp", f"assimp export -f{fmt} (no rotation)", argv, dst, "" if assimp else missing("assimp"))
         add(kind, f"{kind}:trimesh", "trimesh load-rotate-export", [py, "-c", TRIMESH, str(src), str(dst), kind], dst)
+
+    if "glbbig" in groups:
+        src = gen_meshes.glb_copies_path(level, folder=work)
+        dst = out / "glbbig-out.glb"
+        argv = [rotcli, "apply", str(src), "-r", "x:90", "-o", str(dst), "--mode", "node"]
+        add("glbbig", "glbbig:rotcli-node", "rotcli apply --mode node", argv, dst)
+        add("glbbig", "glbbig:cp-floor", "rotcli matrix x:90 + cp (one shell)", _matrix_and_cp(rotcli, src, dst), dst)
 
     if "big" in groups:
         src = gen_meshes.mesh_path("stl", big_level, work)
@@ -277,7 +290,12 @@ def build_cases(groups, level, big_level, work):
     return cases
 
 
-def generate(work, kinds, levels, small=False, batch=False):
+def _matrix_and_cp(rotcli, src, dst):
+    """The node-mode floor of issue 14: one rotcli start-up and a copy of the file, as one shell command."""
+    return ["sh", "-c", 'exec >/dev/null; "$0" matrix x:90 && cp "$1" "$2"', rotcli, str(src), str(dst)]
+
+
+def generate(work, kinds, levels, small=False, batch=False, glb_copies=None):
     """Make the missing meshes in a child process, so this process stays small.
 
     A child's ``ru_maxrss`` starts at its parent's peak RSS (fork, then exec
@@ -289,7 +307,9 @@ def generate(work, kinds, levels, small=False, batch=False):
         argv += ["--small", str(work / "small-10k.stl")]
     if batch:
         argv += ["--batch", str(work / "batch")]
-    if levels or small or batch:
+    if glb_copies:
+        argv += ["--glb-copies", str(glb_copies)]
+    if levels or small or batch or glb_copies:
         subprocess.run(argv, check=True, stdout=subprocess.DEVNULL)
 
 
@@ -388,6 +408,11 @@ def goals(big_triangles):
         ("ASCII STL: rotcli <= 0.8x admesh -c", "stla:rotcli", "stla:admesh", 0.8, "le"),
         ("OBJ: rotcli <= 0.5x assimp export", "obj:rotcli", "obj:assimp", 0.5, "le"),
         ("GLB node: rotcli <= 0.6x raw numpy bake", "glb:rotcli-node", "glb:numpy", 0.6, "le"),
+        ("GLB node: rotcli <= 1.3x rotcli matrix + cp (issue 14)", "glb:rotcli-node", "glb:cp-floor", 1.3, "le"),
+        ("GLB node: rotcli peak RSS <= 40 MiB (issue 14)", "glb:rotcli-node", "rss", 40, "le"),
+        ("GLB 315 MB node: rotcli <= 1.3x rotcli matrix + cp (issue 14)", "glbbig:rotcli-node", "glbbig:cp-floor",
+         1.3, "le"),
+        ("GLB 315 MB node: rotcli peak RSS <= 40 MiB", "glbbig:rotcli-node", "rss", 40, "le"),
         ("GLB bake: rotcli <= 1.2x raw numpy bake", "glb:rotcli-bake", "glb:numpy", 1.2, "le"),
         ("10 KB STL: rotcli <= 2x python -c 'import numpy'", "small:rotcli", "small:numpy", 2.0, "le"),
         ("200 files: --jobs 2 >= 1.7x faster than --jobs 1", "batch:j1", "batch:j2", 1.7, "ge"),
@@ -425,7 +450,7 @@ def print_report(cases, header, big_triangles):
     print("\n".join(header))
     print()
     groups_title = {
-        "stl": "binary STL", "stla": "ASCII STL", "obj": "OBJ v+vn", "glb": "GLB",
+        "stl": "binary STL", "stla": "ASCII STL", "obj": "OBJ v+vn", "glb": "GLB", "glbbig": "GLB x10",
         "big": "binary STL (RSS check)", "small": "start-up", "batch": "batch",
     }
     width = max(len(c.label) for c in cases) + 2
@@ -450,7 +475,7 @@ def print_report(cases, header, big_triangles):
     rows = goal_rows({c.key: c for c in cases}, big_triangles)
     if rows:
         wide = max(len(r[0]) for r in rows) + 2
-        print(f"{'goal (issue 7)':<{wide}}{'rotcli':>11}{'reference':>11}{'ratio':>7}{'of min':>8}  verdict (of medians)")
+        print(f"{'goal (issues 7, 14)':<{wide}}{'rotcli':>11}{'reference':>11}{'ratio':>7}{'of min':>8}  verdict (of medians)")
         for text, a, b, ratio, best, verdict in rows:
             print(f"{text:<{wide}}{a:>11}{b:>11}{ratio:>7}{best:>8}  {verdict}")
         print("\n'ratio' = rotcli median / reference median; 'of min' = the same with the fastest runs"

@@ -160,6 +160,65 @@ def small_stl(path, faces=200):
     return path
 
 
+#: The big GLB of the node-mode row: this many copies of the level's mesh.glb (315 MB at s=8).
+GLB_COPIES = 10
+
+
+def glb_copies_path(subdivisions, copies=GLB_COPIES, folder=None):
+    """Path of the cached GLB holding ``copies`` copies of ``mesh.glb`` (not generated)."""
+    return Path(folder or cache_dir()) / f"ico{subdivisions}-mesh-x{copies}.glb"
+
+
+def glb_copies(subdivisions, copies=GLB_COPIES, folder=None, log=None):
+    """Write (once) a GLB of ``copies`` meshes side by side, each with its own copy of ``mesh.glb``'s BIN chunk.
+
+    Made from the JSON and BIN chunk of ``mesh.glb`` with ``json``/``struct``
+    alone: mesh ``k`` has its own accessors and bufferViews into copy ``k`` of
+    the bytes, under its own node translated ``3k`` along x. The BIN chunk is
+    written copy by copy, so this holds one copy in memory.
+    """
+    import json
+    import struct
+
+    path = glb_copies_path(subdivisions, copies, folder)
+    source = ensure(["glb"], subdivisions, folder=folder, log=log)["glb"]
+    data = source.read_bytes()
+    json_len = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20:20 + json_len])
+    bin_len = struct.unpack_from("<I", data, 20 + json_len)[0]
+    chunk = memoryview(data)[28 + json_len:28 + json_len + bin_len]
+    expected = 12 + 8 + 8 + copies * bin_len  # plus the JSON chunk, checked below
+    if path.is_file() and path.stat().st_size > expected:
+        return path
+    if log:
+        log(f"generating {path} ({copies} copies of {source.name})")
+    accessors, views, meshes, nodes = [], [], [], []
+    for k in range(copies):
+        for view in doc["bufferViews"]:
+            views.append({**view, "byteOffset": view.get("byteOffset", 0) + k * bin_len})
+        for acc in doc["accessors"]:
+            accessors.append({**acc, "bufferView": acc["bufferView"] + k * len(doc["bufferViews"])})
+        for mesh in doc["meshes"]:
+            prims = [{**prim, "attributes": {a: i + k * len(doc["accessors"]) for a, i in prim["attributes"].items()},
+                      **({"indices": prim["indices"] + k * len(doc["accessors"])} if "indices" in prim else {})}
+                     for prim in mesh["primitives"]]
+            meshes.append({**mesh, "primitives": prims})
+            nodes.append({"mesh": len(meshes) - 1, "translation": [3.0 * k, 0.0, 0.0]})
+    big = {**doc, "scene": 0, "scenes": [{"nodes": list(range(len(nodes)))}], "nodes": nodes, "meshes": meshes,
+           "accessors": accessors, "bufferViews": views, "buffers": [{"byteLength": copies * bin_len}]}
+    text = json.dumps(big, separators=(",", ":")).encode()
+    text += b" " * (-len(text) % 4)
+    partial = path.with_name(path.name + ".part")
+    with open(partial, "wb") as out:
+        out.write(struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + 8 + copies * bin_len))
+        out.write(struct.pack("<II", len(text), 0x4E4F534A) + text)
+        out.write(struct.pack("<II", copies * bin_len, 0x004E4942))
+        for _ in range(copies):
+            out.write(chunk)
+    os.replace(partial, path)
+    return path
+
+
 #: The batch: this many files, cycling these kinds, of this icosphere level (5,120 triangles).
 BATCH_COUNT, BATCH_KINDS, BATCH_LEVEL = 200, ("stl", "obj", "glb"), 4
 
@@ -198,6 +257,7 @@ def main(argv):
     parser.add_argument("--kinds", default=",".join(KINDS), help="comma-separated: " + ",".join(KINDS))
     parser.add_argument("--small", metavar="PATH", help="also write the 10 KB STL here")
     parser.add_argument("--batch", metavar="DIR", help="also write the 200 small files here")
+    parser.add_argument("--glb-copies", type=int, metavar="N", help="also write the GLB of N copies of each level's mesh.glb")
     args = parser.parse_args(argv)
     folder = args.folder or cache_dir()
     kinds = [k for k in args.kinds.split(",") if k]
@@ -205,6 +265,10 @@ def main(argv):
     for level in args.levels or ([] if args.small or args.batch else [8]):
         for kind, path in ensure(kinds, level, folder=folder, log=log).items():
             print(f"{kind:5} {path} {path.stat().st_size:,} bytes")
+    if args.glb_copies:
+        for level in args.levels or [8]:
+            path = glb_copies(level, args.glb_copies, folder=folder, log=log)
+            print(f"glbx  {path} {path.stat().st_size:,} bytes")
     if args.small:
         print(f"small {small_stl(args.small)}")
     if args.batch:

@@ -146,3 +146,65 @@ def _remove_quietly(path):
         os.unlink(path)
     except FileNotFoundError:
         pass
+
+
+#: errno values after which os.copy_file_range / os.sendfile cannot be used here (not a write failure).
+_NO_FAST_COPY = {"EXDEV", "ENOSYS", "EINVAL", "EOPNOTSUPP", "ENOTSUP", "EBADF", "ESPIPE"}
+
+
+def copy_range(handle, source, offset, count):
+    """Append ``count`` bytes of the open file ``source`` from ``offset`` to the binary ``handle``.
+
+    The bytes go from file to file in the kernel (``os.copy_file_range``, else
+    ``os.sendfile``, else 1 MiB ``pread``/``write``), never all in memory: what
+    GLB node mode uses to copy a BIN chunk it does not change into the
+    temporary of :func:`open_atomic`. Write errors (a full disk, ``EFBIG``)
+    propagate as ``OSError``; the ``with`` block turns them into OutputError.
+
+    Parameters
+    ----------
+    handle : binary file object
+        Open for writing at its end (flushed here, and left positioned after the copy).
+    source : binary file object
+        Open for reading; its own file position is not used or changed.
+    offset, count : int
+
+    Returns
+    -------
+    int
+        Bytes copied: fewer than ``count`` only when ``source`` ends first.
+    """
+    import errno
+
+    handle.flush()
+    out, src = handle.fileno(), source.fileno()
+
+    def kernel_copy(at, n):
+        return os.copy_file_range(src, out, n, at)
+
+    def kernel_send(at, n):
+        return os.sendfile(out, src, at, n)
+
+    def buffered(at, n):
+        part = os.pread(src, min(n, 1 << 20), at)
+        handle.write(part)
+        handle.flush()
+        return len(part)
+
+    methods = [m for m, ok in ((kernel_copy, hasattr(os, "copy_file_range")),
+                               (kernel_send, hasattr(os, "sendfile")), (buffered, True)) if ok]
+    done = 0
+    for method in methods:
+        try:
+            while done < count:
+                got = method(offset + done, min(count - done, 1 << 30))
+                if not got:  # the end of the source, or a file system this call cannot copy from
+                    break
+                done += got
+        except OSError as exc:
+            if errno.errorcode.get(exc.errno) not in _NO_FAST_COPY or method is buffered:
+                raise
+        if done >= count:
+            break
+    handle.seek(0, os.SEEK_END)
+    return done

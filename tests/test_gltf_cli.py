@@ -335,3 +335,176 @@ def test_glb_to_gltf_on_stdout_embeds_data_uris(tmp_path):
     assert_same_asset(source, tmp_path / "fox.gltf", "node")
     report, = validate_many([tmp_path / "fox.gltf"])
     assert not error_codes(report)
+
+
+# ---------------------------------------------------------------- issue 14 item 3: GLB node mode as a copy
+
+CORPUS_GLBS = ["gltf/Box-glb/Box.glb", "gltf/BoxMeshopt-glb/BoxMeshopt.glb", "gltf/Fox-glb/Fox.glb",
+               "gltf/ClearCoatTest-glb/ClearCoatTest.glb", "gltf/SparseMorphCube-glb/singleBlendshapeCube_sparse.glb",
+               "gltf/NormalTangentMirrorTest-glb/NormalTangentMirrorTest.glb"]
+
+
+@pytest.mark.parametrize("options", [[], ["--pivot", "center"], ["--pivot", "1,2,3"]], ids=["origin", "center", "point"])
+@pytest.mark.parametrize("rel", CORPUS_GLBS)
+def test_node_copy_equals_stdout_and_stdin(tmp_path, rel, options):
+    """File -> file (the BIN chunk copied in the kernel) gives the bytes of -o - and of stdin -> stdout."""
+    source = corpus_path(rel)
+    out = tmp_path / "out.glb"
+    proc = rotcli("apply", source, "-r", "axis:1,2,3:37", *options, "-o", out)
+    to_stdout = rotcli("apply", source, "-r", "axis:1,2,3:37", *options, "-o", "-")
+    assert (proc.returncode, proc.stderr) == (to_stdout.returncode, to_stdout.stderr)
+    if proc.returncode:  # a pivot from compressed geometry: refused alike
+        assert proc.returncode == 3 and not out.exists()
+        return
+    assert to_stdout.stdout == out.read_bytes()
+    if options != ["--pivot", "center"]:  # a pivot from the geometry needs a file it can read twice
+        piped = rotcli("apply", "-", "--from", "glb", "-r", "axis:1,2,3:37", *options, "-o", "-",
+                       input=source.read_bytes())
+        assert piped.returncode == 0 and piped.stdout == out.read_bytes()
+    assert split_glb(out.read_bytes())[1] == split_glb(source.read_bytes())[1]
+    before, after = validate_many([source, out])
+    assert not set(error_codes(after)) - set(error_codes(before))
+
+
+def _big_glb(path, extra_bytes):
+    """Box.glb whose one buffer ends in ``extra_bytes`` more bytes that nothing refers to (a big, valid BIN chunk)."""
+    doc, chunk = split_glb(corpus_path("gltf/Box-glb/Box.glb").read_bytes())
+    doc["buffers"][0]["byteLength"] = len(chunk) + extra_bytes
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    with open(path, "wb") as out:
+        out.write(struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + 8 + len(chunk) + extra_bytes))
+        out.write(struct.pack("<II", len(text), 0x4E4F534A) + text)
+        out.write(struct.pack("<II", len(chunk) + extra_bytes, 0x004E4942) + chunk)
+        out.truncate(out.tell() + extra_bytes)  # zeros (sparse on disk)
+    return path
+
+
+def _peak_rss_mib(*args):
+    proc = subprocess.Popen([sys.executable, "-m", "rotcli", *map(str, args)], cwd=REPO,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0, proc.stderr.read().decode()
+    proc.stderr.close()
+    return usage.ru_maxrss / 1024
+
+
+def test_node_mode_does_not_hold_the_bin_chunk(tmp_path):
+    """A GLB with a 96 MiB BIN chunk: node mode peaks within 24 MiB of `rotcli matrix` (reading it would add 96)."""
+    big = _big_glb(tmp_path / "big.glb", 96 << 20)
+    floor = _peak_rss_mib("matrix", "x:90")
+    node = _peak_rss_mib("apply", big, "-r", "x:90", "-o", tmp_path / "out.glb")
+    assert node < floor + 24, (node, floor)
+    assert split_glb((tmp_path / "out.glb").read_bytes())[1] == split_glb(big.read_bytes())[1]
+    report, = validate_many([tmp_path / "out.glb"])
+    assert not error_codes(report)
+
+
+def test_node_copy_in_place_and_dry_run(tmp_path):
+    """--in-place copies from the file it replaces; --dry-run writes nothing; both give what -o - gives."""
+    source = corpus_path("gltf/Fox-glb/Fox.glb")
+    expected = rotcli("apply", source, "-r", "z:90", "-o", "-").stdout
+    target = tmp_path / "fox.glb"
+    shutil.copy(source, target)
+    dry = rotcli("apply", target, "-r", "z:90", "--dry-run", "--json", "-o", tmp_path / "never.glb")
+    assert dry.returncode == 0 and not (tmp_path / "never.glb").exists()
+    assert json.loads(dry.stdout)["counts"]["skins"] == 1
+    proc = rotcli("apply", target, "-r", "z:90", "--in-place")
+    assert proc.returncode == 0, proc.stderr.decode()
+    assert target.read_bytes() == expected
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fox.glb"]
+
+
+def _truncated_bin():
+    data = corpus_path("gltf/Box-glb/Box.glb").read_bytes()
+    return data[:-8]
+
+
+def _declared_short():
+    data = bytearray(corpus_path("gltf/Box-glb/Box.glb").read_bytes())
+    struct.pack_into("<I", data, 8, len(data) + 4)
+    return bytes(data)
+
+
+def _bin_chunk_past_end():
+    data = bytearray(corpus_path("gltf/Box-glb/Box.glb").read_bytes())
+    jlen = struct.unpack_from("<I", data, 12)[0]
+    struct.pack_into("<I", data, 20 + jlen, 0xFFFFFFF0)
+    return bytes(data)
+
+
+def _buffer_longer_than_bin():
+    doc, chunk = split_glb(corpus_path("gltf/Box-glb/Box.glb").read_bytes())
+    doc["buffers"][0]["byteLength"] = len(chunk) + 64
+    return join_glb(doc, chunk)
+
+
+def _two_bin_chunks():
+    data = corpus_path("gltf/Box-glb/Box.glb").read_bytes()
+    tail = struct.pack("<II", 4, 0x004E4942) + b"\0" * 4
+    out = bytearray(data + tail)
+    struct.pack_into("<I", out, 8, len(out))
+    return bytes(out)
+
+
+def _external_bin_missing():
+    doc, chunk = split_glb(corpus_path("gltf/Box-glb/Box.glb").read_bytes())
+    doc["buffers"].append({"byteLength": 4, "uri": "absent.bin"})
+    return join_glb(doc, chunk)
+
+
+MALFORMED_GLB = {
+    "truncated": _truncated_bin,
+    "header-length-wrong": _declared_short,
+    "bin-chunk-past-end": _bin_chunk_past_end,
+    "buffer-longer-than-bin": _buffer_longer_than_bin,
+    "two-bin-chunks": _two_bin_chunks,
+    "external-bin-missing": _external_bin_missing,
+    "empty": lambda: b"",
+    "corpus-WrongJsonLength": lambda: corpus_path("broken/glb-WrongJsonLength/WrongJsonLength.glb").read_bytes(),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MALFORMED_GLB))
+def test_node_copy_refuses_what_the_in_memory_path_refuses(tmp_path, case):
+    """File -> file, -o - and stdin give one and the same exit 3 message; the destination keeps its bytes."""
+    path = tmp_path / "in" / "bad.glb"
+    path.parent.mkdir()
+    path.write_bytes(MALFORMED_GLB[case]())
+    out = tmp_path / "out.glb"
+    out.write_bytes(OLD)
+    to_file = rotcli("apply", path, "-r", "x:90", "-o", out)
+    to_stdout = rotcli("apply", path, "-r", "x:90", "-o", "-")
+    assert to_file.returncode == to_stdout.returncode == 3, (to_file.stderr, to_stdout.stderr)
+    assert error_line(to_file) == error_line(to_stdout)
+    assert out.read_bytes() == OLD and not to_stdout.stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in", "out.glb"]
+
+
+def _limit_file_size():
+    resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20))
+
+
+def test_node_copy_full_disk_is_exit_4(tmp_path):
+    """A copy cut short by RLIMIT_FSIZE (as a full disk): exit 4, one line, the destination untouched, no temporary."""
+    big = _big_glb(tmp_path / "big.glb", 4 << 20)
+    out = tmp_path / "out" / "big.glb"
+    out.parent.mkdir()
+    out.write_bytes(OLD)
+    proc = rotcli("apply", big, "-r", "x:90", "-o", out, preexec_fn=_limit_file_size)
+    assert proc.returncode == 4, proc.stderr.decode()
+    assert error_line(proc).startswith(f"rotcli: error: cannot write {out}")
+    assert out.read_bytes() == OLD and sorted(p.name for p in out.parent.iterdir()) == ["big.glb"]
+
+
+def test_node_stream_notices_a_file_that_shrinks(tmp_path):
+    """The BIN chunk is copied after the checks: a file cut short in between is an InputError, not a short GLB."""
+    from rotcli.errors import InputError
+    from rotcli.formats import gltf
+
+    path = tmp_path / "box.glb"
+    shutil.copy(corpus_path("gltf/Box-glb/Box.glb"), path)
+    stream = gltf.open_node_stream(path, "glb")
+    os.truncate(path, path.stat().st_size - 100)
+    with open(tmp_path / "out.glb", "wb") as handle, pytest.raises(InputError, match="changed while rotcli read it"):
+        stream.write_rotated(handle, np.eye(4))

@@ -328,3 +328,95 @@ def rotate(source, matrix, *, mode="node", output_name=None, output_format=None)
     else:
         changed = bake(doc, graph, matrix)
     return _finish(doc, changed, output_name, output_format, counts)
+
+
+# ---------------------------------------------------------------- node mode as a copy
+
+class NodeStream:
+    """Node mode of a GLB on disk: the JSON chunk edited, the BIN chunk copied file to file.
+
+    Made by :func:`open_node_stream`, which has already made every check
+    :func:`rotate` makes (container, JSON, references, sizes, node tree, the
+    wrap itself), so :meth:`write_rotated` only writes. See
+    :mod:`rotcli.formats` for the stream interface.
+
+    Attributes
+    ----------
+    counts : dict of str to int
+        As :func:`rotate`'s ``RotatedFile.counts``.
+    """
+
+    def __init__(self, path, file, doc):
+        self.path, self.file, self.doc = path, file, doc
+        self.counts = _counts(doc)
+        first_new = len(doc.items("nodes"))
+        _wrap(doc, _Graph(doc), np.eye(4))
+        self.new_nodes = range(first_new, len(doc.items("nodes")))
+
+    def extreme_positions(self):
+        """World positions for ``--pivot center`` (this reads the whole file: only pivots need the geometry)."""
+        from rotcli.formats import read_source
+
+        return world_positions(read_source(self.path, "glb"))
+
+    def write_rotated(self, handle, matrix):
+        """Write the rotated GLB to ``handle`` (binary, at its start), or nothing when ``handle`` is None.
+
+        Raises
+        ------
+        InputError
+            The file got shorter while it was copied.
+        """
+        from rotcli.atomic import copy_range
+
+        try:
+            for n in self.new_nodes:
+                self.doc.json["nodes"][n]["matrix"] = _matrix_json(matrix)
+            if handle is None:
+                return
+            json_bytes = gd.dump_json(self.doc.json, "glb")
+            for piece in gd.build_glb(json_bytes, self.doc.bin_chunk, self.doc.extra_chunks):
+                if isinstance(piece, gd.FileSpan):
+                    if copy_range(handle, piece.file, piece.offset, piece.size) != piece.size:
+                        raise gd.changed_while_read(self.doc.name)
+                else:
+                    handle.write(piece)
+        finally:
+            self.file.close()
+
+
+def open_node_stream(path, fmt):
+    """A :class:`NodeStream` for a GLB file rotated in node mode into a GLB, else ``None``.
+
+    ``None`` (the caller takes the in-memory path, which words every error)
+    unless ``fmt`` is ``"glb"`` and the file is a well-formed GLB whose buffers
+    and images all live in it: external ``.bin`` or image files need the
+    companion handling of the in-memory path, and a malformed file is
+    reported there with the same message as ever.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The input file.
+    fmt : str
+        The input's and the output's format name.
+    """
+    from rotcli.errors import InputError
+
+    if fmt != "glb":
+        return None
+    path = Path(path)
+    try:
+        file = open(path, "rb")
+    except OSError:
+        return None
+    try:
+        if file.read(4) != gd.GLB_MAGIC:
+            raise InputError("not a GLB")
+        doc = gd.load_glb_file(file, str(path), path.parent)
+        if doc.external or doc.image_files:
+            raise InputError("external files")
+        return NodeStream(path, file, doc)
+    except (InputError, OSError):
+        file.close()
+        return None

@@ -16,6 +16,7 @@ symlinks -- outside that folder.
 import base64
 import binascii
 import json
+import os
 import posixpath
 import re
 import struct
@@ -96,6 +97,8 @@ class Document:
 
     def buffer(self, index):
         """The bytes of buffer ``index`` (read from disk on first use)."""
+        if isinstance(self._data.get(index), FileSpan):  # a GLB opened without its BIN chunk
+            self._data[index] = self._data[index].read()
         if index not in self._data:
             if index in self.external:
                 rel, path = self.external[index]
@@ -116,36 +119,138 @@ def _index(doc, value, key, where):
     return value
 
 
-def _parse_glb(data, name):
-    """Split a GLB into (JSON, BIN chunk or None, unknown chunks), as memoryviews of ``data``."""
-    if len(data) < 12:
-        raise InputError(f"{name}: too short for a GLB header ({len(data)} bytes)")
-    magic, version, length = struct.unpack_from("<4sII", data, 0)
+class FileSpan:
+    """Bytes ``offset .. offset + size`` of an open file, not read: a GLB chunk node mode copies as it is.
+
+    ``len()`` is its size; :meth:`read` reads it (what a consumer that needs
+    the bytes after all gets from :meth:`Document.buffer`).
+
+    Attributes
+    ----------
+    file : binary file object
+        Open for reading (``fileno()`` is used for ``os.pread`` / ``copy_file_range``).
+    offset, size : int
+    name : str
+        The file name for messages.
+    """
+
+    def __init__(self, file, offset, size, name):
+        self.file, self.offset, self.size, self.name = file, offset, size, name
+
+    def __len__(self):
+        return self.size
+
+    def read(self):
+        """The bytes (``InputError`` when the file got shorter since it was opened)."""
+        data = read_at(self.file, self.offset, self.size)
+        if len(data) != self.size:
+            raise changed_while_read(self.name)
+        return data
+
+
+def changed_while_read(name):
+    """The InputError for a file that got shorter between its header and its data."""
+    return InputError(f"{name}: the file changed while rotcli read it (it is shorter than its GLB header says)")
+
+
+def read_at(file, offset, size):
+    """Up to ``size`` bytes of an open file from ``offset`` (fewer only at its end)."""
+    parts, done = [], 0
+    while done < size:
+        part = os.pread(file.fileno(), min(size - done, 1 << 24), offset + done)
+        if not part:
+            break
+        parts.append(part)
+        done += len(part)
+    return b"".join(parts)
+
+
+def _glb_layout(read, length, name):
+    """The chunks of a GLB of ``length`` bytes as ``(kind, offset, size)``, checked.
+
+    ``read(offset, n)`` returns ``n`` bytes of the file (only headers are read).
+    Every container-level check lives here, so a file read whole and a file
+    copied chunk by chunk are refused alike, with the same words.
+
+    Returns
+    -------
+    json_chunk : (int, int, int)
+    bin_chunk : (int, int, int) or None
+    extra : list of (int, int, int)
+        Chunks after BIN of unknown type.
+    """
+    if length < 12:
+        raise InputError(f"{name}: too short for a GLB header ({length} bytes)")
+    magic, version, declared = struct.unpack("<4sII", read(0, 12))
     if magic != GLB_MAGIC:
         raise InputError(f"{name}: not a GLB file (magic {magic!r}, expected b'glTF')")
     if version != 2:
         raise InputError(f"{name}: GLB version {version} is not supported (only glTF 2.0)")
-    if length != len(data):
-        raise InputError(f"{name}: GLB header says {length} bytes, the file has {len(data)}")
+    if declared != length:
+        raise InputError(f"{name}: GLB header says {declared} bytes, the file has {length}")
     chunks, pos = [], 12
-    view = memoryview(data)  # chunks are views: a 30 MB BIN chunk is not copied
     while pos < length:
         if pos + 8 > length:
             raise InputError(f"{name}: GLB chunk header at byte {pos} runs past the end of the file")
-        size, kind = struct.unpack_from("<II", data, pos)
+        size, kind = struct.unpack("<II", read(pos, 8))
         if pos + 8 + size > length:
             raise InputError(f"{name}: GLB chunk at byte {pos} says {size} bytes, only {length - pos - 8} remain")
-        chunks.append((kind, view[pos + 8 : pos + 8 + size]))
+        chunks.append((kind, pos + 8, size))
         pos += 8 + size
     if not chunks or chunks[0][0] != CHUNK_JSON:
         raise InputError(f"{name}: GLB does not start with a JSON chunk")
     rest = chunks[1:]
     bin_chunk = None
     if rest and rest[0][0] == CHUNK_BIN:
-        bin_chunk = rest.pop(0)[1]
-    if any(kind == CHUNK_BIN for kind, _ in rest):
+        bin_chunk = rest.pop(0)
+    if any(kind == CHUNK_BIN for kind, _, _ in rest):
         raise InputError(f"{name}: GLB has more than one BIN chunk or a BIN chunk out of place")
-    return chunks[0][1], bin_chunk, rest
+    return chunks[0], bin_chunk, rest
+
+
+def _parse_glb(data, name):
+    """Split a GLB held in memory into (JSON, BIN chunk or None, unknown chunks), as memoryviews of ``data``."""
+    view = memoryview(data)  # chunks are views: a 30 MB BIN chunk is not copied
+    json_chunk, bin_chunk, rest = _glb_layout(lambda at, n: data[at:at + n], len(data), name)
+
+    def part(chunk):
+        return view[chunk[1]:chunk[1] + chunk[2]]
+
+    return part(json_chunk), part(bin_chunk) if bin_chunk else None, [(chunk[0], part(chunk)) for chunk in rest]
+
+
+def load_glb_file(file, name, base_dir):
+    """:func:`load` for a GLB on disk, reading its JSON chunk but not its BIN chunk.
+
+    Parameters
+    ----------
+    file : binary file object
+        The GLB, open for reading; it must stay open while the document is used
+        (``Document.bin_chunk`` and unknown chunks are :class:`FileSpan` of it).
+    name : str
+        The file name for messages.
+    base_dir : pathlib.Path
+        Folder against which relative URIs resolve.
+
+    Returns
+    -------
+    Document
+        As :func:`load` returns it for the same bytes, with the same checks and
+        errors; only the BIN chunk's bytes are not held.
+    """
+    length = os.fstat(file.fileno()).st_size
+
+    def read(at, n):
+        data = read_at(file, at, n)
+        if len(data) != n:
+            raise changed_while_read(name)
+        return data
+
+    json_chunk, bin_chunk, rest = _glb_layout(read, length, name)
+    json_bytes = read(json_chunk[1], json_chunk[2])
+    spans = [FileSpan(file, offset, size, name) for _, offset, size in ([bin_chunk] if bin_chunk else [])]
+    extra = [(kind, FileSpan(file, offset, size, name)) for kind, offset, size in rest]
+    return _document(json_bytes, "glb", spans[0] if spans else None, extra, name, base_dir)
 
 
 def decode_data_uri(doc, uri, where):
@@ -339,6 +444,11 @@ def load(source):
         json_bytes, bin_chunk, extra = _parse_glb(data, name)
     else:
         container, json_bytes = "gltf", data
+    return _document(json_bytes, container, bin_chunk, extra, name, source.base_dir)
+
+
+def _document(json_bytes, container, bin_chunk, extra, name, base_dir):
+    """Parse the JSON and check the document (the part of :func:`load` after the container)."""
     try:
         doc_json = json.loads(str(json_bytes, "utf-8-sig").rstrip(" \0\t\r\n"), parse_constant=_no_constant,
                               parse_float=_finite_float)
@@ -348,7 +458,7 @@ def load(source):
         raise InputError(f"{name}: malformed glTF JSON: nested too deeply") from None
     if not isinstance(doc_json, dict):
         raise InputError(f"{name}: glTF JSON must be an object")
-    doc = Document(doc_json, container, name, source.base_dir)
+    doc = Document(doc_json, container, name, base_dir)
     doc.bin_chunk, doc.extra_chunks = bin_chunk, extra
     asset = doc_json.get("asset")
     version = str(asset.get("version", "")) if isinstance(asset, dict) else ""

@@ -204,16 +204,20 @@ def _stream_for(job, pivot):
     """The format module's stream of a file that can be rotated without holding it, or ``None``.
 
     Streaming applies to a file input rotated into a file (or a dry run) of the
-    same format whose module offers ``open_stream`` (STL); standard
+    same format whose module offers ``open_stream`` (STL), or for node mode
+    ``open_node_stream`` (GLB); standard
     input and output, ``--pivot centroid`` (it needs every distinct vertex at
     once) and everything else take the in-memory path, which also reports
     every malformed input.
     """
-    if job.input == "-" or job.output == "-" or job.input_format != job.output_format or job.mode != "bake":
+    if job.input == "-" or job.output == "-" or job.input_format != job.output_format:
         return None
     if isinstance(pivot, str) and pivot == "centroid":
         return None
     module = native_module(job.input_format)
+    if job.mode == "node":  # GLB node mode: the BIN chunk is copied file to file (rotcli.formats.gltf)
+        opener = getattr(module, "open_node_stream", None)
+        return opener(job.input, job.input_format) if opener is not None else None
     opener = getattr(module, "open_stream", None)
     return opener(job.input) if opener is not None else None
 
