@@ -508,3 +508,24 @@ def test_node_stream_notices_a_file_that_shrinks(tmp_path):
     os.truncate(path, path.stat().st_size - 100)
     with open(tmp_path / "out.glb", "wb") as handle, pytest.raises(InputError, match="changed while rotcli read it"):
         stream.write_rotated(handle, np.eye(4))
+
+
+# ---------------------------------------------------------------- issue 11 item 8b: one parser, one message
+
+@pytest.mark.parametrize("case", sorted(set(MALFORMED_GLB) - {"external-bin-missing"}) + ["nan-literal"])
+def test_every_command_words_a_malformed_glb_alike(tmp_path, case):
+    """apply, render and info refuse a malformed GLB with exit 3 and the very same line."""
+    path = tmp_path / "bad.glb"
+    if case == "nan-literal":
+        doc, chunk = split_glb(corpus_path("gltf/Box-glb/Box.glb").read_bytes())
+        doc["nodes"][1]["translation"] = [0, 0, 0]
+        path.write_bytes(join_glb(doc, chunk).replace(b"[0, 0, 0]", b"[NaN, 0, 0]"))
+    else:
+        path.write_bytes(MALFORMED_GLB[case]())
+    runs = [rotcli("apply", path, "-r", "x:90", "-o", tmp_path / "out.glb"),
+            rotcli("render", path, "--size", "32", "-o", tmp_path / "out.png"),
+            rotcli("info", path)]
+    assert [r.returncode for r in runs] == [3, 3, 3], [r.stderr for r in runs]
+    lines = {error_line(r) for r in runs}
+    assert len(lines) == 1, lines
+    assert not (tmp_path / "out.glb").exists() and not (tmp_path / "out.png").exists()

@@ -180,31 +180,31 @@ def _glb_layout(read, length, name):
         Chunks after BIN of unknown type.
     """
     if length < 12:
-        raise InputError(f"{name}: too short for a GLB header ({length} bytes)")
+        raise InputError(f"{name}: malformed GLB: too short for a GLB header ({length} bytes)")
     magic, version, declared = struct.unpack("<4sII", read(0, 12))
     if magic != GLB_MAGIC:
-        raise InputError(f"{name}: not a GLB file (magic {magic!r}, expected b'glTF')")
+        raise InputError(f"{name}: malformed GLB: not a GLB file (magic {magic!r}, expected b'glTF')")
     if version != 2:
         raise InputError(f"{name}: GLB version {version} is not supported (only glTF 2.0)")
     if declared != length:
-        raise InputError(f"{name}: GLB header says {declared} bytes, the file has {length}")
+        raise InputError(f"{name}: malformed GLB: its header says {declared} bytes, the file has {length}")
     chunks, pos = [], 12
     while pos < length:
         if pos + 8 > length:
-            raise InputError(f"{name}: GLB chunk header at byte {pos} runs past the end of the file")
+            raise InputError(f"{name}: malformed GLB: chunk header at byte {pos} runs past the end of the file")
         size, kind = struct.unpack("<II", read(pos, 8))
         if pos + 8 + size > length:
-            raise InputError(f"{name}: GLB chunk at byte {pos} says {size} bytes, only {length - pos - 8} remain")
+            raise InputError(f"{name}: malformed GLB: chunk at byte {pos} says {size} bytes, only {length - pos - 8} remain")
         chunks.append((kind, pos + 8, size))
         pos += 8 + size
     if not chunks or chunks[0][0] != CHUNK_JSON:
-        raise InputError(f"{name}: GLB does not start with a JSON chunk")
+        raise InputError(f"{name}: malformed GLB: it does not start with a JSON chunk")
     rest = chunks[1:]
     bin_chunk = None
     if rest and rest[0][0] == CHUNK_BIN:
         bin_chunk = rest.pop(0)
     if any(kind == CHUNK_BIN for kind, _, _ in rest):
-        raise InputError(f"{name}: GLB has more than one BIN chunk or a BIN chunk out of place")
+        raise InputError(f"{name}: malformed GLB: more than one BIN chunk or a BIN chunk out of place")
     return chunks[0], bin_chunk, rest
 
 
@@ -439,6 +439,8 @@ def load(source):
     """
     name, data = source.name, source.data
     bin_chunk, extra = None, []
+    if not data.strip():
+        raise InputError(f"{name}: empty file")
     if source.format == "glb" or data[:4] == GLB_MAGIC:
         container = "glb"
         json_bytes, bin_chunk, extra = _parse_glb(data, name)
@@ -447,8 +449,35 @@ def load(source):
     return _document(json_bytes, container, bin_chunk, extra, name, source.base_dir)
 
 
-def _document(json_bytes, container, bin_chunk, extra, name, base_dir):
-    """Parse the JSON and check the document (the part of :func:`load` after the container)."""
+def read_json(data, name, fmt=None):
+    """The JSON object of a ``.gltf`` or GLB held in memory, nothing else checked.
+
+    For readers that only look at the JSON (which extensions a file uses):
+    the container and the JSON are refused here exactly as :func:`load` refuses
+    them, so every command words a malformed file alike.
+
+    Parameters
+    ----------
+    data : bytes-like
+    name : str
+        The file name for messages.
+    fmt : {"gltf", "glb"}, optional
+        The format; by default ``glb`` when ``name`` ends in ``.glb``. Bytes that
+        start with the GLB magic are read as a GLB whatever the name says.
+
+    Raises
+    ------
+    InputError
+    """
+    if fmt is None:
+        fmt = "glb" if str(name).lower().endswith(".glb") else "gltf"
+    if not data.strip():
+        raise InputError(f"{name}: empty file")
+    json_bytes = _parse_glb(data, name)[0] if fmt == "glb" or data[:4] == GLB_MAGIC else data
+    return _parse_json(json_bytes, name)
+
+
+def _parse_json(json_bytes, name):
     try:
         doc_json = json.loads(str(json_bytes, "utf-8-sig").rstrip(" \0\t\r\n"), parse_constant=_no_constant,
                               parse_float=_finite_float)
@@ -458,6 +487,12 @@ def _document(json_bytes, container, bin_chunk, extra, name, base_dir):
         raise InputError(f"{name}: malformed glTF JSON: nested too deeply") from None
     if not isinstance(doc_json, dict):
         raise InputError(f"{name}: glTF JSON must be an object")
+    return doc_json
+
+
+def _document(json_bytes, container, bin_chunk, extra, name, base_dir):
+    """Parse the JSON and check the document (the part of :func:`load` after the container)."""
+    doc_json = _parse_json(json_bytes, name)
     doc = Document(doc_json, container, name, base_dir)
     doc.bin_chunk, doc.extra_chunks = bin_chunk, extra
     asset = doc_json.get("asset")

@@ -23,7 +23,6 @@ Positions are float64 (file values, float32 or text, converted exactly, then
 the world transform applied in float64).
 """
 
-import json
 import logging
 import re
 import struct
@@ -42,7 +41,6 @@ COMPRESSION_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression
 
 _STL_RECORD = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
 _GLB_MAGIC = b"glTF"
-_JSON_CHUNK = 0x4E4F534A
 
 # An OBJ face line naming fewer than three vertices ("f 1 2"): trimesh drops it silently.
 _SHORT_OBJ_FACE = re.compile(rb"^[ \t]*f(?:[ \t]+[^ \t\r\n#]+){0,2}[ \t]*(?:#[^\r\n]*)?\r?$", re.M)
@@ -140,7 +138,7 @@ def _load(source):
         meshes = _load_stl(data, name, encoding)
         return LoadedFile(name, "stl", encoding, meshes, data=data)
     if source.format in ("gltf", "glb"):
-        document = read_gltf_json(data, name)
+        document = read_gltf_json(data, name, source.format)
         validate(source)
         encoding = "binary" if data[:4] == _GLB_MAGIC else "json"
         used = {str(e) for key in ("extensionsUsed", "extensionsRequired") for e in _list(document.get(key))}
@@ -272,37 +270,20 @@ def all_positions(meshes):
     return np.concatenate([m.vertices for m in meshes]).reshape(-1, 3)
 
 
-def read_gltf_json(data, name="<gltf>"):
-    """The JSON document of a ``.gltf`` or ``.glb`` file.
+def read_gltf_json(data, name="<gltf>", fmt=None):
+    """The JSON document of a ``.gltf`` or ``.glb`` file (``fmt``: by default from ``name``).
+
+    Parsed by :func:`rotcli.formats.gltf_document.read_json`, so a malformed
+    file gets the words ``apply`` gives it.
 
     Raises
     ------
     InputError
         Malformed GLB container or JSON.
     """
-    if data[:4] == _GLB_MAGIC:
-        if len(data) < 20:
-            raise InputError(f"{name}: malformed GLB: {len(data)} bytes, shorter than its headers")
-        _, _, total = struct.unpack_from("<4sII", data, 0)
-        length, kind = struct.unpack_from("<II", data, 12)
-        if kind != _JSON_CHUNK:
-            raise InputError(f"{name}: malformed GLB: the first chunk is not JSON")
-        if total > len(data) or 20 + length > len(data):
-            raise InputError(
-                f"{name}: malformed GLB: header says {max(total, 20 + length)} bytes but the file has {len(data)}"
-            )
-        text = data[20 : 20 + length]
-    else:
-        text = data
-    try:
-        document = json.loads(text.decode("utf-8-sig"))
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"{name}: malformed glTF JSON: {_one_line(exc)}") from None
-    except RecursionError:
-        raise InputError(f"{name}: malformed glTF JSON: nested too deeply") from None
-    if not isinstance(document, dict):
-        raise InputError(f"{name}: malformed glTF JSON: the document is not an object")
-    return document
+    from rotcli.formats.gltf_document import read_json
+
+    return read_json(data, name, fmt)
 
 
 def gltf_instances(document):
