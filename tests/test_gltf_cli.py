@@ -529,3 +529,36 @@ def test_every_command_words_a_malformed_glb_alike(tmp_path, case):
     lines = {error_line(r) for r in runs}
     assert len(lines) == 1, lines
     assert not (tmp_path / "out.glb").exists() and not (tmp_path / "out.png").exists()
+
+
+# ---------------------------------------------------------------- issue 12 item 6: a zero-length BIN chunk
+
+def _zero_bin(variant):
+    doc, chunk = split_glb(corpus_path("gltf/Box-glb/Box.glb").read_bytes())
+    if variant == "buffer-needs-bin":
+        pass  # buffers[0] (648 bytes) is the BIN chunk, which holds nothing
+    elif variant == "accessors-without-data":
+        doc.pop("buffers"), doc.pop("bufferViews")
+        doc["meshes"][0]["primitives"][0].pop("indices")
+        doc["accessors"] = [{k: v for k, v in a.items() if k not in ("bufferView", "byteOffset")}
+                            for a in doc["accessors"]]
+        doc["meshes"][0]["primitives"][0]["attributes"] = {"NORMAL": 1, "POSITION": 2}
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    body = struct.pack("<II", len(text), 0x4E4F534A) + text + struct.pack("<II", 0, 0x004E4942)
+    return struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body
+
+
+@pytest.mark.parametrize("variant", ["buffer-needs-bin", "accessors-without-data"])
+def test_zero_length_bin_chunk_is_exit_3_before_any_write(tmp_path, variant):
+    """render and info refuse a GLB whose empty BIN chunk leaves its geometry without bytes: exit 3, one line, no picture."""
+    path = tmp_path / "zero.glb"
+    path.write_bytes(_zero_bin(variant))
+    for argv in (["render", path, "--size", "32", "-o", tmp_path / "out.png"], ["info", path],
+                 ["apply", path, "-r", "x:90", "-o", tmp_path / "out.obj"]):
+        proc = rotcli(*argv)
+        assert proc.returncode == 3, (argv[0], proc.stderr.decode())
+        line = error_line(proc)
+        assert "Traceback" not in proc.stderr.decode() and "internal error" not in line
+        assert ("only 0 bytes are present" if variant == "buffer-needs-bin" else "has no bufferView") in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["zero.glb"]

@@ -751,8 +751,9 @@ def check_data(doc):
     Raises
     ------
     InputError
-        A sparse index past its accessor, a NaN/infinite POSITION, or a
-        primitive index past its POSITION count.
+        A sparse index past its accessor, a NaN/infinite POSITION, a
+        primitive index past its POSITION count, or a primitive accessor
+        without data (no bufferView, not sparse).
     """
     for a, acc in enumerate(doc.items("accessors")):
         if acc.get("sparse") is not None:
@@ -761,6 +762,14 @@ def check_data(doc):
         for p, prim in enumerate(mesh.get("primitives", [])):
             where = f"meshes[{m}].primitives[{p}]"
             attributes = prim.get("attributes") or {}
+            used = [(f"attributes.{sem}", a) for sem, a in attributes.items()]
+            for here, a in used + ([("indices", prim["indices"])] if "indices" in prim else []):
+                acc = doc.items("accessors")[a]
+                if "bufferView" not in acc and "sparse" not in acc:
+                    # valid glTF (all zeros), but trimesh fails on it with an internal error
+                    raise doc.error(f"{where}.{here}", f"accessors[{a}] has no bufferView (its values are implicit "
+                                    "zeros), which the trimesh reader behind info, --check, render and "
+                                    "cross-format runs cannot load")
             if "POSITION" not in attributes:
                 continue
             positions = read_accessor(doc, attributes["POSITION"])
