@@ -32,6 +32,15 @@ Optional, for formats that can be rotated without holding the file in memory
     the same bytes and errors as ``rotate``, and ``counts`` (as
     ``RotatedFile.counts``, valid after ``write_rotated``).
 
+Optional, for scene formats whose node mode need not hold the file (GLB):
+
+``open_node_stream(path, fmt) -> stream or None``
+    The same kind of stream for ``--mode node`` from a ``fmt`` file into a
+    ``fmt`` file: every check is made when it is opened (``None`` sends the
+    caller to the in-memory path, which words the errors), and
+    ``write_rotated`` copies the data it does not change file to file
+    (:func:`rotcli.atomic.copy_range`).
+
 Library code here never prints: problems are :class:`rotcli.errors.InputError`
 (malformed/unsupported input, exit 3), notes and losses are
 ``warnings.warn(..., RotcliWarning)`` or ``RotatedFile.losses``.
