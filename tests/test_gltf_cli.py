@@ -562,3 +562,4 @@ def test_zero_length_bin_chunk_is_exit_3_before_any_write(tmp_path, variant):
         assert "Traceback" not in proc.stderr.decode() and "internal error" not in line
         assert ("only 0 bytes are present" if variant == "buffer-needs-bin" else "has no bufferView") in line, line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["zero.glb"]
+

@@ -234,6 +234,7 @@ def load_scene(source):
         Compressed glTF, or trimesh cannot load the file.
     """
     import trimesh
+    from trimesh.resolvers import FilePathResolver
 
     from rotcli.formats.gltf_resolver import GltfResolver
 
@@ -243,7 +244,9 @@ def load_scene(source):
         scene = _stl_scene(source)
         require_finite(source.name, [g.vertices for g in scene.geometry.values()])
         return scene
-    resolver = GltfResolver(source.base_dir)  # glTF URIs decoded as the native reader does
+    # glTF URIs are decoded as the native reader does; OBJ's mtllib/map names are plain file names
+    gltf = source.format in ("gltf", "glb")
+    resolver = (GltfResolver if gltf else FilePathResolver)(str(source.base_dir))
     with _quiet_trimesh(source.name):
         try:
             scene = trimesh.load_scene(

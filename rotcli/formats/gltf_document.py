@@ -266,6 +266,8 @@ def decode_data_uri(doc, uri, where):
     return urllib.parse.unquote_to_bytes(payload)
 
 
+#: Nothing but ASCII white space (what ``bytes.strip`` removes), matched without copying a large file.
+_BLANK = re.compile(rb"[ \t\n\r\x0b\x0c]*\Z")
 #: RFC 3986 §3.1: a reference that starts with ``scheme:`` is absolute (``C:/x`` too).
 _SCHEME = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*:")
 
@@ -439,7 +441,7 @@ def load(source):
     """
     name, data = source.name, source.data
     bin_chunk, extra = None, []
-    if not data.strip():
+    if _BLANK.match(data):
         raise InputError(f"{name}: empty file")
     if source.format == "glb" or data[:4] == GLB_MAGIC:
         container = "glb"
@@ -471,7 +473,7 @@ def read_json(data, name, fmt=None):
     """
     if fmt is None:
         fmt = "glb" if str(name).lower().endswith(".glb") else "gltf"
-    if not data.strip():
+    if _BLANK.match(data):
         raise InputError(f"{name}: empty file")
     json_bytes = _parse_glb(data, name)[0] if fmt == "glb" or data[:4] == GLB_MAGIC else data
     return _parse_json(json_bytes, name)
