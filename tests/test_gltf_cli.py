@@ -273,13 +273,11 @@ TO_GLB = ["gltf/BoxTextured-gltf/BoxTextured.gltf", "gltf/SimpleSkin-gltf/Simple
           "gltf/TestScene-gltf/TestScene.gltf", "gltf/TextureTransformTest-gltf/TextureTransformTest.gltf"]
 
 
-@pytest.mark.parametrize("mode", ["node", "bake"])
-@pytest.mark.parametrize("rel", TO_GLB)
+@pytest.mark.parametrize("rel, mode", [(rel, mode) for rel in TO_GLB for mode in ("node", "bake")
+                                       if not (mode == "bake" and "Skin" in rel)])  # skins cannot be baked
 def test_gltf_to_glb_embeds_every_buffer_and_image(tmp_path, rel, mode):
     """.gltf -> .glb in another folder writes one self-contained file: no uri left, bytes kept, no new validator errors."""
     source = corpus_path(rel)
-    if mode == "bake" and "Skin" in rel:
-        pytest.skip("skinned geometry cannot be baked")
     out = tmp_path / "out" / "asset.glb"
     proc = rotcli("apply", source, "-r", "x:90", "--mode", mode, "-o", out)
     assert proc.returncode == 0, proc.stderr.decode()
