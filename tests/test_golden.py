@@ -111,7 +111,7 @@ def test_golden_pictures_catch_a_rotation_2_degrees_off(gl, tmp_path, name):
 def test_missing_reference_is_written_and_fails_then_passes(gl, tmp_path):
     mesh = _write_mesh(tmp_path, "bracket.stl")
     ref, out = tmp_path / "golden" / "new.png", tmp_path / "out.png"
-    first = run("render", mesh, "-r", "z:90", "--size", "64", "-o", out, "--golden", ref)
+    first = run("render", mesh, "-r", "z:90", "--size", "64", "-o", out, "--golden", ref, env={"CI": None})
     assert_one_error_line(first, 1)
     assert "did not exist" in first.stderr and "not a pass" in first.stderr
     assert ref.read_bytes() == out.read_bytes()
@@ -121,7 +121,7 @@ def test_missing_reference_is_written_and_fails_then_passes(gl, tmp_path):
 def test_update_golden_flag_and_environment(gl, tmp_path):
     mesh = _write_mesh(tmp_path, "bracket.stl")
     ref, out = tmp_path / "ref.png", tmp_path / "out.png"
-    assert run("render", mesh, "-r", "z:90", "--size", "64", "-o", out, "--golden", ref).code == 1
+    assert run("render", mesh, "-r", "z:90", "--size", "64", "-o", out, "--golden", ref, env={"CI": None}).code == 1
     assert run("render", mesh, "-r", "z:60", "--size", "64", "-o", out, "--golden", ref).code == 1  # mismatch
     result = run("render", mesh, "-r", "z:60", "--size", "64", "-o", out, "--golden", ref, "--update-golden")
     assert result.code == 0 and "updated golden" in result.stderr
@@ -150,7 +150,7 @@ def test_check_golden_library(gl, tmp_path):
     images.write_rgb(image, pixels)
     images.write_rgb(ref, pixels)
     limits = compare.thresholds()
-    assert golden.check_golden(image, ref, limits).status == "match"
+    assert golden.check_golden(image, ref, limits).status == "pass"
     pixels[:10] = 0
     images.write_rgb(image, pixels)
     with pytest.raises(CheckFailed) as caught:

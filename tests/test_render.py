@@ -9,7 +9,7 @@ import pytest
 
 from conftest import REPO, assert_one_error_line, corpus_path, run
 from rotcli.errors import UsageError
-from rotcli.ops import images, render
+from rotcli.ops import camera, images, render
 
 SIZE = 96
 FAMILIES = {
@@ -197,7 +197,7 @@ def test_no_opengl_exits_4_with_one_hint_line(tmp_path):
     [
         ("broken/glb-empty_nodes/empty_nodes.glb", "no triangles"),
         ("gltf/Box-Draco-gltf/Box.gltf", "KHR_draco_mesh_compression"),
-        ("broken/glb-WrongJsonLength/WrongJsonLength.glb", "malformed"),
+        ("broken/glb-WrongJsonLength/WrongJsonLength.glb", "GLB chunk"),
     ],
 )
 def test_unrenderable_inputs_exit_3(tmp_path, relative, needle):
@@ -236,15 +236,15 @@ def test_camera_fit_holds_before_and_after():
     points = rng.normal(size=(200, 3)) + (5.0, 0.0, 0.0)
     turn = np.eye(4)
     turn[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]  # about the origin: the points move
-    centre, radius = render.fit_sphere(points, turn)
+    centre, radius = camera.fit_sphere(points, turn)
     after = points @ turn[:3, :3].T
     for p in (points, after):
         assert np.linalg.norm(p - centre, axis=1).max() <= radius + 1e-12
     for view in render.VIEWS:
-        pose = render.camera_pose(view, centre, 10.0)
+        pose = camera.camera_pose(view, centre, 10.0)
         assert np.allclose(pose[:3, :3].T @ pose[:3, :3], np.eye(3))
         assert np.isclose(np.linalg.det(pose[:3, :3]), 1.0)
         # the camera looks (along its -Z) at the centre from 10 units away
         assert np.allclose(pose[:3, 3] - 10.0 * pose[:3, 2], centre)
-    assert np.allclose(render.camera_pose("front", (0, 0, 0), 1)[:3, 2], (0, 0, 1))
-    assert np.allclose(render.camera_pose("top", (0, 0, 0), 1)[:3, 1], (0, 0, -1))
+    assert np.allclose(camera.camera_pose("front", (0, 0, 0), 1)[:3, 2], (0, 0, 1))
+    assert np.allclose(camera.camera_pose("top", (0, 0, 0), 1)[:3, 1], (0, 0, -1))

@@ -1,35 +1,49 @@
-"""``rotcli render``: before/after pictures, optionally checked against a golden image."""
+"""``rotcli render``: before/after pictures of one file or a batch, optionally checked against golden images."""
 
 import click
 
 from rotcli.cli.compare import threshold_options, thresholds_from
 
+UPDATE_SCOPES = ("missing", "failed", "all")
+
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.argument("input_path", metavar="INPUT")
+@click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
 @click.option("-r", "--rotate", "specs", multiple=True, metavar="SPEC",
               help="A rotation spec (see 'rotcli matrix --help'); repeat to compose. "
                    "Without -r the input is drawn alone.")
 @click.option("--pivot", default="origin", show_default=True, metavar="origin|center|centroid|X,Y,Z",
               help="Rotate about the origin, the bounding-box centre, the vertex centroid, or a point.")
-@click.option("-o", "--output", required=True, metavar="IMAGE",
-              help="The picture; its extension picks the format (.png, .exr, .tif, .jpg).")
+@click.option("-o", "--output", metavar="IMAGE",
+              help="The picture of a single INPUT; its extension picks the format (.png, .exr, .tif, .jpg).")
+@click.option("--out-dir", metavar="DIR", help="Write one picture per INPUT into DIR (names from --name).")
+@click.option("--name", "template", default="{stem}.png", show_default=True, metavar="TEMPLATE",
+              help="With --out-dir: picture names, fields {stem} {name} {ext} {parent} {index} {view} "
+                   "(with {view}, one picture per view).")
 @click.option("--size", default="512", show_default=True, metavar="N|WxH", help="Size of one panel in pixels.")
 @click.option("--view", "view", default="iso", show_default=True, metavar="VIEW[,VIEW...]",
               help="iso, front, back, left, right, top, bottom; several make a grid, one row per view.")
 @click.option("--background", default="white", show_default=True, metavar="COLOR",
               help="Opaque background: white, black, gray, lightgray, darkgray, #rrggbb or #rgb.")
 @click.option("--labels/--no-labels", default=True, show_default=True, help="Small 'BEFORE ISO' labels in the panels.")
-@click.option("--before", "before_path", metavar="PATH", help="Also write the before column alone.")
-@click.option("--after", "after_path", metavar="PATH", help="Also write the after column alone.")
+@click.option("--before", "before_path", metavar="PATH", help="Also write the before column alone (with -o).")
+@click.option("--after", "after_path", metavar="PATH", help="Also write the after column alone (with -o).")
 @click.option("--golden", "golden_path", metavar="REF",
-              help="Compare the picture with REF (thresholds as in 'rotcli compare'); "
-                   "exit 1 on mismatch or missing REF.")
-@click.option("--update-golden", is_flag=True,
-              help="With --golden: rewrite REF from this picture and exit 0 (also ROTCLI_UPDATE_GOLDEN=1).")
+              help="With -o: compare the picture with REF (thresholds as in 'rotcli compare').")
+@click.option("--golden-dir", metavar="DIR",
+              help="With --out-dir: compare each picture with the baseline of the same name in DIR.")
+@click.option("--update-golden", "update_scope", type=click.Choice(UPDATE_SCOPES), is_flag=False,
+              flag_value="failed", default=None, metavar="[missing|failed|all]",
+              help="Rewrite baselines: missing ones, missing or failed ones (the default scope), or all. "
+                   "Also ROTCLI_UPDATE_GOLDEN=SCOPE (1 = failed).")
+@click.option("--report", "report_dir", metavar="DIR", help="Write DIR/index.html and DIR/report.json.")
+@click.option("--junit", "junit_path", metavar="FILE", help="Write JUnit XML, one testcase per picture.")
+@click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True,
+              help="Worker processes, each with its own OpenGL context.")
 @threshold_options
-def command(input_path, specs, pivot, output, size, view, background, labels, before_path, after_path,
-            golden_path, update_golden, metric, fail, failpercent, warn, warnpercent):
+def command(inputs, specs, pivot, output, out_dir, template, size, view, background, labels, before_path,
+            after_path, golden_path, golden_dir, update_scope, report_dir, junit_path, jobs, metric, fail,
+            failpercent, warn, warnpercent):
     """Render INPUT before | after a rotation, side by side, with one shared camera.
 
     Both panels use the same camera, fitted to a sphere holding the original
@@ -37,12 +51,18 @@ def command(input_path, specs, pivot, output, size, view, background, labels, be
     Views use a Y-up frame: front looks along -Z from +Z, top looks down -Y
     (screen up = -Z), iso looks from (+1,+1,+1). Lights are fixed relative to
     the camera, anti-aliasing is 4x MSAA and nothing is random: the same
-    command writes the same bytes. Rendering uses EGL (PYOPENGL_PLATFORM=egl
-    unless set); without an OpenGL context it exits 4.
+    command writes the same bytes, alone or in a batch. Rendering uses EGL
+    (PYOPENGL_PLATFORM=egl unless set); without an OpenGL context it exits 4.
 
-    With --golden REF, a mismatch exits 1 and writes NAME.diff.png beside the
-    output; a missing REF is written and exits 1 (a missing baseline is not a
-    pass); --update-golden rewrites REF and exits 0.
+    Many inputs with --out-dir are drawn in one process with one OpenGL
+    context (--jobs N: N processes). --golden-dir checks each picture
+    against the baseline of the same name: a mismatch writes NAME.diff.png
+    and NAME.triptych.png (EXPECTED | ACTUAL | DIFF) beside the picture; a
+    missing baseline is written for review and fails (with CI=true it is not
+    written); --update-golden rewrites missing or failed baselines. Exit 0
+    when every picture passes (warnings included), 1 on a failure or a
+    missing baseline; an unreadable input is reported and the batch goes on
+    (its exit code is that of the first problem, in input order).
 
     Example:
 
@@ -50,37 +70,119 @@ def command(input_path, specs, pivot, output, size, view, background, labels, be
         rotcli render part.stl -r x:-90 -o part.png
         rotcli render scene.glb -r y:90 --pivot center --view iso,top --size 256 -o turn.png
         rotcli render part.stl -r zup-to-yup -o out/part.png --golden tests/golden/part.png
+        rotcli render assets/*.glb --out-dir out --golden-dir golden --report report --junit junit.xml
     """
     from rotcli.errors import UsageError
     from rotcli.ops import golden, images, render
+    from rotcli.ops.render_batch import FileTask, PictureTask, RenderSettings, plan_batch
 
     panel = render.parse_size(size)
     views = render.parse_views(view)
     colour = render.parse_colour(background)
     limits = thresholds_from(metric, fail, failpercent, warn, warnpercent)
+    batch = out_dir is not None
+    if batch == (output is not None):
+        raise UsageError("say where the pictures go: -o IMAGE for one input, or --out-dir DIR")
+    if not batch and len(inputs) > 1:
+        raise UsageError(f"-o names one picture but {len(inputs)} inputs were given: use --out-dir DIR")
+    for flag, value, mode in (("--golden", golden_path, "-o"), ("--before", before_path, "-o"),
+                              ("--after", after_path, "-o"), ("--golden-dir", golden_dir, "--out-dir")):
+        if value is not None and mode != ("--out-dir" if batch else "-o"):
+            raise UsageError(f"{flag} goes with {mode}")
     for path in (output, before_path, after_path, golden_path):
         if path is not None:
             images.check_writable_name(path)
     if after_path is not None and not specs:
         raise UsageError("--after needs a rotation (-r SPEC)")
-    if update_golden and golden_path is None:
-        raise UsageError("--update-golden needs --golden REF")
+    if update_scope is not None and golden_path is None and golden_dir is None:
+        raise UsageError("--update-golden needs --golden REF or --golden-dir DIR")
+    checking = golden_path is not None or golden_dir is not None
+    scope = golden.update_scope(update_scope) if checking else None
     rotation, pivot_value = _rotation(specs, pivot)
-    meshes = render.load_meshes(input_path)
-    matrix = None
-    if rotation is not None:
-        from rotcli.core.matrix import about_pivot
-        from rotcli.ops.pivot import pivot_point
+    if batch:
+        tasks = plan_batch(list(inputs), out_dir=out_dir, template=template, views=views, golden_dir=golden_dir)
+    else:
+        tasks = [FileTask(inputs[0], (PictureTask(views, output, golden_path, before_path, after_path),))]
+    settings = RenderSettings(rotation=rotation, pivot=pivot_value, size=panel, background=colour, labels=labels,
+                              limits=limits if checking else None, scope=scope, ci=golden.in_ci())
+    return _run(tasks, settings, jobs, batch=batch, report_dir=report_dir, junit_path=junit_path)
 
-        matrix = about_pivot(rotation, pivot_point(pivot_value, render.world_positions(meshes)))
-    picture = render.render_picture(meshes, matrix, size=panel, views=views, background=colour, labels=labels)
-    render.write_picture(picture, output, before_path=before_path, after_path=after_path)
-    if golden_path is not None:
-        result = golden.check_golden(output, golden_path, limits, update=golden.update_requested(update_golden),
-                                     background=colour)
-        if result.status == "updated":
-            click.echo(f"rotcli: updated golden image {golden_path}", err=True)
-    return 0
+
+def _run(tasks, settings, jobs, *, batch, report_dir, junit_path):
+    """Render every task, print one line per problem, write the reports; return the exit code."""
+    from rotcli.cli import exit_code_for
+    from rotcli.ops import render_report
+    from rotcli.ops.render_pool import Interrupted, run_tasks
+
+    records = []
+    try:
+        for file_records in run_tasks(tasks, settings, jobs):
+            for record in file_records:
+                if record["status"] == "error":
+                    record["exit_code"] = exit_code_for(_error_instance(record["error"]))
+                _print_record(record)
+                records.append(record)
+    except Interrupted as exc:
+        click.echo(f"rotcli: error: {exc}", err=True)
+        return 128 + exc.signum
+    code = render_report.batch_exit_code(records)
+    if report_dir is not None or junit_path is not None:
+        _write_reports(records, settings, code, report_dir, junit_path)
+    if batch:
+        click.echo(f"rotcli: {_summary(render_report.totals(records))}"
+                   + (f" (report: {report_dir}/index.html)" if report_dir else ""), err=True)
+    return code
+
+
+def _print_record(record):
+    for message in record.get("warnings", []):
+        click.echo(f"rotcli: warning: {message}", err=True)
+    status = record["status"]
+    if status in ("error", "fail", "missing"):
+        click.echo(f"rotcli: error: {record['message']}", err=True)
+    elif status == "warn":
+        click.echo(f"rotcli: warning: golden check: {record['message']}", err=True)
+    elif status in ("updated", "created"):
+        click.echo(f"rotcli: {status} golden image {record['golden']}", err=True)
+
+
+def _summary(totals):
+    parts = [f"{totals['pictures']} pictures"]
+    for key in ("passed", "warned", "failed", "missing", "errors", "updated", "created", "rendered"):
+        if totals[key]:
+            parts.append(f"{totals[key]} {key}")
+    return ", ".join(parts)
+
+
+def _write_reports(records, settings, code, report_dir, junit_path):
+    from pathlib import Path
+
+    from rotcli.ops import render_report
+    from rotcli.ops.offscreen import gl_renderer_name
+
+    drawn = any(r["image"] for r in records)
+    document = render_report.build_report(records, limits=settings.limits,
+                                          gl_renderer=gl_renderer_name() if drawn else None, exit_code=code)
+    if report_dir is not None:
+        from rotcli.ops.render_html import write_html_report
+
+        render_report.write_json(Path(report_dir) / "report.json", document)
+        write_html_report(report_dir, document)
+    if junit_path is not None:
+        from rotcli.ops.render_junit import write_junit
+
+        write_junit(junit_path, records, gl_renderer=document["gl_renderer"],
+                    rotcli_version=document["rotcli_version"])
+
+
+def _error_instance(name):
+    """An instance of the rotcli error class called ``name`` (for its exit code)."""
+    from rotcli import errors
+
+    cls = getattr(errors, str(name), None)
+    if not (isinstance(cls, type) and issubclass(cls, errors.RotcliError)):
+        cls = errors.RotcliError
+    return cls.__new__(cls)
 
 
 def _rotation(specs, pivot):

@@ -1,17 +1,25 @@
-"""Golden-image checks: compare a written picture with a stored reference.
+"""Golden-image checks: compare a written picture with a stored baseline.
 
-Used by ``rotcli render --golden REF`` (and ``apply --render`` callers). The
-rules:
+Used by ``rotcli render --golden REF`` / ``--golden-dir DIR``. The rules for
+one picture and its baseline (:func:`judge`):
 
-- REF exists and matches (:mod:`rotcli.ops.compare` thresholds) → pass; a
-  *warn* verdict passes with a :class:`~rotcli.errors.RotcliWarning`.
-- REF exists and does not match → :class:`~rotcli.errors.CheckFailed` (exit 1)
-  and a diff image written beside the picture (:func:`diff_path`).
-- REF is missing → REF is written from the picture and
-  :class:`~rotcli.errors.CheckFailed` is raised: a missing baseline is not a
-  pass (check the new file and commit it).
-- update requested (``--update-golden`` or ``ROTCLI_UPDATE_GOLDEN=1``) → REF
-  is rewritten from the picture and the check passes.
+- the baseline exists and matches (:mod:`rotcli.ops.compare` thresholds) →
+  ``pass`` (``warn`` for a warning verdict: still a pass);
+- it exists and does not match → ``fail``, with ``NAME.diff.png`` and a
+  labelled EXPECTED | ACTUAL | DIFF ``NAME.triptych.png`` written beside the
+  picture (:func:`diff_path`, :func:`triptych_path`; not for a size mismatch);
+- it is missing → ``missing`` (a failure): the baseline is written from the
+  picture for review, except when ``CI`` is set (:func:`in_ci`), where it is
+  never created silently and the message says how to create it;
+- an update scope (``--update-golden [missing|failed|all]`` or
+  ``ROTCLI_UPDATE_GOLDEN``, :func:`update_scope`) rewrites baselines:
+  ``missing`` creates absent ones, ``failed`` (the default) also rewrites
+  failing ones, ``all`` rewrites every one. A rewritten baseline is
+  ``created`` or ``updated`` and passes; ``failed`` never touches a passing one.
+
+Whenever a picture passes (or its baseline is rewritten), diff and triptych
+images left beside it by an earlier failed run are removed, so what lies in
+the output folder always describes the last run.
 """
 
 import os
@@ -20,32 +28,82 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rotcli.atomic import copy_atomic
-from rotcli.errors import CheckFailed, RotcliWarning
+from rotcli.errors import CheckFailed, RotcliWarning, UsageError
 
-#: Environment variable that turns every golden check into an update.
+#: Environment variable that turns every golden check into an update (a scope name, or 1/true for ``failed``).
 UPDATE_ENV = "ROTCLI_UPDATE_GOLDEN"
+#: Update scopes, narrowest first.
+SCOPES = ("missing", "failed", "all")
+DEFAULT_SCOPE = "failed"
+#: Statuses that pass.
+PASSING = ("pass", "warn", "updated", "created")
+_FALSE = ("", "0", "false", "no", "off")
 
 
 @dataclass
 class GoldenResult:
-    """Outcome of a golden check that did not fail.
+    """Outcome of one golden check.
 
     Attributes
     ----------
     status : str
-        ``"match"`` (compared and passed) or ``"updated"`` (REF rewritten).
+        ``pass``, ``warn``, ``fail``, ``missing``, ``updated`` or ``created``.
+    message : str
+        One line saying why.
     report : rotcli.ops.compare.Report or None
-        The comparison (``None`` for ``"updated"``).
+        The comparison, when there was a baseline to compare with.
+    diff, triptych : pathlib.Path or None
+        Images written beside the picture for a failure.
+    reference_written : bool
+        Whether the baseline was written by this check.
     """
 
     status: str
+    message: str
     report: object = None
+    diff: Path | None = None
+    triptych: Path | None = None
+    reference_written: bool = False
+
+    @property
+    def passed(self):
+        """True for ``pass``, ``warn``, ``updated`` and ``created``."""
+        return self.status in PASSING
+
+
+def update_scope(flag=None):
+    """The update scope asked for: ``flag`` if given, else ``ROTCLI_UPDATE_GOLDEN``, else ``None``.
+
+    Parameters
+    ----------
+    flag : str, bool or None
+        A scope name, ``True`` (the default scope) or ``None``/``False``.
+
+    Raises
+    ------
+    UsageError
+        An unknown scope name.
+    """
+    if flag is True:
+        return DEFAULT_SCOPE
+    if flag:
+        return _scope_name(flag, "--update-golden")
+    value = os.environ.get(UPDATE_ENV, "").strip().lower()
+    if value in _FALSE:
+        return None
+    if value in ("1", "true", "yes", "on"):
+        return DEFAULT_SCOPE
+    return _scope_name(value, UPDATE_ENV)
 
 
 def update_requested(flag=False):
-    """True when ``flag`` is set or ``ROTCLI_UPDATE_GOLDEN`` is set to something other than 0/false/no/empty."""
-    value = os.environ.get(UPDATE_ENV, "").strip().lower()
-    return bool(flag) or value not in ("", "0", "false", "no", "off")
+    """True when ``flag`` is set or ``ROTCLI_UPDATE_GOLDEN`` asks for an update."""
+    return update_scope(flag or None) is not None
+
+
+def in_ci():
+    """Whether ``CI`` is set to something true (GitHub Actions, GitLab CI, Jenkins and others set ``CI=true``)."""
+    return os.environ.get("CI", "").strip().lower() not in _FALSE
 
 
 def diff_path(image_path):
@@ -54,18 +112,26 @@ def diff_path(image_path):
     return image_path.with_name(image_path.stem + ".diff.png")
 
 
-def check_golden(image_path, reference_path, limits, *, update=False, background=(0.0, 0.0, 0.0)):
-    """Compare the picture at ``image_path`` with the golden ``reference_path``.
+def triptych_path(image_path):
+    """Where a mismatch's labelled EXPECTED | ACTUAL | DIFF image goes: ``NAME.triptych.png``."""
+    image_path = Path(image_path)
+    return image_path.with_name(image_path.stem + ".triptych.png")
+
+
+def judge(image_path, reference_path, limits, *, scope=None, ci=False, background=(0.0, 0.0, 0.0)):
+    """Check the picture at ``image_path`` against the baseline ``reference_path`` (never raises for a mismatch).
 
     Parameters
     ----------
     image_path : str or os.PathLike
         The picture just written.
     reference_path : str or os.PathLike
-        The golden reference image.
+        The baseline.
     limits : rotcli.ops.compare.Thresholds
-    update : bool
-        Rewrite the reference instead of comparing (see :func:`update_requested`).
+    scope : str or None
+        Update scope (:data:`SCOPES`) or ``None`` to only compare.
+    ci : bool
+        Running in CI (:func:`in_ci`): a missing baseline is not written unless ``scope`` asks for it.
     background : sequence of 3 float
         Colour under any transparent pixels of either image.
 
@@ -75,39 +141,104 @@ def check_golden(image_path, reference_path, limits, *, update=False, background
 
     Raises
     ------
-    CheckFailed
-        Mismatch (its ``report`` attribute holds the comparison, ``diff`` the
-        diff image path or ``None``), or a missing reference (written now).
     InputError, OutputError
         An image cannot be read or written.
     """
     from rotcli.ops import compare
 
     image_path, reference_path = Path(image_path), Path(reference_path)
-    if update:
-        _store(image_path, reference_path)
-        return GoldenResult("updated")
+    if scope is not None and scope not in SCOPES:
+        raise UsageError(f"bad update scope {scope!r}: expected one of {', '.join(SCOPES)}")
     if not reference_path.exists():
+        if scope is not None:
+            _store(image_path, reference_path)
+            _remove_stale(image_path)
+            return GoldenResult("created", f"created golden image {reference_path} from {image_path}",
+                                reference_written=True)
+        if ci:
+            return GoldenResult("missing", (
+                f"golden image {reference_path} is missing and CI is set, so it was not created; "
+                f"run the same command with --update-golden missing outside CI, check the new image "
+                f"and commit it"))
         _store(image_path, reference_path)
-        error = CheckFailed(
+        return GoldenResult("missing", (
             f"golden image {reference_path} did not exist; wrote it from {image_path}: "
-            f"check it and keep it (a missing baseline is not a pass)"
-        )
-        error.report, error.diff = None, None
-        raise error
+            f"check it and keep it (a missing baseline is not a pass)"), reference_written=True)
     report = compare.compare_files(reference_path, image_path, limits, background=background)
-    if report.verdict == "fail":
-        diff = None
-        if report.mean_error is not None:
-            diff = diff_path(image_path)
-            compare.write_diff(diff, reference_path, image_path, limits, background=background)
-        suffix = f"; diff image {diff}" if diff is not None else ""
-        error = CheckFailed(f"golden check failed: {report.message}{suffix}")
-        error.report, error.diff = report, diff
+    if scope == "all" or (scope == "failed" and report.verdict == "fail"):
+        _store(image_path, reference_path)
+        _remove_stale(image_path)
+        return GoldenResult("updated", f"updated golden image {reference_path} ({report.message})", report,
+                            reference_written=True)
+    if report.verdict != "fail":
+        _remove_stale(image_path)
+        return GoldenResult(report.verdict, report.message, report)
+    diff = triptych = None
+    if report.mean_error is not None:
+        diff, triptych = diff_path(image_path), triptych_path(image_path)
+        _write_failure_images(reference_path, image_path, report, limits, background, diff, triptych)
+    else:
+        _remove_stale(image_path)
+    suffix = f"; diff image {diff}" if diff is not None else ""
+    return GoldenResult("fail", f"golden check failed: {report.message}{suffix}", report, diff, triptych)
+
+
+def check_golden(image_path, reference_path, limits, *, update=False, background=(0.0, 0.0, 0.0)):
+    """:func:`judge` for one picture, raising :class:`CheckFailed` unless it passes.
+
+    Parameters
+    ----------
+    update : bool or str
+        ``True`` rewrites the baseline whatever it holds (scope ``all``); a
+        scope name of :data:`SCOPES` limits that; ``False`` only compares.
+
+    Returns
+    -------
+    GoldenResult
+        A passing result; a ``warn`` verdict also warns (:class:`RotcliWarning`).
+
+    Raises
+    ------
+    CheckFailed
+        Mismatch or missing baseline; its ``report`` attribute holds the
+        comparison (or ``None``), ``diff`` the diff image path (or ``None``).
+    """
+    scope = "all" if update is True else (update or None)
+    result = judge(image_path, reference_path, limits, scope=scope, ci=in_ci(), background=background)
+    if not result.passed:
+        error = CheckFailed(result.message)
+        error.report, error.diff = result.report, result.diff
         raise error
-    if report.verdict == "warn":
-        warnings.warn(f"golden check: {report.message}", RotcliWarning)
-    return GoldenResult("match", report)
+    if result.status == "warn":
+        warnings.warn(f"golden check: {result.message}", RotcliWarning)
+    return result
+
+
+def _scope_name(value, where):
+    word = str(value).strip().lower()
+    if word not in SCOPES:
+        raise UsageError(f"bad {where} {value!r}: expected one of {', '.join(SCOPES)}")
+    return word
+
+
+def _write_failure_images(reference_path, image_path, report, limits, background, diff, triptych):
+    from rotcli.ops import compare, images
+    from rotcli.ops.triptych import compose_triptych
+
+    expected = images.read_rgb(reference_path, background)
+    actual = images.read_rgb(image_path, background)
+    difference = compare.diff_image(expected, actual, limits)
+    images.write_rgb(diff, difference)
+    images.write_rgb(triptych, compose_triptych(expected, actual, difference, report))
+
+
+def _remove_stale(image_path):
+    """Remove the diff and triptych images an earlier failed run left beside ``image_path``."""
+    for path in (diff_path(image_path), triptych_path(image_path)):
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            pass
 
 
 def _store(image_path, reference_path):

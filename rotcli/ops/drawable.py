@@ -1,0 +1,147 @@
+"""Load a mesh file as the world-space triangle meshes a picture draws.
+
+Every input goes through the same rotcli/formats reader and checks that
+``apply`` uses (:func:`rotcli.formats.read_source`,
+:func:`rotcli.formats.convert.validate`) before trimesh sees it, so a
+malformed file gets the same one-line message from every command and never
+reaches trimesh or pyrender (a GLB whose BIN chunk is empty, a node cycle, a
+URI outside the asset's folder). STL is read by rotcli itself
+(:func:`rotcli.ops.meshes.load`), which knows the binary/ASCII variants
+trimesh gets wrong.
+"""
+
+import logging
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from rotcli.errors import InputError, RotcliWarning
+
+
+def load_meshes(path):
+    """Load a mesh file for drawing: every mesh instance baked into world space.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Any file trimesh loads (STL, OBJ, glTF/GLB, PLY, ...).
+
+    Returns
+    -------
+    list of trimesh.Trimesh
+        One mesh per scene-graph instance, in the graph's order, vertices in
+        world space, with the materials, textures and vertex colours trimesh
+        loaded.
+
+    Raises
+    ------
+    InputError
+        Missing, unreadable or malformed file, or nothing that can be drawn.
+    """
+    import trimesh
+
+    path = Path(path)
+    source = _checked_source(path)
+    if source is not None and source.format == "stl":
+        from rotcli.ops.meshes import load
+
+        meshes = [trimesh.Trimesh(m.vertices, m.faces, process=False) for m in load(path).meshes]
+        skipped = 0
+    else:
+        meshes, skipped = _load_scene(trimesh, path)
+    if not meshes:
+        only = " (only lines or points)" if skipped else ""
+        raise InputError(f"cannot render {path}: it contains no triangles{only}")
+    if skipped:
+        warnings.warn(f"{path}: {skipped} geometries that are not triangle meshes are not drawn", RotcliWarning)
+    points = world_positions(meshes)
+    if not np.isfinite(points).all():
+        raise InputError(f"cannot render {path}: it has non-finite vertex coordinates")
+    if np.ptp(points, axis=0).max() == 0.0:
+        raise InputError(f"cannot render {path}: all its vertices coincide")
+    return meshes
+
+
+def world_positions(meshes):
+    """All vertex positions of :func:`load_meshes` output, ``ndarray (n, 3)`` float64 (for pivots)."""
+    return np.concatenate([np.asarray(m.vertices, dtype=np.float64) for m in meshes])
+
+
+def _checked_source(path):
+    """The file read and checked as ``apply`` reads it; ``None`` for formats rotcli leaves to trimesh.
+
+    Raises
+    ------
+    InputError
+        What rotcli's reader refuses (missing file, folder, malformed data),
+        or compressed glTF geometry, which trimesh would load as zeros here.
+    """
+    from rotcli.formats import format_from_name, read_source
+    from rotcli.formats.convert import compression, validate
+
+    try:
+        format_from_name(path.name)
+    except InputError:
+        if path.is_dir():
+            raise InputError(f"{path}: is a folder, not a mesh file") from None
+        if not path.is_file():
+            raise InputError(f"{path}: no such file") from None
+        return None  # an extension rotcli does not know: trimesh alone decides
+    source = read_source(path)
+    validate(source)
+    if source.format in ("gltf", "glb"):
+        from rotcli.formats import gltf_document
+
+        found = compression(gltf_document.load(source).json)
+        if found:
+            raise InputError(
+                f"cannot render {path}: its geometry is compressed ({found[1]}), which rotcli cannot decode"
+            )
+    return source
+
+
+def _resolver(path):
+    """rotcli's URI resolver for glTF (RFC 3986 decoding, as ``apply`` reads it), else trimesh's default."""
+    if path.suffix.lower() not in (".gltf", ".glb"):
+        return None
+    from rotcli.formats.gltf_resolver import GltfResolver
+
+    return GltfResolver(path.parent)
+
+
+def _load_scene(trimesh, path):
+    """(world-space meshes, number of non-triangle geometries) of a file trimesh reads."""
+    from rotcli.ops.offscreen import one_line
+
+    logger = logging.getLogger("trimesh")
+    level = logger.level
+    # trimesh logs tracebacks for what it recovers from (a missing texture); rotcli reports itself.
+    logger.setLevel(logging.CRITICAL + 1)
+    try:
+        scene = trimesh.load_scene(str(path), process=False, resolver=_resolver(path))
+    except FileNotFoundError as exc:
+        raise InputError(f"cannot read {path}: a file it refers to is missing: {one_line(exc)}") from exc
+    except Exception as exc:  # trimesh raises many types for malformed input
+        raise InputError(f"cannot read {path}: {one_line(exc) or type(exc).__name__}") from exc
+    finally:
+        logger.setLevel(level)
+    meshes, skipped = [], 0
+    for node in scene.graph.nodes_geometry:
+        world, name = scene.graph[node]
+        geometry = scene.geometry.get(name)
+        if not isinstance(geometry, trimesh.Trimesh):
+            skipped += geometry is not None
+            continue
+        if len(geometry.faces) == 0:
+            continue
+        meshes.append(_baked(geometry, np.asarray(world, dtype=np.float64)))
+    return meshes, skipped
+
+
+def _baked(geometry, world):
+    """A copy of ``geometry`` in world space; vertex normals the file brought are kept."""
+    mesh = geometry.copy(include_cache=True)
+    if not np.array_equal(world, np.eye(4)):
+        mesh.apply_transform(world)  # trimesh turns cached normals and flips winding for mirrors
+    return mesh

@@ -1,0 +1,222 @@
+"""Many pictures in one process: plan the names, render each file, check each picture.
+
+``rotcli render INPUT... --out-dir DIR`` is a list of :class:`FileTask` (one
+per input, holding one :class:`PictureTask` per picture it gives) run by
+:func:`render_file`, a top-level, picklable function that never raises for a
+bad input: it returns one record per picture (schema in
+:mod:`rotcli.ops.render_report`). The same function runs in the CLI's
+process (one shared OpenGL renderer, :mod:`rotcli.ops.offscreen`) or in
+worker processes (:mod:`rotcli.ops.render_pool`), so a picture's bytes never
+depend on how the batch was run.
+
+Output names come from a template (``--name``, default ``{stem}.png``) with the
+fields of :data:`TEMPLATE_FIELDS`. With ``{view}`` in the template each view
+is a picture of its own; without it the views make one grid per file, as a
+single-file render does.
+"""
+
+import os
+import string
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rotcli.errors import RenderEnvironmentError, RotcliError, RotcliWarning, UsageError
+
+DEFAULT_TEMPLATE = "{stem}.png"
+#: ``--name`` fields: what each one is for the input ``models/chair.v2.glb``.
+TEMPLATE_FIELDS = {
+    "stem": "the file name without its last extension (chair.v2)",
+    "name": "the file name (chair.v2.glb)",
+    "ext": "the extension without its dot (glb)",
+    "parent": "the name of the folder holding the file (models)",
+    "view": "the view name (iso); with it, every view is a picture of its own",
+    "index": "the input's position on the command line, from 1",
+}
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """What every picture of a batch shares (picklable).
+
+    Attributes
+    ----------
+    rotation : ndarray, shape (4, 4) or None
+        The rotation without its pivot (``None``: draw the input alone).
+    pivot : str or ndarray
+        :func:`rotcli.ops.pivot.parse_pivot` value, resolved per file.
+    size : (int, int)
+    background : (float, float, float)
+    labels : bool
+    limits : rotcli.ops.compare.Thresholds or None
+        Thresholds for golden checks.
+    scope : str or None
+        Golden update scope (:data:`rotcli.ops.golden.SCOPES`).
+    ci : bool
+        ``CI`` is set: missing baselines are never created silently.
+    """
+
+    rotation: object = None
+    pivot: object = "origin"
+    size: tuple = (512, 512)
+    background: tuple = (1.0, 1.0, 1.0)
+    labels: bool = True
+    limits: object = None
+    scope: str | None = None
+    ci: bool = False
+
+
+@dataclass(frozen=True)
+class PictureTask:
+    """One picture: the views it draws, where it goes, and its baseline (or ``None``)."""
+
+    views: tuple
+    output: str
+    golden: str | None = None
+    before: str | None = None
+    after: str | None = None
+
+
+@dataclass(frozen=True)
+class FileTask:
+    """One input file and its pictures."""
+
+    input: str
+    pictures: tuple = field(default_factory=tuple)
+
+
+def plan_batch(inputs, *, out_dir, template=DEFAULT_TEMPLATE, views=("iso",), golden_dir=None):
+    """One :class:`FileTask` per input, output names from ``template`` under ``out_dir``.
+
+    Parameters
+    ----------
+    inputs : list of str
+    out_dir : str or os.PathLike
+    template : str
+        ``--name``: a relative path with ``{field}`` parts (:data:`TEMPLATE_FIELDS`)
+        ending in an image extension.
+    views : tuple of str
+    golden_dir : str or os.PathLike, optional
+        Baselines: each picture's baseline has the picture's path relative to ``out_dir``.
+
+    Raises
+    ------
+    UsageError
+        A bad template, a name outside ``out_dir``, or two pictures with one name
+        (checked before any work starts).
+    """
+    from rotcli.ops import images
+
+    fields = _template_fields(template)
+    per_view = "view" in fields
+    seen = {}
+    tasks = []
+    for index, path in enumerate(inputs, start=1):
+        if str(path) == "-":
+            raise UsageError("render reads files, not standard input: give a file name")
+        source = Path(path)
+        pictures = []
+        for group in ([(v,) for v in views] if per_view else [tuple(views)]):
+            values = {"stem": source.stem, "name": source.name, "ext": source.suffix.lstrip("."),
+                      "parent": source.resolve().parent.name, "view": group[0], "index": str(index)}
+            relative = template.format(**values)
+            if Path(relative).is_absolute() or ".." in Path(relative).parts or not Path(relative).name:
+                raise UsageError(f"bad --name {template!r}: {relative!r} must be a file name inside --out-dir")
+            images.check_writable_name(relative)
+            output = Path(out_dir) / relative
+            key = os.path.normcase(os.path.normpath(str(output)))
+            if key in seen:
+                raise UsageError(
+                    f"{seen[key]} and {path} would both be rendered to {output}: "
+                    f"use --name with {{parent}}, {{name}} or {{index}} to tell them apart")
+            seen[key] = path
+            golden = None if golden_dir is None else str(Path(golden_dir) / relative)
+            pictures.append(PictureTask(views=group, output=str(output), golden=golden))
+        tasks.append(FileTask(input=str(path), pictures=tuple(pictures)))
+    return tasks
+
+
+def render_file(task, settings):
+    """Render (and check) every picture of one input; never raises for a problem with this file.
+
+    Only a missing OpenGL context (:class:`~rotcli.errors.RenderEnvironmentError`)
+    is raised: it concerns every file, so the batch stops.
+
+    Parameters
+    ----------
+    task : FileTask
+    settings : RenderSettings
+
+    Returns
+    -------
+    list of dict
+        One record per picture (:func:`rotcli.ops.render_report.picture_record`),
+        in the task's order, each with a ``warnings`` list of messages.
+    """
+    from rotcli.ops import render_report
+
+    started = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RotcliWarning)
+        records = []
+        try:
+            meshes, matrix = _load(task.input, settings)
+        except RenderEnvironmentError:
+            raise  # no OpenGL context: no file can be drawn, the batch stops (exit 4)
+        except RotcliError as exc:
+            records = [render_report.error_record(task.input, picture, exc)
+                       for picture in task.pictures]
+        else:
+            for picture in task.pictures:
+                try:
+                    records.append(_picture(task.input, picture, meshes, matrix, settings))
+                except RenderEnvironmentError:
+                    raise
+                except RotcliError as exc:
+                    records.append(render_report.error_record(task.input, picture, exc))
+    messages = [str(w.message) for w in caught if issubclass(w.category, RotcliWarning)]
+    seconds = (time.perf_counter() - started) / max(1, len(records))
+    for i, record in enumerate(records):
+        record["seconds"] = round(seconds, 4)
+        record["warnings"] = messages if i == 0 else []
+    return records
+
+
+def _load(path, settings):
+    from rotcli.core.matrix import about_pivot
+    from rotcli.ops import render
+    from rotcli.ops.pivot import pivot_point
+
+    meshes = render.load_meshes(path)
+    matrix = None
+    if settings.rotation is not None:
+        matrix = about_pivot(settings.rotation, pivot_point(settings.pivot, render.world_positions(meshes)))
+    return meshes, matrix
+
+
+def _picture(input_path, picture, meshes, matrix, settings):
+    from rotcli.ops import golden, render, render_report
+
+    drawn = render.render_picture(meshes, matrix, size=settings.size, views=picture.views,
+                                  background=settings.background, labels=settings.labels)
+    render.write_picture(drawn, picture.output, before_path=picture.before, after_path=picture.after)
+    if picture.golden is None:
+        return render_report.picture_record(input_path, picture, "rendered", "")
+    result = golden.judge(picture.output, picture.golden, settings.limits, scope=settings.scope,
+                          ci=settings.ci, background=settings.background)
+    return render_report.picture_record(input_path, picture, result.status, result.message, result)
+
+
+def _template_fields(template):
+    """The field names of ``template``; raises UsageError for unknown fields or bad braces."""
+    try:
+        parsed = list(string.Formatter().parse(template))
+    except ValueError as exc:
+        raise UsageError(f"bad --name {template!r}: {exc}") from None
+    names = {name for _text, name, _spec, _conv in parsed if name is not None}
+    unknown = sorted(n for n in names if n not in TEMPLATE_FIELDS)
+    if unknown or any(spec or conv for _t, n, spec, conv in parsed if n is not None):
+        raise UsageError(f"bad --name {template!r}: fields are {', '.join('{' + f + '}' for f in TEMPLATE_FIELDS)}"
+                         " (no format specs)")
+    return names

@@ -1,0 +1,185 @@
+"""``index.html`` of a render batch: one static, self-contained page.
+
+The page needs no script and no network: styles are inline and every image it
+shows is copied (PNG, JPEG) or converted to PNG (EXR, TIFF) into
+``DIR/images/``, linked relatively, so the folder can be uploaded as a CI
+artifact and opened anywhere. Layout: a summary (counts per status,
+thresholds, GL renderer, rotcli version), then every picture that did not pass,
+worst first (errors, then failures by the share of pixels over the threshold,
+then missing baselines), each as EXPECTED | ACTUAL | DIFF at full size with
+its numbers; then warnings; then the passes, collapsed in a ``<details>``.
+"""
+
+import html
+import os
+import shutil
+from pathlib import Path
+
+from rotcli.atomic import write_atomic
+from rotcli.ops.render_report import STATUSES
+
+IMAGES = "images"
+_BROWSER_FORMATS = (".png", ".jpg", ".jpeg")
+
+_STYLE = """
+body{font:14px/1.4 system-ui,sans-serif;margin:24px;color:#1d1d1f;background:#fff}
+h1{font-size:22px;margin:0 0 12px}h2{font-size:18px;margin:28px 0 8px}h3{font-size:15px;margin:18px 0 6px}
+table.summary td,table.summary th{padding:2px 12px 2px 0;text-align:left}
+table.numbers{border-collapse:collapse;margin:6px 0}table.numbers td{padding:1px 10px 1px 0}
+.status{display:inline-block;padding:0 6px;border-radius:3px;color:#fff;font-weight:600;font-size:12px}
+.status.error,.status.fail{background:#c62828}.status.missing{background:#ef6c00}.status.warn{background:#b08900}
+.status.pass,.status.rendered,.status.updated,.status.created{background:#2e7d32}
+.trio{display:flex;gap:8px;flex-wrap:wrap;align-items:flex-start}
+figure{margin:0}figcaption{font-size:12px;font-weight:600;letter-spacing:.05em;color:#555}
+img{display:block;border:1px solid #ccc;image-rendering:pixelated}
+.case{border-top:1px solid #ddd;padding-top:4px}
+code{font-size:12px}details summary{cursor:pointer;font-weight:600}
+"""
+
+
+def write_html_report(report_dir, document):
+    """Write ``index.html`` and the images it shows into ``report_dir``.
+
+    Parameters
+    ----------
+    report_dir : str or os.PathLike
+        Created if missing; ``images/`` in it is replaced.
+    document : dict
+        The ``report.json`` document (:func:`rotcli.ops.render_report.build_report`).
+
+    Returns
+    -------
+    pathlib.Path
+        The page.
+    """
+    report_dir = Path(report_dir)
+    image_dir = report_dir / IMAGES
+    if image_dir.is_dir():
+        shutil.rmtree(image_dir)
+    image_dir.mkdir(parents=True, exist_ok=True)
+    records = list(enumerate(document["records"], start=1))
+    failing = sorted((item for item in records if item[1]["status"] in ("error", "fail", "missing")),
+                     key=_severity)
+    warned = [item for item in records if item[1]["status"] == "warn"]
+    passed = [item for item in records if item[1]["passed"] and item[1]["status"] != "warn"]
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width,initial-scale=1">',
+        f"<title>rotcli render report: {_title(document)}</title>",
+        f"<style>{_STYLE}</style></head><body>",
+        "<h1>rotcli render report</h1>",
+        _summary(document),
+    ]
+    if failing:
+        parts.append(f'<h2 id="failures">Failures ({len(failing)})</h2>')
+        parts += [_case(index, record, image_dir, full=True) for index, record in failing]
+    else:
+        parts.append('<h2 id="failures">Failures (0)</h2><p>Every picture passed.</p>')
+    if warned:
+        parts.append(f'<h2 id="warnings">Warnings ({len(warned)})</h2>')
+        parts += [_case(index, record, image_dir, full=True) for index, record in warned]
+    parts.append(f'<h2 id="passes">Passes ({len(passed)})</h2>')
+    parts.append(f"<details><summary>Show {len(passed)} passing pictures</summary>")
+    parts += [_case(index, record, image_dir, full=False) for index, record in passed]
+    parts.append("</details></body></html>\n")
+    page = report_dir / "index.html"
+    write_atomic(page, "\n".join(parts).encode("utf-8"))
+    return page
+
+
+def _severity(item):
+    """Sort key: errors, then failures with the most pixels over the threshold, then missing baselines."""
+    _index, record = item
+    rank = {"error": 0, "fail": 1, "missing": 2}[record["status"]]
+    data = record.get("compare") or {}
+    share = data.get("percent_over_fail")
+    return rank, -(share if share is not None else float("inf")), _index
+
+
+def _title(document):
+    totals = document["totals"]
+    bad = totals["failed"] + totals["missing"] + totals["errors"]
+    return f"{bad} of {totals['pictures']} pictures failed" if bad else f"all {totals['pictures']} pictures passed"
+
+
+def _summary(document):
+    totals = document["totals"]
+    rows = [("Pictures", f"{totals['pictures']} from {totals['files']} files")]
+    for status in STATUSES:
+        key = {"pass": "passed", "warn": "warned", "fail": "failed", "error": "errors"}.get(status, status)
+        if totals.get(key):
+            rows.append((f'<span class="status {status}">{status}</span>', str(totals[key])))
+    limits = document.get("thresholds")
+    if limits:
+        rows.append(("Thresholds", _e(
+            f"{limits['metric']}: fail above {limits['fail_threshold']:g} on more than "
+            f"{limits['fail_percent_allowed']:g}% of pixels; warn above {limits['warn_threshold']:g} "
+            f"on more than {limits['warn_percent_allowed']:g}%")))
+    rows.append(("GL renderer", _e(document.get("gl_renderer") or "(nothing drawn)")))
+    rows.append(("rotcli", _e(document.get("rotcli_version") or "(unknown version)")))
+    rows.append(("Exit code", str(document.get("exit_code"))))
+    body = "".join(f"<tr><th>{name}</th><td>{value}</td></tr>" for name, value in rows)
+    return f'<table class="summary" id="summary">{body}</table>'
+
+
+def _case(index, record, image_dir, *, full):
+    status = record["status"]
+    title = f"{record['input']} [{record['view']}]"
+    lines = [f'<div class="case" id="case-{index}" data-status="{status}">',
+             f'<h3><span class="status {status}">{status}</span> {_e(title)}</h3>',
+             f"<p>{_e(record['message'])}</p>" if record["message"] else ""]
+    if full:
+        lines.append(_numbers(record))
+    figures = []
+    if full and record["status"] != "missing" and record.get("golden") and Path(record["golden"]).is_file():
+        figures.append(("expected", record["golden"]))
+    if record.get("image") and Path(record["image"]).is_file():
+        figures.append(("actual", record["image"]))
+    if full and record.get("diff") and Path(record["diff"]).is_file():
+        figures.append(("diff", record["diff"]))
+    if figures:
+        lines.append('<div class="trio">')
+        for label, source in figures:
+            name = _copy_image(source, image_dir, f"{index:04d}-{label}")
+            lines.append(f'<figure><figcaption>{label.upper()}</figcaption>'
+                         f'<img src="{IMAGES}/{_e(name)}" alt="{label} {_e(title)}"></figure>')
+        lines.append("</div>")
+    lines.append("</div>")
+    return "\n".join(line for line in lines if line)
+
+
+def _numbers(record):
+    data = record.get("compare")
+    if not data or data.get("mean_error") is None:
+        return ""
+    psnr = "inf" if data["psnr"] is None else f"{data['psnr']:.2f} dB"
+    rows = [
+        ("Pixels over fail threshold", f"{data['pixels_over_fail']} ({data['percent_over_fail']:.4g}%; "
+                                       f"{data['fail_percent_allowed']:g}% allowed above {data['fail_threshold']:g})"),
+        ("Pixels over warn threshold", f"{data['pixels_over_warn']} ({data['percent_over_warn']:.4g}%)"),
+        ("Max error", f"{data['max_error']:.6g} at x={data['max_error_at'][0]}, y={data['max_error_at'][1]}"),
+        ("Mean / RMS error", f"{data['mean_error']:.6g} / {data['rms_error']:.6g}"),
+        ("PSNR", psnr),
+    ]
+    body = "".join(f"<tr><td>{name}</td><td>{_e(value)}</td></tr>" for name, value in rows)
+    return f'<table class="numbers">{body}</table>'
+
+
+def _copy_image(source, image_dir, stem):
+    """Put ``source`` into the report's image folder as a file a browser shows; return its name."""
+    source = Path(source)
+    ext = source.suffix.lower()
+    if ext in _BROWSER_FORMATS:
+        name = stem + ext
+        shutil.copyfile(source, image_dir / name)
+        return name
+    from rotcli.ops import images
+
+    name = stem + ".png"
+    images.write_rgb(image_dir / name, images.read_rgb(source))
+    return name
+
+
+def _e(text):
+    return html.escape(os.fspath(text) if isinstance(text, Path) else str(text), quote=True)

@@ -1,0 +1,144 @@
+"""The records of a render batch and ``report.json``.
+
+Every picture of a batch gives one record (a JSON object); ``report.json`` is
+
+.. code-block:: text
+
+    {
+      "schema": "rotcli-render-report/1",
+      "rotcli_version": "0.4.0",
+      "gl_renderer": "llvmpipe (LLVM 15.0.6, 256 bits)",      # null when nothing was drawn
+      "thresholds": {"metric", "fail_threshold", "fail_percent_allowed",
+                     "warn_threshold", "warn_percent_allowed"},  # null without golden checks
+      "exit_code": 1,
+      "totals": {"pictures", "files", "passed", "warned", "failed", "missing",
+                 "updated", "created", "rendered", "errors"},
+      "records": [RECORD, ...]                                  # in input order, then view order
+    }
+
+and a RECORD is
+
+.. code-block:: text
+
+    {
+      "input": "models/chair.glb",    # as given on the command line
+      "view": "iso",                  # the views of the picture, comma-separated
+      "image": "out/chair.png",       # the picture (null when the input could not be read)
+      "golden": "golden/chair.png",   # its baseline, or null without --golden-dir
+      "status": "fail",               # pass | warn | fail | missing | updated | created | rendered | error
+      "passed": false,                # status is pass, warn, updated, created or rendered
+      "message": "...",               # one line, as printed on stderr for failures
+      "exit_code": 1,                 # 0 passed, 1 fail/missing, 2-4 the error's exit code
+      "error": null,                  # for status error: the error class (InputError, OutputError, ...)
+      "diff": "out/chair.diff.png",   # for fail: the diff image beside the picture, else null
+      "triptych": "out/chair.triptych.png",
+      "compare": {...},               # rotcli compare --json of baseline vs picture, or null
+      "seconds": 0.21,                # wall time of this picture (the file's time shared out)
+      "warnings": []                  # rotcli: warning lines for this input
+    }
+
+``compare`` holds exactly what ``rotcli compare BASELINE PICTURE --json``
+prints for the same pair and thresholds. Keys are only ever added to this
+schema; a change of meaning would change the ``schema`` string.
+"""
+
+import json
+from pathlib import Path
+
+from rotcli.atomic import write_atomic
+
+SCHEMA = "rotcli-render-report/1"
+#: Record statuses, worst first (the order the HTML page sorts failures in).
+STATUSES = ("error", "fail", "missing", "warn", "updated", "created", "pass", "rendered")
+PASSING = ("pass", "warn", "updated", "created", "rendered")
+#: Totals key of each status.
+TOTAL_KEYS = {"pass": "passed", "warn": "warned", "fail": "failed", "missing": "missing", "updated": "updated",
+              "created": "created", "rendered": "rendered", "error": "errors"}
+
+
+def picture_record(input_path, picture, status, message, result=None):
+    """The record of a picture that was drawn (``result``: its :class:`~rotcli.ops.golden.GoldenResult`)."""
+    report = None if result is None else result.report
+    return {
+        "input": str(input_path),
+        "view": ",".join(picture.views),
+        "image": str(picture.output),
+        "golden": picture.golden,
+        "status": status,
+        "passed": status in PASSING,
+        "message": message,
+        "exit_code": 0 if status in PASSING else 1,
+        "error": None,
+        "diff": None if result is None or result.diff is None else str(result.diff),
+        "triptych": None if result is None or result.triptych is None else str(result.triptych),
+        "compare": None if report is None else report.to_dict(),
+    }
+
+
+def error_record(input_path, picture, exc):
+    """The record of a picture that could not be drawn or checked because of ``exc`` (a RotcliError).
+
+    ``exit_code`` is left at 1 here; the CLI sets the documented code of the
+    error class (only it maps errors to exit codes).
+    """
+    return {
+        "input": str(input_path),
+        "view": ",".join(picture.views),
+        "image": None,
+        "golden": picture.golden,
+        "status": "error",
+        "passed": False,
+        "message": " ".join(str(exc).split()),
+        "exit_code": 1,
+        "error": type(exc).__name__,
+        "diff": None,
+        "triptych": None,
+        "compare": None,
+    }
+
+
+def totals(records):
+    """Counts per status (:data:`TOTAL_KEYS`), plus ``pictures`` and ``files``."""
+    counts = {"pictures": len(records), "files": len({r["input"] for r in records})}
+    counts.update({key: 0 for key in TOTAL_KEYS.values()})
+    for record in records:
+        counts[TOTAL_KEYS[record["status"]]] += 1
+    return counts
+
+
+def batch_exit_code(records):
+    """The batch's exit code: that of the first record that did not pass, in input order (0 if all passed)."""
+    return next((r["exit_code"] for r in records if r["exit_code"]), 0)
+
+
+def thresholds_dict(limits):
+    """The thresholds block of the report (``None`` without golden checks)."""
+    if limits is None:
+        return None
+    return {"metric": limits.metric, "fail_threshold": limits.fail, "fail_percent_allowed": limits.failpercent,
+            "warn_threshold": limits.warn, "warn_percent_allowed": limits.warnpercent}
+
+
+def build_report(records, *, limits=None, gl_renderer=None, exit_code=None):
+    """The ``report.json`` document (see the module docstring)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        rotcli_version = version("rotcli")
+    except PackageNotFoundError:
+        rotcli_version = None
+    return {
+        "schema": SCHEMA,
+        "rotcli_version": rotcli_version,
+        "gl_renderer": gl_renderer,
+        "thresholds": thresholds_dict(limits),
+        "exit_code": batch_exit_code(records) if exit_code is None else exit_code,
+        "totals": totals(records),
+        "records": records,
+    }
+
+
+def write_json(path, document):
+    """Write ``report.json`` atomically (UTF-8, indented, stable key order)."""
+    text = json.dumps(document, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+    write_atomic(Path(path), text.encode("utf-8"))
