@@ -34,7 +34,7 @@ demo: $(VENV)/.installed
 	$(ROTCLI) matrix y:90
 	$(ROTCLI) explain axis:0,1,0:90
 	$(ROTCLI) apply sample_meshes/bracket.obj -r zup-to-yup -o $(OUT)/bracket-yup.obj --check
-	$(ROTCLI) render sample_meshes/bracket.obj -r zup-to-yup -o $(OUT)/bracket-before-after.png
+	$(ROTCLI) render sample_meshes/bracket_zup.stl -r zup-to-yup -o $(OUT)/bracket-before-after.png
 	@echo "wrote $(OUT)/bracket-yup.obj (with its .mtl and texture) and $(OUT)/bracket-before-after.png"
 
 test: $(VENV)/.test-installed node_modules/.installed

@@ -66,7 +66,7 @@ def speed(runs):
     ):
         print(f"{label:32s} {fresh_import(code, runs) * 1000:8.0f} ms")
 
-    from rotcli.ops import render
+    from rotcli.ops import camera, offscreen, render
 
     start = time.perf_counter()
     name = render.gl_renderer_name()
@@ -78,10 +78,10 @@ def speed(runs):
     pyrender = render.import_pyrender()
     scene = pyrender.Scene(bg_color=[1.0, 1.0, 1.0, 1.0], ambient_light=[0.3] * 3)
     scene.add(render._pyrender_mesh(pyrender, sphere))
-    scene.add(pyrender.PerspectiveCamera(yfov=0.6), pose=render.camera_pose("iso", (0, 0, 0), 4.0))
-    scene.add(pyrender.DirectionalLight(intensity=3.0), pose=render.camera_pose("iso", (0, 0, 0), 4.0))
+    scene.add(pyrender.PerspectiveCamera(yfov=0.6), pose=camera.camera_pose("iso", (0, 0, 0), 4.0))
+    scene.add(pyrender.DirectionalLight(intensity=3.0), pose=camera.camera_pose("iso", (0, 0, 0), 4.0))
     for size in (256, 512):
-        renderer = render._renderer(size, size)
+        renderer = offscreen.shared_renderer(size, size)
         flags = pyrender.RenderFlags.NONE  # as rotcli draws a closed mesh (back faces culled)
         renderer.render(scene, flags=flags)  # upload and framebuffer allocation at this size
         frame = timed(lambda: renderer.render(scene, flags=flags), runs)

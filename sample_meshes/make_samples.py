@@ -141,6 +141,21 @@ def write_gltf(tris, n, uv):
     (HERE / "bracket.glb").write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(chunks)) + chunks)
 
 
+def write_zup_stl(tris, n):
+    """``bracket_zup.stl``: the same bracket as a Z-up tool exports it (upright along +z, foot along +x).
+
+    The README's headline picture turns it with ``zup-to-yup``; it is ``x:90``
+    applied to the Y-up bracket, (x, y, z) -> (x, -z, y), exact in float32.
+    """
+    def turn(a):
+        return np.stack([a[..., 0], -a[..., 2], a[..., 1]], axis=-1) + 0.0
+
+    records = np.zeros(len(tris), dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    records["n"], records["v"] = turn(n), turn(tris)
+    header = b"rotcli sample: L bracket 3x2x1, Z-up".ljust(80, b" ")
+    (HERE / "bracket_zup.stl").write_bytes(header + struct.pack("<I", len(tris)) + records.tobytes())
+
+
 def main():
     tris = faces()
     n = normals(tris)
@@ -148,6 +163,7 @@ def main():
     (HERE / "textures").mkdir(exist_ok=True)
     (HERE / "textures" / "checker.png").write_bytes(checker_png())
     write_stl(tris, n)
+    write_zup_stl(tris, n)
     write_obj(tris, n, uv)
     write_gltf(tris, n, uv)
 

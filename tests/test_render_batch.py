@@ -13,6 +13,7 @@ import pytest
 
 from conftest import REPO, assert_one_error_line, corpus_path, run
 from rotcli.ops import images, offscreen, render
+from rotcli.ops.triptych import GAP, strip_height
 
 pytestmark = pytest.mark.render
 
@@ -114,11 +115,13 @@ def test_golden_dir_pass_fail_missing_and_stale_diff_images(gl, tmp_path):
     assert images.read_rgb(diff).max() > 0.5
     expected = images.read_rgb(golden / "part1.png")
     trio = images.read_rgb(triptych)
-    assert trio.shape[1] == 3 * expected.shape[1] + 8 and trio.shape[0] > expected.shape[0]
-    # the ACTUAL panel of the triptych is the new picture (below the label box)
-    left = expected.shape[1] + 4
-    panel = trio[: expected.shape[0], left : left + expected.shape[1]]
-    assert np.abs(panel[20:] - images.read_rgb(out / "part1.png")[20:]).max() < 1e-6
+    height, width = expected.shape[:2]
+    top = strip_height(height)
+    assert trio.shape == (height + 2 * top, 3 * width + 2 * GAP, 3)
+    # EXPECTED | ACTUAL | DIFF: the baseline, the new picture and the diff image, untouched
+    for i, source in enumerate((golden / "part1.png", out / "part1.png", diff)):
+        panel = trio[top : top + height, i * (width + GAP) : i * (width + GAP) + width]
+        assert np.abs(panel - images.read_rgb(source)).max() < 1e-6, source
     # once part1 passes again its diff and triptych are removed
     _write_bracket(inputs[1], 10.0)
     assert run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, env=NO_CI).code == 0
@@ -325,3 +328,36 @@ def test_apply_and_render_give_one_message_for_a_malformed_file(tmp_path, relati
     assert_one_error_line(rendered, 3)
     assert rendered.stderr == applied.stderr
     assert not os.listdir(tmp_path)
+
+
+def test_the_readme_makefile_rule_fails_again_on_a_rerun_after_a_failure(gl, tmp_path):
+    readme = (REPO / "README.md").read_text()
+    section = readme[readme.index("## Golden checks"):]
+    block = section[section.index("```make\n") + len("```make\n"):]
+    rule = block[: block.index("```")]
+    assert "\t" in rule and ".DELETE_ON_ERROR:" in rule
+    (tmp_path / "Makefile").write_text(rule.replace("rotcli render", f"{sys.executable} -m rotcli render"))
+    assets = tmp_path / "assets"
+    assets.mkdir()
+    for relative in ("gltf/BoxVertexColors-glb/BoxVertexColors.glb", "gltf/OrientationTest-glb/OrientationTest.glb"):
+        (assets / relative.split("/")[-1]).write_bytes(corpus_path(relative).read_bytes())
+    baselines = subprocess.run([sys.executable, "-m", "rotcli", "render", *sorted(map(str, assets.iterdir())),
+                                "--size", "256", "--out-dir", "build/pictures", "--golden-dir", "golden",
+                                "--update-golden", "all"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert baselines.returncode == 0, baselines.stderr
+
+    def make():
+        return subprocess.run(["make", "build/golden.stamp"], cwd=tmp_path, capture_output=True, text=True,
+                              timeout=300, env=dict(os.environ, CI="true"))
+
+    first = make()
+    assert first.returncode == 0, first.stderr
+    assert (tmp_path / "build" / "golden.stamp").is_file() and (tmp_path / "build" / "junit.xml").is_file()
+    changed = assets / "OrientationTest.glb"
+    turned = run("apply", changed, "-r", "y:20", "--in-place")
+    assert turned.code == 0, turned.stderr
+    for _ in range(2):  # the failure is seen on every run, not only the first
+        again = make()
+        assert again.returncode != 0 and "golden check failed" in again.stderr
+        assert not (tmp_path / "build" / "golden.stamp").exists()
+        assert (tmp_path / "build" / "report" / "index.html").is_file()

@@ -147,11 +147,14 @@ def _print_record(record):
 
 
 def _summary(totals):
-    parts = [f"{totals['pictures']} pictures"]
+    """``9 pictures: 5 passed, 2 failed, 1 missing, 1 error``."""
+    parts = []
     for key in ("passed", "warned", "failed", "missing", "errors", "updated", "created", "rendered"):
         if totals[key]:
-            parts.append(f"{totals[key]} {key}")
-    return ", ".join(parts)
+            word = "error" if key == "errors" and totals[key] == 1 else key
+            parts.append(f"{totals[key]} {word}")
+    noun = "picture" if totals["pictures"] == 1 else "pictures"
+    return f"{totals['pictures']} {noun}: " + ", ".join(parts) if parts else f"no {noun}"
 
 
 def _write_reports(records, settings, code, report_dir, junit_path):

@@ -15,7 +15,9 @@ user chose a platform. Every failure to get or use a context is a
 
 import atexit
 import os
+import sys
 import threading
+import types
 
 import numpy as np
 
@@ -40,11 +42,47 @@ def import_pyrender():
         pyrender or PyOpenGL cannot be imported on this machine.
     """
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    _skip_unused_pyrender_modules()
     try:
         import pyrender
     except Exception as exc:  # PyOpenGL raises ImportError, OSError, ValueError... on a bare machine
         raise RenderEnvironmentError(no_opengl_message(exc)) from exc
     return pyrender
+
+
+def _skip_unused_pyrender_modules():
+    """Keep pyrender from importing its on-screen viewer (pyglet) and text renderer (freetype).
+
+    ``import pyrender`` loads both eagerly, about 0.3 s of a cold ``rotcli render``
+    (``python -X importtime``: pyrender.viewer 0.16 s, pyrender.font 0.14 s),
+    and rotcli draws offscreen without text. Stand-ins take their place when
+    pyrender has not been imported yet; using either raises.
+    """
+    if "pyrender" in sys.modules:
+        return
+
+    def unavailable(*_args, **_kwargs):
+        raise RenderEnvironmentError("pyrender's viewer and text drawing are not loaded by rotcli")
+
+    viewer = types.ModuleType("pyrender.viewer", "rotcli's stand-in: rotcli never opens a window")
+    viewer.Viewer = unavailable
+    font = types.ModuleType("pyrender.font", "rotcli's stand-in: rotcli draws no text with pyrender")
+    font.FontCache = _NoFonts
+    sys.modules.setdefault("pyrender.viewer", viewer)
+    sys.modules.setdefault("pyrender.font", font)
+
+
+class _NoFonts:
+    """pyrender's renderer makes a font cache and clears it on delete; rotcli asks it for no font."""
+
+    def __init__(self, font_dir=None):
+        self.font_dir = font_dir
+
+    def get_font(self, font_name, font_pt):
+        raise RenderEnvironmentError(f"pyrender font {font_name!r} requested, but rotcli loads no fonts")
+
+    def clear(self):
+        pass
 
 
 def shared_renderer(width, height):

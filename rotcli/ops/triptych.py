@@ -28,8 +28,22 @@ def caption(report):
             f"max {report.max_error:.3g} at {x} {y}  psnr {psnr}")
 
 
+def label_scale(height):
+    """Font scale for panels ``height`` pixels high (as the picture labels: 1, 2 from 256 px, 3 from 768 px)."""
+    return 1 + (height >= 256) + (height >= 768)
+
+
+def strip_height(height):
+    """Height of the title strip above the panels and of the caption strip below them."""
+    return 7 * label_scale(height) + 2 * GAP * label_scale(height)
+
+
 def compose_triptych(expected, actual, difference, report):
-    """EXPECTED | ACTUAL | DIFF with labels and a caption.
+    """EXPECTED | ACTUAL | DIFF under a strip of titles, over a caption with the numbers.
+
+    The panels are the images as they are (nothing drawn over them), each
+    starting ``strip_height(h)`` pixels from the top and separated by
+    :data:`GAP` pixels.
 
     Parameters
     ----------
@@ -40,31 +54,27 @@ def compose_triptych(expected, actual, difference, report):
 
     Returns
     -------
-    ndarray, shape (H, W, 3), float32
+    ndarray, shape (h + 2 * strip_height(h), 3 * w + 2 * GAP, 3), float32
     """
     height, width = expected.shape[:2]
-    scale = 1 + (height >= 256) + (height >= 768)
-    panels = []
-    for name, pixels in (("expected", expected), ("actual", actual), ("diff", difference)):
-        panel = np.array(pixels, dtype=np.float32, copy=True)
-        _label(panel, name, scale)
-        panels.append(panel)
+    scale = label_scale(height)
     gap = np.full((height, GAP, 3), _GAP_GREY, dtype=np.float32)
+    panels = [np.asarray(a, dtype=np.float32) for a in (expected, actual, difference)]
     row = np.concatenate([panels[0], gap, panels[1], gap, panels[2]], axis=1)
-    mask = text_mask(caption(report), scale)
-    strip_height = mask.shape[0] + 2 * GAP * scale
-    strip = np.full((strip_height, row.shape[1], 3), _PAPER, dtype=np.float32)
-    visible = mask[:, : max(0, row.shape[1] - 2 * GAP)]
-    strip[GAP * scale : GAP * scale + visible.shape[0], GAP : GAP + visible.shape[1]][visible] = _INK
-    return np.concatenate([row, strip], axis=0)
+    titles = _strip(row.shape[1], height)
+    for i, name in enumerate(("expected", "actual", "diff")):
+        _write(titles, name, scale, left=i * (width + GAP) + GAP, limit=width - GAP)
+    notes = _strip(row.shape[1], height)
+    _write(notes, caption(report), scale, left=GAP, limit=row.shape[1] - 2 * GAP)
+    return np.concatenate([titles, row, notes], axis=0)
 
 
-def _label(panel, text, scale):
-    """Dark text on a light box in the panel's top-left corner (readable on any picture)."""
-    mask = text_mask(text, scale)
-    pad = 2 * scale
-    h, w = mask.shape[0] + 2 * pad, mask.shape[1] + 2 * pad
-    if h > panel.shape[0] or w > panel.shape[1]:
-        return
-    panel[:h, :w] = _PAPER
-    panel[pad : pad + mask.shape[0], pad : pad + mask.shape[1]][mask] = _INK
+def _strip(width, height):
+    return np.full((strip_height(height), width, 3), _PAPER, dtype=np.float32)
+
+
+def _write(strip, text, scale, *, left, limit):
+    """Dark ``text`` into ``strip`` from column ``left``, cut at ``limit`` pixels wide."""
+    mask = text_mask(text, scale)[:, : max(0, limit)]
+    top = GAP * scale
+    strip[top : top + mask.shape[0], left : left + mask.shape[1]][mask] = _INK
