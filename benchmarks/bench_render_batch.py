@@ -80,80 +80,108 @@ def main():
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--separate", type=int, default=10, help="separate processes timed (scaled to --files)")
     parser.add_argument("--cold", type=int, default=7, help="cold single-file runs of the cube")
+    parser.add_argument("--cold-only", action="store_true", help="only the cold single-file rows")
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory(prefix="rotcli-bench-batch-") as tmp:
         tmp = Path(tmp)
-        (tmp / "in").mkdir()
-        paths = make_meshes(tmp / "in", args.files)
-        files = [str(p) for p in paths]
-        golden = tmp / "golden"
-        batch = [*ROTCLI, "render", *files, "--size", SIZE, "--golden-dir", str(golden), "--out-dir"]
-        subprocess.run([*batch, str(tmp / "warm"), "--update-golden", "all"], check=True, cwd=REPO,
-                       stderr=subprocess.DEVNULL)
-        print(f"{args.files} binary STL tori (9,600-20,000 triangles), one view, {SIZE} px, --golden-dir; "
-              f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs")
+        if not args.cold_only:
+            batch_rows(tmp, args)
+        cold_rows(tmp, args)
 
-        times = {"jobs1": [], "jobs2": [], "separate": [], "xvfb-run f3d": [], "f3d shared Xvfb": []}
-        f3d = shutil.which("f3d")
-        xvfb_run = shutil.which("xvfb-run")
-        xvfb = shutil.which("Xvfb")
-        server = None
-        if f3d and xvfb:
-            server = subprocess.Popen([xvfb, ":97", "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            time.sleep(1.0)
-        try:
-            for repeat in range(args.repeats):
-                times["jobs1"].append(timed([*batch, str(tmp / "b1"), "--jobs", "1"]))
-                times["jobs2"].append(timed([*batch, str(tmp / "b2"), "--jobs", "2"]))
-                for path in files[: args.separate]:
-                    name = Path(path).stem + ".png"
-                    times["separate"].append(timed([*ROTCLI, "render", path, "--size", SIZE, "-o",
-                                                    str(tmp / "s" / name), "--golden", str(golden / name)]))
-                    if f3d and xvfb_run:
-                        times["xvfb-run f3d"].append(timed([xvfb_run, "-a", f3d, "--output", str(tmp / "f.png"),
-                                                            "--resolution", f"{SIZE},{SIZE}", path]))
-                    if server is not None:
-                        times["f3d shared Xvfb"].append(timed([f3d, "--output", str(tmp / "g.png"), "--resolution",
-                                                               f"{SIZE},{SIZE}", path],
-                                                              env=dict(os.environ, DISPLAY=":97")))
-        finally:
-            if server is not None:
-                server.terminate()
-                server.wait()
 
-        n = args.files
-        one = row(f"batch --jobs 1 ({n} files)", times["jobs1"])
-        two = row(f"batch --jobs 2 ({n} files)", times["jobs2"])
-        per_process = row("separate process, per file", times["separate"])
-        print(f"{'  -> ' + str(n) + ' separate processes (scaled)':48s} {per_process * n:9.3f} s")
-        print(f"{'batch per file (--jobs 1)':48s} {one / n:9.3f} s")
-        print(f"{'batch / separate processes':48s} {one / (per_process * n):9.3f}x  (goal <= 0.1x)")
-        print(f"{'--jobs 2 speed-up over --jobs 1':48s} {one / two:9.3f}x  (goal >= 1.6x)")
-        for label in ("xvfb-run f3d", "f3d shared Xvfb"):
-            if times[label]:
-                f = row(f"{label}, per file", times[label])
-                print(f"{'  batch per file / ' + label:48s} {one / n / f:9.3f}x  (goal <= 0.5x)")
-            else:
-                print(f"{label:48s} not run: f3d / Xvfb not installed (apt-get install f3d xvfb)")
+def batch_rows(tmp, args):
+    """Batch, separate processes, f3d, --jobs and RSS rows."""
+    (tmp / "in").mkdir()
+    paths = make_meshes(tmp / "in", args.files)
+    files = [str(p) for p in paths]
+    golden = tmp / "golden"
+    batch = [*ROTCLI, "render", *files, "--size", SIZE, "--golden-dir", str(golden), "--out-dir"]
+    subprocess.run([*batch, str(tmp / "warm"), "--update-golden", "all"], check=True, cwd=REPO,
+                   stderr=subprocess.DEVNULL)
+    print(f"{args.files} binary STL tori (9,600-20,000 triangles), one view, {SIZE} px, --golden-dir; "
+          f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs")
 
-        small = [*ROTCLI, "render", *files[:10], "--size", SIZE, "--golden-dir", str(golden), "--out-dir", str(tmp / "r")]
-        rss10 = [peak_rss_mb(small) for _ in range(args.repeats)]
-        rss100 = [peak_rss_mb([*batch, str(tmp / "r")]) for _ in range(args.repeats)]
-        a = row("peak RSS, batch of 10", rss10, "MB")
-        b = row(f"peak RSS, batch of {n}", rss100, "MB")
-        print(f"{'  ratio':48s} {b / a:9.3f}x  (goal <= 1.3x)")
+    times = {"jobs1": [], "jobs2": [], "halves": [], "separate": [], "xvfb-run f3d": [], "f3d shared Xvfb": []}
+    half = len(files) // 2
+    f3d = shutil.which("f3d")
+    xvfb_run = shutil.which("xvfb-run")
+    xvfb = shutil.which("Xvfb")
+    server = None
+    if f3d and xvfb:
+        server = subprocess.Popen([xvfb, ":97", "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(1.0)
+    try:
+        for repeat in range(args.repeats):
+            times["jobs1"].append(timed([*batch, str(tmp / "b1"), "--jobs", "1"]))
+            times["jobs2"].append(timed([*batch, str(tmp / "b2"), "--jobs", "2"]))
+            # the floor of any 2-way split on this machine now: two independent batches of half the files at once
+            start = time.perf_counter()
+            halves = [subprocess.Popen([*ROTCLI, "render", *part, "--size", SIZE, "--golden-dir", str(golden),
+                                        "--out-dir", str(tmp / "h")], cwd=REPO, stdout=subprocess.DEVNULL,
+                                       stderr=subprocess.DEVNULL) for part in (files[:half], files[half:])]
+            assert all(proc.wait() == 0 for proc in halves)
+            times["halves"].append(time.perf_counter() - start)
+            for path in files[: args.separate]:
+                name = Path(path).stem + ".png"
+                times["separate"].append(timed([*ROTCLI, "render", path, "--size", SIZE, "-o",
+                                                str(tmp / "s" / name), "--golden", str(golden / name)]))
+                if f3d and xvfb_run:
+                    times["xvfb-run f3d"].append(timed([xvfb_run, "-a", f3d, "--output", str(tmp / "f.png"),
+                                                        "--resolution", f"{SIZE},{SIZE}", path]))
+                if server is not None:
+                    times["f3d shared Xvfb"].append(timed([f3d, "--output", str(tmp / "g.png"), "--resolution",
+                                                           f"{SIZE},{SIZE}", path],
+                                                          env=dict(os.environ, DISPLAY=":97")))
+    finally:
+        if server is not None:
+            server.terminate()
+            server.wait()
 
-        cube = tmp / "cube.stl"
-        import trimesh
+    n = args.files
+    one = row(f"batch --jobs 1 ({n} files)", times["jobs1"])
+    two = row(f"batch --jobs 2 ({n} files)", times["jobs2"])
+    per_process = row("separate process, per file", times["separate"])
+    print(f"{'  -> ' + str(n) + ' separate processes (scaled)':48s} {per_process * n:9.3f} s")
+    print(f"{'batch per file (--jobs 1)':48s} {one / n:9.3f} s")
+    print(f"{'batch / separate processes':48s} {one / (per_process * n):9.3f}x  (goal <= 0.1x)")
+    print(f"{'--jobs 2 speed-up over --jobs 1':48s} {one / two:9.3f}x  (goal >= 1.6x)")
+    halves = row("floor: two half batches at once", times["halves"])
+    print(f"{'  best 2-way speed-up available now':48s} {one / halves:9.3f}x")
+    for label in ("xvfb-run f3d", "f3d shared Xvfb"):
+        if times[label]:
+            f = row(f"{label}, per file", times[label])
+            print(f"{'  batch per file / ' + label:48s} {one / n / f:9.3f}x  (goal <= 0.5x)")
+        else:
+            print(f"{label:48s} not run: f3d / Xvfb not installed (apt-get install f3d xvfb)")
 
-        cube.write_bytes(trimesh.creation.box().export(file_type="stl"))
-        python_only = [timed([sys.executable, "-c", "import numpy"]) for _ in range(args.cold)]
-        cold = [timed([*ROTCLI, "render", str(cube), "-o", str(tmp / "cube.png")]) for _ in range(args.cold)]
-        row("python -c 'import numpy' (floor)", python_only)
-        row("cold rotcli render, 12-triangle cube", cold, note="(goal <= 1.0 s)")
-        print(f"load average at the end: {os.getloadavg()[0]:.2f} (the machine is shared; compare within one run)")
+    small = [*ROTCLI, "render", *files[:10], "--size", SIZE, "--golden-dir", str(golden), "--out-dir", str(tmp / "r")]
+    rss10 = [peak_rss_mb(small) for _ in range(args.repeats)]
+    rss100 = [peak_rss_mb([*batch, str(tmp / "r")]) for _ in range(args.repeats)]
+    a = row("peak RSS, batch of 10", rss10, "MB")
+    b = row(f"peak RSS, batch of {n}", rss100, "MB")
+    print(f"{'  ratio':48s} {b / a:9.3f}x  (goal <= 1.3x)")
+
+
+
+def cold_rows(tmp, args):
+    """Cold single-file render of a 12-triangle cube against its floors."""
+    cube = tmp / "cube.stl"
+    import trimesh
+
+    cube.write_bytes(trimesh.creation.box().export(file_type="stl"))
+    floor_code = ("from rotcli.ops.offscreen import gl_renderer_name, import_pyrender; import_pyrender(); "
+                  "import trimesh, OpenImageIO; gl_renderer_name()")
+    python_only, floor, cold = [], [], []
+    for _ in range(args.cold):  # interleaved, so load changes hit all three alike
+        python_only.append(timed([sys.executable, "-c", "import numpy"]))
+        floor.append(timed([sys.executable, "-c", floor_code]))
+        cold.append(timed([*ROTCLI, "render", str(cube), "-o", str(tmp / "cube.png")]))
+    row("python -c 'import numpy'", python_only)
+    row("floor: imports rendering needs + EGL context", floor)
+    row("cold rotcli render, 12-triangle cube", cold, note="(goal <= 1.0 s)")
+    print(f"load average at the end: {os.getloadavg()[0]:.2f} (the machine is shared; compare within one run)")
 
 
 if __name__ == "__main__":
