@@ -42,8 +42,7 @@ def load_meshes(path):
     import trimesh
 
     path = Path(path)
-    source = _checked_source(path)
-    if source is not None and source.format == "stl":
+    if _checked_format(path) == "stl":
         from rotcli.ops.meshes import load
 
         meshes = [trimesh.Trimesh(m.vertices, m.faces, process=False) for m in load(path).meshes]
@@ -68,8 +67,8 @@ def world_positions(meshes):
     return np.concatenate([np.asarray(m.vertices, dtype=np.float64) for m in meshes])
 
 
-def _checked_source(path):
-    """The file read and checked as ``apply`` reads it; ``None`` for formats rotcli leaves to trimesh.
+def _checked_format(path):
+    """Check the file as ``apply`` does; return its format name (``None``: an extension left to trimesh).
 
     Raises
     ------
@@ -81,13 +80,17 @@ def _checked_source(path):
     from rotcli.formats.convert import compression, validate
 
     try:
-        format_from_name(path.name)
+        fmt = format_from_name(path.name)
     except InputError:
+        fmt = None
+    if fmt is None or fmt == "stl":
+        # STL is parsed (streamed) by rotcli.ops.meshes.load, apply's reader; reading it whole
+        # here first would double the work for large files. Unknown extensions: trimesh decides.
         if path.is_dir():
-            raise InputError(f"{path}: is a folder, not a mesh file") from None
+            raise InputError(f"{path}: is a folder, not a mesh file")
         if not path.is_file():
-            raise InputError(f"{path}: no such file") from None
-        return None  # an extension rotcli does not know: trimesh alone decides
+            raise InputError(f"{path}: no such file")
+        return fmt
     source = read_source(path)
     validate(source)
     if source.format in ("gltf", "glb"):
@@ -98,7 +101,7 @@ def _checked_source(path):
             raise InputError(
                 f"cannot render {path}: its geometry is compressed ({found[1]}), which rotcli cannot decode"
             )
-    return source
+    return source.format
 
 
 def _resolver(path):
