@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO, assert_one_error_line, corpus_path, run
-from rotcli.ops import images, offscreen, render
+from rotcli.ops import images, offscreen, render, render_report
 from rotcli.ops.triptych import GAP, strip_height
 
 pytestmark = pytest.mark.render
@@ -189,6 +189,8 @@ def test_report_json_and_junit_carry_compare_json_numbers(gl, tmp_path):
     assert result.code == 1
     document = json.loads((report / "report.json").read_text())
     assert document["schema"] == "rotcli-render-report/1" and document["exit_code"] == 1
+    assert tuple(document) == render_report.REPORT_KEYS
+    assert all(tuple(record) == render_report.RECORD_KEYS for record in document["records"])
     assert document["gl_renderer"] == offscreen.gl_renderer_name()
     totals = document["totals"]
     assert (totals["pictures"], totals["passed"], totals["failed"], totals["missing"], totals["errors"]) == (4, 1, 1, 1, 1)

@@ -48,6 +48,11 @@ from pathlib import Path
 from rotcli.atomic import write_atomic
 
 SCHEMA = "rotcli-render-report/1"
+#: Keys of a record, in order (``seconds`` and ``warnings`` are added by the batch runner).
+RECORD_KEYS = ("input", "view", "image", "golden", "status", "passed", "message", "exit_code", "error", "diff",
+               "triptych", "compare", "seconds", "warnings")
+#: Keys of the document.
+REPORT_KEYS = ("schema", "rotcli_version", "gl_renderer", "thresholds", "exit_code", "totals", "records")
 #: Record statuses, worst first (the order the HTML page sorts failures in).
 STATUSES = ("error", "fail", "missing", "warn", "updated", "created", "pass", "rendered")
 PASSING = ("pass", "warn", "updated", "created", "rendered")
