@@ -239,8 +239,8 @@ def test_jobs_give_the_same_bytes_as_one_process(gl, tmp_path):
         assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-@pytest.mark.parametrize("jobs", ["1", "2"])
+@pytest.mark.parametrize("signum, jobs", [(signal.SIGINT, "1"), (signal.SIGTERM, "1"), (signal.SIGQUIT, "1"),
+                                          (signal.SIGINT, "2"), (signal.SIGTERM, "2"), (signal.SIGHUP, "2")])
 def test_a_stop_signal_ends_the_batch_promptly_without_partial_pictures(gl, tmp_path, signum, jobs):
     import trimesh
 
