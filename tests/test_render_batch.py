@@ -89,6 +89,8 @@ def test_two_inputs_with_one_output_name_are_a_usage_error_before_any_work(tmp_p
         assert_one_error_line(run("render", a, "--out-dir", out, "--name", bad), 2)
     assert_one_error_line(run("render", a, b, "-o", tmp_path / "x.png"), 2)
     assert_one_error_line(run("render", a, "--out-dir", out, "--golden", tmp_path / "g.png"), 2)
+    assert_one_error_line(run("render", a, "-o", tmp_path / "x.png", "--name", "{stem}-x.png"), 2)
+    assert not (tmp_path / "x.png").exists()
 
 
 def _golden_setup(tmp_path):

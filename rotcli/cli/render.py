@@ -74,7 +74,7 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
     """
     from rotcli.errors import UsageError
     from rotcli.ops import golden, images, render
-    from rotcli.ops.render_batch import FileTask, PictureTask, RenderSettings, plan_batch
+    from rotcli.ops.render_batch import DEFAULT_TEMPLATE, FileTask, PictureTask, RenderSettings, plan_batch
 
     panel = render.parse_size(size)
     views = render.parse_views(view)
@@ -85,8 +85,10 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
         raise UsageError("say where the pictures go: -o IMAGE for one input, or --out-dir DIR")
     if not batch and len(inputs) > 1:
         raise UsageError(f"-o names one picture but {len(inputs)} inputs were given: use --out-dir DIR")
+    named = template if template != DEFAULT_TEMPLATE else None
     for flag, value, mode in (("--golden", golden_path, "-o"), ("--before", before_path, "-o"),
-                              ("--after", after_path, "-o"), ("--golden-dir", golden_dir, "--out-dir")):
+                              ("--after", after_path, "-o"), ("--golden-dir", golden_dir, "--out-dir"),
+                              ("--name", named, "--out-dir")):
         if value is not None and mode != ("--out-dir" if batch else "-o"):
             raise UsageError(f"{flag} goes with {mode}")
     for path in (output, before_path, after_path, golden_path):
