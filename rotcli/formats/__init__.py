@@ -19,7 +19,7 @@ Interface of a native format module
     the main output (``"-"`` for stdout), used to name new companion files.
 
 Optional, for formats that can be rotated without holding the file in memory
-(STL):
+(STL, OBJ):
 
 ``open_stream(path) -> stream or None``
     Look at a file on disk (its size and a few kilobytes) and return a stream
@@ -30,7 +30,12 @@ Optional, for formats that can be rotated without holding the file in memory
     ``write_rotated(handle, matrix)`` (write the rotated file to a seekable
     binary handle, or only check it when ``handle`` is ``None``), producing
     the same bytes and errors as ``rotate``, and ``counts`` (as
-    ``RotatedFile.counts``, valid after ``write_rotated``).
+    ``RotatedFile.counts``, valid after ``write_rotated``). A stream may also
+    have ``distinct_positions()`` (the distinct world positions, for
+    ``--pivot centroid``) and ``copies`` (as ``RotatedFile.copies``, valid
+    after ``write_rotated``).
+``STREAMS_STDIN = True``
+    ``open_stream("-")`` streams standard input (OBJ).
 
 Optional, for scene formats whose node mode need not hold the file (GLB):
 

@@ -153,7 +153,7 @@ def validate(source):
     elif source.format == "obj":
         from rotcli.formats import obj
 
-        _check_obj_faces(source, len(obj.world_positions(source)))
+        _check_obj_faces(_utf8(source), len(obj.world_positions(source)))
 
 
 _OBJ_FACE = re.compile(rb"(?m)^[ \t]*f[ \t]+([^\r\n#]*)")
@@ -238,6 +238,7 @@ def load_scene(source):
 
     from rotcli.formats.gltf_resolver import GltfResolver
 
+    source = _utf8(source)
     reject_compressed(source)
     validate(source)
     if source.format == "stl":
@@ -258,6 +259,15 @@ def load_scene(source):
             raise InputError(f"{source.name}: cannot load as {source.format.upper()}: {detail}") from None
     require_finite(source.name, [g.vertices for g in scene.geometry.values() if hasattr(g, "vertices")])
     return scene
+
+
+def _utf8(source):
+    """An OBJ re-encoded as UTF-8 without a byte-order mark, the only text trimesh reads; other sources as they are."""
+    if source.format != "obj":
+        return source
+    from rotcli.formats.obj import utf8_source
+
+    return utf8_source(source)
 
 
 def _stl_scene(source):
@@ -514,6 +524,7 @@ def convert(source, matrix, *, to_format, output_name):
 
     if to_format not in OUTPUT_FORMATS:
         raise UsageError(f"{output_name}: cannot write {to_format!r} output (can: {', '.join(OUTPUT_FORMATS)})")
+    source = _utf8(source)
     scene = load_scene(source)
     triangles = [g for g in scene.geometry.values() if isinstance(g, trimesh.Trimesh)]
     # trimesh writes an empty mesh as an OBJ with bare "v"/"f" lines that nothing can read back.

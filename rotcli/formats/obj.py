@@ -5,7 +5,14 @@ of each ``vn`` line (rotated with the 3x3 part, not renormalised) are rewritten.
 The text between and after them (separators, ``w``, vertex colours, comments,
 ``\\r``) and every other line are kept byte for byte, so faces, groups,
 materials and line endings survive exactly. The file is handled as bytes, never
-decoded, so no byte outside the rewritten numbers can change. A
+decoded, so no byte outside the rewritten numbers can change; the exception is
+UTF-16 (LE or BE, with its byte-order mark, as some Windows tools save OBJ),
+which is read as UTF-8 and written back in UTF-16, every other character
+unchanged. A UTF-8 byte-order mark is kept as it is; UTF-32, invalid UTF-16
+and NUL bytes (binary data, or UTF-16 without its mark) are an
+:class:`~rotcli.errors.InputError`. :func:`utf8_source` gives the text to
+readers that know only UTF-8 without a mark (trimesh, for ``info``,
+``--check``, ``render`` and conversions). A
 ``v x y z w`` line is the point ``xyz / w``: ``w`` is kept and the translation
 is scaled by it; three or more numbers after ``z`` are vertex colours.
 
@@ -30,6 +37,11 @@ one block (numbers parsed in C by orjson when installed, else with one
 ``bytes.split``) and written back as one block, every other byte of the file
 copied as it is. Other layouts are read line by line with one
 regular-expression split that keeps every separator.
+
+:func:`open_stream` / :class:`ObjStream` rotate a file or standard input one
+piece of whole lines at a time (about 1 MiB), each piece read exactly as a
+whole file is, so memory stays flat and the bytes and messages are those of
+:func:`rotate`.
 """
 
 import re
@@ -247,15 +259,147 @@ def _weights(rests, is_vn):
     return weights
 
 
+#: Ranks of the problems an OBJ can have, in the order the whole-file reading
+#: meets them (the streamed reading reports the same one).
+_DECODING, _NUL, _MALFORMED, _RANGE, _NO_VERTICES = range(5)
+
+
+def _obj_error(rank, message):
+    """An :class:`~rotcli.errors.InputError` with its ``rank``, which orders it against the problems of other pieces.
+
+    A plain ``InputError`` (not a subclass), so that every command, the batch
+    runners included, reports it by its class as it reports any other.
+    """
+    error = InputError(message)
+    error.rank = rank
+    return error
+
+
+def nul_message(name):
+    """The message for a file with NUL bytes (binary data, or UTF-16 without its mark)."""
+    return f"{name}: contains NUL bytes; not a text OBJ file (UTF-16 text needs a byte-order mark)"
+
+
+def no_vertices_message(name):
+    """The message for a file without ``v`` lines."""
+    return f"{name}: no vertices ('v' lines); not an OBJ mesh"
+
+
+UTF8_BOM = b"\xef\xbb\xbf"
+#: UTF-16 byte-order marks and their codecs.
+_UTF16 = ((b"\xff\xfe", "utf-16-le"), (b"\xfe\xff", "utf-16-be"))
+#: UTF-32 byte-order marks (the little-endian one starts like UTF-16's).
+_UTF32 = (b"\xff\xfe\x00\x00", b"\x00\x00\xfe\xff")
+
+
+def text_encoding(head, name):
+    """The byte-order mark an OBJ starts with and the codec of the text after it.
+
+    Parameters
+    ----------
+    head : bytes
+        The file's first bytes (4 are enough).
+    name : str
+        For messages.
+
+    Returns
+    -------
+    bom : bytes
+        ``b""``, the UTF-8 mark or a UTF-16 mark; kept as it is in the output.
+    codec : str or None
+        ``"utf-16-le"``/``"utf-16-be"``, or ``None`` for bytes read as they are
+        (UTF-8, ASCII, or any other ASCII-compatible text).
+
+    Raises
+    ------
+    InputError
+        UTF-32, which no OBJ reader reads.
+    """
+    if head.startswith(_UTF32):
+        raise _obj_error(_DECODING, f"{name}: UTF-32 text is not supported; save the OBJ as UTF-8 or UTF-16")
+    if head.startswith(UTF8_BOM):
+        return UTF8_BOM, None
+    for bom, codec in _UTF16:
+        if head.startswith(bom):
+            return bom, codec
+    return b"", None
+
+
+def utf8_text(raw, codec, name, offset):
+    """Text after the byte-order mark as UTF-8 bytes (``raw`` itself when ``codec`` is ``None``).
+
+    Parameters
+    ----------
+    raw : bytes
+    codec : str or None
+    name : str
+    offset : int
+        Where ``raw`` starts in the file, for the message.
+
+    Raises
+    ------
+    InputError
+        Bytes that are not valid text in ``codec``, naming the byte offset.
+    """
+    if codec is None:
+        return raw
+    try:
+        return raw.decode(codec).encode("utf-8")
+    except UnicodeDecodeError as exc:
+        where = offset + exc.start
+        raise _obj_error(_DECODING, f"{name}: byte {where}: not valid {codec.upper()} text ({exc.reason})") from None
+
+
+def encoded_text(text, codec):
+    """UTF-8 ``text`` back in ``codec`` (the inverse of :func:`utf8_text`)."""
+    return text if codec is None else text.decode("utf-8").encode(codec)
+
+
+def utf8_source(source):
+    """The OBJ with its text in UTF-8 and no byte-order mark, for readers that know only that (trimesh).
+
+    Parameters
+    ----------
+    source : rotcli.formats.Source
+
+    Returns
+    -------
+    rotcli.formats.Source
+        ``source`` itself when it has no byte-order mark.
+
+    Raises
+    ------
+    InputError
+        As :func:`utf8_text`.
+    """
+    from rotcli.formats import Source
+
+    bom, codec = text_encoding(source.data[:4], source.name)
+    if not bom:
+        return source
+    return Source(utf8_text(source.data[len(bom):], codec, source.name, len(bom)), source.path, source.format)
+
+
 class _Layout:
-    """An OBJ split into its lines, with the ``v``/``vn`` numbers located.
+    """An OBJ (or one piece of whole lines of it) split into its lines, with the ``v``/``vn`` numbers located.
+
+    Parameters
+    ----------
+    source : rotcli.formats.Source
+        The whole file, or with ``piece`` a piece of it already in UTF-8.
+    first_line : int
+        Lines before the piece, for the line numbers of messages.
+    piece : bool
+        ``source`` is a piece: no byte-order mark, and no vertices is no error.
 
     Attributes
     ----------
     prefix : bytes
-        A UTF-8 byte-order mark, kept as it is, or ``b""``.
+        A UTF-8 or UTF-16 byte-order mark, kept as it is, or ``b""``.
+    codec : str or None
+        ``utf-16-le``/``utf-16-be`` for UTF-16 text, else ``None`` (bytes as they are).
     data : bytes
-        The rest of the file.
+        The rest of the file, in UTF-8 for UTF-16 text.
     starts, ends : ndarray of int
         Line ``i`` (split at ``\\n``, keeping its ``\\r``) is ``data[starts[i]:ends[i]]``.
     runs : list of (int, int) or None
@@ -276,27 +420,31 @@ class _Layout:
     #: Most runs of ``v``/``vn`` lines rewritten as whole blocks; more go line by line.
     MAX_RUNS = 256
 
-    def __init__(self, source):
-        data = source.data
+    def __init__(self, source, *, first_line=0, piece=False):
         name = source.name
+        if piece:
+            self.prefix, self.codec, data = b"", None, source.data
+        else:
+            self.prefix, self.codec = text_encoding(source.data, name)
+            data = utf8_text(source.data[len(self.prefix):], self.codec, name, len(self.prefix))
         if b"\x00" in data:
-            raise InputError(f"{name}: contains NUL bytes; not a text OBJ file")
-        # a UTF-8 byte-order mark is kept aside so that the first line's keyword is seen
-        self.prefix = data[:3] if data.startswith(b"\xef\xbb\xbf") else b""
-        data = data[len(self.prefix):]
+            raise _obj_error(_NUL, nul_message(name))
         self.data = data
+        self.first_line = first_line
         self.starts, self.ends = _line_bounds(data)
         is_v, is_vn, is_f, other = _line_keywords(data, self.starts, self.ends)
         self.index = np.flatnonzero(is_v | is_vn)
-        if self.index.size == 0:
-            raise InputError(f"{name}: no vertices ('v' lines); not an OBJ mesh")
+        if self.index.size == 0 and not piece:
+            raise _obj_error(_NO_VERTICES, no_vertices_message(name))
         self.is_vn = is_vn[self.index]
-        self.runs = self._simple_runs()
+        self.runs = self._simple_runs() if self.index.size else []
         if self.runs is None:
             self._read_lines(name)
+        if self.index.size == 0:
+            self.values, self.weights, self.simple = np.zeros((0, 3)), np.ones(0), None
         if not np.isfinite(self.values).all():
             row = int(np.flatnonzero(~np.isfinite(self.values).all(axis=1))[0])
-            raise InputError(f"{name}: line {self.index[row] + 1}: number out of float64 range")
+            raise _obj_error(_RANGE, f"{name}: line {first_line + self.index[row] + 1}: number out of float64 range")
         self.counts = {
             "vertices": int(np.count_nonzero(is_v)),
             "faces": int(np.count_nonzero(is_f)),
@@ -306,7 +454,7 @@ class _Layout:
         for i in other:
             words = data[self.starts[i]:self.ends[i]].split(None, 1)
             if words and words[0] == b"mtllib" and len(words) == 2:
-                self.mtllibs.append((i + 1, words[1].strip()))
+                self.mtllibs.append((first_line + i + 1, words[1].strip()))
 
     def _simple_runs(self):
         """Read the ``v``/``vn`` lines run by run when every run is in the simple layout.
@@ -362,10 +510,10 @@ class _Layout:
             if not _VERTEX_LINE.match(line):
                 keyword = line.split(None, 1)[0].decode("latin-1")
                 shown = line.rstrip(b"\r").decode("latin-1")
-                raise InputError(
-                    f"{name}: line {i + 1}: expected 3 numbers after {keyword!r}, got {shown!r}"
+                raise _obj_error(
+                    _MALFORMED, f"{name}: line {self.first_line + i + 1}: expected 3 numbers after {keyword!r}, got {shown!r}"
                 )
-        raise InputError(f"{name}: malformed 'v'/'vn' lines")  # pragma: no cover - split and match agree
+        raise _obj_error(_MALFORMED, f"{name}: malformed 'v'/'vn' lines")  # pragma: no cover - split and match agree
 
     def positions(self):
         """The ``v`` points (xyz, divided by ``w`` where given), shape (n, 3), float64."""
@@ -397,7 +545,7 @@ class _Layout:
                 pieces += [self.data[done:start], _simple_text(keyword, out[first:last + 1], self.crlf)]
                 done = end
             pieces.append(self.data[done:])
-            return b"".join(pieces)
+            return self.prefix + encoded_text(b"".join(pieces[1:]), self.codec)
         lines = self.line_array.copy()
         if self.simple is not None:
             for keyword, rows in ((b"v", ~vn), (b"vn", vn)):
@@ -405,7 +553,7 @@ class _Layout:
                     replacement = np.empty(np.count_nonzero(rows), dtype=object)
                     replacement[:] = _simple_lines(keyword, out[rows], self.crlf)
                     lines[self.index[rows]] = replacement
-            return self.prefix + b"\n".join(lines.tolist())
+            return self.prefix + encoded_text(b"\n".join(lines.tolist()), self.codec)
         stride = _GROUPS + 1
         parts = list(self.parts)
         for column, k in enumerate((2, 4, 6)):
@@ -413,7 +561,7 @@ class _Layout:
         replacement = np.empty(self.index.size, dtype=object)
         replacement[:] = b"".join(parts).split(b"\n")
         lines[self.index] = replacement
-        return self.prefix + b"\n".join(lines.tolist())
+        return self.prefix + encoded_text(b"\n".join(lines.tolist()), self.codec)
 
 
 def world_positions(source):
@@ -583,3 +731,252 @@ def _usable(name, what, reference, full, reason, loses):
         )
         return False
     return True
+
+
+# ---------------------------------------------------------------- streaming
+
+#: ``apply`` may stream standard input through :func:`open_stream`.
+STREAMS_STDIN = True
+
+
+def open_stream(path):
+    """An :class:`ObjStream` of a file on disk or of standard input (``"-"``), or ``None``.
+
+    Only the first bytes are read (for the byte-order mark); standard input
+    is read when the stream is. ``None`` (a file that cannot be opened) means
+    the in-memory path, which words the problem.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A file, or ``-`` for standard input.
+    """
+    import os
+    import sys
+
+    if str(path) == "-":
+        return ObjStream(None, sys.stdin.buffer.read(4), None)
+    try:
+        with open(path, "rb") as handle:
+            stat = os.fstat(handle.fileno())
+            head = handle.read(4)
+    except OSError:
+        return None
+    return ObjStream(Path(path), head, stat)
+
+
+class ObjStream:
+    """An OBJ rotated one piece of whole lines at a time, with the bytes and errors of :func:`rotate`.
+
+    Each piece (about :data:`PIECE` bytes, cut after a ``\\n``; longer lines
+    make longer pieces) is read as :func:`rotate` reads a whole file: the
+    block path where its ``v``/``vn`` lines are ``KW x y z``, the line path
+    otherwise (``w``, vertex colours, comments, other separators), and the
+    same checks. Its line numbers count from the start of the file, and a
+    problem found in one piece is reported only once the rest of the file
+    shows no problem that the whole-file reading meets first (invalid UTF-16,
+    NUL bytes, a malformed line, a number out of range, no vertices), so the
+    message is the one :func:`rotate` gives. UTF-16 text is decoded and
+    encoded again piece by piece.
+
+    Standard input is read once: when a pivot needs a first pass, that pass
+    also copies it into an anonymous temporary file (gone when closed, even
+    on a crash) that the second pass reads. A file on disk that changes
+    between or during the passes is an :class:`~rotcli.errors.InputError`.
+
+    Attributes
+    ----------
+    path : pathlib.Path or None
+        ``None`` for standard input.
+    name : str
+    counts : dict
+        ``vertices``, ``faces``, ``normals``, after a pass.
+    copies : dict of str to pathlib.Path
+        The ``.mtl`` files and textures, as :attr:`RotatedFile.copies
+        <rotcli.formats.RotatedFile>`, after :meth:`write_rotated`.
+    """
+
+    #: Bytes read at a time (whole lines are handled, so pieces vary a little).
+    PIECE = 1 << 20
+
+    def __init__(self, path, head, stat):
+        self.path = path
+        self.name = str(path) if path is not None else "<stdin>"
+        self._head, self._stat = head, stat
+        try:
+            self.prefix, self.codec, self._unreadable = *text_encoding(head, self.name), None
+        except InputError as exc:  # reported by the first pass, as the whole-file reading does
+            self.prefix, self.codec, self._unreadable = b"", None, exc
+        self._spool = None
+        self._stdin_used = False
+        self.counts, self.copies = {}, {}
+
+    @property
+    def base_dir(self):
+        """Folder the ``mtllib`` references resolve against (as :attr:`Source.base_dir <rotcli.formats.Source>`)."""
+        return self.path.parent if self.path is not None else Path.cwd()
+
+    def extreme_positions(self):
+        """Per-axis minima and maxima of the ``v`` points of each piece, shape (2 * pieces, 3), float64."""
+        from rotcli.core.bounds import column_bounds
+
+        rows = []
+        for layout, _text in self._layouts(spool=True):
+            points = layout.positions()
+            if len(points):
+                rows += column_bounds(points)
+        return np.array(rows, dtype=np.float64).reshape(-1, 3)
+
+    def distinct_positions(self):
+        """The distinct ``v`` points (each piece's, then merged), shape (k, 3), float64.
+
+        Their mean is :func:`rotcli.ops.pivot.pivot_point`'s ``centroid`` of
+        all the points; this holds every distinct point at once.
+        """
+        parts = [np.unique(layout.positions(), axis=0) for layout, _text in self._layouts(spool=True)]
+        return np.unique(np.concatenate(parts), axis=0) if parts else np.zeros((0, 3))
+
+    def write_rotated(self, out, matrix):
+        """Rotate the file into ``out`` (a binary file object, or ``None`` to only check).
+
+        Raises
+        ------
+        InputError
+            As :func:`rotate`. Bytes already written to ``out`` are then
+            garbage; the caller discards them (atomic writes).
+        """
+        matrix = np.asarray(matrix, dtype=np.float64)
+        identity = np.array_equal(matrix, np.eye(4))
+        mtllibs = []
+        if out is not None:
+            out.write(self.prefix)
+        try:
+            for layout, text in self._layouts(spool=False):
+                mtllibs += layout.mtllibs
+                if out is not None:
+                    out.write(encoded_text(text if identity else layout.rewrite(matrix), self.codec))
+        finally:
+            if self._spool is not None:
+                self._spool.close()
+        self.copies = companions(self, mtllibs)
+
+    def _layouts(self, spool):
+        """Yield ``(layout, text)`` for each piece; raise the file's first problem at the end.
+
+        ``spool``: this pass is a first one (standard input is kept for the next).
+        """
+        from rotcli.formats import Source
+
+        if self._unreadable is not None:
+            raise self._unreadable
+        counts = dict.fromkeys(("vertices", "faces", "normals"), 0)
+        problem = None
+
+        for first_line, text in self._pieces(spool):
+            if problem is not None:
+                # only a problem the whole-file reading meets first can replace it
+                if b"\x00" in text:
+                    problem = min(problem, _obj_error(_NUL, nul_message(self.name)),
+                                  key=lambda e: e.rank)
+                elif problem.rank > _MALFORMED:
+                    try:
+                        _Layout(Source(text, self.path, "obj"), first_line=first_line, piece=True)
+                    except InputError as exc:
+                        problem = min(problem, exc, key=lambda e: e.rank)
+                continue
+            try:
+                layout = _Layout(Source(text, self.path, "obj"), first_line=first_line, piece=True)
+            except InputError as exc:
+                problem = exc
+                continue
+            for key in counts:
+                counts[key] += layout.counts[key]
+            yield layout, text
+        if problem is None and not counts["vertices"] + counts["normals"]:
+            problem = _obj_error(_NO_VERTICES, no_vertices_message(self.name))
+        if problem is not None:
+            raise problem
+        self.counts = counts
+
+    def _pieces(self, spool):
+        """Yield ``(first line number (0-based), UTF-8 text of whole lines)`` of the file after its mark."""
+        line = 0
+        pending = []
+        for text in self._texts(spool):
+            cut = text.rfind(b"\n") + 1
+            if not cut:
+                pending.append(text)
+                continue
+            pending.append(text[:cut])
+            piece = b"".join(pending)
+            yield line, piece
+            line += piece.count(b"\n")
+            pending = [text[cut:]]
+        rest = b"".join(pending)
+        if rest:
+            yield line, rest
+
+    def _texts(self, spool):
+        """Yield the text after the byte-order mark as UTF-8, in blocks of about :data:`PIECE` bytes."""
+        offset = len(self.prefix)
+        carry = self._head[offset:]
+        for block in self._blocks(spool):
+            data = carry + block if carry else block
+            cut = _utf16_cut(data, self.codec) if self.codec else len(data)
+            yield utf8_text(data[:cut], self.codec, self.name, offset)
+            offset += cut
+            carry = data[cut:]
+        if carry:
+            yield utf8_text(carry, self.codec, self.name, offset)
+
+    def _blocks(self, spool):
+        """Yield the raw bytes after the first four, from the file, standard input or its spool."""
+        import os
+        import sys
+        import tempfile
+
+        if self.path is None and self._spool is None:
+            if self._stdin_used:
+                raise RuntimeError("standard input was already read")  # pragma: no cover - apply reads it once
+            self._stdin_used = True
+            if spool:
+                self._spool = tempfile.TemporaryFile()
+            while block := sys.stdin.buffer.read(self.PIECE):
+                if self._spool is not None:
+                    self._spool.write(block)
+                yield block
+            return
+        if self._spool is not None:
+            self._spool.seek(0)
+            while block := self._spool.read(self.PIECE):
+                yield block
+            return
+        changed = InputError(f"{self.name}: the file changed while it was read")
+        try:
+            handle = open(self.path, "rb")
+        except OSError:
+            raise changed from None
+        with handle:
+            stat = os.fstat(handle.fileno())
+            if _identity(stat) != _identity(self._stat):
+                raise changed
+            handle.seek(len(self._head))
+            done = len(self._head)
+            while block := handle.read(self.PIECE):
+                done += len(block)
+                yield block
+            if done != self._stat.st_size or _identity(os.fstat(handle.fileno())) != _identity(self._stat):
+                raise changed
+
+
+def _identity(stat):
+    """What tells that a file changed: device, inode, size, modification time."""
+    return stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns
+
+
+def _utf16_cut(data, codec):
+    """Length of the longest prefix of ``data`` that ends between two UTF-16 code points."""
+    cut = len(data) & ~1
+    if cut and 0xD8 <= data[cut - 1 if codec == "utf-16-le" else cut - 2] <= 0xDB:
+        cut -= 2  # a high surrogate: its pair is in the next block
+    return cut

@@ -203,40 +203,60 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable
 def _stream_for(job, pivot):
     """The format module's stream of a file that can be rotated without holding it, or ``None``.
 
-    Streaming applies to a file input rotated into a file (or a dry run) of the
-    same format whose module offers ``open_stream`` (STL), or for node mode
-    ``open_node_stream`` (GLB); standard
-    input and output, ``--pivot centroid`` (it needs every distinct vertex at
-    once) and everything else take the in-memory path, which also reports
-    every malformed input.
+    Streaming applies to an input rotated into a file (or a dry run) of the
+    same format whose module offers ``open_stream`` (STL, OBJ), or for node
+    mode ``open_node_stream`` (GLB); standard input where the module says
+    ``STREAMS_STDIN`` (OBJ), ``--pivot centroid`` where the stream has
+    ``distinct_positions`` (OBJ); standard output and everything else take
+    the in-memory path, which also reports every malformed input the stream
+    does not take.
     """
-    if job.input == "-" or job.output == "-" or job.input_format != job.output_format:
-        return None
-    if isinstance(pivot, str) and pivot == "centroid":
+    if job.output == "-" or job.input_format != job.output_format:
         return None
     module = native_module(job.input_format)
+    if job.input == "-" and not getattr(module, "STREAMS_STDIN", False):
+        return None
     if job.mode == "node":  # GLB node mode: the BIN chunk is copied file to file (rotcli.formats.gltf)
         opener = getattr(module, "open_node_stream", None)
-        return opener(job.input, job.input_format) if opener is not None else None
-    opener = getattr(module, "open_stream", None)
-    return opener(job.input) if opener is not None else None
+        stream = opener(job.input, job.input_format) if opener is not None else None
+    else:
+        opener = getattr(module, "open_stream", None)
+        stream = opener(job.input) if opener is not None else None
+    if _is_centroid(pivot) and not hasattr(stream, "distinct_positions"):
+        return None  # only the OBJ stream collects distinct vertices
+    return stream
+
+
+def _is_centroid(pivot):
+    return isinstance(pivot, str) and pivot == "centroid"
 
 
 def _apply_streamed(job, stream, matrix, pivot, write, durable, start):
     """:func:`apply_file` for a streamed input: the same record, the output written chunk by chunk."""
-    m = _pivoted(matrix, pivot, stream.extreme_positions)
+    m = _pivoted(matrix, pivot, stream.distinct_positions if _is_centroid(pivot) else stream.extreme_positions)
     written = []
     if write and job.output is not None:
         destination = Path(job.output)
         with open_atomic(destination, durable=durable) as handle:
             stream.write_rotated(handle, m)
-        written = [str(destination)]
+            written = _copy_companions(job, getattr(stream, "copies", {}), durable)
+        written.append(str(destination))
     else:
         stream.write_rotated(None, m)
     record = _record(job, "native", m, stream.counts, [])
     record["written"] = written
     record["seconds"] = time.perf_counter() - start
     return record, None
+
+
+def _copy_companions(job, copies, durable):
+    """Copy unchanged companions (``copies`` as in ``RotatedFile``) beside an output in another folder."""
+    folder = Path(job.output).parent
+    if job.input != "-" and _same_folder(folder, Path(job.input).parent):
+        return []
+    for relative, origin in sorted(copies.items()):
+        copy_atomic(origin, folder / relative, durable=durable)
+    return [str(folder / relative) for relative in sorted(copies)]
 
 
 def _pivoted(matrix, pivot, positions):

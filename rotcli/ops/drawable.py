@@ -122,7 +122,7 @@ def _load_scene(trimesh, path):
     # trimesh logs tracebacks for what it recovers from (a missing texture); rotcli reports itself.
     logger.setLevel(logging.CRITICAL + 1)
     try:
-        scene = trimesh.load_scene(str(path), process=False, resolver=_resolver(path))
+        scene = trimesh.load_scene(**_trimesh_file(path), process=False)
     except FileNotFoundError as exc:
         raise InputError(f"cannot read {path}: a file it refers to is missing: {one_line(exc)}") from exc
     except Exception as exc:  # trimesh raises many types for malformed input
@@ -140,6 +140,19 @@ def _load_scene(trimesh, path):
             continue
         meshes.append(_baked(geometry, np.asarray(world, dtype=np.float64)))
     return meshes, skipped
+
+
+def _trimesh_file(path):
+    """``load_scene`` arguments for ``path``: an OBJ in UTF-16 or with a byte-order mark is read re-encoded."""
+    if path.suffix.lower() != ".obj":
+        return {"file_obj": str(path), "resolver": _resolver(path)}
+    from rotcli.formats import read_source
+    from rotcli.formats.obj import utf8_source
+    from rotcli.ops.meshes import trimesh_file
+
+    source = read_source(path)
+    text = utf8_source(source)
+    return {**trimesh_file(text, from_bytes=text is not source), "file_type": "obj"}
 
 
 def _baked(geometry, world):

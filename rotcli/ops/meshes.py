@@ -83,7 +83,7 @@ class LoadedFile:
     format : str
         Format name (``stl``, ``obj``, ``gltf``, ``glb``, ``ply``, …).
     encoding : str or None
-        ``binary``/``ascii`` (STL, PLY), ``ascii`` (OBJ), ``json`` (.gltf),
+        ``binary``/``ascii`` (STL, PLY), ``ascii`` or ``utf-16-le``/``utf-16-be`` (OBJ), ``json`` (.gltf),
         ``binary`` (GLB); ``None`` when not known.
     meshes : list of WorldMesh
         Triangle mesh instances, in the file's scene order.
@@ -92,7 +92,7 @@ class LoadedFile:
     compressed : tuple of str
         Compression extensions used by a glTF (geometry then not decoded).
     data : bytes
-        The main file's bytes.
+        The main file's bytes (an OBJ's text in UTF-8, without a byte-order mark).
     """
 
     name: str
@@ -146,12 +146,17 @@ def _load(source):
         meshes = [] if compressed else _load_trimesh(source)
         return LoadedFile(name, source.format, encoding, meshes, document, compressed, data)
     if source.format == "obj":
-        short = _SHORT_OBJ_FACE.search(data)
+        from rotcli.formats.obj import text_encoding, utf8_source
+
+        encoding = text_encoding(data[:4], name)[1] or "ascii"
+        text = utf8_source(source)  # trimesh reads UTF-8 without a byte-order mark only
+        short = _SHORT_OBJ_FACE.search(text.data)
         if short is not None:
             line = data.count(b"\n", 0, short.start()) + 1
             raise InputError(f"{name}: malformed OBJ: line {line}: a face needs at least 3 vertices")
-        validate(source)
-        return LoadedFile(name, "obj", "ascii", _load_trimesh(source), data=data)
+        validate(text)
+        meshes = _load_trimesh(text, from_bytes=text is not source)
+        return LoadedFile(name, "obj", encoding, meshes, data=text.data)
     encoding = _ply_encoding(data) if source.format == "ply" else None
     return LoadedFile(name, source.format, encoding, _load_trimesh(source), data=data)
 
@@ -388,7 +393,7 @@ def _read_stl_ascii(data, name):
     return solids
 
 
-def _load_trimesh(source):
+def _load_trimesh(source, from_bytes=False):
     import trimesh
 
     file_type, resolver = source.format, None
@@ -399,10 +404,8 @@ def _load_trimesh(source):
         resolver = GltfResolver(source.base_dir)  # URIs decoded as the native reader does
     try:
         with _quiet_trimesh():
-            if source.path is not None:
-                scene = trimesh.load_scene(str(source.path), file_type=file_type, process=False, resolver=resolver)
-            else:
-                scene = trimesh.load_scene(BytesIO(source.data), file_type=file_type, process=False, resolver=resolver)
+            scene = trimesh.load_scene(**trimesh_file(source, from_bytes, resolver), file_type=file_type,
+                                       process=False)
     except Exception as exc:
         raise InputError(f"{source.name}: cannot read {source.format.upper()}: {_one_line(exc)}") from None
     meshes = []
@@ -422,6 +425,28 @@ def _load_trimesh(source):
             faces = faces[:, ::-1]
         meshes.append(WorldMesh(str(geometry_name), _node_name(scene, node), world, faces))
     return meshes
+
+
+def trimesh_file(source, from_bytes=False, resolver=None):
+    """Where ``trimesh.load_scene`` reads a :class:`~rotcli.formats.Source` from, as keyword arguments.
+
+    Parameters
+    ----------
+    source : rotcli.formats.Source
+    from_bytes : bool
+        ``source.data`` is not what the file holds (an OBJ re-encoded by
+        :func:`rotcli.formats.obj.utf8_source`): read the bytes, resolving
+        companions beside the file. Standard input is always read from its bytes.
+    resolver : trimesh.resolvers.Resolver, optional
+        The resolver to use (else trimesh's, or the file's folder for ``from_bytes``).
+    """
+    from trimesh.resolvers import FilePathResolver
+
+    if source.path is None:
+        return {"file_obj": BytesIO(source.data), "resolver": resolver}
+    if not from_bytes:
+        return {"file_obj": str(source.path), "resolver": resolver}
+    return {"file_obj": BytesIO(source.data), "resolver": resolver or FilePathResolver(str(source.base_dir))}
 
 
 def _node_name(scene, node):
