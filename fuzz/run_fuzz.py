@@ -79,8 +79,10 @@ def _generated_seeds(fmt):
                   b"   vertex 0 1 0\n  endloop\n endfacet\nendsolid s\n")
         return [binary, ascii_, ascii_.replace(b"\n", b"\r\n")]
     if fmt == "obj":
-        return [b"# c\nmtllib m.mtl\no a\nv 0 0 0\nv 1 0 0 1\nv 0 1 0 0.5 0.5 0.5\nvt 0 0\nvn 0 0 1\n"
-                b"usemtl x\nf 1/1/1 2/1/1 3/1/1\nf -1 -2 -3\n"]
+        text = ("# c é\nmtllib m.mtl\no a\nv 0 0 0\nv 1 0 0 1\nv 0 1 0 0.5 0.5 0.5\nvt 0 0\nvn 0 0 1\n"
+                "usemtl x\nf 1/1/1 2/1/1 3/1/1\nf -1 -2 -3\n")
+        return [text.encode(), b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode(),
+                b"\xff\xfe" + text.encode("utf-16-le"), b"\xfe\xff" + text.encode("utf-16-be")]
     if fmt == "glb":
         pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype="<f4").tobytes()
         idx = np.array([0, 1, 2, 0], dtype="<u2").tobytes()
@@ -243,21 +245,47 @@ def _steps(fmt, module, source, convert):
                                   output_name="o.glb").data)
     else:
         yield lambda: module.rotate(source, MATRIX, mode="bake", output_name="o." + fmt)
-    if fmt == "stl":
-        yield lambda: _same_outcome(lambda: module.rotate(source, MATRIX, mode="bake", output_name="o.stl").data,
+    if fmt in ("stl", "obj"):
+        yield lambda: _same_outcome(lambda: module.rotate(source, MATRIX, mode="bake", output_name="o." + fmt).data,
                                     lambda: _streamed(module, source))
+    if fmt == "obj":
+        yield lambda: _same_outcome(lambda: _bounds(module.world_positions(source)),
+                                    lambda: _bounds(_stream(module, source).extreme_positions()))
     yield lambda: convert.validate(source)
 
 
-def _streamed(module, source):
-    """The STL rotated through ``open_stream`` from a file (the in-memory result when it does not stream)."""
+#: Pieces of the OBJ stream per input while fuzzing: a mutant spans several, at random places.
+OBJ_PIECES = 8
+
+
+def _stream(module, source):
+    """``open_stream`` of the input written to its file (an OBJ in about :data:`OBJ_PIECES` pieces)."""
     source.path.write_bytes(source.data)
     stream = module.open_stream(source.path)
+    if source.format == "obj":
+        stream.PIECE = max(16, len(source.data) // OBJ_PIECES)
+    return stream
+
+
+def _streamed(module, source):
+    """The STL or OBJ rotated through ``open_stream`` from a file (the in-memory result when it does not stream)."""
+    stream = _stream(module, source)
     if stream is None:
-        return module.rotate(source, MATRIX, mode="bake", output_name="o.stl").data
+        return module.rotate(source, MATRIX, mode="bake", output_name="o." + source.format).data
     out = io.BytesIO()
     stream.write_rotated(out, MATRIX)
     return out.getvalue()
+
+
+def _bounds(points):
+    """The bounding box of points (or of per-piece extremes) as bytes; empty when there are none."""
+    from rotcli.core.bounds import column_bounds
+
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if not len(points):
+        return b""
+    bounds = np.array(column_bounds(points))
+    return np.where(np.isnan(bounds), np.nan, bounds).tobytes()  # one NaN, whichever point gave it
 
 
 def _same_outcome(first, second):

@@ -210,3 +210,14 @@ def test_weight_scales_the_translation():
     # (1,2,3)/0.5 = (2,4,6) -> (12,14,34), written back with w = 0.5 as (6,7,17)
     assert out == b"v 6 7 17 0.5\nv 11 17 32 0.1 0.2 0.3\nv 11 17 32\nvn 0 0 1 2\n"
     assert obj.world_positions(Source(text, None, "obj")).tolist() == [[2, 4, 6], [1, 2, 3], [1, 2, 3]]
+
+
+@pytest.mark.parametrize("end", [b"", b"\n", b"\r\n"])
+def test_weight_on_the_last_line_of_the_file(end):
+    m = X90.copy()
+    m[:3, 3] = [0, 1, -1]
+    text = b"v 0 0 0\nv 1 2 3 4" + end
+    out = obj.rotate(Source(text, None, "obj"), m, mode="bake", output_name="-").data
+    # (1,2,3) -> (1,-3,2), plus w = 4 times the translation (a single-digit w used to be missed here)
+    assert out == b"v 0 1 -1\nv 1 1 -2 4" + end
+    assert obj.world_positions(Source(text, None, "obj")).tolist() == [[0, 0, 0], [0.25, 0.5, 0.75]]

@@ -252,6 +252,8 @@ def _weights(rests, is_vn):
     """
     weights = np.ones(len(rests))
     lengths = np.fromiter(map(len, rests), dtype=np.int64, count=len(rests))
+    if len(rests):
+        lengths[-1] += 1  # the last line's text has no "\n" after it
     for i in np.flatnonzero((lengths > 2) & ~is_vn).tolist():  # only lines with trailing fields
         fields = rests[i].split(b"\n", 1)[0].split(b"#", 1)[0].split()
         if len(fields) == 1 and re.fullmatch(NUMBER, fields[0]):
