@@ -6,7 +6,7 @@ alike. Wall time is measured around ``subprocess.Popen`` … ``os.wait4``; peak
 memory is the child's ``ru_maxrss`` from ``os.wait4`` (KiB on Linux). The
 table reports the median (and min/max) of the repeats, peak RSS, the size of
 what was written, and a goals table with ratios and PASS/MISS against the
-targets of issue 7. Nothing here asserts: it only measures.
+targets of issues 7 and 14. Nothing here asserts: it only measures.
 
 Rows (see benchmarks/README.md):
 
@@ -25,14 +25,17 @@ Rows (see benchmarks/README.md):
   copies of it (group ``glbbig``);
 * start-up on a 10 KB STL against ``python -c "import numpy"``;
 * 200 small files with ``--jobs 1`` and ``--jobs 2``;
-* binary STL peak RSS on a 5.24M-triangle file (``subdivisions=9``).
+* binary STL peak RSS on a 5.24M-triangle file (``subdivisions=9``);
+* OBJ peak RSS and time on 18 copies of the OBJ in one file (about 2 GB at
+  the default size; generated for the run and deleted after it), against the
+  OBJ row's time scaled by the sizes.
 
 The meshes are cached in ``$ROTCLI_BENCH_CACHE`` or ``~/.cache/rotcli-bench``
 (see gen_meshes.py); outputs are written there too and removed after each run.
 
 Usage::
 
-    python benchmarks/bench_apply.py [--quick] [--repeats N] [--only stl,stla,obj,glb,glbbig,big,small,batch]
+    python benchmarks/bench_apply.py [--quick] [--repeats N] [--only stl,stla,obj,glb,glbbig,big,bigobj,small,batch]
                                      [--json PATH] [--timeout S] [--keep-openblas-env]
 """
 
@@ -53,7 +56,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import gen_meshes  # noqa: E402
 
-GROUPS = ("stl", "stla", "obj", "glb", "glbbig", "big", "small", "batch")
+GROUPS = ("stl", "stla", "obj", "glb", "glbbig", "big", "bigobj", "small", "batch")
+#: Copies of the OBJ in the ``bigobj`` file: about 2 GB at the default size (issue 14).
+BIG_OBJ_COPIES = 18
 #: Variables some hosts set for old OpenBLAS builds; they slow a current numpy.
 OPENBLAS_VARS = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")
 
@@ -225,6 +230,8 @@ def build_cases(groups, level, big_level, work):
         generate(work, ["stl"], [big_level])
     if "glbbig" in groups:
         generate(work, ["glb"], [level], glb_copies=gen_meshes.GLB_COPIES)
+    if "bigobj" in groups:
+        generate(work, ["obj"], [level], big_obj=big_obj_path(work, level))
     meshes = {kind: gen_meshes.mesh_path(kind, level, work) for kind in kinds}
     admesh, assimp = _peer("admesh"), _peer("assimp")
     cases = []
@@ -275,6 +282,11 @@ def build_cases(groups, level, big_level, work):
         argv = [admesh, "-c", "--x-rotate=90", "-b", str(dst), str(src)] if admesh else None
         add("big", "big:admesh", "admesh -c --x-rotate=90 -b", argv, dst, "" if admesh else missing("admesh"))
 
+    if "bigobj" in groups:
+        src = big_obj_path(work, level)
+        dst = out / "bigobj-out.obj"
+        add("bigobj", "bigobj:rotcli", "rotcli apply", [rotcli, "apply", str(src), "-r", "x:90", "-o", str(dst)], dst)
+
     if "small" in groups:
         src = work / "small-10k.stl"
         dst = out / "small-out.stl"
@@ -295,7 +307,12 @@ def _matrix_and_cp(rotcli, src, dst):
     return ["sh", "-c", 'exec >/dev/null; "$0" matrix x:90 && cp "$1" "$2"', rotcli, str(src), str(dst)]
 
 
-def generate(work, kinds, levels, small=False, batch=False, glb_copies=None):
+def big_obj_path(work, level):
+    """The ``bigobj`` file: :data:`BIG_OBJ_COPIES` copies of the OBJ of ``level`` (deleted after the run)."""
+    return Path(work) / f"ico{level}-normals-x{BIG_OBJ_COPIES}.obj"
+
+
+def generate(work, kinds, levels, small=False, batch=False, glb_copies=None, big_obj=None):
     """Make the missing meshes in a child process, so this process stays small.
 
     A child's ``ru_maxrss`` starts at its parent's peak RSS (fork, then exec
@@ -309,7 +326,10 @@ def generate(work, kinds, levels, small=False, batch=False, glb_copies=None):
         argv += ["--batch", str(work / "batch")]
     if glb_copies:
         argv += ["--glb-copies", str(glb_copies)]
-    if levels or small or batch or glb_copies:
+    if big_obj is not None and not big_obj.is_file():
+        source = gen_meshes.mesh_path("obj", levels[0], work)
+        argv += ["--repeat-obj", str(source), str(big_obj), str(BIG_OBJ_COPIES)]
+    if levels or small or batch or glb_copies or big_obj is not None:
         subprocess.run(argv, check=True, stdout=subprocess.DEVNULL)
 
 
@@ -406,7 +426,10 @@ def goals(big_triangles):
         ("binary STL: rotcli peak RSS <= 120 MiB", "stl:rotcli", "rss", 120, "le"),
         (f"binary STL {big_triangles / 1e6:.2f}M tri: rotcli peak RSS <= 120 MiB", "big:rotcli", "rss", 120, "le"),
         ("ASCII STL: rotcli <= 0.8x admesh -c", "stla:rotcli", "stla:admesh", 0.8, "le"),
-        ("OBJ: rotcli <= 0.5x assimp export", "obj:rotcli", "obj:assimp", 0.5, "le"),
+        ("OBJ: rotcli <= 0.35x assimp export", "obj:rotcli", "obj:assimp", 0.35, "le"),
+        ("OBJ: rotcli peak RSS <= 100 MiB", "obj:rotcli", "rss", 100, "le"),
+        ("OBJ x18 (2 GB): rotcli peak RSS <= 150 MiB", "bigobj:rotcli", "rss", 150, "le"),
+        ("OBJ x18 (2 GB): <= 1.1x the OBJ time scaled by size", "bigobj:rotcli", "obj:rotcli", 1.1, "linear"),
         ("GLB node: rotcli <= 0.6x raw numpy bake", "glb:rotcli-node", "glb:numpy", 0.6, "le"),
         ("GLB node: rotcli <= 1.3x rotcli matrix + cp (issue 14)", "glb:rotcli-node", "glb:cp-floor", 1.3, "le"),
         ("GLB node: rotcli peak RSS <= 40 MiB (issue 14)", "glb:rotcli-node", "rss", 40, "le"),
@@ -434,11 +457,21 @@ def goal_rows(by_key, big_triangles):
         if den == "rss":
             value = max(a.rss_kib) / 1024
             rows.append((text, f"{value:.0f} MiB", "-", "-", "-", _verdict(value, target, how)))
+        elif how == "linear":  # against the reference's time scaled by the input sizes
+            scale = _input_bytes(a) / _input_bytes(b)
+            ratio, best = a.median / (b.median * scale), min(a.times) / (min(b.times) * scale)
+            rows.append((text, f"{a.median:.3f} s", f"{b.median * scale:.3f} s", f"{ratio:.2f}", f"{best:.2f}",
+                         _verdict(ratio, target, "le")))
         else:
             ratio, best = a.median / b.median, min(a.times) / min(b.times)
             rows.append((text, f"{a.median:.3f} s", f"{b.median:.3f} s", f"{ratio:.2f}", f"{best:.2f}",
                          _verdict(ratio, target, how)))
     return rows
+
+
+def _input_bytes(case):
+    """Size of the input file of a ``rotcli apply IN …`` case."""
+    return Path(case.argv[2]).stat().st_size
 
 
 def _verdict(value, target, how):
@@ -451,7 +484,7 @@ def print_report(cases, header, big_triangles):
     print()
     groups_title = {
         "stl": "binary STL", "stla": "ASCII STL", "obj": "OBJ v+vn", "glb": "GLB", "glbbig": "GLB x10",
-        "big": "binary STL (RSS check)", "small": "start-up", "batch": "batch",
+        "big": "binary STL (RSS check)", "bigobj": "OBJ x18", "small": "start-up", "batch": "batch",
     }
     width = max(len(c.label) for c in cases) + 2
     print(f"{'file':<38}{'command':<{width}}{'median s':>9}{'min s':>8}{'max s':>8}{'peak MiB':>10}{'out MB':>9}{'x ref':>7}")
@@ -577,6 +610,8 @@ def main(argv=None):
     header.append(f"load average at end {os.getloadavg()[0]:.2f}; harness peak RSS {floor:.0f} MiB"
                   " (the floor of every child's peak RSS: fork keeps the parent's high-water mark)")
     print_report(cases, header, gen_meshes.triangle_count(big_level))
+    if "bigobj" in args.groups:
+        big_obj_path(work, level).unlink(missing_ok=True)  # 2 GB: not kept in the cache
     if args.json_path:
         record = [{"group": c.group, "key": c.key, "label": c.label, "times_s": c.times,
                    "peak_rss_mib": [k / 1024 for k in c.rss_kib], "out_bytes": c.out_bytes,

@@ -248,6 +248,42 @@ def small_batch(folder):
     return paths
 
 
+def repeated_obj(src, dst, copies):
+    """Write ``copies`` copies of a trimesh-exported OBJ (v, vn, then ``f a//a b//b c//c``) into one file.
+
+    Copy ``k`` repeats the ``v``/``vn`` lines byte for byte (the spheres
+    coincide) and its faces point at its own vertices, so the file keeps the
+    source's mix of lines and is a valid OBJ of ``copies`` closed meshes. It is
+    written piece by piece; a 2 GB file takes about a minute.
+
+    Returns
+    -------
+    pathlib.Path
+        ``dst``.
+    """
+    import numpy as np
+
+    from rotcli.formats.textnum import format_grid
+
+    data = Path(src).read_bytes()
+    first_face = data.index(b"\nf ") + 1
+    head, faces_text = data[:first_face], data[first_face:]
+    vertex_lines = head[head.index(b"\nv ") + 1:] if not head.startswith(b"v ") else head
+    vertices = vertex_lines.count(b"\nv ") + vertex_lines.startswith(b"v ")
+    ints = np.array(faces_text.replace(b"f", b" ").replace(b"/", b" ").split(), dtype=np.int64).reshape(-1, 6)
+    del data, faces_text
+    after = [b"\x01", b" ", b"\x01", b" ", b"\x01", b"\n"]
+    tmp = Path(str(dst) + ".part")
+    with open(tmp, "wb") as out:
+        for k in range(copies):
+            out.write(head if k == 0 else vertex_lines)
+            for rows in np.array_split(ints, 16):
+                text = format_grid((rows + k * vertices).astype(np.float64), after)
+                out.write(b"f " + text.replace(b"\x01", b"//").replace(b"\n", b"\nf ") + b"\n")
+    tmp.replace(dst)
+    return Path(dst)
+
+
 def main(argv):
     import argparse
 
@@ -258,6 +294,8 @@ def main(argv):
     parser.add_argument("--small", metavar="PATH", help="also write the 10 KB STL here")
     parser.add_argument("--batch", metavar="DIR", help="also write the 200 small files here")
     parser.add_argument("--glb-copies", type=int, metavar="N", help="also write the GLB of N copies of each level's mesh.glb")
+    parser.add_argument("--repeat-obj", nargs=3, metavar=("SRC", "DST", "COPIES"),
+                        help="also write COPIES copies of the OBJ SRC into DST (see repeated_obj)")
     args = parser.parse_args(argv)
     folder = args.folder or cache_dir()
     kinds = [k for k in args.kinds.split(",") if k]
@@ -273,6 +311,9 @@ def main(argv):
         print(f"small {small_stl(args.small)}")
     if args.batch:
         print(f"batch {len(small_batch(args.batch))} files in {args.batch}")
+    if args.repeat_obj:
+        src, dst, copies = args.repeat_obj
+        print(f"obj   {repeated_obj(src, dst, int(copies))}")
 
 
 if __name__ == "__main__":
