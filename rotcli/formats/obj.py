@@ -839,13 +839,14 @@ class ObjStream:
         return np.unique(np.concatenate(parts), axis=0) if parts else np.zeros((0, 3))
 
     def write_rotated(self, out, matrix):
-        """Rotate the file into ``out`` (a binary file object, or ``None`` to only check).
+        """Write the rotated OBJ to ``out`` (``None``: only read and check it); sets ``counts`` and ``copies``.
 
         Raises
         ------
         InputError
-            As :func:`rotate`. Bytes already written to ``out`` are then
-            garbage; the caller discards them (atomic writes).
+            The message :func:`rotate` gives for the whole file. What was
+            already written to ``out`` is then to be discarded (the caller
+            writes atomically).
         """
         matrix = np.asarray(matrix, dtype=np.float64)
         identity = np.array_equal(matrix, np.eye(4))
