@@ -128,3 +128,11 @@ def test_undecodable_is_an_input_error(tmp_path, data, message):
     info = rotcli("info", src)
     assert info.returncode == 3
     assert info.stderr.decode() == f"rotcli: error: {src}: {message}\n"
+
+
+def test_info_names_the_line_of_a_short_face_in_utf16(tmp_path):
+    src = tmp_path / "short.obj"
+    src.write_bytes(b"\xff\xfe" + "# é\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n".encode("utf-16-le"))
+    result = rotcli("info", src)
+    assert result.returncode == 3
+    assert result.stderr.decode() == f"rotcli: error: {src}: malformed OBJ: line 5: a face needs at least 3 vertices\n"

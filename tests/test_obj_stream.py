@@ -271,6 +271,7 @@ def test_file_that_grows_during_the_pass_is_an_input_error(tmp_path, small_piece
         list(pieces)
 
 
+@pytest.mark.filterwarnings("ignore:.*mtllib 'missing.mtl' not found")
 def test_peak_memory_is_bounded_by_the_piece(tmp_path, monkeypatch):
     monkeypatch.setattr(obj.ObjStream, "PIECE", 1 << 16)
     src = tmp_path / "in.obj"

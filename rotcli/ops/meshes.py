@@ -152,7 +152,7 @@ def _load(source):
         text = utf8_source(source)  # trimesh reads UTF-8 without a byte-order mark only
         short = _SHORT_OBJ_FACE.search(text.data)
         if short is not None:
-            line = data.count(b"\n", 0, short.start()) + 1
+            line = text.data.count(b"\n", 0, short.start()) + 1
             raise InputError(f"{name}: malformed OBJ: line {line}: a face needs at least 3 vertices")
         validate(text)
         meshes = _load_trimesh(text, from_bytes=text is not source)
