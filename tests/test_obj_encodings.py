@@ -136,3 +136,16 @@ def test_info_names_the_line_of_a_short_face_in_utf16(tmp_path):
     result = rotcli("info", src)
     assert result.returncode == 3
     assert result.stderr.decode() == f"rotcli: error: {src}: malformed OBJ: line 5: a face needs at least 3 vertices\n"
+
+
+def test_face_checks_read_utf16_text(tmp_path):
+    """The checks that guard trimesh (render, info, conversions) read the faces of a UTF-16 OBJ."""
+    src = tmp_path / "bad-face.obj"
+    src.write_bytes(b"\xfe\xff" + "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n".encode("utf-16-be"))
+    message = f"rotcli: error: {src}: malformed OBJ: a face refers to vertex 9, but the file has 3 vertices\n"
+    for args in (["render", src, "-o", tmp_path / "p.png", "--size", "64"], ["info", src],
+                 ["apply", src, "-r", "x:1", "-o", tmp_path / "o.stl"]):
+        result = rotcli(*args)
+        assert result.returncode == 3
+        assert result.stderr.decode() == message
+    assert sorted(os.listdir(tmp_path)) == ["bad-face.obj"]
