@@ -10,10 +10,15 @@ rename), as in ``gzip --synchronous``: it is not needed for the guarantees above
 65 MB binary STL.
 """
 
+import errno
 import os
 from pathlib import Path
 
 from rotcli.errors import OutputError
+from rotcli.interrupt import deferred
+
+#: Temporary files this process has created and not yet renamed or removed.
+_LIVE = set()
 
 
 def write_atomic(path, data, *, durable=False):
@@ -74,18 +79,34 @@ def copy_atomic(source, path, *, durable=False):
         shutil.copyfileobj(src, handle, 1 << 20)
 
 
+def remove_temporaries():
+    """Remove every temporary file this process still holds; return their paths.
+
+    The last line of defence after a termination signal (:mod:`rotcli.interrupt`):
+    the ``with`` blocks normally remove their own temporaries while the
+    exception unwinds.
+    """
+    removed = sorted(_LIVE)
+    for path in removed:
+        _remove_quietly(path)
+    return removed
+
+
 class _temporary_beside:
     """Context manager yielding a binary handle whose content replaces ``path`` on success."""
 
-    def __init__(self, path, durable):
+    def __init__(self, path, durable, place=True):
         self.path = Path(path)
         self.durable = durable
+        self.place = place  # False: leave the finished temporary for the caller to rename
 
     def __enter__(self):
         folder = self.path.parent
         try:
             folder.mkdir(parents=True, exist_ok=True)
-            fd, self.tmp = _create_temporary(folder)
+            with deferred():  # a signal between creating and registering would leak the file
+                fd, self.tmp = _create_temporary(folder)
+                _LIVE.add(self.tmp)
         except OSError as exc:
             raise OutputError(f"cannot write {self.path}: {exc.strerror or exc}") from exc
         self.handle = os.fdopen(fd, "wb")
@@ -100,7 +121,11 @@ class _temporary_beside:
             self.handle.close()
             if exc_type is None:
                 _keep_mode(self.path, self.tmp)
-                os.replace(self.tmp, self.path)
+                if not self.place:
+                    return False
+                with deferred():
+                    os.replace(self.tmp, self.path)
+                    _LIVE.discard(self.tmp)
                 return False
         except OSError as error:
             _remove_quietly(self.tmp)
@@ -146,6 +171,7 @@ def _remove_quietly(path):
         os.unlink(path)
     except FileNotFoundError:
         pass
+    _LIVE.discard(path)
 
 
 #: errno values after which os.copy_file_range / os.sendfile cannot be used here (not a write failure).
@@ -208,3 +234,181 @@ def copy_range(handle, source, offset, count):
             break
     handle.seek(0, os.SEEK_END)
     return done
+
+
+class Staged:
+    """Files written to temporaries first, renamed into place together, undone together on failure.
+
+    For one output and its companions (an OBJ's ``.mtl`` and textures, a
+    glTF's ``.bin``): either every destination ends up new, or every one keeps
+    its old bytes (or stays absent), and folders created for them are removed
+    again. Use as a context manager; an exception in the block (a failed
+    check, a full disk, a termination signal) undoes everything, a normal exit
+    places what is still pending.
+
+    Companions usually have to be in place before the main file can be
+    checked (the main file refers to them by name): :meth:`place` renames one
+    file early, keeping the file it replaces as a hidden backup until
+    :meth:`commit` or :meth:`rollback`.
+
+    Parameters
+    ----------
+    durable : bool
+        ``fsync`` every file before it is renamed into place.
+    """
+
+    def __init__(self, *, durable=False):
+        self.durable = durable
+        self._pending = {}  # destination -> finished temporary
+        self._placed = []  # (destination, backup of the old file or None), in order
+        self._created = []  # folders this transaction created, outermost first
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.commit()
+        else:
+            self.rollback()
+        return False
+
+    def write(self, path, data):
+        """Write ``data`` (bytes-like or a list of pieces) to a temporary for ``path``; return the temporary."""
+        with self._temporary(path) as handle:
+            if isinstance(data, list):
+                handle.writelines(data)
+            else:
+                handle.write(data)
+        return self._pending[Path(path)]
+
+    def copy(self, source, path):
+        """Copy the file ``source`` to a temporary for ``path``; return the temporary."""
+        try:
+            src = open(source, "rb")
+        except OSError as exc:
+            raise OutputError(f"cannot read {source}: {exc.strerror or exc}") from exc
+        import shutil
+
+        with src, self._temporary(path) as handle:
+            shutil.copyfileobj(src, handle, 1 << 20)
+        return self._pending[Path(path)]
+
+    def open(self, path):
+        """A context manager yielding a binary handle; its content becomes ``path``'s pending temporary."""
+        return self._temporary(path)
+
+    def temporary(self, path):
+        """The finished, not yet placed temporary of ``path``."""
+        return self._pending[Path(path)]
+
+    def place(self, path):
+        """Rename the temporary of ``path`` into place now, keeping the old file until commit or rollback."""
+        path = Path(path)
+        tmp = self._pending.pop(path)
+        backup = None
+        try:
+            if path.is_dir():
+                raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR))
+            backup = _backup(path)
+            with deferred():
+                os.replace(tmp, path)
+                _LIVE.discard(tmp)
+                self._placed.append((path, backup))
+        except OSError as exc:
+            _remove_quietly(tmp)
+            if backup is not None:
+                _remove_quietly(backup)
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
+
+    def commit(self):
+        """Place every pending file (in the order written) and drop the backups."""
+        for path in list(self._pending):
+            self.place(path)
+        for _, backup in self._placed:
+            if backup is not None:
+                _remove_quietly(backup)
+        self._placed = []
+
+    def rollback(self):
+        """Remove pending temporaries, put back the old files, remove created folders."""
+        for tmp in self._pending.values():
+            _remove_quietly(tmp)
+        self._pending = {}
+        for path, backup in reversed(self._placed):
+            try:
+                with deferred():
+                    if backup is None:
+                        os.unlink(path)
+                    else:
+                        os.replace(backup, path)
+                        _LIVE.discard(backup)
+            except OSError:  # nothing better to do than leave the new file: the error is reported anyway
+                pass
+        self._placed = []
+        for folder in reversed(self._created):
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+
+    def _temporary(self, path):
+        path = Path(path)
+        if any(path == placed for placed, _ in self._placed):
+            raise ValueError(f"{path} is already in place in this transaction")
+        if path in self._pending:  # written twice: the last content wins
+            _remove_quietly(self._pending.pop(path))
+        return _StagedFile(self, path)
+
+
+class _StagedFile(_temporary_beside):
+    """A temporary of a :class:`Staged` transaction: finished, it is pending instead of renamed."""
+
+    def __init__(self, stage, path):
+        super().__init__(path, stage.durable, place=False)
+        self.stage = stage
+        self.missing = [p for p in reversed(self.path.parents) if not p.exists()]
+
+    def __enter__(self):
+        handle = super().__enter__()
+        self.stage._created += [p for p in self.missing if p not in self.stage._created]
+        return handle
+
+    def __exit__(self, exc_type, exc, tb):
+        result = super().__exit__(exc_type, exc, tb)
+        if exc_type is None:
+            self.stage._pending[self.path] = self.tmp
+        return result
+
+
+def _backup(path):
+    """Keep the file at ``path`` (if any) under a registered temporary name; return that name or ``None``.
+
+    A hard link keeps the old bytes without copying them; a file system
+    without hard links gets a copy.
+    """
+    if not os.path.lexists(path):
+        return None
+    for _ in range(100):
+        backup = os.path.join(path.parent, f".rotcli-{os.urandom(6).hex()}.tmp")
+        try:
+            with deferred():
+                os.link(path, backup, follow_symlinks=False)
+                _LIVE.add(backup)
+            return backup
+        except FileExistsError:
+            continue
+        except OSError:
+            break
+    import shutil
+
+    with deferred():
+        fd, backup = _create_temporary(path.parent)
+        _LIVE.add(backup)
+    os.close(fd)
+    try:
+        shutil.copy2(path, backup)
+    except BaseException:
+        _remove_quietly(backup)
+        raise
+    return backup

@@ -100,7 +100,7 @@ def test_non_finite_vertex_in_last_chunk_fails_and_writes_nothing(tmp_path, monk
     memory = run("apply", "-", "--from", "stl", *SPECS[spec], "-o", "-", input=bytes(data))
     assert memory.stderr == result.stderr.replace(str(src), "<stdin>")
     assert not out.exists()
-    assert os.listdir(out.parent) == []
+    assert not out.parent.exists()  # the folder created for it is removed again
 
 
 def test_existing_output_kept_on_failure(tmp_path):
@@ -273,7 +273,7 @@ def test_ascii_irregular_piece_gives_the_in_memory_result(tmp_path, monkeypatch,
         assert_one_error_line(result, 3)
         assert message in result.stderr
         assert memory.stderr == result.stderr.replace(str(src), "<stdin>")
-        assert os.listdir(out.parent) == []
+        assert not out.parent.exists()  # the folder created for it is removed again
 
 
 def test_ascii_file_that_shrinks_while_read_takes_the_general_path(tmp_path):

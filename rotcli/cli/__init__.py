@@ -85,10 +85,19 @@ def cli(ctx, debug):
 
 
 def main(argv=None):
-    """Run the CLI and return its exit code (never raises for user errors)."""
+    """Run the CLI and return its exit code (never raises for user errors).
+
+    Standard output goes through :func:`rotcli.cli.output.checked_stdout`;
+    a reader that goes away ends the run with 141 (128 + SIGPIPE) and nothing
+    on stderr, like ``cat``; SIGINT, SIGTERM, SIGHUP and SIGQUIT remove
+    temporary files and end it with 128 + N (:mod:`rotcli.interrupt`).
+    """
+    from rotcli.cli.output import StdoutClosed, checked_stdout
+    from rotcli.interrupt import Interrupted, raising_on_signals
+
     args = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in args or os.environ.get("ROTCLI_DEBUG") not in (None, "", "0")
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), raising_on_signals():
         warnings.simplefilter("always", errors.RotcliWarning)
         if not debug:
             # numpy's floating-point notes (a NaN cast, an overflow) are not messages for users:
@@ -96,11 +105,21 @@ def main(argv=None):
             warnings.simplefilter("ignore", RuntimeWarning)
         warnings.showwarning = _show_warning
         try:
-            result = cli.main(args, prog_name="rotcli", standalone_mode=False)
+            with checked_stdout():
+                result = cli.main(args, prog_name="rotcli", standalone_mode=False)
         except click.exceptions.Exit as exc:
             return exc.exit_code
-        except click.exceptions.Abort:
-            _print_error("interrupted")
+        except (StdoutClosed, BrokenPipeError):
+            # the reader went away (`| head`): stop at once and quietly, like other Unix tools
+            _silence_stdout()
+            return 141
+        except Interrupted as exc:
+            _remove_temporaries()
+            _print_error(str(exc))
+            return exc.exit_code
+        except (click.exceptions.Abort, KeyboardInterrupt):
+            _remove_temporaries()
+            _print_error("interrupted by SIGINT")
             return 130
         except click.ClickException as exc:
             _print_error(_click_message(exc))
@@ -112,19 +131,29 @@ def main(argv=None):
                 traceback.print_exc()
             _print_error(str(exc))
             return exit_code_for(exc)
-        except BrokenPipeError:
-            # The reader went away (e.g. `| head`); exit quietly like other Unix tools.
-            sys.stderr.close()
-            return 141
-        except KeyboardInterrupt:
-            _print_error("interrupted")
-            return 130
         except Exception as exc:  # a bug: still one line unless --debug
             if debug:
                 raise
             _print_error(f"internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback)")
             return 70
     return result if isinstance(result, int) else 0
+
+
+def _silence_stdout():
+    """Point standard output at /dev/null, so that no later flush (at interpreter exit) can fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (AttributeError, OSError, ValueError):
+        pass
+
+
+def _remove_temporaries():
+    """Remove temporaries an interrupted write left (only if :mod:`rotcli.atomic` was ever used)."""
+    atomic = sys.modules.get("rotcli.atomic")
+    if atomic is not None:
+        atomic.remove_temporaries()
 
 
 def _click_message(exc):

@@ -2,7 +2,6 @@
 
 import json
 import sys
-import warnings
 
 import click
 
@@ -66,24 +65,30 @@ def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render
         raise UsageError("--check needs a file input and a file output")
     if render_path and (len(inputs) != 1 or "-" in inputs):
         raise UsageError("--render draws one input file; give exactly one")
+    from rotcli.ops.apply import apply_task
+    from rotcli.ops.batch import executor_for, run_batch
+
     options = {"pivot": pivot_value, "strict": strict, "write": not dry_run, "check": check and not dry_run,
                "durable": durable}
     tasks = [(job, matrix, options) for job in plan]
+    outcomes = run_batch(apply_task, tasks, executor=executor_for(jobs, len(tasks)))
     exit_code = 0
     records = []
-    for outcome in _outcomes(tasks, jobs, show_progress=len(tasks) > 1 and sys.stderr.isatty()):
-        for message in outcome["warnings"]:
+    for outcome in _progress(outcomes, len(tasks), show=len(tasks) > 1 and sys.stderr.isatty()):
+        for message in outcome.warnings:
             click.echo(f"rotcli: warning: {message}", err=True)
-        if "error" in outcome:
-            click.echo(f"rotcli: error: {outcome['error']}", err=True)
-            exit_code = exit_code or outcome["code"]
-            if as_json and "record" in outcome:
-                click.echo(json.dumps(outcome["record"]))
+        record, data = outcome.value if outcome.value is not None else (None, None)
+        if outcome.error is not None:
+            from rotcli.cli import exit_code_for
+
+            click.echo(f"rotcli: error: {' '.join(str(outcome.error).splitlines())}", err=True)
+            exit_code = exit_code or exit_code_for(outcome.error)
+            if as_json and record is not None:
+                click.echo(json.dumps(record))
             continue
-        record = outcome["record"]
         records.append(record)
-        if outcome["data"] is not None:
-            sys.stdout.buffer.write(outcome["data"])
+        if data is not None:
+            sys.stdout.buffer.write(data)
             sys.stdout.buffer.flush()
         elif as_json:
             click.echo(json.dumps(record))
@@ -112,57 +117,9 @@ def _print_plan(record):
         click.echo(f"  would lose: {loss}")
 
 
-def _outcomes(tasks, jobs, show_progress):
-    """Run the tasks (in a process pool for --jobs > 1), yielding outcomes in input order."""
-    if jobs > 1 and len(tasks) > 1:
-        import concurrent.futures
-        import multiprocessing
-
-        context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-        with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=context) as pool:
-            results = pool.map(run_task, tasks, chunksize=max(1, len(tasks) // (2 * jobs)))
-            yield from _progress(results, len(tasks), show_progress)
-    else:
-        yield from _progress(map(run_task, tasks), len(tasks), show_progress)
-
-
 def _progress(outcomes, total, show):
     if not show:
         yield from outcomes
         return
     with click.progressbar(outcomes, length=total, label="rotating", file=sys.stderr) as bar:
         yield from bar
-
-
-def run_task(task):
-    """Apply one job, catching library errors (picklable result for process pools).
-
-    Returns
-    -------
-    dict
-        ``record`` and ``data`` on success, or ``error`` (one line) and
-        ``code`` (exit code); ``warnings`` either way.
-    """
-    from rotcli.cli import exit_code_for
-    from rotcli.errors import CheckFailed, RotcliError, RotcliWarning
-    from rotcli.ops.apply import apply_file
-
-    job, matrix, options = task
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", RotcliWarning)
-        try:
-            record, data = apply_file(job, matrix, pivot=options["pivot"], strict=options["strict"],
-                                      write=options["write"], durable=options["durable"])
-            if options["check"]:
-                from rotcli.ops.check import verify_rotation
-
-                record["check"] = verify_rotation(job.input, job.output, _array(record["matrix"]),
-                                                  input_format=job.input_format, output_format=job.output_format)
-            outcome = {"record": record, "data": data}
-        except CheckFailed as exc:
-            record["check"] = getattr(exc, "report", None)
-            outcome = {"error": " ".join(str(exc).split("\n")), "code": exit_code_for(exc), "record": record}
-        except RotcliError as exc:
-            outcome = {"error": " ".join(str(exc).split("\n")), "code": exit_code_for(exc)}
-    outcome["warnings"] = [str(w.message) for w in caught if issubclass(w.category, RotcliWarning)]
-    return outcome

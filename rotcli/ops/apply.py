@@ -13,9 +13,9 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rotcli.atomic import copy_atomic, open_atomic, write_atomic
+from rotcli.atomic import Staged
 from rotcli.core.matrix import about_pivot
-from rotcli.errors import InputError, OutputError, RotcliWarning, UsageError
+from rotcli.errors import CheckFailed, InputError, OutputError, RotcliWarning, UsageError
 from rotcli.formats import format_from_name, native_module, read_source
 from rotcli.ops.pivot import needs_positions, pivot_point
 
@@ -131,7 +131,29 @@ def _output_format(dest, output_format, input_format):
     return fmt
 
 
-def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable=False):
+def apply_task(task):
+    """Run :func:`apply_file` for one ``(job, matrix, options)`` task of a batch (:mod:`rotcli.ops.batch`).
+
+    ``options`` holds :func:`apply_file`'s keyword arguments. Top-level so that
+    process pools and remote executors can pickle it.
+
+    Returns
+    -------
+    rotcli.ops.batch.Outcome
+        ``value`` is ``(record, data)``; after a failed check ``error`` is the
+        :class:`~rotcli.errors.CheckFailed` and ``value`` ``(record, None)``
+        with ``record["check"]`` the check's report.
+    """
+    from rotcli.ops.batch import capture
+
+    job, matrix, options = task
+    outcome = capture(apply_file, job, matrix, **options)
+    if isinstance(outcome.error, CheckFailed):
+        outcome.value = (outcome.error.record, None)
+    return outcome
+
+
+def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable=False, check=False):
     """Rotate one file as planned.
 
     Parameters
@@ -148,13 +170,18 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable
     durable : bool
         ``fsync`` every file written before renaming it into place
         (:mod:`rotcli.atomic`).
+    check : bool
+        Verify the written output (:func:`rotcli.ops.check.verify_rotation`)
+        before it replaces the destination; a failure leaves every
+        destination, companions included, as it was.
 
     Returns
     -------
     record : dict
         ``input``, ``output``, ``format``, ``output_format``, ``mode``,
         ``path`` (``native`` or ``trimesh``), ``matrix`` (rows, pivot applied),
-        ``counts``, ``losses``, ``written`` (paths), ``seconds``.
+        ``counts``, ``losses``, ``written`` (paths), ``seconds``, and
+        ``check`` (the report) when checked.
     data : bytes or None
         The main output's bytes when it goes to standard output, else ``None``.
 
@@ -164,11 +191,14 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable
         Unreadable or malformed input, or a loss under ``strict``.
     OutputError
         A destination that cannot be written.
+    CheckFailed
+        The check failed; its ``record`` attribute holds the record (with
+        ``check``, the report) and nothing was written.
     """
     start = time.perf_counter()
     stream = _stream_for(job, pivot)
     if stream is not None:
-        return _apply_streamed(job, stream, matrix, pivot, write, durable, start)
+        return _apply_streamed(job, stream, matrix, pivot, write, durable, check, start)
     module, path_kind = _module_for(job)
     # a GLB bake rotates the BIN chunk where it lies, instead of in a copy
     in_place = path_kind == "native" and job.input_format == "glb" and job.mode == "bake"
@@ -195,7 +225,10 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable
             warnings.warn(f"{source.name}: the output on standard output refers to {', '.join(sorted(rotated.copies))}; "
                           "keep those files beside wherever it is saved", RotcliWarning)
     elif write and job.output is not None:
-        record["written"] = _write_outputs(job, source, rotated, durable)
+        with Staged(durable=durable) as stage:
+            record["written"] = _stage_outputs(job, source, rotated, stage)
+            if check:
+                _check_staged(job, record, stage)
     record["seconds"] = time.perf_counter() - start
     return record, data
 
@@ -231,32 +264,74 @@ def _is_centroid(pivot):
     return isinstance(pivot, str) and pivot == "centroid"
 
 
-def _apply_streamed(job, stream, matrix, pivot, write, durable, start):
+def _apply_streamed(job, stream, matrix, pivot, write, durable, check, start):
     """:func:`apply_file` for a streamed input: the same record, the output written chunk by chunk."""
     m = _pivoted(matrix, pivot, stream.distinct_positions if _is_centroid(pivot) else stream.extreme_positions)
-    written = []
     if write and job.output is not None:
         destination = Path(job.output)
-        with open_atomic(destination, durable=durable) as handle:
-            stream.write_rotated(handle, m)
-            written = _copy_companions(job, getattr(stream, "copies", {}), durable)
-        written.append(str(destination))
+        with Staged(durable=durable) as stage:
+            with stage.open(destination) as handle:
+                stream.write_rotated(handle, m)
+            # the companions are known once the file is read (an OBJ's mtllib lines)
+            companions = _stage_companions(job, getattr(stream, "copies", {}), stage)
+            record = _record(job, "native", m, stream.counts, [])
+            record["written"] = [str(target) for target in companions] + [str(destination)]
+            if check:
+                _check_staged(job, record, stage)
     else:
         stream.write_rotated(None, m)
-    record = _record(job, "native", m, stream.counts, [])
-    record["written"] = written
+        record = _record(job, "native", m, stream.counts, [])
     record["seconds"] = time.perf_counter() - start
     return record, None
 
 
-def _copy_companions(job, copies, durable):
-    """Copy unchanged companions (``copies`` as in ``RotatedFile``) beside an output in another folder."""
+def _stage_companions(job, copies, stage):
+    """Copy unchanged companions (``copies`` as in ``RotatedFile``) beside an output in another folder.
+
+    They are placed at once (the main file may be checked against them) and
+    undone with ``stage``; returns their destinations.
+    """
     folder = Path(job.output).parent
     if job.input != "-" and _same_folder(folder, Path(job.input).parent):
         return []
+    targets = []
     for relative, origin in sorted(copies.items()):
-        copy_atomic(origin, folder / relative, durable=durable)
-    return [str(folder / relative) for relative in sorted(copies)]
+        stage.copy(origin, folder / relative)
+        targets.append(folder / relative)
+    for target in targets:
+        stage.place(target)
+    return targets
+
+
+def _check_staged(job, record, stage):
+    """Verify the main output while it is still a temporary (its companions already in place).
+
+    Messages and the report name the destination, not the temporary.
+    """
+    from rotcli.ops.check import verify_rotation
+
+    temporary = stage.temporary(Path(job.output))
+    try:
+        record["check"] = verify_rotation(job.input, temporary, _array(record["matrix"]),
+                                          input_format=job.input_format, output_format=job.output_format)
+    except CheckFailed as exc:
+        report = getattr(exc, "report", None) or {}
+        report["output"] = job.output
+        record["check"] = report
+        record["written"] = []
+        error = CheckFailed(str(exc).replace(str(temporary), str(job.output)))
+        error.report = report
+        error.record = record
+        raise error from None
+    except InputError as exc:
+        raise InputError(str(exc).replace(str(temporary), str(job.output))) from None
+    record["check"]["output"] = job.output
+
+
+def _array(rows):
+    import numpy as np
+
+    return np.array(rows, dtype=np.float64)
 
 
 def _pivoted(matrix, pivot, positions):
@@ -294,8 +369,12 @@ def _module_for(job):
     return convert, "trimesh"
 
 
-def _write_outputs(job, source, rotated, durable):
-    """Write companions, then the main file; return the paths written."""
+def _stage_outputs(job, source, rotated, stage):
+    """Write companions and the main file into ``stage``; place the companions; return the paths.
+
+    The main file stays a temporary until the stage commits, so that it can
+    be checked first with its companions beside it.
+    """
     destination = Path(job.output)
     folder = destination.parent
     same_folder = source.path is not None and _same_folder(folder, source.path.parent)
@@ -306,18 +385,19 @@ def _write_outputs(job, source, rotated, durable):
     for target, _ in new_files:
         if not job.in_place and os.path.realpath(target) in protected:
             raise UsageError(f"{target}: writing it would overwrite a file the input uses; choose another output name or use --in-place")
-    written = []
+    companions = []
     for target, data in new_files:
-        write_atomic(target, data, durable=durable)
-        written.append(str(target))
+        stage.write(target, data)
+        companions.append(target)
     if not same_folder:
         for relative, origin in sorted(rotated.copies.items()):
             target = folder / relative
-            copy_atomic(origin, target, durable=durable)
-            written.append(str(target))
-    write_atomic(destination, rotated.pieces, durable=durable)
-    written.append(str(destination))
-    return written
+            stage.copy(origin, target)
+            companions.append(target)
+    stage.write(destination, rotated.pieces)
+    for target in companions:
+        stage.place(target)
+    return [str(target) for target in companions] + [str(destination)]
 
 
 def _same_folder(a, b):

@@ -1,0 +1,220 @@
+"""Run one function over many tasks: serially, in a local process pool, or elsewhere.
+
+The pieces, each small and replaceable:
+
+- a **task function**: a top-level (picklable) function of one task that does
+  one file and returns a picklable result; :func:`capture` turns its library
+  errors and warnings into an :class:`Outcome`, so one bad file never stops
+  the others;
+- an **executor**: an object with ``run(fn, tasks)``, a generator yielding
+  ``(index, result)`` pairs *as tasks finish*, in any order. Closing the
+  generator (or an exception thrown into it, e.g.
+  :class:`rotcli.interrupt.Interrupted`) must cancel pending work and stop
+  running work before it returns. :class:`SerialExecutor` and
+  :class:`ProcessExecutor` are the local ones; a Dask executor is
+  ``client.map(fn, tasks, pure=False)`` + ``distributed.as_completed`` with
+  ``client.cancel`` in its ``finally``;
+- :func:`run_batch`, which yields the results **in input order** whatever the
+  executor's order, so output (``--json`` lines, messages) is the same for
+  every executor.
+
+Interface contract (stable; other executors rely on it)::
+
+    for result in run_batch(fn, tasks, executor=ProcessExecutor(jobs=4)):
+        ...
+
+Cancellation and signals: a worker of :class:`ProcessExecutor` turns SIGTERM,
+SIGINT, SIGHUP and SIGQUIT into :class:`rotcli.interrupt.Interrupted` while a
+task runs (its atomic writes remove their temporaries) and then exits with
+128 + N; between tasks it exits at once. On cancellation the parent drops the
+pending tasks, sends SIGTERM to the workers and waits for them, so every
+destination is old or complete-new when :func:`run_batch` returns or raises.
+"""
+
+import os
+import sys
+import warnings
+from dataclasses import dataclass, field
+
+from rotcli.errors import RotcliError, RotcliWarning
+
+#: Seconds a cancelled worker gets to clean up after SIGTERM before SIGKILL.
+STOP_GRACE = 5.0
+
+
+@dataclass
+class Outcome:
+    """The picklable result of one task run through :func:`capture`.
+
+    Attributes
+    ----------
+    value : object
+        What the function returned (``None`` after an error, unless the
+        error carries a partial result, see ``error``).
+    error : RotcliError or None
+        The library error the function raised.
+    warnings : list of str
+        The :class:`~rotcli.errors.RotcliWarning` messages it emitted.
+    """
+
+    value: object = None
+    error: RotcliError | None = None
+    warnings: list = field(default_factory=list)
+
+
+def capture(fn, *args, **kwargs):
+    """Call ``fn(*args, **kwargs)``, catching library errors and warnings into an :class:`Outcome`.
+
+    Other exceptions (bugs) propagate, as do :class:`KeyboardInterrupt` and
+    :class:`rotcli.interrupt.Interrupted`.
+    """
+    outcome = Outcome()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RotcliWarning)
+        try:
+            outcome.value = fn(*args, **kwargs)
+        except RotcliError as exc:
+            outcome.error = exc
+    outcome.warnings = [str(w.message) for w in caught if issubclass(w.category, RotcliWarning)]
+    return outcome
+
+
+def run_batch(fn, tasks, *, executor=None):
+    """Yield ``fn(task)`` for every task, in input order.
+
+    Parameters
+    ----------
+    fn : callable
+        A top-level function of one task (picklable for process and remote executors).
+    tasks : sequence
+        The tasks (picklable for process and remote executors).
+    executor : object, optional
+        With ``run(fn, tasks)`` as described in the module docstring; default
+        :class:`SerialExecutor`.
+
+    Yields
+    ------
+    object
+        Each task's result, as soon as it and every task before it are done.
+        Closing this generator early cancels the remaining tasks.
+    """
+    tasks = list(tasks)
+    executor = executor if executor is not None else SerialExecutor()
+    waiting = {}
+    next_index = 0
+    results = executor.run(fn, tasks)
+    try:
+        for index, result in results:
+            waiting[index] = result
+            while next_index in waiting:
+                yield waiting.pop(next_index)
+                next_index += 1
+    finally:
+        results.close()
+    if next_index != len(tasks):
+        raise RuntimeError(f"the executor returned {next_index} of {len(tasks)} results")
+
+
+def executor_for(jobs, count):
+    """The local executor for ``--jobs``: serial for one job or one task, else a process pool."""
+    if jobs > 1 and count > 1:
+        return ProcessExecutor(jobs=min(jobs, count))
+    return SerialExecutor()
+
+
+class SerialExecutor:
+    """Run the tasks one after the other in this process."""
+
+    def run(self, fn, tasks):
+        for index, task in enumerate(tasks):
+            yield index, fn(task)
+
+
+class ProcessExecutor:
+    """Run the tasks in a pool of worker processes on this machine.
+
+    Parameters
+    ----------
+    jobs : int
+        Number of worker processes.
+    """
+
+    def __init__(self, jobs):
+        self.jobs = jobs
+
+    def run(self, fn, tasks):
+        import concurrent.futures
+        import multiprocessing
+
+        # fork: workers start at once, without re-importing rotcli (spawn elsewhere)
+        context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+        before = set(multiprocessing.active_children())
+        pool = concurrent.futures.ProcessPoolExecutor(max_workers=self.jobs, mp_context=context,
+                                                      initializer=_worker_started)
+        futures = {}
+        try:
+            futures = {pool.submit(_in_worker, fn, task): index for index, task in enumerate(tasks)}
+            for future in concurrent.futures.as_completed(futures):
+                yield futures[future], future.result()
+            pool.shutdown(wait=True)
+        finally:
+            if any(not future.done() for future in futures):
+                pool.shutdown(wait=False, cancel_futures=True)
+                _stop(set(multiprocessing.active_children()) - before)
+            pool.shutdown(wait=True)
+
+
+# --------------------------------------------------------------------------- inside a worker process
+
+_running = False  # a task is running in this worker (its temporaries need the unwinding)
+
+
+def _worker_started():
+    import signal
+
+    from rotcli.interrupt import SIGNALS
+
+    for number in SIGNALS:
+        signal.signal(number, _worker_signal)
+
+
+def _worker_signal(signum, frame):
+    import signal
+
+    from rotcli.interrupt import SIGNALS, Interrupted
+
+    for number in SIGNALS:
+        signal.signal(number, signal.SIG_IGN)
+    if not _running:
+        os._exit(128 + signum)
+    raise Interrupted(signum)
+
+
+def _in_worker(fn, task):
+    """Run one task in a worker; after a termination signal, clean up and end the process."""
+    global _running
+    from rotcli.atomic import remove_temporaries
+    from rotcli.interrupt import Interrupted
+
+    _running = True
+    try:
+        return fn(task)
+    except Interrupted as exc:
+        remove_temporaries()
+        os._exit(exc.exit_code)
+    finally:
+        _running = False
+
+
+def _stop(processes):
+    """SIGTERM the workers (they remove their temporaries and exit), then wait; SIGKILL stragglers."""
+    import time
+
+    for process in processes:
+        process.terminate()
+    deadline = time.monotonic() + STOP_GRACE
+    for process in processes:
+        process.join(max(0.0, deadline - time.monotonic()))
+        if process.is_alive():
+            process.kill()
+            process.join()
