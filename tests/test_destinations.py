@@ -84,11 +84,34 @@ def test_read_only_folder_is_exit_4(tmp_path):
         folder.chmod(0o700)
 
 
-def test_output_that_is_a_folder_is_exit_4_and_leaves_no_temporary(tmp_path):
-    (tmp_path / "o.stl").mkdir()
-    (tmp_path / "o.stl" / "keep").write_bytes(OLD)
-    assert_error(run("apply", SAMPLES / "bracket.stl", "-r", "x:90", "-o", tmp_path / "o.stl"), 4)
-    assert (tmp_path / "o.stl" / "keep").read_bytes() == OLD
+@pytest.mark.parametrize("name", ["o.stl", "o.dirout", "o.dirout/"])
+def test_output_that_is_a_folder_is_a_usage_error_suggesting_out_dir(tmp_path, name):
+    """``-o existing_folder`` is a usage error (exit 2) that says so and suggests --out-dir (issue 11 item 8)."""
+    folder = tmp_path / name.rstrip("/")
+    folder.mkdir()
+    (folder / "keep").write_bytes(OLD)
+    dest = str(tmp_path / name.rstrip("/")) + ("/" if name.endswith("/") else "")
+    result = run("apply", SAMPLES / "bracket.stl", "-r", "x:90", "-o", dest)
+    assert_error(result, 2)
+    assert "is a folder" in result.stderr and f"--out-dir {dest}" in result.stderr
+    assert "unsupported format" not in result.stderr
+    assert [p.name for p in folder.iterdir()] == ["keep"] and (folder / "keep").read_bytes() == OLD
+    assert temporaries(tmp_path) == []
+
+
+def test_output_in_a_missing_folder_named_with_a_slash_is_a_usage_error(tmp_path):
+    result = run("apply", SAMPLES / "bracket.stl", "-r", "x:90", "-o", f"{tmp_path / 'new'}/")
+    assert_error(result, 2)
+    assert "--out-dir" in result.stderr
+    assert not (tmp_path / "new").exists()
+
+
+def test_output_replacing_a_folder_at_write_time_is_exit_4_and_leaves_no_temporary(tmp_path):
+    """A folder in the way of a companion (decided at write time, not planning): exit 4, nothing left behind."""
+    out = tmp_path / "out"
+    (out / "bracket.mtl").mkdir(parents=True)
+    assert_error(run("apply", SAMPLES / "bracket.obj", "-r", "x:90", "-o", out / "bracket.obj"), 4)
+    assert [p.name for p in out.iterdir()] == ["bracket.mtl"]
     assert temporaries(tmp_path) == []
 
 

@@ -84,6 +84,8 @@ def plan_outputs(inputs, *, output=None, out_dir=None, in_place=False, input_for
         raise UsageError("'-' (standard input) must be the only input")
     if output is not None and len(inputs) > 1:
         raise UsageError(f"-o names one output but there are {len(inputs)} inputs; use --out-dir DIR")
+    if output not in (None, "-") and (os.path.isdir(output) or output.endswith(("/", os.sep))):
+        raise UsageError(f"-o {output}: is a folder, not an output file; to write into it, use --out-dir {output}")
     if in_place and "-" in inputs:
         raise UsageError("--in-place needs a file input, not '-'")
     if out_dir is not None and "-" in inputs:
