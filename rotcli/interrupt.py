@@ -49,12 +49,12 @@ class Interrupted(BaseException):
 
 def _raise_once(signum, frame):
     for other in SIGNALS:  # from here on, clean-up runs to its end
-        signal.signal(other, _ignore)
+        signal.signal(other, ignore)
     raise Interrupted(signum)
 
 
-def _ignore(signum, frame):
-    pass
+def ignore(signum, frame):
+    """A handler that does nothing (unlike ``SIG_IGN``, safe for a signal that is already pending)."""
 
 
 @contextlib.contextmanager

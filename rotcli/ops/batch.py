@@ -181,10 +181,11 @@ def _worker_started():
 def _worker_signal(signum, frame):
     import signal
 
-    from rotcli.interrupt import SIGNALS, Interrupted
+    from rotcli.interrupt import SIGNALS, Interrupted, ignore
 
     for number in SIGNALS:
-        signal.signal(number, signal.SIG_IGN)
+        # a Python no-op, not SIG_IGN: a signal already pending would make Python print a traceback
+        signal.signal(number, ignore)
     if not _running:
         os._exit(128 + signum)
     raise Interrupted(signum)
