@@ -1,0 +1,87 @@
+"""The batch runner (rotcli.ops.batch): input order whatever the executor, cancellation, captured errors.
+
+These are the contract other executors (render's batch, the Dask executor)
+rely on, tested with real worker processes.
+"""
+
+import multiprocessing
+import os
+import pickle
+import time
+import warnings
+
+import pytest
+
+from rotcli.errors import CheckFailed, InputError, RotcliWarning
+from rotcli.ops import batch
+
+
+def _slow_square(task):
+    """Later tasks finish first, so completion order is the reverse of input order."""
+    index, count = task
+    time.sleep(0.05 * (count - index))
+    return index * index
+
+
+def _mark(task):
+    folder, index = task
+    open(os.path.join(folder, f"{index}.started"), "w").close()
+    time.sleep(0.3)
+    return index
+
+
+def _fails_on_odd(task):
+    if task % 2:
+        warnings.warn(f"task {task} is odd", RotcliWarning)
+        raise InputError(f"task {task}: odd")
+    return task
+
+
+class ReversedExecutor:
+    """A test executor that reports every result in reverse input order."""
+
+    def run(self, fn, tasks):
+        results = [(index, fn(task)) for index, task in enumerate(tasks)]
+        yield from reversed(results)
+
+
+@pytest.mark.parametrize("executor", [batch.SerialExecutor(), ReversedExecutor(), batch.ProcessExecutor(jobs=3)],
+                         ids=["serial", "reversed", "processes"])
+def test_results_come_in_input_order(executor):
+    tasks = [(i, 6) for i in range(6)]
+    assert list(batch.run_batch(_slow_square, tasks, executor=executor)) == [i * i for i in range(6)]
+
+
+def test_executor_for_picks_serial_for_one_job_or_one_task():
+    assert isinstance(batch.executor_for(1, 10), batch.SerialExecutor)
+    assert isinstance(batch.executor_for(4, 1), batch.SerialExecutor)
+    pool = batch.executor_for(8, 3)
+    assert isinstance(pool, batch.ProcessExecutor) and pool.jobs == 3
+
+
+def test_closing_the_batch_cancels_pending_tasks_and_stops_the_workers(tmp_path):
+    tasks = [(str(tmp_path), i) for i in range(20)]
+    results = batch.run_batch(_mark, tasks, executor=batch.ProcessExecutor(jobs=2))
+    assert next(results) == 0
+    results.close()
+    started = len(list(tmp_path.glob("*.started")))
+    assert started < 8, started  # two workers, a few tasks each at most, never all twenty
+    assert multiprocessing.active_children() == []
+    time.sleep(0.5)
+    assert len(list(tmp_path.glob("*.started"))) == started  # nothing runs after close
+
+
+def test_capture_turns_library_errors_and_warnings_into_a_picklable_outcome():
+    results = list(batch.run_batch(lambda t: batch.capture(_fails_on_odd, t), [0, 1, 2]))
+    assert [r.value for r in results] == [0, None, 2]
+    assert [type(r.error) for r in results] == [type(None), InputError, type(None)]
+    assert results[1].warnings == ["task 1 is odd"]
+    error = CheckFailed("out.stl: check failed: positions: off")
+    error.report = {"passed": False}
+    outcome = pickle.loads(pickle.dumps(batch.Outcome(value=("record", None), error=error)))
+    assert str(outcome.error) == str(error) and outcome.error.report == {"passed": False}
+
+
+def test_a_bug_in_a_task_propagates():
+    with pytest.raises(ZeroDivisionError):
+        list(batch.run_batch(lambda t: batch.capture(lambda: 1 / t), [1, 0]))
