@@ -150,7 +150,7 @@ def apply_task(task):
 
     job, matrix, options = task
     outcome = capture(apply_file, job, matrix, **options)
-    if isinstance(outcome.error, CheckFailed):
+    if isinstance(outcome.error, CheckFailed) and hasattr(outcome.error, "record"):
         outcome.value = (outcome.error.record, None)
     return outcome
 
