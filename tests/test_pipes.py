@@ -24,6 +24,7 @@ from conftest import REPO, SAMPLES, corpus_path, run
 ENV = dict(os.environ, PYTHONPATH=str(REPO))
 ROTCLI = [sys.executable, "-m", "rotcli"]
 BIG_STL = "stl/1002_tray_bottom.STL"  # 1.3 MB: far more than a pipe holds
+GOLDEN = REPO / "tests" / "golden" / "bracket_y90_iso.png"
 
 
 def _stdout_commands():
@@ -49,6 +50,8 @@ def _stdout_commands():
         ("info", ["info", stl]),
         ("info-json", ["info", obj, "--json"]),
         ("help", ["apply", "--help"]),
+        ("version", ["--version"]),
+        ("compare-json", ["compare", GOLDEN, GOLDEN, "--json"]),
     ]
 
 
