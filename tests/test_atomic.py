@@ -105,3 +105,44 @@ def test_apply_fsync_flushes_every_file_it_writes(tmp_path, monkeypatch, name):
     assert result.code == 0, result.stderr
     written = json.loads(result.stdout_bytes)["written"]
     assert len(calls) == len(written) >= 1
+
+
+# --------------------------------------------------------------------------- Staged: one output and its companions
+
+
+def test_staged_commit_places_everything_and_drops_the_backups(tmp_path):
+    (tmp_path / "old.bin").write_bytes(b"old bin")
+    with atomic.Staged() as stage:
+        stage.write(tmp_path / "old.bin", b"new bin")
+        stage.write(tmp_path / "sub" / "main.gltf", [b"new ", b"main"])
+        stage.place(tmp_path / "old.bin")
+        assert (tmp_path / "old.bin").read_bytes() == b"new bin"
+        assert not (tmp_path / "sub" / "main.gltf").exists()  # pending until the commit
+        assert stage.temporary(tmp_path / "sub" / "main.gltf").endswith(".tmp")
+    assert (tmp_path / "sub" / "main.gltf").read_bytes() == b"new main"
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["main.gltf", "old.bin", "sub"]
+
+
+def test_staged_rollback_restores_old_bytes_and_removes_new_files_and_folders(tmp_path):
+    (tmp_path / "old.bin").write_bytes(b"old bin")
+    (tmp_path / "old.bin").chmod(0o640)
+    with pytest.raises(RuntimeError):
+        with atomic.Staged() as stage:
+            stage.write(tmp_path / "old.bin", b"new bin")
+            stage.copy(tmp_path / "old.bin", tmp_path / "a" / "b" / "copy.bin")
+            stage.write(tmp_path / "a" / "main.obj", b"main")
+            stage.place(tmp_path / "old.bin")
+            stage.place(tmp_path / "a" / "b" / "copy.bin")
+            raise RuntimeError("the check failed")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.bin"]
+    assert (tmp_path / "old.bin").read_bytes() == b"old bin"
+    assert (tmp_path / "old.bin").stat().st_mode & 0o777 == 0o640  # the old file itself, not a copy
+    assert atomic._LIVE == set()
+
+
+def test_remove_temporaries_clears_what_an_interrupted_write_left(tmp_path):
+    handle = atomic.open_atomic(tmp_path / "out.bin").__enter__()
+    handle.write(b"partial")
+    assert leftovers(tmp_path) and atomic.remove_temporaries()
+    assert leftovers(tmp_path) == [] and atomic._LIVE == set()
+    handle.close()
