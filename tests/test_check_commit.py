@@ -45,6 +45,25 @@ if _damage == "obj":
         return rotated
 
     _obj.rotate = rotate
+
+    class _MoveFirstVertex:
+        def __init__(self, out):
+            self.out, self.done = out, False
+
+        def write(self, data):
+            if not self.done:
+                data, self.done = re.subn(rb"(?m)^v [^\\r\\n]*", b"v 12345 0 0", bytes(data), count=1)
+            return self.out.write(data)
+
+        def __getattr__(self, name):
+            return getattr(self.out, name)
+
+    _write = _obj.ObjStream.write_rotated
+
+    def write_rotated(self, out, matrix):
+        return _write(self, _MoveFirstVertex(out) if out is not None else None, matrix)
+
+    _obj.ObjStream.write_rotated = write_rotated
 elif _damage == "stl-stream":
     import rotcli.formats.stl as _stl
 
@@ -144,9 +163,10 @@ def test_failed_check_of_a_streamed_stl_keeps_the_old_bytes(tmp_path, damaged_en
     assert _tree(out) == {"o.stl": OLD}
 
 
-@pytest.mark.parametrize("limit", [100, 1000], ids=["second-companion", "main-file"])
-def test_full_disk_while_writing_companions_leaves_the_folder_as_it_was(tmp_path, limit):
-    """RLIMIT_FSIZE stops the 114-byte texture (after the 77-byte .mtl) or the 2.3 KB OBJ itself."""
+@pytest.mark.parametrize("name, limit", [("bracket.obj", 100), ("bracket.gltf", 2000)],
+                         ids=["streamed-obj", "gltf-after-its-companions"])
+def test_full_disk_while_writing_companions_leaves_the_folder_as_it_was(tmp_path, name, limit):
+    """RLIMIT_FSIZE stops the 2.3 KB OBJ, or the 2.2 KB glTF after its 1.9 KB .bin and its texture were written."""
     out = tmp_path / "out"
     out.mkdir()
     (out / "keep.txt").write_bytes(OLD)
@@ -154,9 +174,9 @@ def test_full_disk_while_writing_companions_leaves_the_folder_as_it_was(tmp_path
     def set_limit():
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
-    result = subprocess.run([ROTCLI, "apply", str(SAMPLES / "bracket.obj"), "-r", "x:90", "-o",
-                             str(out / "sub" / "bracket.obj")], capture_output=True, text=True,
-                            env=dict(os.environ, PYTHONPATH=str(REPO)), preexec_fn=set_limit)
+    result = subprocess.run([ROTCLI, "apply", str(SAMPLES / name), "-r", "x:90", "-o", str(out / "sub" / name)],
+                            capture_output=True, text=True, env=dict(os.environ, PYTHONPATH=str(REPO)),
+                            preexec_fn=set_limit)
     assert result.returncode == 4, result.stderr
     assert result.stderr.startswith("rotcli: error: cannot write ") and "File too large" in result.stderr
     assert _tree(out) == {"keep.txt": OLD}
