@@ -12,7 +12,7 @@ from rotcli.ops.info import COUNT_KEYS, file_info
 from rotcli.ops.pivot import pivot_point
 
 MESH_KEYS = {"name", "node", "vertices", "faces", "closed", "volume", "signed_volume", "area", "genus",
-             "components", "status"}
+             "components", "status", "topology"}
 
 
 def binary_stl(corners, header=b"", tail=b""):
@@ -177,9 +177,10 @@ def test_text_output_is_aligned_and_has_mesh_rows():
     assert len(value_columns) == 1  # keys of different lengths, values in one column
     assert head[keys.index("format")].endswith("stl (binary)")
     table = lines[lines.index("") + 1:]
-    assert table[0].split() == ["#", "name", "vertices", "faces", "closed", "volume", "area", "genus", "status"]
+    assert table[0].split() == ["#", "name", "vertices", "faces", "closed", "volume", "area", "genus", "status",
+                                "topology"]
     cells = table[1].split()
-    assert cells[0] == "0" and cells[-5:] == ["yes", "25.09238753", "56.518395", "0", "NoError"]
+    assert cells[0] == "0" and cells[-6:] == ["yes", "25.09238753", "56.518395", "0", "NoError", "manifold3d"]
     for header, value in (("volume", "25.09238753"), ("faces", "416")):  # numbers right-aligned
         assert table[0].index(header) + len(header) == table[1].index(value) + len(value)
     assert cells[1] == "-"  # a binary STL's solid has no name

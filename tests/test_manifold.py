@@ -5,6 +5,7 @@ import pytest
 
 from conftest import corpus_path
 from rotcli.ops import meshes
+from rotcli.ops import manifold, topology
 from rotcli.ops.manifold import analyse, count_components, surface_measures
 
 
@@ -45,6 +46,7 @@ def test_box_1x2x3_is_closed_with_volume_6_area_22_genus_0():
     assert result == {
         "closed": True, "volume": pytest.approx(6.0), "signed_volume": pytest.approx(6.0),
         "area": pytest.approx(22.0), "genus": 0, "status": "NoError", "components": 1,
+        "topology": "manifold3d",
     }
 
 
@@ -138,3 +140,139 @@ def test_closed_corpus_meshes(relative, genus):
 def test_inconsistently_wound_corpus_stl_is_refused():
     loaded = meshes.load(corpus_path("stl/multibody.stl"))
     assert [analyse(m.vertices, m.faces)["status"] for m in loaded.meshes] == ["NotManifold", "NotManifold"]
+
+
+# The edge-list path (meshes too big for manifold3d) must say what manifold3d says.
+
+def _open_box():
+    vertices, faces = box()
+    return vertices, faces[:-2]
+
+
+def _two_boxes():
+    v1, f1 = box()
+    v2, f2 = box((1.0, 1.0, 1.0), offset=(5.0, 0.0, 0.0))
+    return np.concatenate([v1, v2]), np.concatenate([f1, f2 + len(v1)])
+
+
+def _flipped_face():
+    vertices, faces = box()
+    faces = faces.copy()
+    faces[4] = faces[4][::-1]
+    return vertices, faces
+
+
+def _inside_out():
+    vertices, faces = box()
+    return vertices, faces[:, ::-1]
+
+
+def _soup():
+    vertices, faces = box()
+    soup = vertices[faces].reshape(-1, 3)
+    return soup, np.arange(len(soup)).reshape(-1, 3)
+
+
+def _with_degenerate_face():
+    vertices, faces = box()
+    return vertices, np.concatenate([faces, [[0, 0, 1]]])
+
+
+def _duplicated_face():
+    vertices, faces = box()
+    return vertices, np.concatenate([faces, faces[:1]])
+
+
+def _pinched_tetrahedra():
+    # Two tetrahedra touching at one vertex: an edge-manifold that manifold3d accepts.
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1], [0, 0, 2]], dtype=float)
+    f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3], [3, 5, 4], [3, 4, 6], [3, 6, 5], [4, 5, 6]])
+    return v, f
+
+
+def _non_finite():
+    vertices, faces = box()
+    vertices = vertices.copy()
+    vertices[0, 0] = np.inf
+    return vertices, faces
+
+
+MESHES = {
+    "box": box, "torus": torus, "open box": _open_box, "two boxes": _two_boxes, "flipped face": _flipped_face,
+    "inside out": _inside_out, "soup": _soup, "degenerate face": _with_degenerate_face,
+    "duplicated face": _duplicated_face, "pinched": _pinched_tetrahedra, "non-finite": _non_finite,
+}
+
+
+def _same_answer(vertices, faces):
+    by_manifold = analyse(vertices, faces, path="manifold3d")
+    by_edges = analyse(vertices, faces, path="edges")
+    assert by_manifold.pop("topology") == "manifold3d" and by_edges.pop("topology") == "edges"
+    assert by_edges["closed"] == by_manifold["closed"]
+    assert by_edges["status"] == by_manifold["status"]
+    assert by_edges["genus"] == by_manifold["genus"]
+    assert by_edges["components"] == by_manifold["components"]
+    assert by_edges["signed_volume"] == pytest.approx(by_manifold["signed_volume"], nan_ok=True)
+    if by_manifold["volume"] is None:
+        assert by_edges["volume"] is None
+    else:  # manifold3d measures the float32 copy it was given; numpy the float64 positions
+        assert by_edges["volume"] == pytest.approx(by_manifold["volume"], rel=1e-6)
+    assert by_edges["area"] == pytest.approx(by_manifold["area"], rel=1e-6, nan_ok=True)
+    return by_edges
+
+
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
+@pytest.mark.parametrize("name", MESHES)
+def test_edge_path_agrees_with_manifold3d(name):
+    vertices, faces = MESHES[name]()
+    _same_answer(vertices, faces)
+
+
+@pytest.mark.parametrize("relative", ["stl/cylinder.stl", "stl/round.stl", "obj/quadknot.obj", "stl/multibody.stl",
+                                      "obj/cube.obj"])
+def test_edge_path_agrees_with_manifold3d_on_corpus_files(relative):
+    for mesh in meshes.load(corpus_path(relative)).meshes:
+        _same_answer(mesh.vertices, mesh.faces)
+
+
+def test_edge_path_on_known_answers():
+    assert _same_answer(*torus())["genus"] == 1
+    two = _same_answer(*_two_boxes())
+    assert two["closed"] and two["components"] == 2 and two["genus"] == 0
+    assert _same_answer(*_open_box())["status"] == "NotManifold"
+
+
+def test_edge_list_built_in_pieces_sees_twins_across_pieces(monkeypatch):
+    # Pieces of 5 faces: most half-edges find their twin in another piece.
+    monkeypatch.setattr(topology, "PIECE_FACES", 5)
+    vertices, faces = torus(rings=6, sides=5)
+    assert topology.is_closed(faces, len(vertices))
+    assert not topology.is_closed(faces[:-1], len(vertices))
+    faces = faces.copy()
+    faces[7] = faces[7][::-1]
+    assert not topology.is_closed(faces, len(vertices))
+
+
+def test_edge_list_refuses_a_half_edge_used_twice_even_when_counts_balance():
+    # Every half-edge has a twin key, but 0->1 occurs twice and so does its twin: not a 2-manifold.
+    # (manifold3d collapses the folded pair first and accepts this; topology.py's docstring says so.)
+    vertices, faces = box()
+    doubled = np.concatenate([faces, faces[:1], faces[:1, ::-1]])
+    assert not topology.is_closed(doubled, len(vertices))
+
+
+def test_the_face_count_picks_the_path(monkeypatch):
+    vertices, faces = box()
+    monkeypatch.setenv("ROTCLI_MANIFOLD_MAX_FACES", "12")
+    assert analyse(vertices, faces)["topology"] == "manifold3d"
+    monkeypatch.setenv("ROTCLI_MANIFOLD_MAX_FACES", "11")
+    assert analyse(vertices, faces)["topology"] == "edges"
+    monkeypatch.setenv("ROTCLI_MANIFOLD_MAX_FACES", "lots")
+    assert manifold.manifold_face_limit() == manifold.MANIFOLD_MAX_FACES
+
+
+def test_surface_measures_summed_in_pieces_equal_one_piece(monkeypatch):
+    vertices, faces = torus()
+    whole = surface_measures(vertices, faces)
+    monkeypatch.setattr(manifold, "PIECE_FACES", 100)
+    assert surface_measures(vertices, faces) == pytest.approx(whole, rel=1e-12)

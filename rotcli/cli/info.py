@@ -17,7 +17,9 @@ def command(input_path, fmt, as_json):
     (vertices, faces, meshes, nodes, materials, textures, animations, skins),
     the world-space bounding box, its centre and the centroid (mean of the
     distinct vertex positions), and for every mesh whether it is a closed
-    oriented 2-manifold (manifold3d), its volume, area and genus. STL
+    oriented 2-manifold, its volume, area and genus, and which judged it
+    (topology: manifold3d, or past ROTCLI_MANIFOLD_MAX_FACES faces, default
+    4194304, a sorted edge list that needs a twelfth of the memory). STL
     triangles are welded at coincident corners first. Draco/meshopt glTF is
     counted but not decoded.
 
@@ -67,7 +69,7 @@ def format_text(info):
 
 
 def _table(rows):
-    header = ("#", "name", "vertices", "faces", "closed", "volume", "area", "genus", "status")
+    header = ("#", "name", "vertices", "faces", "closed", "volume", "area", "genus", "status", "topology")
     table = [header]
     for index, row in enumerate(rows):
         closed = "-" if row["closed"] is None else ("yes" if row["closed"] else "no")
@@ -82,6 +84,7 @@ def _table(rows):
                 _number(row["area"]),
                 "-" if row["genus"] is None else str(row["genus"]),
                 row["status"],
+                row["topology"] or "-",
             )
         )
     widths = [max(len(r[i]) for r in table) for i in range(len(header))]

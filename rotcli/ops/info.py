@@ -9,7 +9,8 @@ Schema (every key always present; numbers are float64, non-finite ones become
                 "materials", "textures", "animations", "skins"},
      "bounds": {"min", "max", "center", "centroid"} | None,
      "meshes": [{"name", "node", "vertices", "faces", "closed", "volume",
-                 "signed_volume", "area", "genus", "components", "status"}]}
+                 "signed_volume", "area", "genus", "components", "status",
+                 "topology"}]}
 
 - ``meshes`` has one row per triangle-mesh instance in world space (a glTF
   primitive placed by a node, an OBJ object, an STL solid); ``counts.meshes``
@@ -21,6 +22,11 @@ Schema (every key always present; numbers are float64, non-finite ones become
 - Bounds are world space; ``center`` is the bounding-box centre and
   ``centroid`` the mean of the distinct positions
   (:func:`rotcli.ops.pivot.pivot_point`, the same points ``--pivot`` uses).
+- ``topology`` says how closedness (and so genus and volume) was decided:
+  ``"manifold3d"``, or ``"edges"`` for a mesh past
+  :func:`rotcli.ops.manifold.manifold_face_limit` faces (a sorted half-edge
+  list, :mod:`rotcli.ops.topology`; volume and area then from numpy in
+  float64); ``None`` for compressed geometry.
 - Compressed glTF (Draco, meshopt) is not decoded: counts come from the
   accessors, the rows carry ``status`` ``"compressed (not decoded)"`` and
   ``None`` measures, and ``bounds`` is ``None``.
@@ -112,6 +118,7 @@ def _mesh_row(mesh):
         "genus": result["genus"],
         "components": int(result["components"]),
         "status": result["status"],
+        "topology": result["topology"],
     }
 
 
@@ -135,6 +142,7 @@ def _compressed_rows(loaded):
                     "genus": None,
                     "components": None,
                     "status": COMPRESSED_STATUS,
+                    "topology": None,
                 }
             )
     except (KeyError, IndexError, TypeError, ValueError) as exc:

@@ -7,16 +7,54 @@ coincident vertices are welded first, so a triangle soup (STL) or a mesh split
 along normal/UV seams (glTF, OBJ) is measured as the surface it draws.
 
 Volume and area are also computed here in float64 with numpy (divergence
-theorem), for meshes manifold3d refuses and for ``apply --check``, whose
-tolerances need numbers computed the same way before and after.
+theorem, summed piece by piece), for meshes manifold3d refuses and for
+``apply --check``, whose tolerances need numbers computed the same way before
+and after.
+
+manifold3d holds the whole mesh in its own structures, about 300 bytes per
+face (a 23.6M-face mesh peaked at 7.5 GiB). Past :func:`manifold_face_limit`
+faces the ``edges`` path of :mod:`rotcli.ops.topology` decides closedness
+instead, from a sorted half-edge list (24 bytes per face); genus and
+components are computed the same way on both paths, and volume and area
+then come from numpy. Results say which path was taken (``topology``).
 """
+
+import os
 
 import numpy as np
 
+from rotcli.ops import topology
 from rotcli.ops.meshes import weld
 
+#: Default largest face count analysed by manifold3d: about 1.2 GiB of its structures
+#: at 300 bytes per face, so that ``apply --check`` (two meshes, one at a time, beside
+#: both files' arrays) stays within 3 GiB. ``ROTCLI_MANIFOLD_MAX_FACES`` overrides it.
+MANIFOLD_MAX_FACES = 4_194_304
+#: The two ways :func:`analyse` decides closedness.
+TOPOLOGY_PATHS = ("manifold3d", "edges")
+#: Faces per piece in :func:`surface_measures` (bounds its float64 temporaries).
+PIECE_FACES = 1 << 20
 
-def analyse(vertices, faces, *, welded=False):
+
+def manifold_face_limit():
+    """The largest face count :func:`analyse` hands to manifold3d.
+
+    ``ROTCLI_MANIFOLD_MAX_FACES`` (a non-negative integer) when set, else
+    :data:`MANIFOLD_MAX_FACES`; a value that is not an integer is ignored.
+    """
+    text = os.environ.get("ROTCLI_MANIFOLD_MAX_FACES", "").strip()
+    try:
+        return max(0, int(text.replace("_", "")))
+    except ValueError:
+        return MANIFOLD_MAX_FACES
+
+
+def topology_path(face_count):
+    """``"manifold3d"`` up to :func:`manifold_face_limit` faces, ``"edges"`` above."""
+    return "manifold3d" if face_count <= manifold_face_limit() else "edges"
+
+
+def analyse(vertices, faces, *, welded=False, path=None):
     """Manifold properties of one triangle mesh.
 
     Parameters
@@ -29,6 +67,9 @@ def analyse(vertices, faces, *, welded=False):
     welded : bool, optional
         The caller has already merged exactly coincident vertices (as
         :func:`rotcli.ops.meshes.load` does for STL); skips that step.
+    path : {"manifold3d", "edges"}, optional
+        How closedness is decided; by default :func:`topology_path` of the
+        face count.
 
     Returns
     -------
@@ -44,21 +85,30 @@ def analyse(vertices, faces, *, welded=False):
         genera, ``components − χ/2`` with ``χ = V − E + F`` (manifold3d's own
         ``genus()`` is ``1 − χ/2``, i.e. −1 for two spheres).
         ``status`` (str): manifold3d's status name (``NoError``,
-        ``NotManifold``, ``NonFiniteVertex``, …).
+        ``NotManifold``, ``NonFiniteVertex``, …); the ``edges`` path says
+        ``NoError``, ``NotManifold`` or ``NonFiniteVertex`` in the same cases.
         ``components`` (int): edge-connected pieces.
+        ``topology`` (str): the path taken, ``manifold3d`` or ``edges``.
     """
-    import manifold3d
-
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
-    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    faces = np.asarray(faces).reshape(-1, 3)
+    if not np.issubdtype(faces.dtype, np.integer):
+        faces = faces.astype(np.int64)
+    path = path or topology_path(len(faces))
+    if path not in TOPOLOGY_PATHS:
+        raise ValueError(f"unknown topology path {path!r}")
     if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
-        return _result(False, None, None, None, None, "VertexOutOfBounds", 0)
+        return _result(False, None, None, None, None, "VertexOutOfBounds", 0, path)
     if not welded:
         vertices, faces = weld(vertices, faces)
     signed_volume, area, _ = surface_measures(vertices, faces)
     components = count_components(faces)
     if len(faces) == 0:
-        return _result(False, None, 0.0, 0.0, None, "NoError", 0)
+        return _result(False, None, 0.0, 0.0, None, "NoError", 0, path)
+    if path == "edges":
+        return _analyse_edges(vertices, faces, signed_volume, area, components)
+    import manifold3d
+
     mesh = manifold3d.Mesh(
         vert_properties=np.ascontiguousarray(vertices, dtype=np.float32),
         tri_verts=np.ascontiguousarray(faces, dtype=np.uint32),
@@ -66,12 +116,27 @@ def analyse(vertices, faces, *, welded=False):
     solid = manifold3d.Manifold(mesh)
     status = solid.status().name
     if status != "NoError" or solid.is_empty():
-        return _result(False, None, signed_volume, area, None, status, components)
-    # manifold3d accepted it, so every edge borders exactly two faces: E = 3F/2.
-    euler = int(np.count_nonzero(_used(faces, len(vertices)))) - len(faces) * 3 // 2 + len(faces)
-    genus = components - euler // 2
+        return _result(False, None, signed_volume, area, None, status, components, path)
     volume, area = float(solid.volume()), float(solid.surface_area())
-    return _result(True, volume, signed_volume, area, int(genus), status, components)
+    del solid, mesh
+    return _result(True, volume, signed_volume, area, _genus(faces, len(vertices), components), status, components,
+                   path)
+
+
+def _analyse_edges(vertices, faces, signed_volume, area, components):
+    if not np.isfinite(vertices).all():
+        return _result(False, None, signed_volume, area, None, "NonFiniteVertex", components, "edges")
+    if not topology.is_closed(faces, len(vertices)):
+        return _result(False, None, signed_volume, area, None, "NotManifold", components, "edges")
+    genus = _genus(faces, len(vertices), components)
+    return _result(True, signed_volume, signed_volume, area, genus, "NoError", components, "edges")
+
+
+def _genus(faces, vertex_count, components):
+    # Closed, so every edge borders exactly two faces: E = 3F/2; χ = V − E + F per
+    # component sums to the whole mesh's, and each component's genus is 1 − χᵢ/2.
+    euler = int(np.count_nonzero(_used(faces, vertex_count))) - len(faces) * 3 // 2 + len(faces)
+    return int(components - euler // 2)
 
 
 def surface_measures(vertices, faces):
@@ -94,15 +159,18 @@ def surface_measures(vertices, faces):
         Sum of the three edge lengths of every face (used to bound how much
         rounding the positions can change the area).
     """
-    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    faces = np.asarray(faces).reshape(-1, 3)
     if len(faces) == 0:
         return 0.0, 0.0, 0.0
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     origin = vertices[_used(faces, len(vertices))].mean(axis=0)
-    p0, p1, p2 = (vertices[faces[:, i]] - origin for i in range(3))
-    signed_volume = float(np.einsum("ij,ij->", p0, np.cross(p1, p2)) / 6.0)
-    area = float(np.linalg.norm(np.cross(p1 - p0, p2 - p0), axis=1).sum() / 2.0)
-    perimeter = float(sum(np.linalg.norm(b - a, axis=1).sum() for a, b in ((p0, p1), (p1, p2), (p2, p0))))
+    signed_volume = area = perimeter = 0.0
+    for start in range(0, len(faces), PIECE_FACES):
+        piece = faces[start : start + PIECE_FACES]
+        p0, p1, p2 = (vertices[piece[:, i]] - origin for i in range(3))
+        signed_volume += float(np.einsum("ij,ij->", p0, np.cross(p1, p2)) / 6.0)
+        area += float(np.linalg.norm(np.cross(p1 - p0, p2 - p0), axis=1).sum() / 2.0)
+        perimeter += float(sum(np.linalg.norm(b - a, axis=1).sum() for a, b in ((p0, p1), (p1, p2), (p2, p0))))
     return signed_volume, area, perimeter
 
 
@@ -117,14 +185,17 @@ def count_components(faces):
     -------
     int
     """
-    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    faces = np.asarray(faces).reshape(-1, 3)
     if len(faces) == 0:
         return 0
     used = _used(faces, int(faces.max()) + 1)
-    local = (np.cumsum(used) - 1)[faces]
+    # int32 where it fits: this runs on the biggest meshes, where the arrays are 2F long.
+    index = np.int32 if len(used) < 2**31 else np.int64
+    local = (np.cumsum(used, dtype=index) - 1)[faces]
     a = local[:, [0, 1]].ravel()
     b = local[:, [1, 2]].ravel()
-    parent = np.arange(int(np.count_nonzero(used)))
+    del local
+    parent = np.arange(int(np.count_nonzero(used)), dtype=index)
     # Hook roots onto smaller roots, then jump pointers to the roots, until every
     # edge joins two vertices with the same root (a few rounds even on large meshes).
     while True:
@@ -147,7 +218,7 @@ def _used(faces, count):
     return used
 
 
-def _result(closed, volume, signed_volume, area, genus, status, components):
+def _result(closed, volume, signed_volume, area, genus, status, components, path):
     return {
         "closed": closed,
         "volume": volume,
@@ -156,4 +227,5 @@ def _result(closed, volume, signed_volume, area, genus, status, components):
         "genus": genus,
         "status": status,
         "components": components,
+        "topology": path,
     }
