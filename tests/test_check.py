@@ -23,6 +23,13 @@ from rotcli.ops.check import TESTS, verify_rotation
 STL_RECORD = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
 
 
+@pytest.fixture(autouse=True, params=["manifold3d", "edges"])
+def topology(request, monkeypatch):
+    """Every test runs twice: closedness by manifold3d, and by the edge list big meshes get."""
+    monkeypatch.setenv("ROTCLI_MANIFOLD_MAX_FACES", "0" if request.param == "edges" else str(2**62))
+    return request.param
+
+
 def rigid(axis=(1.0, 2.0, 3.0), degrees=37.0, pivot=(0.25, -0.5, 1.0)):
     """A 4x4 rotation about ``axis`` through ``pivot``: T(c) R T(-c)."""
     matrix = np.eye(4)
@@ -394,3 +401,25 @@ def test_apply_check_through_the_cli(tmp_path):
     assert result.code == 0, result.stderr
     record = json.loads(result.stdout.splitlines()[0])
     assert record["check"]["passed"] is True and record["check"]["tests"]["volume"] == "pass"
+
+
+def test_the_report_says_how_closedness_was_decided(tmp_path, topology):
+    from conftest import run
+
+    output = tmp_path / "turned.obj"
+    result = run("apply", corpus_path("obj/fandisk.obj"), "-r", "x:90", "-o", output, "--check", "--json")
+    assert result.code == 0, result.stderr
+    (mesh,) = json.loads(result.stdout.splitlines()[0])["check"]["meshes"]
+    assert mesh["topology"] == [topology, topology] and mesh["closed_before"] and mesh["closed_after"]
+
+
+def test_a_torn_mesh_fails_closed_naming_the_judge(tmp_path, topology):
+    from rotcli.ops import check
+
+    source, output = rotate_into(tmp_path, "obj/fandisk.obj", M)
+    # Re-point one corner of one face at another vertex: counts and positions stay, the surface tears.
+    _edit_obj_line(output, b"f", 3, lambda line: b" ".join(line.split()[:3] + [b"1//1"]))
+    failures = {}
+    check._check_meshes(check.mesh_io.load(source), check.mesh_io.load(output), M, failures, set())
+    judge = {"manifold3d": "manifold3d", "edges": "edge list"}[topology]
+    assert failures["closed"].endswith(f"was a closed manifold and is not any more ({judge}: NotManifold)")

@@ -35,7 +35,10 @@ in the order a failure is reported:
     are skipped), and a closed mesh's signed volume keeps its sign (unless
     the volume is within its tolerance of zero).
 ``closed``
-    A mesh that was a closed oriented manifold (manifold3d) still is.
+    A mesh that was a closed oriented manifold still is: manifold3d decides,
+    or past :func:`rotcli.ops.manifold.manifold_face_limit` faces the sorted
+    half-edge list of :mod:`rotcli.ops.topology`; each mesh record's
+    ``topology`` says which, before and after.
 ``volume``
     For closed meshes ``|V_out − V_in| ≤ max(1e-6 |V_in|, √3 · tol · A_in)``;
     the second term is the most that moving every vertex by the position
@@ -71,8 +74,12 @@ RELATIVE = 1e-6
 POSITION_FACTOR = 16.0 * 2.0**-24
 #: Tolerance on world matrices of compressed meshes, relative to their largest entry.
 MATRIX_RELATIVE = 1e-9
+#: Faces compared per piece (bounds the (k, 3, 3) float64 corner temporaries).
+PIECE_FACES = 1 << 20
 
 _FAMILY = {"glb": "gltf"}
+#: How a failed ``closed`` test names the judge (see :mod:`rotcli.ops.manifold`).
+_JUDGE = {"manifold3d": "manifold3d", "edges": "edge list"}
 
 
 def verify_rotation(input_path, output_path, matrix, *, input_format=None, output_format=None):
@@ -99,8 +106,9 @@ def verify_rotation(input_path, output_path, matrix, *, input_format=None, outpu
         ``volume_after`` (sums of the closed meshes' signed volumes),
         ``area_before`` / ``area_after``, ``max_volume_rel_error``,
         ``max_area_rel_error``; and ``meshes``: one record per mesh pair with
-        its own numbers, ``closed_before`` / ``closed_after`` and
-        ``faces_turned``.
+        its own numbers, ``closed_before`` / ``closed_after``, ``topology``
+        (``[before, after]``, each ``"manifold3d"`` or ``"edges"``: how
+        closedness was decided) and ``faces_turned``.
 
     Raises
     ------
@@ -181,14 +189,16 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
     expected = mesh_in.vertices @ rotation.T + matrix[:3, 3]
     scale = max(_magnitude(mesh_in.vertices), _magnitude(mesh_out.vertices), float(np.abs(matrix[:3, 3]).max()))
     tolerance = POSITION_FACTOR * scale
-    want, got = expected[mesh_in.faces], mesh_out.vertices[mesh_out.faces]
     where = "face {}"
     if indexed:
         errors = np.abs(mesh_out.vertices - expected).max(axis=1) if len(expected) else np.zeros(0)
         where = "vertex {}"
+        turned = _in_pieces(_turned_faces, expected, mesh_in.faces, mesh_out.vertices, mesh_out.faces, tolerance)
     elif mode == "corner":
-        errors = _corner_errors(want, got, tolerance)
+        errors = _in_pieces(_corner_errors, expected, mesh_in.faces, mesh_out.vertices, mesh_out.faces, tolerance)
+        turned = _in_pieces(_turned_faces, expected, mesh_in.faces, mesh_out.vertices, mesh_out.faces, tolerance)
     else:
+        want, got = expected[mesh_in.faces], mesh_out.vertices[mesh_out.faces]
         found, unfound = _match_faces(want, got, tolerance), _match_faces(got, want, tolerance)
         if (found < 0).any() or (unfound < 0).any():
             side, face = ("input", np.argmax(found < 0)) if (found < 0).any() else ("output", np.argmax(unfound < 0))
@@ -197,6 +207,9 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
             found = np.where(found < 0, 0, found)
         got = got[found]
         errors = _corner_errors(want, got, tolerance)
+        turned = _turned_faces(want, got, tolerance)
+        del want, got
+    del expected
     worst = int(np.argmax(errors)) if len(errors) else 0
     max_error = float(errors[worst]) if len(errors) else 0.0
     record["max_position_error"] = max_error
@@ -205,7 +218,6 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
         _fail(failures, "positions", f"{label} {where.format(worst)} is {max_error:.3g} from M·input "
               f"(tolerance {tolerance:.3g})")
 
-    turned = _turned_faces(want, got, tolerance)
     record["faces_turned"] = int(len(turned))
     if len(turned):
         _fail(failures, "winding", f"{label} face {int(turned[0])} is turned over ({len(turned)} faces in all)")
@@ -215,12 +227,14 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
     volume_in, area_in, perimeter_in = surface_measures(mesh_in.vertices, mesh_in.faces)
     volume_out, area_out, _ = surface_measures(mesh_out.vertices, mesh_out.faces)
     closed = state_in["closed"]
-    record.update(closed_before=closed, closed_after=state_out["closed"])
+    record.update(closed_before=closed, closed_after=state_out["closed"],
+                  topology=[state_in["topology"], state_out["topology"]])
     if closed:
         applied.update(("closed", "volume"))
     if closed and not state_out["closed"]:
         _fail(failures, "closed",
-              f"{label} was a closed manifold and is not any more (manifold3d: {state_out['status']})")
+              f"{label} was a closed manifold and is not any more ({_JUDGE[state_out['topology']]}: "
+              f"{state_out['status']})")
 
     record["signed_volume_before"] = volume_in if closed else None
     record["signed_volume_after"] = volume_out if closed else None
@@ -248,6 +262,24 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
         _fail(failures, "faces", f"{label} face {face} indexes vertices {mesh_out.faces[face].tolist()}, "
               f"the input {mesh_in.faces[face].tolist()}")
     return record
+
+
+def _in_pieces(test, expected, faces_in, vertices_out, faces_out, tolerance):
+    """``test(want, got, tolerance)`` on the face corners piece by piece, results joined.
+
+    ``want``/``got`` (k, 3, 3) float64 for all faces would take 144 bytes per
+    face; pieces of :data:`PIECE_FACES` keep that bounded on big meshes.
+    """
+    results = []
+    for start in range(0, len(faces_in), PIECE_FACES):
+        piece = slice(start, start + PIECE_FACES)
+        found = test(expected[faces_in[piece]], vertices_out[faces_out[piece]], tolerance)
+        if test is _turned_faces:
+            found = found + start
+        results.append(found)
+    if not results:
+        return test(np.zeros((0, 3, 3)), np.zeros((0, 3, 3)), tolerance)
+    return np.concatenate(results)
 
 
 _CYCLIC = ((1, 2, 0), (2, 0, 1))
