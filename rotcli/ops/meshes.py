@@ -9,6 +9,10 @@ writer bug cannot hide itself by being read back the same wrong way.
   (a glTF mesh primitive placed by a node, an OBJ object), in the graph's
   order, with the node's world transform applied here (never ``force='mesh'``,
   which drops normals, and nothing that makes trimesh recompute normals).
+- Plain OBJ files (``v``/``vn``/``vt``/``f`` lines only, the form big scans
+  take) are read in pieces by :mod:`rotcli.ops.plain_obj`, with the result
+  trimesh would give and a fraction of its memory; every other OBJ goes
+  through trimesh.
 - STL: encoding decided by the size rule (``84 + 50·n == size``, a few
   trailing bytes tolerated, a ``solid`` header does not make a file ASCII);
   binary read with numpy (trimesh reads a binary STL with trailing bytes as
@@ -29,12 +33,14 @@ import struct
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from io import BytesIO
+from pathlib import Path
 
 import numpy as np
 
 from rotcli.errors import InputError
 from rotcli.formats import read_source
 from rotcli.formats.convert import require_finite, validate
+from rotcli.ops import plain_obj
 
 #: glTF extensions whose geometry trimesh cannot decode here.
 COMPRESSION_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression")
@@ -58,9 +64,10 @@ class WorldMesh:
         The scene-graph node placing it (``None`` for STL).
     vertices : ndarray, shape (n, 3), float64
         World-space positions.
-    faces : ndarray, shape (m, 3), int64
+    faces : ndarray, shape (m, 3), int
         Triangles as indices into ``vertices``, counter-clockwise seen from
-        outside (flipped here when the node transform mirrors).
+        outside (flipped here when the node transform mirrors); int64, or
+        int32 from the plain-OBJ reader.
     welded : bool
         Exactly coincident vertices are already merged (STL).
     """
@@ -124,9 +131,23 @@ def load(path, fmt=None):
         Missing, unreadable, malformed or unsupported input; one line naming
         the file.
     """
-    loaded = _load(read_source(path, fmt))
+    loaded = _load_plain_obj(path, fmt) or _load(read_source(path, fmt))
     require_finite(loaded.name, [m.vertices for m in loaded.meshes])
     return loaded
+
+
+def _load_plain_obj(path, fmt):
+    # A plain OBJ (the form big scans take) is read in pieces without trimesh, with the
+    # same result; any other file, or a plain one with a flaw, goes the general way.
+    if not plain_obj.is_candidate(path, fmt):
+        return None
+    found = plain_obj.read_plain_obj(path)
+    if found is None:
+        return None
+    vertices, faces = found
+    name = str(path)
+    label = Path(path).name
+    return LoadedFile(name, "obj", "ascii", [WorldMesh(label, label, vertices, faces)])
 
 
 def _load(source):
@@ -221,11 +242,14 @@ def weld(vertices, faces):
     -------
     vertices : ndarray, shape (k, 3), same dtype
         Distinct positions, ``k <= n``.
-    faces : ndarray, shape (m, 3), int64
-        Faces re-indexed into them.
+    faces : ndarray, shape (m, 3), int
+        Faces re-indexed into them, of the input's integer type (the input
+        array itself when no vertex merges).
     """
     vertices = np.asarray(vertices)
-    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    faces = np.asarray(faces).reshape(-1, 3)
+    if not np.issubdtype(faces.dtype, np.integer):
+        faces = faces.astype(np.int64)
     if len(vertices) == 0:
         return vertices.reshape(0, 3), faces
     # Bit patterns, with -0.0 folded into 0.0 so that equal numbers weld.
@@ -237,10 +261,13 @@ def weld(vertices, faces):
         keys = bits.view(np.dtype((np.void, 24))).ravel()
         _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
         inverse = inverse.ravel()
+    if len(first) == len(bits):
+        # Nothing to merge: every vertex is its own first occurrence, the faces stand.
+        return vertices, faces
     order = np.argsort(first, kind="stable")
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
-    return vertices[first[order]], rank[inverse][faces]
+    return vertices[first[order]], rank[inverse].astype(faces.dtype, copy=False)[faces]
 
 
 def _groups(keys):

@@ -1,0 +1,248 @@
+"""A streamed reader of *plain* OBJ files, for ``info`` and ``apply --check`` on big scans.
+
+trimesh reads an OBJ as one string and several lists of it (a 109 MB file
+peaks near 1 GiB, a 2 GB scan would need tens of GiB). This reader takes the
+file one piece of whole lines at a time and keeps only what the checks use:
+float64 positions (24 bytes per vertex) and int32 triangles (12 bytes per
+face).
+
+It reads only files of the plain form that scanners and exporters write:
+every line is empty, a ``#`` comment, ``s …``, ``v X Y Z`` (exactly three
+finite numbers), ``vn X Y Z``, ``vt`` with the same number (1–3) of numbers
+on every line, or ``f`` with three corners, every ``f`` line written the same
+way (``i``, ``i/j``, ``i//k`` or ``i/j/k``, unsigned indices within range)
+and each vertex always paired with the same ``vt``/``vn`` index. On such a
+file it gives exactly what :func:`rotcli.ops.meshes.load` gets from trimesh:
+one mesh named after the file, the referenced vertices in file order and the
+faces in file order re-indexed into them (trimesh splits a vertex only when
+it is paired with different ``vt``/``vn`` indices, which plain files rule
+out). Anything else (objects, groups, materials, other keywords, leading
+blanks, a byte-order mark, quads, relative indices, w or colour columns,
+anything malformed) makes it return ``None``, and the caller reads the file
+the general way, with its exact errors: plain input is never judged here.
+"""
+
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+#: Bytes read per piece (whole lines; a longer line is read whole).
+PIECE_BYTES = 1 << 24
+
+_SPACE, _TAB, _CR, _LF = b" \t\r\n"
+_SLASH, _ZERO, _NINE = ord("/"), ord("0"), ord("9")
+_V, _F, _S, _HASH, _N, _T = (ord(c) for c in "vfs#nt")
+_KIND_OTHER, _KIND_BLANK, _KIND_V, _KIND_VN, _KIND_VT, _KIND_F = range(6)
+
+
+class _NotPlain(Exception):
+    """The file is not of the plain form; read it the general way."""
+
+
+def read_plain_obj(path):
+    """Positions and triangles of a plain OBJ file, read in pieces, or ``None``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A regular file.
+
+    Returns
+    -------
+    tuple (vertices, faces) or None
+        ``vertices`` ndarray (n, 3) float64, the referenced ``v`` positions in
+        file order; ``faces`` ndarray (m, 3) int32 (int64 past 2³¹ vertices),
+        zero-based, in file order. ``None`` when the file is not plain (see
+        the module docstring) or cannot be opened: the caller's general
+        reader then reports what is wrong.
+    """
+    try:
+        with open(path, "rb") as handle:
+            reader = _Reader()
+            carry = b""
+            while True:
+                block = handle.read(PIECE_BYTES)
+                if not block:
+                    break
+                data = carry + block
+                cut = data.rfind(b"\n") + 1
+                if cut == 0:
+                    carry = data
+                    continue
+                carry = data[cut:]
+                reader.piece(data[:cut])
+            if carry:
+                reader.piece(carry + b"\n")
+            return reader.finish()
+    except (_NotPlain, OSError):
+        return None
+
+
+class _Reader:
+    def __init__(self):
+        self.vertices = []  # float64 (k, 3) pieces
+        self.faces = []  # int64 (k, 3) pieces, zero-based
+        self.face_form = None  # signature of the first f line
+        self.vt_width = None
+        self.pairs = None  # per ref column after the first: vertex -> its vt/vn index (-1 unset)
+
+    def piece(self, data):
+        buf = np.frombuffer(data, dtype=np.uint8)
+        ends = np.flatnonzero(buf == _LF)
+        starts = np.concatenate([[0], ends[:-1] + 1])
+        kinds = _line_kinds(buf, starts, ends)
+        if (kinds == _KIND_OTHER).any():
+            raise _NotPlain
+        # One token count per line: a token starts where a non-blank follows a blank.
+        blank = (buf == _SPACE) | (buf == _TAB) | (buf == _CR) | (buf == _LF)
+        token_start = ~blank
+        token_start[1:] &= blank[:-1]
+        running = np.cumsum(token_start, dtype=np.int32)
+        tokens = running[ends] - running[starts] + token_start[starts]
+        lengths = ends - starts + 1
+        per_byte = np.repeat(kinds, lengths)
+        for kind, width, name in ((_KIND_V, 3, "v"), (_KIND_VN, 3, "vn")):
+            lines = kinds == kind
+            if lines.any():
+                if not (tokens[lines] == width + 1).all():
+                    raise _NotPlain
+                values = _numbers(buf, per_byte == kind, starts[lines], len(name), np.float64, width)
+                if kind == _KIND_V:
+                    if not np.isfinite(values).all():
+                        raise _NotPlain
+                    self.vertices.append(values)
+        lines = kinds == _KIND_VT
+        if lines.any():
+            widths = tokens[lines] - 1
+            if self.vt_width is None:
+                self.vt_width = int(widths[0])
+            if not (1 <= self.vt_width <= 3 and (widths == self.vt_width).all()):
+                raise _NotPlain
+            _numbers(buf, per_byte == _KIND_VT, starts[lines], 2, np.float64, self.vt_width)
+        lines = kinds == _KIND_F
+        if lines.any():
+            self._faces(buf, per_byte == _KIND_F, starts[lines], tokens[lines])
+
+    def _faces(self, buf, mask, starts, tokens):
+        if not (tokens == 4).all():
+            raise _NotPlain
+        text = buf[mask]
+        # The shape of each line with digit runs squeezed to one '0': all lines must match.
+        digit = (text >= _ZERO) & (text <= _NINE)
+        allowed = digit | (text == _SLASH) | (text == _SPACE) | (text == _CR) | (text == _LF) | (text == _F)
+        if not allowed.all():
+            raise _NotPlain  # signs (relative indices), tabs, comments, …
+        keep = np.ones(len(text), dtype=bool)
+        keep[1:] = ~(digit[1:] & digit[:-1])
+        shape = np.where(digit, _ZERO, text)[keep]
+        if self.face_form is None:
+            self.face_form = bytes(shape[: int(np.flatnonzero(shape == _LF)[0]) + 1])
+            refs = len(self.face_form.split(b" ", 1)[1].split(b" ")[0].replace(b"//", b"/").split(b"/"))
+            if self.face_form.count(b" ") != 3 or not self.face_form.startswith(b"f "):
+                raise _NotPlain
+            self.refs = refs
+        form = np.frombuffer(self.face_form, dtype=np.uint8)
+        if len(shape) != len(starts) * len(form) or not (shape.reshape(-1, len(form)) == form).all():
+            raise _NotPlain
+        cleaned = np.where((text == _SLASH) | (text == _F), _SPACE, text).astype(np.uint8)
+        numbers = _parse(cleaned.tobytes(), np.int64)
+        if len(numbers) != len(starts) * 3 * self.refs:
+            raise _NotPlain
+        corners = numbers.reshape(-1, 3, self.refs)
+        if (corners < 1).any():
+            raise _NotPlain
+        vertex = corners[:, :, 0] - 1
+        self.faces.append(vertex.astype(np.int32) if vertex.max() < 2**31 else vertex)
+        if self.refs > 1:
+            self._pair(vertex.ravel(), corners[:, :, 1:].reshape(-1, self.refs - 1) - 1)
+
+    def _pair(self, vertex, others):
+        # trimesh splits a vertex used with two different vt/vn indices: not plain.
+        size = int(vertex.max()) + 1
+        if self.pairs is None:
+            self.pairs = [np.full(0, -1, dtype=np.int64) for _ in range(others.shape[1])]
+        for column, table in enumerate(self.pairs):
+            if len(table) < size:
+                grown = np.full(max(size, 2 * len(table)), -1, dtype=np.int64)
+                grown[: len(table)] = table
+                table = self.pairs[column] = grown
+            other = others[:, column]
+            unset = table[vertex] < 0
+            table[vertex[unset]] = other[unset]
+            if not (table[vertex] == other).all():
+                raise _NotPlain
+
+    def finish(self):
+        if not self.faces or not self.vertices:
+            raise _NotPlain
+        vertices = np.concatenate(self.vertices) if len(self.vertices) > 1 else self.vertices[0]
+        self.vertices = None
+        count = len(vertices)
+        index = np.int32 if count < 2**31 else np.int64
+        faces = np.empty((sum(len(f) for f in self.faces), 3), dtype=index)
+        self.pairs = None
+        at = 0
+        while self.faces:
+            piece = self.faces.pop(0)
+            if piece.max() >= count:
+                raise _NotPlain
+            faces[at : at + len(piece)] = piece
+            at += len(piece)
+        self.faces = None
+        used = np.zeros(count, dtype=bool)
+        used[faces.ravel()] = True
+        if not used.all():
+            # trimesh keeps only referenced vertices, in file order.
+            remap = (np.cumsum(used, dtype=index) - 1)
+            faces = remap[faces]
+            vertices = vertices[used]
+        return vertices, faces
+
+
+def _line_kinds(buf, starts, ends):
+    """One kind per line from its first bytes (``_KIND_*``)."""
+    size = len(buf)
+    first = buf[starts]
+    second = buf[np.minimum(starts + 1, size - 1)]
+    third = buf[np.minimum(starts + 2, size - 1)]
+    empty = ends == starts
+    kinds = np.full(len(starts), _KIND_OTHER, dtype=np.uint8)
+    gap = (second == _SPACE) & ~empty
+    kinds[(first == _V) & gap] = _KIND_V
+    kinds[(first == _F) & gap] = _KIND_F
+    kinds[((first == _S) & gap) | (first == _HASH) | empty | ((first == _CR) & (ends == starts + 1))] = _KIND_BLANK
+    kinds[(first == _V) & (second == _N) & (third == _SPACE)] = _KIND_VN
+    kinds[(first == _V) & (second == _T) & (third == _SPACE)] = _KIND_VT
+    return kinds
+
+
+def _numbers(buf, mask, starts, keyword, dtype, width):
+    """The numbers of the selected lines, keyword blanked out; raise unless ``width`` per line."""
+    work = buf.copy()
+    for offset in range(keyword):
+        work[starts + offset] = _SPACE
+    values = _parse(work[mask].tobytes(), dtype)
+    if len(values) != len(starts) * width:
+        raise _NotPlain
+    return values.reshape(-1, width)
+
+
+def _parse(text, dtype):
+    # Text mode of fromstring: whitespace-separated numbers. On malformed text numpy 1 warns
+    # and stops early (the caller sees the short count), numpy 2 raises.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            return np.fromstring(text, dtype=dtype, sep=" ")
+        except ValueError:  # numpy 2 raises where numpy 1 warned
+            raise _NotPlain from None
+
+
+def is_candidate(path, fmt=None):
+    """Whether ``path`` names a regular OBJ file this reader may try (not stdin)."""
+    if str(path) == "-":
+        return False
+    name = fmt if fmt is not None else Path(path).name
+    return str(name).lower().rsplit(".", 1)[-1] == "obj" and os.path.isfile(path)

@@ -1,0 +1,160 @@
+"""The streamed plain-OBJ reader gives what trimesh gives, and declines everything else."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import corpus_path
+from rotcli.errors import InputError
+from rotcli.formats import read_source
+from rotcli.ops import meshes, plain_obj
+from test_manifold import torus
+
+
+def general(path):
+    """The meshes of the general (trimesh) path, bypassing the plain reader."""
+    loaded = meshes._load(read_source(path))
+    return loaded.meshes
+
+
+def write_obj(path, vertices, faces, form="{v}", newline="\n", extra=(), normals=True, texcoords=2):
+    """An OBJ with ``v`` (and ``vn``/``vt``) lines and faces written with ``form`` per corner."""
+    lines = list(extra)
+    lines += [f"v {x!r} {y!r} {z!r}" for x, y, z in vertices.tolist()]
+    if normals:
+        units = vertices / np.linalg.norm(vertices, axis=1, keepdims=True)
+        lines += [f"vn {x!r} {y!r} {z!r}" for x, y, z in units.tolist()]
+    if texcoords:
+        lines += ["vt " + " ".join(["0.25"] * texcoords) for _ in vertices]
+    lines.append("s 1")
+    for face in (faces + 1).tolist():
+        lines.append("f " + " ".join(form.format(v=i, t=i, n=i) for i in face))
+    path.write_bytes((newline.join(lines) + newline).encode())
+    return path
+
+
+def assert_same_as_trimesh(path):
+    found = plain_obj.read_plain_obj(path)
+    assert found is not None, "the file should be plain"
+    (mesh,) = general(path)
+    vertices, faces = found
+    assert np.array_equal(vertices, mesh.vertices)
+    assert np.array_equal(faces, mesh.faces)
+    (loaded,) = meshes.load(path).meshes
+    assert (loaded.name, loaded.node) == (mesh.name, mesh.node)
+    return vertices, faces
+
+
+@pytest.mark.parametrize("form", ["{v}", "{v}/{t}", "{v}//{n}", "{v}/{t}/{n}"])
+@pytest.mark.parametrize("newline", ["\n", "\r\n"])
+def test_every_face_form_and_line_ending_reads_as_trimesh_reads_it(tmp_path, form, newline):
+    vertices, faces = torus(rings=12, sides=7)
+    path = write_obj(tmp_path / "t.obj", vertices, faces, form, newline, extra=["# scan", ""])
+    _, got = assert_same_as_trimesh(path)
+    assert len(got) == len(faces)
+
+
+def test_unreferenced_vertices_are_dropped_as_trimesh_drops_them(tmp_path):
+    vertices, faces = torus(rings=8, sides=5)
+    path = write_obj(tmp_path / "t.obj", vertices, faces[faces.max(axis=1) < 30], "{v}//{n}")
+    got, _ = assert_same_as_trimesh(path)
+    assert len(got) < len(vertices)
+
+
+def test_three_texture_coordinates_and_no_normals(tmp_path):
+    vertices, faces = torus(rings=8, sides=5)
+    assert_same_as_trimesh(write_obj(tmp_path / "t.obj", vertices, faces, "{v}/{t}", normals=False, texcoords=3))
+
+
+def test_corpus_plain_file_reads_as_trimesh_reads_it():
+    assert_same_as_trimesh(corpus_path("obj/fandisk.obj"))
+
+
+@pytest.mark.parametrize("piece", [7, 64, 1000])
+def test_piece_boundaries_anywhere_give_the_same_arrays(tmp_path, monkeypatch, piece):
+    vertices, faces = torus(rings=10, sides=6)
+    path = write_obj(tmp_path / "t.obj", vertices, faces, "{v}/{t}/{n}", "\r\n")
+    whole = plain_obj.read_plain_obj(path)
+    monkeypatch.setattr(plain_obj, "PIECE_BYTES", piece)  # shorter than one line at 7
+    pieces = plain_obj.read_plain_obj(path)
+    assert np.array_equal(whole[0], pieces[0]) and np.array_equal(whole[1], pieces[1])
+
+
+def test_a_last_line_without_newline_is_read(tmp_path):
+    vertices, faces = torus(rings=6, sides=4)
+    path = write_obj(tmp_path / "t.obj", vertices, faces)
+    path.write_bytes(path.read_bytes().rstrip(b"\n"))
+    assert_same_as_trimesh(path)
+
+
+NOT_PLAIN = {
+    "object": lambda t: "o thing\n" + t,
+    "group": lambda t: "g part\n" + t,
+    "material": lambda t: "mtllib a.mtl\nusemtl red\n" + t,
+    "byte-order mark": lambda t: "\ufeff" + t,
+    "leading blank": lambda t: t.replace("v ", " v ", 1),
+    "quad": lambda t: t + "f 1 2 3 4\n",
+    "relative index": lambda t: t + "f -1 -2 -3\n",
+    "index 0": lambda t: t + "f 0 1 2\n",
+    "index past the end": lambda t: t + "f 1 2 99999\n",
+    "mixed face forms": lambda t: t + "f 1/1 2/2 3/3\n",
+    "w column": lambda t: t.replace("\nv ", "\nv 1.0 ", 1),
+    "vertex colour": lambda t: t + "v 1 2 3 0.5 0.5 0.5\n",
+    "short v": lambda t: t + "v 1 2\n",
+    "not a number": lambda t: t + "v 1 2 x\n",
+    "nan": lambda t: t + "v nan 0 0\n",
+    "trailing comment": lambda t: t + "f 1 2 3 # tri\n",
+    "tab": lambda t: t + "f 1\t2 3\n",
+    "other keyword": lambda t: t + "vp 0.5 0.5\n",
+    "vt widths differ": lambda t: t + "vt 0.5\nvt 0.5 0.5\n",
+    "no faces": lambda t: "\n".join(line for line in t.splitlines() if not line.startswith("f ")) + "\n",
+}
+
+
+@pytest.mark.parametrize("name", NOT_PLAIN)
+def test_anything_else_is_left_to_the_general_reader(tmp_path, name):
+    vertices, faces = torus(rings=6, sides=4)
+    path = write_obj(tmp_path / "t.obj", vertices, faces, normals=False, texcoords=0, extra=["# x"])
+    path.write_bytes(NOT_PLAIN[name](path.read_text()).encode())
+    assert plain_obj.read_plain_obj(path) is None
+
+
+def test_a_vertex_paired_with_two_normals_is_left_to_trimesh(tmp_path):
+    # trimesh splits such a vertex in two; the plain reader does not try to.
+    vertices, faces = torus(rings=6, sides=4)
+    path = write_obj(tmp_path / "t.obj", vertices, faces, "{v}//{n}")
+    path.write_bytes(path.read_bytes() + b"f 1//2 2//2 3//3\n")
+    assert plain_obj.read_plain_obj(path) is None
+    assert len(meshes.load(path).meshes[0].vertices) == len(general(path)[0].vertices) > len(vertices)
+
+
+@pytest.mark.parametrize("name", ["index 0", "index past the end", "short v", "nan", "quad"])
+def test_bad_plain_looking_input_fails_with_the_general_readers_error(tmp_path, name):
+    vertices, faces = torus(rings=6, sides=4)
+    path = write_obj(tmp_path / "t.obj", vertices, faces, normals=False, texcoords=0)
+    path.write_bytes(NOT_PLAIN[name](path.read_text()).encode())
+    try:
+        loaded = meshes._load(read_source(path))
+        meshes.require_finite(loaded.name, [m.vertices for m in loaded.meshes])
+        expected = None
+    except InputError as exc:
+        expected = str(exc)
+    result = subprocess.run([sys.executable, "-m", "rotcli", "info", str(path)], capture_output=True, text=True)
+    if expected is None:
+        assert result.returncode == 0, result.stderr  # a quad is fine, just not plain
+    else:
+        assert (result.returncode, result.stderr) == (3, f"rotcli: error: {expected}\n")
+
+
+def test_info_on_a_plain_obj_never_imports_trimesh(tmp_path):
+    vertices, faces = torus()
+    path = write_obj(tmp_path / "t.obj", vertices, faces, "{v}//{n}")
+    code = (
+        "import sys, json; from rotcli.ops.info import file_info; from rotcli.ops.check import verify_rotation;"
+        f"info = file_info({str(path)!r}); verify_rotation({str(path)!r}, {str(path)!r}, __import__('numpy').eye(4));"
+        "print(json.dumps([info['meshes'][0]['genus'], 'trimesh' in sys.modules]))"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "[1, false]"
