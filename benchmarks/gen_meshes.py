@@ -21,7 +21,12 @@ numpy (never trimesh's normal code). They differ from the positions in the
 last bits, so trimesh's GLB writer cannot fold POSITION and NORMAL into one
 buffer view and the GLB carries both (31 MB at s=8, as in issue 7).
 
-Usage: ``python benchmarks/gen_meshes.py [--kinds stl,obj] [--small PATH] [--batch DIR] [LEVEL ...]``
+``torus_obj(path, faces)`` writes a much bigger OBJ (v, vn and ``f a//a``
+lines of a closed genus-1 torus) in pieces, with flat memory: 20,971,520
+faces make a 1.9 GB file, the photogrammetry-scale input of issue 14.
+
+Usage: ``python benchmarks/gen_meshes.py [--kinds stl,obj] [--small PATH] [--batch DIR]
+[--torus-obj PATH --faces N] [LEVEL ...]``
 prints the paths. Importing this module is cheap (numpy and trimesh load
 only inside the generating functions), so the harness can compute paths
 without growing: it runs the generation in a child process.
@@ -284,6 +289,59 @@ def repeated_obj(src, dst, copies):
     return Path(dst)
 
 
+def torus_obj(path, faces, rows_per_piece=256):
+    """Write a closed torus (genus 1) as an OBJ with ``v``, ``vn`` and ``f a//a`` lines, in pieces.
+
+    The torus is a ``u × w`` grid of quads on radii 2 and 1 (``u = w =
+    round(sqrt(faces / 2))``), each quad two triangles wound counter-clockwise
+    seen from outside; memory stays flat whatever ``faces`` is.
+
+    Parameters
+    ----------
+    path : path-like
+        Written through a ``.part`` file renamed at the end; kept while it exists.
+    faces : int
+        Wanted triangle count (the file has ``2 u w`` of them).
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    import numpy as np
+
+    path = Path(path)
+    if path.is_file() and path.stat().st_size > 0:
+        return path
+    side = max(3, int(round((faces / 2) ** 0.5)))
+    theta = np.arange(side) * (2 * np.pi / side)
+    partial = path.with_name(path.name + ".part")
+    with open(partial, "w", encoding="ascii", newline="\n") as out:
+        out.write(f"# rotcli benchmark torus: {side * side} vertices, {2 * side * side} faces\n")
+        for kind in ("v", "vn"):
+            for start in range(0, side, rows_per_piece):
+                u = theta[start : start + rows_per_piece, None]
+                ring = np.broadcast_to(theta[None, :], (len(u), side))
+                cu, su, cv, sv = np.cos(u), np.sin(u), np.cos(ring), np.sin(ring)
+                if kind == "v":
+                    xyz = np.stack([(2 + cv) * cu, (2 + cv) * su, sv], axis=-1)
+                else:
+                    xyz = np.stack([cv * cu, cv * su, sv], axis=-1)
+                rows = xyz.reshape(-1, 3)
+                out.write((f"{kind} %.9g %.9g %.9g\n" * len(rows)) % tuple(rows.ravel()))
+        column = np.arange(side)
+        for start in range(0, side, rows_per_piece):
+            i = np.arange(start, min(side, start + rows_per_piece))[:, None]
+            a = i * side + column
+            b = ((i + 1) % side) * side + column
+            c = ((i + 1) % side) * side + (column + 1) % side
+            d = i * side + (column + 1) % side
+            tris = np.stack([np.stack([a, b, c], -1), np.stack([a, c, d], -1)], axis=2).reshape(-1, 3) + 1
+            corners = np.repeat(tris.ravel(), 2)
+            out.write(("f %d//%d %d//%d %d//%d\n" * len(tris)) % tuple(corners))
+    os.replace(partial, path)
+    return path
+
+
 def main(argv):
     import argparse
 
@@ -293,6 +351,8 @@ def main(argv):
     parser.add_argument("--kinds", default=",".join(KINDS), help="comma-separated: " + ",".join(KINDS))
     parser.add_argument("--small", metavar="PATH", help="also write the 10 KB STL here")
     parser.add_argument("--batch", metavar="DIR", help="also write the 200 small files here")
+    parser.add_argument("--torus-obj", metavar="PATH", help="also write the big torus OBJ here")
+    parser.add_argument("--faces", type=int, default=20_971_520, help="faces of --torus-obj (default 20,971,520)")
     parser.add_argument("--glb-copies", type=int, metavar="N", help="also write the GLB of N copies of each level's mesh.glb")
     parser.add_argument("--repeat-obj", nargs=3, metavar=("SRC", "DST", "COPIES"),
                         help="also write COPIES copies of the OBJ SRC into DST (see repeated_obj)")
@@ -300,13 +360,15 @@ def main(argv):
     folder = args.folder or cache_dir()
     kinds = [k for k in args.kinds.split(",") if k]
     log = lambda msg: print(f"[gen] {msg}", file=sys.stderr, flush=True)  # noqa: E731
-    for level in args.levels or ([] if args.small or args.batch else [8]):
+    for level in args.levels or ([] if args.small or args.batch or args.torus_obj else [8]):
         for kind, path in ensure(kinds, level, folder=folder, log=log).items():
             print(f"{kind:5} {path} {path.stat().st_size:,} bytes")
     if args.glb_copies:
         for level in args.levels or [8]:
             path = glb_copies(level, args.glb_copies, folder=folder, log=log)
             print(f"glbx  {path} {path.stat().st_size:,} bytes")
+    if args.torus_obj:
+        print(f"torus {torus_obj(args.torus_obj, args.faces)}")
     if args.small:
         print(f"small {small_stl(args.small)}")
     if args.batch:
