@@ -190,6 +190,13 @@ def _pinched_tetrahedra():
     return v, f
 
 
+def _two_boxes_on_an_edge():
+    # Two unit cubes sharing the edge x = y = 1: four faces meet there, two each way.
+    v1, f1 = box((1.0, 1.0, 1.0))
+    v2, f2 = box((1.0, 1.0, 1.0), offset=(1.0, 1.0, 0.0))
+    return np.concatenate([v1, v2]), np.concatenate([f1, f2 + len(v1)])
+
+
 def _non_finite():
     vertices, faces = box()
     vertices = vertices.copy()
@@ -201,6 +208,7 @@ MESHES = {
     "box": box, "torus": torus, "open box": _open_box, "two boxes": _two_boxes, "flipped face": _flipped_face,
     "inside out": _inside_out, "soup": _soup, "degenerate face": _with_degenerate_face,
     "duplicated face": _duplicated_face, "pinched": _pinched_tetrahedra, "non-finite": _non_finite,
+    "edge of four faces": lambda: _two_boxes_on_an_edge(),
 }
 
 
@@ -229,7 +237,7 @@ def test_edge_path_agrees_with_manifold3d(name):
 
 
 @pytest.mark.parametrize("relative", ["stl/cylinder.stl", "stl/round.stl", "obj/quadknot.obj", "stl/multibody.stl",
-                                      "obj/cube.obj"])
+                                      "obj/two_objects.obj"])
 def test_edge_path_agrees_with_manifold3d_on_corpus_files(relative):
     for mesh in meshes.load(corpus_path(relative)).meshes:
         _same_answer(mesh.vertices, mesh.faces)
@@ -253,12 +261,13 @@ def test_edge_list_built_in_pieces_sees_twins_across_pieces(monkeypatch):
     assert not topology.is_closed(faces, len(vertices))
 
 
-def test_edge_list_refuses_a_half_edge_used_twice_even_when_counts_balance():
-    # Every half-edge has a twin key, but 0->1 occurs twice and so does its twin: not a 2-manifold.
-    # (manifold3d collapses the folded pair first and accepts this; topology.py's docstring says so.)
+def test_edge_list_pairs_an_edge_four_faces_share_as_manifold3d_does():
+    # A box with a folded pair on one face: the face's edges are walked twice each way.
     vertices, faces = box()
-    doubled = np.concatenate([faces, faces[:1], faces[:1, ::-1]])
-    assert not topology.is_closed(doubled, len(vertices))
+    folded = np.concatenate([faces, faces[:1], faces[:1, ::-1]])
+    assert topology.is_closed(folded, len(vertices))
+    # Both call it closed; manifold3d's area leaves out the collapsed fold, numpy's counts it.
+    assert analyse(vertices, folded, path="manifold3d")["closed"] and analyse(vertices, folded, path="edges")["closed"]
 
 
 def test_the_face_count_picks_the_path(monkeypatch):

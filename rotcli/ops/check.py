@@ -75,7 +75,7 @@ POSITION_FACTOR = 16.0 * 2.0**-24
 #: Tolerance on world matrices of compressed meshes, relative to their largest entry.
 MATRIX_RELATIVE = 1e-9
 #: Faces compared per piece (bounds the (k, 3, 3) float64 corner temporaries).
-PIECE_FACES = 1 << 20
+PIECE_FACES = 1 << 18
 
 _FAMILY = {"glb": "gltf"}
 #: How a failed ``closed`` test names the judge (see :mod:`rotcli.ops.manifold`).
@@ -191,7 +191,7 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
     tolerance = POSITION_FACTOR * scale
     where = "face {}"
     if indexed:
-        errors = np.abs(mesh_out.vertices - expected).max(axis=1) if len(expected) else np.zeros(0)
+        errors = _vertex_errors(mesh_out.vertices, expected)
         where = "vertex {}"
         turned = _in_pieces(_turned_faces, expected, mesh_in.faces, mesh_out.vertices, mesh_out.faces, tolerance)
     elif mode == "corner":
@@ -435,7 +435,17 @@ def _concatenate(meshes):
 
 
 def _magnitude(vertices):
-    return float(np.abs(vertices).max()) if len(vertices) else 0.0
+    # max |x| without an |x| copy of the array
+    return float(max(-vertices.min(), vertices.max())) if len(vertices) else 0.0
+
+
+def _vertex_errors(got, want):
+    """Max-norm distance of each row of ``got`` from ``want``, a piece at a time."""
+    errors = np.empty(len(got))
+    for start in range(0, len(got), PIECE_FACES):
+        piece = slice(start, start + PIECE_FACES)
+        errors[piece] = np.abs(got[piece] - want[piece]).max(axis=1)
+    return errors
 
 
 def _relative(value, reference):

@@ -33,7 +33,7 @@ MANIFOLD_MAX_FACES = 4_194_304
 #: The two ways :func:`analyse` decides closedness.
 TOPOLOGY_PATHS = ("manifold3d", "edges")
 #: Faces per piece in :func:`surface_measures` (bounds its float64 temporaries).
-PIECE_FACES = 1 << 20
+PIECE_FACES = 1 << 18
 
 
 def manifold_face_limit():
@@ -184,31 +184,59 @@ def count_components(faces):
     Returns
     -------
     int
+
+    Notes
+    -----
+    Union-find in rounds: every edge that joins two trees hooks the larger
+    root onto the smaller one, then pointers jump to the roots, until every
+    edge joins two vertices of one tree (a few rounds even on large meshes).
+    Trees only ever merge, so an edge found inside one tree is dropped for
+    good: the first rounds take the edges from the faces a piece at a time,
+    and the ones still joining two trees are kept once they are few. Peak
+    memory is the parent array and a piece of temporaries, not the 2·m edges.
     """
     faces = np.asarray(faces).reshape(-1, 3)
     if len(faces) == 0:
         return 0
     used = _used(faces, int(faces.max()) + 1)
-    # int32 where it fits: this runs on the biggest meshes, where the arrays are 2F long.
+    # int32 where it fits: this runs on the biggest meshes.
     index = np.int32 if len(used) < 2**31 else np.int64
-    local = (np.cumsum(used, dtype=index) - 1)[faces]
-    a = local[:, [0, 1]].ravel()
-    b = local[:, [1, 2]].ravel()
-    del local
+    local = None if used.all() else np.cumsum(used, dtype=index) - 1
     parent = np.arange(int(np.count_nonzero(used)), dtype=index)
-    # Hook roots onto smaller roots, then jump pointers to the roots, until every
-    # edge joins two vertices with the same root (a few rounds even on large meshes).
+
+    def face_edges():
+        for start in range(0, len(faces), PIECE_FACES):
+            piece = faces[start : start + PIECE_FACES]
+            piece = (local[piece] if local is not None else piece).astype(index, copy=False)
+            yield piece[:, [0, 1]].ravel(), piece[:, [1, 2]].ravel()
+
+    edges = None  # the edges still joining two trees, once few enough to hold
     while True:
-        ra, rb = parent[a], parent[b]
-        differ = ra != rb
-        if not differ.any():
+        hooked = parent.copy()
+        kept, kept_size, joined = [], 0, False
+        for a, b in face_edges() if edges is None else [edges]:
+            ra, rb = parent[a], parent[b]
+            differ = ra != rb
+            if not differ.any():
+                continue
+            joined = True
+            np.minimum.at(hooked, np.maximum(ra, rb)[differ], np.minimum(ra, rb)[differ])
+            if kept is not None:
+                kept_size += int(np.count_nonzero(differ))
+                kept = kept + [(a[differ], b[differ])] if kept_size <= len(faces) // 2 else None
+        if not joined:
             break
-        np.minimum.at(parent, np.maximum(ra, rb)[differ], np.minimum(ra, rb)[differ])
+        parent = hooked
+        del hooked
         while True:
             jumped = parent[parent]
             if np.array_equal(jumped, parent):
                 break
             parent = jumped
+        if kept is not None:
+            edges = (np.concatenate([k[0] for k in kept]), np.concatenate([k[1] for k in kept])) if kept else None
+            if edges is None:
+                break
     return int(len(np.unique(parent)))
 
 

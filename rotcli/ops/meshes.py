@@ -252,22 +252,35 @@ def weld(vertices, faces):
         faces = faces.astype(np.int64)
     if len(vertices) == 0:
         return vertices.reshape(0, 3), faces
-    # Bit patterns, with -0.0 folded into 0.0 so that equal numbers weld.
-    bits = np.ascontiguousarray(vertices + 0.0, dtype=np.float64).view(np.uint64).reshape(-1, 3)
     # Sorting one 64-bit hash is ~5x faster than sorting 24-byte rows; a collision
     # would merge distinct points, so the result is verified and redone exactly if so.
-    first, inverse = _groups(hash_rows(bits))
+    first, inverse = _groups(_position_hashes(vertices))
+    if len(first) == len(vertices):
+        # Nothing to merge (no two hashes equal, so no collision either): the faces stand.
+        return vertices, faces
+    bits = _position_bits(vertices)
     if not np.array_equal(bits[first][inverse], bits):
         keys = bits.view(np.dtype((np.void, 24))).ravel()
         _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
         inverse = inverse.ravel()
-    if len(first) == len(bits):
-        # Nothing to merge: every vertex is its own first occurrence, the faces stand.
-        return vertices, faces
+    del bits
     order = np.argsort(first, kind="stable")
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
     return vertices[first[order]], rank[inverse].astype(faces.dtype, copy=False)[faces]
+
+
+def _position_bits(vertices):
+    # Bit patterns, with -0.0 folded into 0.0 so that equal numbers weld.
+    return np.ascontiguousarray(vertices + 0.0, dtype=np.float64).view(np.uint64).reshape(-1, 3)
+
+
+def _position_hashes(vertices, piece=1 << 20):
+    # hash_rows of _position_bits, a piece at a time: 8 bytes per vertex, not 32.
+    hashes = np.empty(len(vertices), dtype=np.uint64)
+    for start in range(0, len(vertices), piece):
+        hashes[start : start + piece] = hash_rows(_position_bits(vertices[start : start + piece]))
+    return hashes
 
 
 def _groups(keys):

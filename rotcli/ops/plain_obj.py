@@ -28,8 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-#: Bytes read per piece (whole lines; a longer line is read whole).
-PIECE_BYTES = 1 << 24
+#: Bytes read per piece (whole lines; a longer line is read whole): 4 MiB keeps the
+#: per-piece temporaries (masks, copies, parsed numbers) near 60 MiB.
+PIECE_BYTES = 1 << 22
 
 _SPACE, _TAB, _CR, _LF = b" \t\r\n"
 _SLASH, _ZERO, _NINE = ord("/"), ord("0"), ord("9")
@@ -60,30 +61,47 @@ def read_plain_obj(path):
     """
     try:
         with open(path, "rb") as handle:
-            reader = _Reader()
-            carry = b""
-            while True:
-                block = handle.read(PIECE_BYTES)
-                if not block:
-                    break
-                data = carry + block
-                cut = data.rfind(b"\n") + 1
-                if cut == 0:
-                    carry = data
-                    continue
-                carry = data[cut:]
-                reader.piece(data[:cut])
-            if carry:
-                reader.piece(carry + b"\n")
+            # A first pass counts the v and f lines (bytes.count, cheap) so that the arrays
+            # are allocated once at their final size, never grown or joined.
+            counts = [0, 0]
+            for piece in _pieces(handle):
+                counts[0] += piece.count(b"\nv ") + piece.startswith(b"v ")
+                counts[1] += piece.count(b"\nf ") + piece.startswith(b"f ")
+            handle.seek(0)
+            reader = _Reader(*counts)
+            for piece in _pieces(handle):
+                reader.piece(piece)
             return reader.finish()
     except (_NotPlain, OSError):
         return None
 
 
+def _pieces(handle):
+    """The file's bytes in pieces of whole lines (the last one given a newline if it lacks one)."""
+    carry = b""
+    while True:
+        block = handle.read(PIECE_BYTES)
+        if not block:
+            break
+        data = carry + block
+        cut = data.rfind(b"\n") + 1
+        if cut == 0:
+            carry = data
+            continue
+        carry = data[cut:]
+        yield data[:cut]
+    if carry:
+        yield carry + b"\n"
+
+
 class _Reader:
-    def __init__(self):
-        self.vertices = []  # float64 (k, 3) pieces
-        self.faces = []  # int64 (k, 3) pieces, zero-based
+    def __init__(self, vertex_count, face_count):
+        if not vertex_count or not face_count:
+            raise _NotPlain
+        self.index = np.int32 if vertex_count < 2**31 else np.int64
+        self.vertices = np.empty((vertex_count, 3), dtype=np.float64)
+        self.faces = np.empty((face_count, 3), dtype=self.index)
+        self.vertex_at = self.face_at = 0
         self.face_form = None  # signature of the first f line
         self.vt_width = None
         self.pairs = None  # per ref column after the first: vertex -> its vt/vn index (-1 unset)
@@ -110,9 +128,10 @@ class _Reader:
                     raise _NotPlain
                 values = _numbers(buf, per_byte == kind, starts[lines], len(name), np.float64, width)
                 if kind == _KIND_V:
-                    if not np.isfinite(values).all():
+                    if not np.isfinite(values).all() or self.vertex_at + len(values) > len(self.vertices):
                         raise _NotPlain
-                    self.vertices.append(values)
+                    self.vertices[self.vertex_at : self.vertex_at + len(values)] = values
+                    self.vertex_at += len(values)
         lines = kinds == _KIND_VT
         if lines.any():
             widths = tokens[lines] - 1
@@ -154,20 +173,20 @@ class _Reader:
         if (corners < 1).any():
             raise _NotPlain
         vertex = corners[:, :, 0] - 1
-        self.faces.append(vertex.astype(np.int32) if vertex.max() < 2**31 else vertex)
+        if vertex.max() >= len(self.vertices) or self.face_at + len(vertex) > len(self.faces):
+            raise _NotPlain
+        self.faces[self.face_at : self.face_at + len(vertex)] = vertex
+        self.face_at += len(vertex)
         if self.refs > 1:
             self._pair(vertex.ravel(), corners[:, :, 1:].reshape(-1, self.refs - 1) - 1)
 
     def _pair(self, vertex, others):
         # trimesh splits a vertex used with two different vt/vn indices: not plain.
-        size = int(vertex.max()) + 1
         if self.pairs is None:
-            self.pairs = [np.full(0, -1, dtype=np.int64) for _ in range(others.shape[1])]
+            self.pairs = [np.full(len(self.vertices), -1, dtype=self.index) for _ in range(others.shape[1])]
+        if (others >= np.iinfo(self.index).max).any():
+            raise _NotPlain
         for column, table in enumerate(self.pairs):
-            if len(table) < size:
-                grown = np.full(max(size, 2 * len(table)), -1, dtype=np.int64)
-                grown[: len(table)] = table
-                table = self.pairs[column] = grown
             other = others[:, column]
             unset = table[vertex] < 0
             table[vertex[unset]] = other[unset]
@@ -175,28 +194,15 @@ class _Reader:
                 raise _NotPlain
 
     def finish(self):
-        if not self.faces or not self.vertices:
+        if self.vertex_at != len(self.vertices) or self.face_at != len(self.faces):
             raise _NotPlain
-        vertices = np.concatenate(self.vertices) if len(self.vertices) > 1 else self.vertices[0]
-        self.vertices = None
-        count = len(vertices)
-        index = np.int32 if count < 2**31 else np.int64
-        faces = np.empty((sum(len(f) for f in self.faces), 3), dtype=index)
-        self.pairs = None
-        at = 0
-        while self.faces:
-            piece = self.faces.pop(0)
-            if piece.max() >= count:
-                raise _NotPlain
-            faces[at : at + len(piece)] = piece
-            at += len(piece)
-        self.faces = None
-        used = np.zeros(count, dtype=bool)
+        vertices, faces = self.vertices, self.faces
+        self.vertices = self.faces = self.pairs = None
+        used = np.zeros(len(vertices), dtype=bool)
         used[faces.ravel()] = True
         if not used.all():
             # trimesh keeps only referenced vertices, in file order.
-            remap = (np.cumsum(used, dtype=index) - 1)
-            faces = remap[faces]
+            faces = (np.cumsum(used, dtype=self.index) - 1)[faces]
             vertices = vertices[used]
         return vertices, faces
 

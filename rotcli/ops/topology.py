@@ -4,26 +4,26 @@ This is the path :func:`rotcli.ops.manifold.analyse` takes for meshes too big
 for manifold3d (which needs about 300 bytes per face). It holds one 64-bit
 key per half-edge (the two int32 vertex indices ``a``, ``b`` of ``a → b``
 packed into one word, 24 bytes per face) and decides what manifold3d's
-acceptance test decides: the surface is a closed, consistently oriented
-2-manifold when every half-edge ``a → b`` occurs exactly once and its twin
-``b → a`` exactly once too.
+acceptance test decides: the surface is closed and consistently oriented when
+every edge is traversed as many times ``a → b`` as ``b → a``, so that each
+half-edge can be paired with a twin. Like manifold3d it pairs up an edge that
+four faces share, two each way (two closed pieces touching along an edge).
 
 Differences from manifold3d, all on degenerate input: triangles that name a
 vertex twice are left out of the pairing (manifold3d drops them too), but
 manifold3d also collapses triangles folded flat onto each other (a triangle
-and its reverse) before it judges, and the edge list does not. So a closed
-surface carrying such a fold counts as not closed here and closed in
-manifold3d, and a surface made only of flat folds (volume zero) counts as
-closed here and not closed in manifold3d.
+and its reverse) and judges a surface that collapses to nothing not closed;
+the edge list counts a surface made only of such folds (volume zero) as
+closed.
 """
 
 import numpy as np
 
 #: Faces handled per piece when building the edge list (bounds the temporaries).
-PIECE_FACES = 1 << 20
+PIECE_FACES = 1 << 18
 
 def is_closed(faces, vertex_count):
-    """Whether every half-edge of the mesh has exactly one twin and occurs once.
+    """Whether every edge is traversed as often in one direction as in the other.
 
     Parameters
     ----------
@@ -42,10 +42,10 @@ def is_closed(faces, vertex_count):
     -----
     The half-edges ``a → b`` with ``a < b`` go into one array as ``a·2³² + b``
     and those with ``a > b`` into another as ``b·2³² + a`` (their twin's key);
-    both are sorted in place. The mesh is closed exactly when the two arrays
-    are equal and hold no key twice: each forward half-edge then has one
-    backward twin and the other way round. Peak memory is the two arrays,
-    8 bytes per half-edge, plus one piece of temporaries.
+    both are sorted in place. The mesh is closed exactly when the two sorted
+    arrays are equal: each forward half-edge then has a backward twin and the
+    other way round. Peak memory is the two arrays, 8 bytes per half-edge,
+    plus one piece of temporaries.
     """
     faces = np.asarray(faces).reshape(-1, 3)
     if vertex_count >= 2**31:
@@ -73,10 +73,7 @@ def is_closed(faces, vertex_count):
         b_at += len(chosen)
     forward.sort()
     backward.sort()
-    if not np.array_equal(forward, backward):
-        return False
-    del backward
-    return not bool((forward[1:] == forward[:-1]).any())
+    return bool(np.array_equal(forward, backward))
 
 
 def _pieces(faces):
