@@ -285,3 +285,14 @@ def test_surface_measures_summed_in_pieces_equal_one_piece(monkeypatch):
     whole = surface_measures(vertices, faces)
     monkeypatch.setattr(manifold, "PIECE_FACES", 100)
     assert surface_measures(vertices, faces) == pytest.approx(whole, rel=1e-12)
+
+
+def test_weld_survives_hash_collisions(monkeypatch):
+    # Every position hashing alike must not merge distinct points: the exact fallback takes over.
+    vertices, faces = box()
+    soup = vertices[faces].reshape(-1, 3)
+    expected = meshes.weld(soup, np.arange(len(soup)).reshape(-1, 3))
+    monkeypatch.setattr(meshes, "hash_rows", lambda bits: np.zeros(len(bits), dtype=np.uint64))
+    welded, refaced = meshes.weld(soup, np.arange(len(soup)).reshape(-1, 3))
+    assert np.array_equal(welded, expected[0]) and np.array_equal(refaced, expected[1])
+    assert len(welded) == 8

@@ -15,8 +15,8 @@ writer bug cannot hide itself by being read back the same wrong way.
   through trimesh.
 - STL: encoding decided by the size rule (``84 + 50·n == size``, a few
   trailing bytes tolerated, a ``solid`` header does not make a file ASCII);
-  binary read with numpy (trimesh reads a binary STL with trailing bytes as
-  empty), ASCII through trimesh's parser. One mesh per ``solid``; the triangle
+  binary read with numpy a piece of records at a time (trimesh reads a binary
+  STL with trailing bytes as empty), ASCII through trimesh's parser. One mesh per ``solid``; the triangle
   soup is welded by exactly coincident positions so that topology (closed,
   genus) can be measured.
 - Draco / meshopt compressed glTF is detected from the JSON and not decoded
@@ -28,7 +28,9 @@ the world transform applied in float64).
 """
 
 import logging
+import os
 import re
+import stat
 import struct
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -38,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from rotcli.errors import InputError
-from rotcli.formats import read_source
+from rotcli.formats import format_from_name, read_source
 from rotcli.formats.convert import require_finite, validate
 from rotcli.ops import plain_obj
 
@@ -131,7 +133,7 @@ def load(path, fmt=None):
         Missing, unreadable, malformed or unsupported input; one line naming
         the file.
     """
-    loaded = _load_plain_obj(path, fmt) or _load(read_source(path, fmt))
+    loaded = _load_plain_obj(path, fmt) or _load_binary_stl(path, fmt) or _load(read_source(path, fmt))
     require_finite(loaded.name, [m.vertices for m in loaded.meshes])
     return loaded
 
@@ -148,6 +150,37 @@ def _load_plain_obj(path, fmt):
     name = str(path)
     label = Path(path).name
     return LoadedFile(name, "obj", "ascii", [WorldMesh(label, label, vertices, faces)])
+
+
+def _load_binary_stl(path, fmt, piece=1 << 18):
+    # A binary STL file is read a piece of records at a time into the float64 corners,
+    # without holding its bytes (50 per facet) beside them; anything else goes the general way.
+    try:
+        if str(path) == "-" or format_from_name(fmt if fmt is not None else Path(path).name) != "stl":
+            return None
+    except InputError:
+        return None  # the general reader says what is wrong with the name
+    try:
+        with open(path, "rb") as handle:
+            size = os.fstat(handle.fileno()).st_size
+            header = handle.read(84)
+            if len(header) < 84 or not stat.S_ISREG(os.fstat(handle.fileno()).st_mode):
+                return None
+            count = struct.unpack_from("<I", header, 80)[0]
+            if not 84 + 50 * count <= size < 84 + 50 * count + 50:
+                return None
+            corners = np.empty((3 * count, 3), dtype=np.float64)
+            for start in range(0, count, piece):
+                records = np.fromfile(handle, dtype=_STL_RECORD, count=min(piece, count - start))
+                if len(records) != min(piece, count - start):
+                    return None  # shorter than it was a moment ago: let the general reader say so
+                with np.errstate(invalid="ignore"):  # signalling NaNs; refused by require_finite
+                    corners[3 * start : 3 * (start + len(records))] = records["corners"].reshape(-1, 3)
+    except OSError:
+        return None
+    solids = [("", corners)]
+    del corners  # so that the corners go once welded
+    return LoadedFile(str(path), "stl", "binary", _stl_meshes(solids))
 
 
 def _load(source):
@@ -258,12 +291,10 @@ def weld(vertices, faces):
     if len(first) == len(vertices):
         # Nothing to merge (no two hashes equal, so no collision either): the faces stand.
         return vertices, faces
-    bits = _position_bits(vertices)
-    if not np.array_equal(bits[first][inverse], bits):
-        keys = bits.view(np.dtype((np.void, 24))).ravel()
+    if not _same_positions(vertices, first, inverse):
+        keys = _position_bits(vertices).view(np.dtype((np.void, 24))).ravel()
         _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
         inverse = inverse.ravel()
-    del bits
     order = np.argsort(first, kind="stable")
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
@@ -273,6 +304,17 @@ def weld(vertices, faces):
 def _position_bits(vertices):
     # Bit patterns, with -0.0 folded into 0.0 so that equal numbers weld.
     return np.ascontiguousarray(vertices + 0.0, dtype=np.float64).view(np.uint64).reshape(-1, 3)
+
+
+def _same_positions(vertices, first, inverse, piece=1 << 20):
+    # Every vertex has the bits of the first vertex of its group (no hash collision merged
+    # two points), checked a piece at a time instead of on two (n, 3) copies.
+    representatives = _position_bits(vertices[first])
+    for start in range(0, len(vertices), piece):
+        window = slice(start, start + piece)
+        if not np.array_equal(representatives[inverse[window]], _position_bits(vertices[window])):
+            return False
+    return True
 
 
 def _position_hashes(vertices, piece=1 << 20):
@@ -405,12 +447,19 @@ def _load_stl(data, name, encoding):
         solids = [("", corners)]
     else:
         solids = _read_stl_ascii(data, name)
+    return _stl_meshes(solids)
+
+
+def _stl_meshes(solids):
+    """Welded meshes of ``(name, corners (3k, 3) float64)`` solids (empty ones left out)."""
     meshes = []
-    for solid_name, corners in solids:
+    while solids:
+        solid_name, corners = solids.pop(0)
         if len(corners) == 0:
             continue
-        faces = np.arange(len(corners), dtype=np.int64).reshape(-1, 3)
+        faces = np.arange(len(corners), dtype=np.int32 if len(corners) < 2**31 else np.int64).reshape(-1, 3)
         vertices, faces = weld(corners, faces)
+        del corners
         meshes.append(WorldMesh(solid_name, None, vertices, faces, welded=True))
     return meshes
 
