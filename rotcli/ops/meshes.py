@@ -351,9 +351,14 @@ def hash_rows(bits):
 
 
 def all_positions(meshes):
-    """World-space positions of all meshes stacked, shape (n, 3) float64."""
+    """World-space positions of all meshes stacked, shape (n, 3) float64 (read-only use).
+
+    A single mesh's own array is returned, not a copy (a big scan's 24 bytes a vertex).
+    """
     if not meshes:
         return np.zeros((0, 3))
+    if len(meshes) == 1:
+        return np.asarray(meshes[0].vertices).reshape(-1, 3)
     return np.concatenate([m.vertices for m in meshes]).reshape(-1, 3)
 
 
