@@ -82,6 +82,13 @@ def test_piece_boundaries_anywhere_give_the_same_arrays(tmp_path, monkeypatch, p
     assert np.array_equal(whole[0], pieces[0]) and np.array_equal(whole[1], pieces[1])
 
 
+def test_negative_zero_and_odd_number_forms_read_as_trimesh_reads_them(tmp_path):
+    path = tmp_path / "odd.obj"
+    path.write_text("v -0.0 +.5 1.\nv -.0 01 1E+05\nv 5e-400 0 -0\nf 1 2 3\n")
+    vertices, _ = assert_same_as_trimesh(path)
+    assert not np.signbit(vertices).any()  # the same bits, not only equal numbers
+
+
 def test_a_last_line_without_newline_is_read(tmp_path):
     vertices, faces = torus(rings=6, sides=4)
     path = write_obj(tmp_path / "t.obj", vertices, faces)
@@ -94,6 +101,7 @@ NOT_PLAIN = {
     "group": lambda t: "g part\n" + t,
     "material": lambda t: "mtllib a.mtl\nusemtl red\n" + t,
     "byte-order mark": lambda t: "\ufeff" + t,
+    "non-ASCII comment": lambda t: "# café\n" + t,
     "leading blank": lambda t: t.replace("v ", " v ", 1),
     "quad": lambda t: t + "f 1 2 3 4\n",
     "relative index": lambda t: t + "f -1 -2 -3\n",

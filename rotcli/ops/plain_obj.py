@@ -17,9 +17,10 @@ one mesh named after the file, the referenced vertices in file order and the
 faces in file order re-indexed into them (trimesh splits a vertex only when
 it is paired with different ``vt``/``vn`` indices, which plain files rule
 out). Anything else (objects, groups, materials, other keywords, leading
-blanks, a byte-order mark, quads, relative indices, w or colour columns,
+blanks, any byte outside ASCII such as a byte-order mark, UTF-16 or a
+Latin-1 comment, quads, relative indices, w or colour columns,
 anything malformed) makes it return ``None``, and the caller reads the file
-the general way, with its exact errors: plain input is never judged here.
+the general way, with its exact errors: input is never judged here.
 """
 
 import os
@@ -111,8 +112,8 @@ class _Reader:
         ends = np.flatnonzero(buf == _LF)
         starts = np.concatenate([[0], ends[:-1] + 1])
         kinds = _line_kinds(buf, starts, ends)
-        if (kinds == _KIND_OTHER).any():
-            raise _NotPlain
+        if (kinds == _KIND_OTHER).any() or (buf >= 0x80).any():
+            raise _NotPlain  # non-ASCII bytes too: decoding them is the general reader's business
         # One token count per line: a token starts where a non-blank follows a blank.
         blank = (buf == _SPACE) | (buf == _TAB) | (buf == _CR) | (buf == _LF)
         token_start = ~blank
@@ -198,6 +199,7 @@ class _Reader:
             raise _NotPlain
         vertices, faces = self.vertices, self.faces
         self.vertices = self.faces = self.pairs = None
+        vertices += 0.0  # -0.0 becomes 0.0, as the general path's world transform makes it
         used = np.zeros(len(vertices), dtype=bool)
         used[faces.ravel()] = True
         if not used.all():
