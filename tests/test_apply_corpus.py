@@ -15,6 +15,10 @@ from conftest import CORPUS, assert_one_error_line, corpus_files, corpus_path, r
 from validator import error_codes, validate_many
 
 SPEC = ["-r", "axis:1,2,3:40", "-r", "x:90", "--pivot", "0.5,-2,3"]
+#: A mirror in an oblique plane and a scale on top of a rotation: winding must be reversed,
+#: normals renormalised, volume scaled by s³ (all checked by --check).
+SIMILARITY = ["-t", "mirror:1,-2,0.5", "-t", "scale:2.5", *SPEC]
+SPECS = {"rotation": SPEC, "similarity": SIMILARITY}
 MESH_SUFFIXES = (".stl", ".obj", ".gltf", ".glb", ".ply")
 
 #: Unreadable in every mode.
@@ -48,7 +52,8 @@ def cases():
         else:
             targets = [(suffix, None), (".glb", None), (".stl" if suffix == ".obj" else ".obj", None)]
         for target, mode in targets:
-            yield pytest.param(rel, target, mode, id=f"{rel}->{target}{':' + mode if mode else ''}")
+            for spec in SPECS:
+                yield pytest.param(rel, target, mode, spec, id=f"{rel}->{target}{':' + mode if mode else ''}:{spec}")
 
 
 def expected_failure(rel, suffix, target, mode):
@@ -63,12 +68,12 @@ def expected_failure(rel, suffix, target, mode):
 
 
 @pytest.mark.skipif(not CORPUS.is_dir(), reason=f"corpus folder {CORPUS} is absent")
-@pytest.mark.parametrize("rel, target, mode", list(cases()))
-def test_corpus_file(tmp_path, rel, target, mode):
+@pytest.mark.parametrize("rel, target, mode, spec", list(cases()))
+def test_corpus_file(tmp_path, rel, target, mode, spec):
     src = corpus_path(rel)
     suffix = src.suffix.lower()
     out = tmp_path / "out" / (src.stem + target)
-    args = ["apply", src, *SPEC, "-o", out] + (["--mode", mode] if mode else [])
+    args = ["apply", src, *SPECS[spec], "-o", out] + (["--mode", mode] if mode else [])
     if expected_failure(rel, suffix, target, mode):
         result = run(*args)
         assert_one_error_line(result, 3)

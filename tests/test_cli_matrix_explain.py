@@ -97,7 +97,7 @@ def test_explain_text_flags_gimbal_lock():
 BAD_SPECS = [
     "axis:0,0,0:90", "quat:0,0,0,0", "quat:nan,0,0,1", "quat:inf,0,0,0", "quat-xyzw:0,0,0,0", "quat:1,0,0",
     "quat:1,0,0,0,0", "euler:XYW:1,2,3", "euler:XyZ:1,2,3", "euler:XXY:1,2,3", "euler:xyz:1,2", "euler:xy:1,2,3",
-    "euler:xyz:1,2,3,4", "matrix:1,0,0,0,1,0,0,0,-1", "matrix:2,0,0,0,2,0,0,0,2", "matrix:1,0,0,0,1,0,0,0",
+    "euler:xyz:1,2,3,4", "matrix:1,0,0,0,1,0,0,0,2", "matrix:1,1,0,0,1,0,0,0,1", "matrix:1,0,0,0,1,0,0,0",
     "matrix:1,0,0,0,0,1,0,0,0,0,1,0,1,0,0,1", "matrix:1,2,3,4,5,6,7,8,9", "x:90grad", "x:1e400", "x:", "x:abc",
     "w:90", "spin:1,2,3", "", "axis:1,0:90", "axis:1,0,0", "rotvec:1,2", "rotvec:1e308,1e308,1e308",
     "align:0,0,0:1,0,0", "align:1,0,0:0,0,0", "align:1,0,0", "x:90rad,1", "euler:xyz:1deg,2,3rad", "x:nan",

@@ -6,7 +6,7 @@ from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
 from rotcli.core.elementary import rx, ry, rz
-from rotcli.core.matrix import about_pivot, check_rotation_matrix, compose, invert, matrix_from_align
+from rotcli.core.matrix import about_pivot, check_similarity_matrix, compose, invert, matrix_from_align
 
 RNG = np.random.default_rng(0)
 vectors = st.lists(st.floats(-10, 10, allow_nan=False), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 1e-3)
@@ -37,26 +37,26 @@ def test_invert_is_exact_inverse():
 
 
 @pytest.mark.parametrize("values, message", [
-    ([1, 0, 0, 0, 1, 0, 0, 0, -1], "reflection"),
-    ([2, 0, 0, 0, 2, 0, 0, 0, 2], "not orthonormal"),
-    ([1, 0.1, 0, 0, 1, 0, 0, 0, 1], "not orthonormal"),
+    ([2, 0, 0, 0, 1, 0, 0, 0, 1], "non-uniform scale"),
+    ([1, 0.1, 0, 0, 1, 0, 0, 0, 1], "shear"),
+    ([0, 0, 0, 0, 1, 0, 0, 0, 1], "singular"),
     ([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 1, 1], "last row"),
     ([1, 0, 0, 0, 1, 0, 0, 0], r"9 \(3x3\) or 16"),
     ([np.nan, 0, 0, 0, 1, 0, 0, 0, 1], "finite"),
 ])
-def test_check_rotation_matrix_names_the_failed_test(values, message):
+def test_check_similarity_matrix_names_the_failed_test(values, message):
     with pytest.raises(ValueError, match=message):
-        check_rotation_matrix(values)
+        check_similarity_matrix(values)
 
 
-def test_check_rotation_matrix_accepts_and_cleans():
+def test_check_similarity_matrix_accepts_and_cleans():
     r = Rotation.random(random_state=RNG).as_matrix()
     noisy = r + 1e-8
-    cleaned = check_rotation_matrix(noisy.reshape(-1))
+    cleaned = check_similarity_matrix(noisy.reshape(-1))
     np.testing.assert_allclose(cleaned[:3, :3] @ cleaned[:3, :3].T, np.eye(3), atol=1e-15)
-    exact = check_rotation_matrix([0, -1, 0, 1, 0, 0, 0, 0, 1])
+    exact = check_similarity_matrix([0, -1, 0, 1, 0, 0, 0, 0, 1])
     assert exact.tolist() == rz(90).tolist()
-    with_translation = check_rotation_matrix([1, 0, 0, 5, 0, 1, 0, 6, 0, 0, 1, 7, 0, 0, 0, 1])
+    with_translation = check_similarity_matrix([1, 0, 0, 5, 0, 1, 0, 6, 0, 0, 1, 7, 0, 0, 0, 1])
     assert with_translation[:3, 3].tolist() == [5, 6, 7]
 
 

@@ -16,6 +16,7 @@ SPECS = {
     "x90": ["-r", "x:90"],
     "general": ["-r", "x:37", "-r", "z:-12.5"],
     "identity": ["-r", "x:0"],
+    "mirror-scale": ["-t", "mirror:1,2,-3", "-t", "scale:0.01", "-r", "y:15"],
 }
 PIVOTS = ["origin", "center", "centroid", "1.5,-2,3.25"]
 ENCODINGS = {

@@ -9,10 +9,11 @@ from rotcli.cli.output import echo_json, format_readable as num
 @click.argument("specs", nargs=-1, required=True, metavar="SPEC...")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object (full float64 precision).")
 def command(specs, as_json):
-    """Show a rotation every way: matrix, determinant, quaternion (both
-    orders), axis-angle, rotation vector, Euler angles in all 24 conventions
-    with gimbal-lock flags, and the axis-alignment angles of
-    M = Rz(-a) Rx(-b) Rz(t) Rx(b) Rz(a).
+    """Show a transform every way: matrix, determinant, its decomposition
+    M = T(t) s R F (translation, uniform scale, mirror F = mirror:z or none)
+    and its rotation part R as quaternion (both orders), axis-angle, rotation
+    vector, Euler angles in all 24 conventions with gimbal-lock flags, and the
+    axis-alignment angles of R = Rz(-a) Rx(-b) Rz(t) Rx(b) Rz(a).
 
     Several specs compose with the first applied first.
 
@@ -21,11 +22,12 @@ def command(specs, as_json):
     \b
         $ rotcli explain axis:0,1,0:90
         $ rotcli explain euler:ZYX:30,90,10 --json
+        $ rotcli explain mirror:x scale:0.01
     """
-    from rotcli.core.describe import describe_rotation
+    from rotcli.core.describe import describe_transform
     from rotcli.core.spec import parse_specs
 
-    data = describe_rotation(parse_specs(specs))
+    data = describe_transform(parse_specs(specs))
     if as_json:
         echo_json({"specs": list(specs), **data})
         return
@@ -38,10 +40,17 @@ def _row(values):
 
 
 def _text_lines(specs, d):
-    yield f"rotation          {' '.join(specs)}"
+    rigid = d["scale"] == 1.0 and not d["mirrors"] and not any(d["translation"])
+    yield f"{'rotation' if rigid else 'transform':<18}{' '.join(specs)}"
     for label, row in zip(("matrix", "", "", ""), d["matrix"]):
         yield f"{label:<12}" + _row(row)
-    yield f"determinant       {num(d['determinant'])}  (orthonormality error {num(d['orthonormality_error'])})"
+    yield f"determinant       {num(d['determinant'])}  (orthonormality error of R {num(d['orthonormality_error'])})"
+    mirror = "yes, F = mirror:z (z -> -z)" if d["mirrors"] else "no"
+    yield (f"decomposition     M = T(t) s R F: translation {' '.join(num(v) for v in d['translation'])}, "
+           f"scale {num(d['scale'])}, mirror {mirror}")
+    if d["rotation_matrix"] != d["matrix"]:
+        for label, row in zip(("rotation R", "", "", ""), d["rotation_matrix"]):
+            yield f"{label:<12}" + _row(row)
     yield f"quaternion wxyz   {' '.join(num(v) for v in d['quaternion_wxyz'])}   (quat:…, canonical w >= 0)"
     yield f"quaternion xyzw   {' '.join(num(v) for v in d['quaternion_xyzw'])}   (quat-xyzw:…, glTF/ROS/scipy order)"
     yield f"axis-angle        axis {' '.join(num(v) for v in d['axis'])}, angle {num(d['angle_deg'])} deg ({num(d['angle_rad'])} rad)"

@@ -1,4 +1,4 @@
-"""``rotcli matrix``: print the 4x4 matrix of rotation specs."""
+"""``rotcli matrix``: print the 4x4 matrix of transform specs."""
 
 import json
 
@@ -19,14 +19,16 @@ FORMATS = ("text", "json", "gltf")
 @click.option("--precision", type=click.IntRange(0, 17), metavar="N",
               help="Round to N digits after the decimal point (default: shortest exact form).")
 def command(specs, pivot, inverse, passive, fmt, precision):
-    """Print the 4x4 matrix of one or more rotation specs.
+    """Print the 4x4 matrix of one or more transform specs.
 
     Several specs compose with the first applied first: M = Sn ... S2 S1.
-    Active rotation, column vectors (p' = M p), degrees unless suffixed.
+    Active transforms, column vectors (p' = M p), degrees unless suffixed.
 
     Spec forms: x:A  y:A  z:A  axis:X,Y,Z:A  euler:SEQ:A1,A2,A3
-    quat:W,X,Y,Z  quat-xyzw:X,Y,Z,W  rotvec:X,Y,Z  matrix:9 or 16 numbers
-    align:X1,Y1,Z1:X2,Y2,Z2  zup-to-yup  yup-to-zup
+    quat:W,X,Y,Z  quat-xyzw:X,Y,Z,W  rotvec:X,Y,Z  align:X1,Y1,Z1:X2,Y2,Z2
+    zup-to-yup  yup-to-zup  scale:S  translate:X,Y,Z  mirror:x|y|z
+    mirror:NX,NY,NZ  matrix:9 or 16 numbers (a similarity: rotation or
+    mirror times a uniform scale, plus a translation)
 
     Example:
 
@@ -37,6 +39,7 @@ def command(specs, pivot, inverse, passive, fmt, precision):
         -1 0 0 0
         0 0 0 1
         $ rotcli matrix z:90 --pivot 1,0,0 --format gltf
+        $ rotcli matrix mirror:z scale:0.01
     """
     from rotcli.core.matrix import about_pivot, invert
     from rotcli.core.spec import parse_specs

@@ -9,9 +9,9 @@ UPDATE_SCOPES = ("missing", "failed", "all")
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
-@click.option("-r", "--rotate", "specs", multiple=True, metavar="SPEC",
-              help="A rotation spec (see 'rotcli matrix --help'); repeat to compose. "
-                   "Without -r the input is drawn alone.")
+@click.option("-r", "--rotate", "-t", "--transform", "specs", multiple=True, metavar="SPEC",
+              help="A transform spec: rotation, scale, mirror, translate (see 'rotcli matrix --help'; "
+                   "-t/--transform is the same option); repeat to compose. Without -r the input is drawn alone.")
 @click.option("--pivot", default="origin", show_default=True, metavar="origin|center|centroid|X,Y,Z",
               help="Rotate about the origin, the bounding-box centre, the vertex centroid, or a point.")
 @click.option("-o", "--output", metavar="IMAGE",

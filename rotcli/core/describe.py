@@ -1,4 +1,4 @@
-"""One rotation every way: the data behind ``rotcli explain``."""
+"""One transform every way: the data behind ``rotcli explain``."""
 
 import math
 
@@ -10,8 +10,44 @@ from rotcli.core.axis_angle import (
     matrix_from_axis_alignment,
 )
 from rotcli.core.euler import SEQUENCES, euler_from_matrix
-from rotcli.core.matrix import rotation_errors
+from rotcli.core.matrix import decompose_similarity, rotation_errors
 from rotcli.core.quaternion import quaternion_from_matrix, xyzw
+
+
+def describe_transform(matrix):
+    """A similarity transform decomposed, and its rotation part every way.
+
+    ``M = T(t) · s · R · F^k`` (see :func:`rotcli.core.matrix.decompose_similarity`:
+    ``F`` is ``mirror:z`` when the transform mirrors).
+
+    Parameters
+    ----------
+    matrix : ndarray, shape (4, 4)
+        A similarity transform (rotation, uniform scale, mirror, translation).
+
+    Returns
+    -------
+    dict
+        ``matrix`` (the whole transform, 4 rows), ``determinant`` (of its 3x3
+        part: ``±s³``), ``translation`` (3), ``scale`` (``s``), ``mirrors``
+        (bool), ``mirror_factor`` (``"mirror:z"`` or ``None``),
+        ``rotation_matrix`` (``R``, 4 rows), and every key of
+        :func:`describe_rotation` for ``R`` (its ``orthonormality_error``
+        included).
+    """
+    m = np.asarray(matrix, dtype=np.float64)
+    offset, scale, mirrored, rotation = decompose_similarity(m)
+    data = describe_rotation(rotation)
+    return {
+        **data,
+        "matrix": [_floats(row) for row in m],
+        "determinant": float(np.linalg.det(m[:3, :3])) + 0.0,
+        "translation": _floats(offset),
+        "scale": scale,
+        "mirrors": mirrored,
+        "mirror_factor": "mirror:z" if mirrored else None,
+        "rotation_matrix": data["matrix"],
+    }
 
 
 def describe_rotation(matrix):

@@ -1,4 +1,5 @@
-"""Elementary 4x4 transforms: rotations about the coordinate axes and translations.
+"""Elementary 4x4 transforms: rotations about the coordinate axes, translations,
+uniform scales and reflections.
 
 All follow the core conventions (active rotation, column vectors, degrees)::
 
@@ -61,3 +62,33 @@ def translation(offset):
     m = np.eye(4)
     m[:3, 3] = np.asarray(offset, dtype=np.float64)
     return m
+
+
+def uniform_scale(factor):
+    """Uniform scale ``S(factor) = diag(factor, factor, factor, 1)``, shape (4, 4)."""
+    m = np.eye(4)
+    m[0, 0] = m[1, 1] = m[2, 2] = float(factor)
+    return m
+
+
+def reflection(normal):
+    """Reflection in the plane through the origin normal to ``normal``.
+
+    ``F = I − 2 v vᵀ / (vᵀv)`` (determinant −1), computed from the vector as
+    given so that integer normals give exact entries: ``(0, 0, 1)`` is
+    ``diag(1, 1, −1)`` and ``(1, 1, 0)`` swaps x and y exactly.
+
+    Parameters
+    ----------
+    normal : array_like, shape (3,)
+        The plane's normal, non-zero and finite; its length does not matter
+        (keep it near 1 in magnitude: the square must not overflow).
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+    """
+    v = np.asarray(normal, dtype=np.float64).reshape(3)
+    m = np.eye(4)
+    m[:3, :3] -= np.outer(v, v) * (2.0 / float(v @ v))
+    return m + 0.0

@@ -1,4 +1,4 @@
-"""Rigid 4x4 transforms: validation, composition, pivots, inversion, vector alignment."""
+"""4x4 similarity transforms: validation, decomposition, composition, pivots, inversion, alignment."""
 
 import math
 
@@ -7,12 +7,20 @@ import numpy as np
 from rotcli.core.axis_angle import matrix_from_cos_sin, unit_axis
 from rotcli.core.elementary import translation
 
-#: How far a user-given matrix may be from a proper rotation (max absolute deviation).
-ROTATION_TOLERANCE = 1e-6
+#: How far a user-given matrix may be from a similarity transform (max absolute deviation of
+#: ``LᵀL / s² − I``, and of the last row from ``0 0 0 1``).
+SIMILARITY_TOLERANCE = 1e-6
+
+#: The reflection a mirroring transform is factored with: ``mirror:z`` (``z → −z``).
+#: See :func:`decompose_similarity`.
+CANONICAL_MIRROR = np.diag([1.0, 1.0, -1.0])
 
 
-def check_rotation_matrix(values):
-    """Validate a row-major 3x3 or 4x4 matrix as a proper rigid rotation.
+def check_similarity_matrix(values):
+    """Validate a row-major 3x3 or 4x4 matrix as a similarity transform.
+
+    A similarity is an orthogonal matrix times a uniform scale ``s > 0``
+    (either determinant sign: a rotation or a mirror), plus a translation.
 
     Parameters
     ----------
@@ -22,16 +30,17 @@ def check_rotation_matrix(values):
     Returns
     -------
     ndarray, shape (4, 4)
-        The matrix, with its 3x3 part replaced by the nearest rotation (polar
-        factor) when it is not already orthonormal to rounding; entries that
-        are exact (0, ±1) stay exact.
+        The matrix, with its 3x3 part replaced by the nearest similarity
+        (``s`` times the polar factor, same determinant sign) when it is not
+        already one to rounding; entries that are exact (0, ±1, ±s) stay exact.
+        A scale within the tolerance of 1 is taken as exactly 1 (a rotation).
 
     Raises
     ------
     ValueError
         Naming the failed test: count, non-finite, last row not ``0 0 0 1``,
-        not orthonormal (scaled or sheared; the deviation is given), or
-        determinant −1 (a reflection).
+        singular (a zero scale), non-uniform scale (the column lengths are
+        given), or shear (columns not orthogonal; the deviation is given).
     """
     m = np.asarray(values, dtype=np.float64)
     if m.size not in (9, 16):
@@ -40,25 +49,111 @@ def check_rotation_matrix(values):
         raise ValueError("matrix entries must be finite")
     n = 3 if m.size == 9 else 4
     m = m.reshape(n, n)
-    if n == 4 and not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], rtol=0.0, atol=ROTATION_TOLERANCE):
+    if n == 4 and not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], rtol=0.0, atol=SIMILARITY_TOLERANCE):
         raise ValueError(f"last row must be 0 0 0 1, got {' '.join(_short(v) for v in m[3])}")
-    r = m[:3, :3]
-    deviation = float(np.abs(r @ r.T - np.eye(3)).max())
-    if deviation > ROTATION_TOLERANCE:
-        raise ValueError(
-            f"not orthonormal (|R Rᵀ − I| = {deviation:.3g} > {ROTATION_TOLERANCE:g}): scaled or sheared matrices are not rotations"
-        )
-    if np.linalg.det(r) < 0.0:
-        raise ValueError("determinant is −1: a reflection, not a rotation")
+    linear = m[:3, :3]
+    lengths = np.sqrt((linear * linear).sum(axis=0))
+    if not np.all(np.isfinite(lengths)) or lengths.min() == 0.0:
+        raise ValueError("singular: a column is zero (a zero scale is not a transform)")
+    s = float(lengths.mean())
+    if abs(s - 1.0) <= SIMILARITY_TOLERANCE:
+        s = 1.0  # a rotation with rounding noise, not a scale
+    unit = linear / s
+    gram = unit.T @ unit
+    lengths_off = float(np.abs(np.diag(gram) - 1.0).max())
+    shear = float(np.abs(gram - np.diag(np.diag(gram))).max())
+    if shear > SIMILARITY_TOLERANCE:
+        raise ValueError(f"columns are not orthogonal (shear: |LᵀL/s² − I| off the diagonal = {shear:.3g} > "
+                         f"{SIMILARITY_TOLERANCE:g})")
+    if lengths_off > SIMILARITY_TOLERANCE:
+        raise ValueError(f"non-uniform scale: the columns have lengths {' '.join(f'{v:.9g}' for v in lengths)}; "
+                         "only a uniform scale is allowed")
     result = np.eye(4)
-    result[:3, :3] = r if deviation <= 4 * np.finfo(float).eps else _nearest_rotation(r)
+    deviation = max(lengths_off, shear)
+    result[:3, :3] = linear if deviation <= 4 * np.finfo(float).eps else s * _nearest_orthogonal(unit)
     if n == 4:
         result[:3, 3] = m[:3, 3]
     return result
 
 
-def _nearest_rotation(r):
-    u, _, vt = np.linalg.svd(r)
+def decompose_similarity(matrix):
+    """Factor a similarity transform as ``M = T(t) · s · R · F^k``.
+
+    ``R`` is a proper rotation, ``s > 0`` the uniform scale, and ``F`` is
+    :data:`CANONICAL_MIRROR` (``mirror:z``) when the transform mirrors
+    (``k = 1``, ``det M < 0``), else the identity (``k = 0``). Choosing
+    ``mirror:z`` as the factor makes the handedness conversion ``mirror:z``
+    decompose with ``R = I``.
+
+    Parameters
+    ----------
+    matrix : ndarray, shape (4, 4)
+        A similarity (see :func:`check_similarity_matrix`).
+
+    Returns
+    -------
+    translation : ndarray, shape (3,)
+    scale : float
+        ``s``, the mean column length of the 3x3 part (exact for exact input).
+    mirrored : bool
+        ``det M < 0``.
+    rotation : ndarray, shape (4, 4)
+        ``R`` as a homogeneous matrix with no translation.
+    """
+    m = np.asarray(matrix, dtype=np.float64)
+    linear = m[:3, :3]
+    scale = linear_scale(m)
+    mirrored = is_mirror(m)
+    r = linear / scale if scale != 1.0 else linear.copy()
+    if mirrored:
+        r = r @ CANONICAL_MIRROR
+    rotation = np.eye(4)
+    rotation[:3, :3] = r + 0.0
+    return m[:3, 3] + 0.0, scale, mirrored, rotation
+
+
+#: A scale this close to 1 is a rigid transform's rounding (a composed rotation's columns
+#: have lengths 1 ± a few ulp), taken as exactly 1 so rotations keep their bytes.
+RIGID_SCALE_TOLERANCE = 1e-12
+
+
+def linear_scale(matrix):
+    """The uniform scale ``s`` of a similarity transform's 3x3 part (mean column length).
+
+    Exactly ``1.0`` within :data:`RIGID_SCALE_TOLERANCE` of it.
+    """
+    linear = np.asarray(matrix, dtype=np.float64)[:3, :3]
+    s = float(np.sqrt((linear * linear).sum(axis=0)).mean())
+    return 1.0 if abs(s - 1.0) <= RIGID_SCALE_TOLERANCE else s
+
+
+def is_mirror(matrix):
+    """``True`` when the transform reverses orientation (``det`` of the 3x3 part ``< 0``)."""
+    return bool(np.linalg.det(np.asarray(matrix, dtype=np.float64)[:3, :3]) < 0.0)
+
+
+def normal_matrix(matrix):
+    """The 3x3 matrix that maps normals: ``(L⁻¹)ᵀ``, scaled to unit length per axis.
+
+    For a similarity ``L = s Q`` this is ``Q`` itself (``(L⁻¹)ᵀ = Q / s``), so
+    normals stay unit length; a mirror mirrors them too.
+
+    Parameters
+    ----------
+    matrix : ndarray, shape (4, 4)
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+    """
+    linear = np.asarray(matrix, dtype=np.float64)[:3, :3]
+    scale = linear_scale(matrix)
+    return linear / scale if scale != 1.0 else linear.copy()
+
+
+def _nearest_orthogonal(unit):
+    """The orthogonal matrix nearest to ``unit`` (polar factor), with its determinant sign."""
+    u, _, vt = np.linalg.svd(unit)
     return u @ vt
 
 
@@ -103,14 +198,18 @@ def about_pivot(matrix, point):
 
 
 def invert(matrix):
-    """Inverse of a rigid transform: ``[Rᵀ, −Rᵀ t]`` (exact for exact entries).
+    """Inverse of a similarity transform ``[L, t]``: ``[L⁻¹, −L⁻¹ t]`` with ``L⁻¹ = Lᵀ / s²``.
 
-    This is also the **passive** (frame) matrix of an active rotation.
+    Exact for exact entries: a rigid transform (``s = 1``) inverts by its
+    transpose. For a rotation this is also the **passive** (frame) matrix.
     """
     m = np.asarray(matrix, dtype=np.float64)
+    linear = m[:3, :3]
+    s2 = float((linear * linear).sum(axis=0).mean())
+    inverse = linear.T if abs(s2 - 1.0) <= 1e-12 else linear.T / s2
     result = np.eye(4)
-    result[:3, :3] = m[:3, :3].T
-    result[:3, 3] = -(m[:3, :3].T @ m[:3, 3])
+    result[:3, :3] = inverse
+    result[:3, 3] = -(inverse @ m[:3, 3])
     return result + 0.0
 
 

@@ -12,7 +12,14 @@ spec                           meaning
 ``matrix:m00,…,m22``           row-major 3x3, or 4x4 (16 numbers, last row 0 0 0 1)
 ``align:X1,Y1,Z1:X2,Y2,Z2``    shortest rotation taking the first direction to the second
 ``zup-to-yup``, ``yup-to-zup`` ``x:-90`` and ``x:90``
+``scale:S``                    uniform scale, finite, S > 0 (``scale:0.01``: cm → m)
+``translate:X,Y,Z``            translation
+``mirror:x|y|z``               reflection in the plane through the origin normal to that axis
+``mirror:NX,NY,NZ``            reflection in the plane through the origin with that normal
 =============================  =====================================================
+
+``matrix:`` takes any similarity transform (orthogonal times a uniform scale,
+either determinant sign, plus a translation in a 4x4); one that mirrors warns.
 
 Angles are degrees unless suffixed ``deg``, ``rad`` or ``turn`` (``90``,
 ``1.5708rad``, ``0.25turn``). In a list of angles (``euler``, ``rotvec``) a
@@ -25,9 +32,9 @@ import warnings
 
 from rotcli.core.angles import DEGREES_PER_UNIT
 from rotcli.core.axis_angle import matrix_from_axis_angle, matrix_from_rotation_vector
-from rotcli.core.elementary import elementary
+from rotcli.core.elementary import AXIS_INDEX, elementary, reflection, translation, uniform_scale
 from rotcli.core.euler import check_sequence, matrix_from_euler
-from rotcli.core.matrix import check_rotation_matrix, compose, matrix_from_align
+from rotcli.core.matrix import check_similarity_matrix, compose, is_mirror, matrix_from_align
 from rotcli.core.quaternion import matrix_from_quaternion, normalize
 from rotcli.errors import RotcliWarning, SpecError
 
@@ -43,6 +50,9 @@ FORMS = {
     "rotvec": "rotvec:X,Y,Z",
     "matrix": "matrix: 9 or 16 row-major numbers",
     "align": "align:X1,Y1,Z1:X2,Y2,Z2",
+    "scale": "scale:S",
+    "translate": "translate:X,Y,Z",
+    "mirror": "mirror:x|y|z or mirror:NX,NY,NZ",
 }
 
 #: Named conversions between the usual up-axis conventions.
@@ -223,9 +233,43 @@ def _matrix(parts):
         parts.fail(f"needs 9 or 16 numbers, got {len(items)}")
     values = [parts.number(item, "matrix") for item in items]
     try:
-        return check_rotation_matrix(values)
+        m = check_similarity_matrix(values)
     except ValueError as exc:
         parts.fail(str(exc))
+    if is_mirror(m):
+        warnings.warn(f"matrix in {parts.spec!r} mirrors (determinant < 0): faces are re-wound so they stay outward",
+                      RotcliWarning, stacklevel=2)
+    return m
+
+
+def _scale(parts):
+    (text,) = parts.fields(1)
+    factor = parts.number(text, "scale")
+    if not factor > 0.0:
+        parts.fail(f"scale must be a finite number > 0, got {text!r}")
+    return uniform_scale(factor)
+
+
+def _translate(parts):
+    (text,) = parts.fields(1)
+    return translation(parts.numbers(text, 3, "offset"))
+
+
+def _mirror(parts):
+    (text,) = parts.fields(1)
+    letter = text.lower()
+    if letter in AXIS_INDEX:
+        normal = [0.0, 0.0, 0.0]
+        normal[AXIS_INDEX[letter]] = 1.0
+        return reflection(normal)
+    if "," not in text:
+        parts.fail(f"plane {text!r}: give x, y, z or a normal NX,NY,NZ")
+    normal = parts.numbers(text, 3, "plane normal")
+    largest = max(abs(v) for v in normal)
+    if largest == 0.0:
+        parts.fail(f"plane normal {text!r} has zero length")
+    # scaled so the largest component is ±1: exact for integer normals, no overflow for 1e200
+    return reflection([v / largest for v in normal])
 
 
 def _align(parts):
@@ -252,4 +296,7 @@ _PARSERS = {
     "rotvec": _rotation_vector,
     "matrix": _matrix,
     "align": _align,
+    "scale": _scale,
+    "translate": _translate,
+    "mirror": _mirror,
 }

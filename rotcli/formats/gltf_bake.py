@@ -3,7 +3,13 @@
 A mesh drawn by a node with world matrix ``N`` gets the mesh-space transform
 ``L = N^-1 M N``: POSITION takes all of ``L``, NORMAL its inverse transpose
 (renormalised only when ``L`` is not orthogonal), TANGENT xyz its 3x3 part
-(w kept), morph-target deltas the 3x3 part only. A mesh or accessor needed
+(w kept), morph-target deltas the 3x3 part only, with ``M``'s uniform scale
+divided out of NORMAL and TANGENT deltas (their base vectors are
+renormalised). When ``M`` mirrors (``det < 0``) the winding is reversed so
+front faces stay front faces: each triangle's indices ``(a, b, c)`` become
+``(a, c, b)``, a non-indexed triangle list gets an index accessor that says
+so (its vertex data stays as it is), and TANGENT w (the bitangent sign) is
+negated; triangle strips and fans are refused. A mesh or accessor needed
 with several different ``L`` is duplicated; byte ranges shared by several
 accessors (writers that deduplicate buffers) are rotated once. Skins, animated
 transforms at or above geometry, GPU instancing and compressed or quantised
@@ -60,13 +66,19 @@ def _check_bakeable(doc, graph, instances):
 
 
 def _transform(kind, local):
-    """(3x3 linear part, translation, renormalise) for one attribute kind under ``local``."""
+    """(3x3 linear part, translation, renormalise, negate w) for one attribute kind under ``local``."""
     lin = local[:3, :3]
     orthogonal = np.allclose(lin @ lin.T, np.eye(3), rtol=0, atol=1e-12)
     if kind in ("NORMAL", "d:NORMAL") and not orthogonal:
         lin = np.linalg.inv(lin).T
+    if kind in ("d:NORMAL", "d:TANGENT") and not orthogonal:
+        # L = s K with det K = ±1: the base vectors are renormalised, which removes s;
+        # their deltas, which are not, must lose it too
+        scale = abs(np.linalg.det(local[:3, :3])) ** (1.0 / 3.0)
+        lin = lin * scale if kind == "d:NORMAL" else lin / scale
     shift = local[:3, 3] if kind == "POSITION" else np.zeros(3)
-    return lin, shift, kind in ("NORMAL", "TANGENT") and not orthogonal
+    negate_w = kind == "TANGENT" and np.linalg.det(local[:3, :3]) < 0
+    return lin, shift, kind in ("NORMAL", "TANGENT") and not orthogonal, negate_w
 
 
 #: Rows per matrix product: m·3·3 stays under OpenBLAS's threading threshold
@@ -122,13 +134,13 @@ def _apply(values, kind, local, out=None):
     (xyz; TANGENT w is kept as it is), before or after the rotation: writing
     NaN rotated would only spread it (the validator counts each one).
     """
-    lin, shift, renorm = _transform(kind, local)
+    lin, shift, renorm, negate_w = _transform(kind, local)
     if out is None:
         out = np.empty(values.shape, dtype=np.float32)
     turn = None if shift.any() or renorm else signed_permutation(lin)
     for first in range(0, len(values), _PRODUCT_ROWS):
         rows = slice(first, first + _PRODUCT_ROWS)
-        if turn is not None and _turned(values[rows], turn, out[rows]):
+        if turn is not None and _turned(values[rows], turn, out[rows], negate_w):
             continue
         block = values[rows].astype(np.float64)
         _require_finite(block[:, :3], first, overflow=False)
@@ -141,7 +153,9 @@ def _apply(values, kind, local, out=None):
             if block.shape[1] == 3:
                 out[rows] = xyz
             else:
-                block[:, :3] = xyz  # TANGENT keeps its w
+                block[:, :3] = xyz  # TANGENT keeps its w, negated under a mirror
+                if negate_w:
+                    block[:, 3] = -block[:, 3]
                 out[rows] = block
         _require_finite(out[rows, :3], first, overflow=True)
     return out
@@ -155,7 +169,7 @@ def _require_finite(xyz, first, *, overflow):
         raise NonFiniteValues(first + int(np.argmin(good)), overflow)
 
 
-def _turned(values, turn, out):
+def _turned(values, turn, out, negate_w=False):
     """Write an exact right-angle turn of float32 rows into ``out``; False (nothing written) for non-finite rows.
 
     The float64 product of a signed permutation is exact, so permuting and
@@ -172,8 +186,18 @@ def _turned(values, turn, out):
         return False
     out[:, :3] = xyz
     if values.shape[1] > 3:
-        out[:, 3:] = values[:, 3:]  # TANGENT keeps its w
+        out[:, 3:] = -values[:, 3:] if negate_w else values[:, 3:]  # TANGENT's w: the bitangent sign
     return True
+
+
+def _reversed_triangles(values, dtype, out=None):
+    """Triangle indices ``(a, b, c)`` as ``(a, c, b)``: shape (count, 1) of ``dtype`` (``out`` filled when given)."""
+    flat = np.asarray(values).reshape(-1)
+    turned = flat.reshape(-1, 3)[:, [0, 2, 1]].reshape(-1, 1).astype(dtype)
+    if out is None:
+        return turned
+    out[...] = turned
+    return out
 
 
 class _EditedBuffer:
@@ -279,7 +303,14 @@ class _Baker:
         return len(views) - 1
 
     def rotated(self, acc, values, req, out=None):
-        """:func:`_apply` for requirement ``req`` of accessor ``acc``; non-finite data is an InputError naming it."""
+        """:func:`_apply` for requirement ``req`` of accessor ``acc``; non-finite data is an InputError naming it.
+
+        The requirement ``INDICES`` reverses the winding of triangle indices instead.
+        """
+        if req[0] == "INDICES":
+            if len(values) % 3:
+                raise self.doc.error(f"accessors[{acc}]", f"{len(values)} triangle indices are not a multiple of 3")
+            return _reversed_triangles(values, gd.accessor_layout(self.doc, acc)["dtype"], out=out)
         try:
             return _apply(values, req[0], req[2], out=out)
         except NonFiniteValues as exc:
@@ -315,7 +346,8 @@ class _Baker:
             hint = doc.items("bufferViews")[doc.items("accessors")[acc]["sparse"]["values"]["bufferView"]]["buffer"]
         view = self._append(hint, values.tobytes())
         old = doc.items("accessors")[acc]
-        doc.items("bufferViews")[view]["target"] = 34962  # ARRAY_BUFFER: vertex attribute data
+        # ELEMENT_ARRAY_BUFFER for indices, ARRAY_BUFFER for vertex attribute data
+        doc.items("bufferViews")[view]["target"] = 34963 if req[0] == "INDICES" else 34962
         entry = {k: v for k, v in old.items() if k not in ("sparse", "byteOffset")} if new else old
         entry.pop("sparse", None)
         entry.pop("byteOffset", None)
@@ -328,7 +360,7 @@ class _Baker:
 
     def _minmax(self, entry, kind, values):
         """Refresh ``min``/``max`` (required for POSITION, optional elsewhere) from the new values."""
-        if "min" not in entry and "max" not in entry:
+        if ("min" not in entry and "max" not in entry) or kind == "INDICES":  # reordered indices: same bounds
             return
         lo, hi = column_bounds(values.reshape(len(values), -1))
         # a NaN makes both bounds NaN and an infinity is one of them: finite bounds mean finite values
@@ -442,6 +474,8 @@ def bake(doc, graph, matrix):
     reachable = set(graph.descendants([r for roots in graph.wrapped_roots(doc) for r in roots]))
     instances = [n for n in range(len(nodes)) if "mesh" in nodes[n] and n in reachable]
     _check_bakeable(doc, graph, instances)
+    determinant = float(np.linalg.det(np.asarray(matrix, dtype=np.float64)[:3, :3]))
+    mirrored = determinant < 0
     groups = {}
     for n, node in enumerate(nodes):
         if "mesh" not in node:
@@ -453,8 +487,9 @@ def bake(doc, graph, matrix):
                 local = None if singular else np.linalg.solve(world, matrix @ world)
             except np.linalg.LinAlgError:
                 local = None
-            # local = W^-1 M W is a rotation (det 1) unless W is too close to singular to invert
-            if local is None or not np.isfinite(local).all() or abs(np.linalg.det(local[:3, :3]) - 1) > 1e-6:
+            # det(W^-1 M W) = det M unless W is too close to singular to invert
+            if (local is None or not np.isfinite(local).all()
+                    or abs(np.linalg.det(local[:3, :3]) - determinant) > 1e-6 * abs(determinant)):
                 raise doc.error(f"nodes[{n}]", f"world transform is singular (zero scale); cannot bake; {_NODE_HINT}")
         else:
             local = np.eye(4)
@@ -466,6 +501,9 @@ def bake(doc, graph, matrix):
         for key, (local, _) in groups[m].items():
             if key != identity_key:
                 for p, prim in enumerate(meshes[m]["primitives"]):
+                    if mirrored and prim.get("mode", 4) in (5, 6):
+                        raise doc.error(f"meshes[{m}].primitives[{p}]", "is a triangle strip or fan, whose winding "
+                                        f"baking a mirror cannot reverse without re-triangulating; {_NODE_HINT}")
                     for sem in _BAKED:
                         if sem in (prim.get("attributes") or {}):
                             _check_attribute(doc, prim, sem, f"meshes[{m}].primitives[{p}]")
@@ -473,7 +511,7 @@ def bake(doc, graph, matrix):
                         for sem in _BAKED:
                             if sem in target:
                                 _check_target(doc, target[sem], f"meshes[{m}].primitives[{p}].targets[{t}].{sem}")
-    _keep_claims(doc, baker, groups, identity_key)
+    _keep_claims(doc, baker, groups, identity_key, mirrored)
     for m in sorted(groups):
         ordered = sorted(groups[m].items(), key=lambda kv: kv[0] != identity_key)
         original = copy.deepcopy(meshes[m])
@@ -481,7 +519,12 @@ def bake(doc, graph, matrix):
             if key == identity_key:
                 continue
             mesh = meshes[m] if g == 0 else copy.deepcopy(original)
-            for prim in mesh["primitives"]:
+            for p, prim in enumerate(mesh["primitives"]):
+                if mirrored and prim.get("mode", 4) == 4:
+                    if "indices" in prim:
+                        prim["indices"] = baker.claim(prim["indices"], ("INDICES", key, local))
+                    else:
+                        prim["indices"] = generated_indices(baker, prim, f"meshes[{m}].primitives[{p}]")
                 attrs = prim.get("attributes") or {}
                 for sem in _BAKED:
                     if sem in attrs:
@@ -498,15 +541,31 @@ def bake(doc, graph, matrix):
     return {b: buf.pieces() for b, buf in baker.writable.items()}
 
 
-def _keep_claims(doc, baker, groups, identity_key):
-    """Claim, unchanged, every accessor that is used other than as a baked attribute."""
+def generated_indices(baker, prim, where):
+    """A new index accessor listing a non-indexed triangle list's vertices as ``(0, 2, 1), (3, 5, 4), …``."""
+    doc = baker.doc
+    position = gd.accessor_layout(doc, prim["attributes"]["POSITION"])
+    count = position["count"]
+    if count % 3:
+        raise doc.error(where, f"a triangle list of {count} vertices is not a multiple of 3")
+    ctype = 5123 if count <= 65535 else 5125  # UNSIGNED_SHORT, UNSIGNED_INT
+    order = _reversed_triangles(np.arange(count), gd.COMPONENT_DTYPES[ctype])
+    view = baker._append(position["buffer"], order.tobytes())
+    doc.items("bufferViews")[view]["target"] = 34963
+    doc.json["accessors"].append({"bufferView": view, "componentType": ctype, "count": count, "type": "SCALAR"})
+    return len(doc.json["accessors"]) - 1
+
+
+def _keep_claims(doc, baker, groups, identity_key, mirrored):
+    """Claim, unchanged, every accessor that is used other than as a baked attribute
+    (or, under a mirror, as the indices of a baked triangle list)."""
     for m, mesh in enumerate(doc.items("meshes")):
         keep_baked = m not in groups or identity_key in groups[m]
         for prim in mesh["primitives"]:
             for sem, a in (prim.get("attributes") or {}).items():
                 if sem not in _BAKED or keep_baked:
                     baker.claim(a, ("keep", None))
-            if "indices" in prim:
+            if "indices" in prim and (keep_baked or not mirrored or prim.get("mode", 4) != 4):
                 baker.claim(prim["indices"], ("keep", None))
             for target in prim.get("targets", []):
                 for sem, a in target.items():

@@ -1,7 +1,10 @@
 """Wavefront OBJ: rotate ``v`` and ``vn`` lines in place, leave every other byte alone.
 
-Only the first three numbers of each ``v`` line (rotated with the full 4x4) and
-of each ``vn`` line (rotated with the 3x3 part, not renormalised) are rewritten.
+Only the first three numbers of each ``v`` line (transformed with the full 4x4)
+and of each ``vn`` line (with the normal matrix ``Q`` of ``M = [s Q, t]``, so
+unit normals stay unit; not renormalised) are rewritten; when ``M`` mirrors,
+the references of every ``f`` line are reversed after the first
+(:func:`reversed_faces`) so faces stay outward.
 The text between and after them (separators, ``w``, vertex colours, comments,
 ``\\r``) and every other line are kept byte for byte, so faces, groups,
 materials and line endings survive exactly. The file is handled as bytes, never
@@ -50,6 +53,7 @@ from pathlib import Path, PurePosixPath
 
 import numpy as np
 
+from rotcli.core.matrix import is_mirror, linear_scale
 from rotcli.errors import InputError, RotcliWarning
 from rotcli.formats import require_bake
 from rotcli.formats.textnum import NUMBER, format_numbers, format_table, parse_joined, parse_numbers
@@ -436,6 +440,7 @@ class _Layout:
         self.starts, self.ends = _line_bounds(data)
         is_v, is_vn, is_f, other = _line_keywords(data, self.starts, self.ends)
         self.index = np.flatnonzero(is_v | is_vn)
+        self.has_faces = bool(is_f.any())
         if self.index.size == 0 and not piece:
             raise _obj_error(_NO_VERTICES, no_vertices_message(name))
         self.is_vn = is_vn[self.index]
@@ -539,16 +544,24 @@ class _Layout:
         out = np.einsum("ij,kj->ik", self.values, rotation)  # steadier than BLAS for k = 3
         # a homogeneous v x y z w stands for xyz / w: the translation scales with w
         out[~vn] += self.weights[~vn, None] * translation
+        scale = linear_scale(matrix)
+        if scale != 1.0:
+            out[vn] /= scale  # normals by the normal matrix Q of M = [s Q, t]: unit ones stay unit
+        # reversing a face's references keeps every token and separator, only their order
+        # changes, so line lengths and the v/vn line bounds stay as they are
+        data = reversed_faces(self.data) if self.has_faces and is_mirror(matrix) else self.data
         if self.runs is not None:
             pieces, done = [self.prefix], 0
             for first, last in self.runs:
                 start, end = self.starts[self.index[first]], self.ends[self.index[last]]
                 keyword = b"vn" if self.is_vn[first] else b"v"
-                pieces += [self.data[done:start], _simple_text(keyword, out[first:last + 1], self.crlf)]
+                pieces += [data[done:start], _simple_text(keyword, out[first:last + 1], self.crlf)]
                 done = end
-            pieces.append(self.data[done:])
+            pieces.append(data[done:])
             return self.prefix + encoded_text(b"".join(pieces[1:]), self.codec)
         lines = self.line_array.copy()
+        if data is not self.data:
+            lines[:] = data.split(b"\n")
         if self.simple is not None:
             for keyword, rows in ((b"v", ~vn), (b"vn", vn)):
                 if rows.any():
@@ -564,6 +577,45 @@ class _Layout:
         replacement[:] = b"".join(parts).split(b"\n")
         lines[self.index] = replacement
         return self.prefix + encoded_text(b"\n".join(lines.tolist()), self.codec)
+
+
+#: A face written ``f a b c`` with single spaces (the common case, swapped by a C template).
+_TRIANGLE_FACE = re.compile(rb"(?m)^f ([^ \t\r\n#]+) ([^ \t\r\n#]+) ([^ \t\r\n#]+)(\r?)$")
+#: Any other face line: keyword, then the references with their separators.
+_OTHER_FACE = re.compile(
+    rb"(?m)^(?!f [^ \t\r\n#]+ [^ \t\r\n#]+ [^ \t\r\n#]+\r?$)([ \t]*f)((?:[ \t]+[^ \t\r\n#]+)+)"
+)
+_BLANKS = re.compile(rb"([ \t]+)")
+
+
+def reversed_faces(text):
+    """``text`` with the winding of every ``f`` line reversed: ``f a b c d`` → ``f a d c b``.
+
+    The first reference stays first and the others are reversed, so a polygon
+    fans into the same triangles as before, each turned over (``(a, b, c)``
+    → ``(a, c, b)``). Each ``v/vt/vn`` token moves as text, separators and
+    whatever follows the references (a comment, ``\r``) stay where they are;
+    ``l`` and ``p`` lines are not faces and are left alone.
+
+    Parameters
+    ----------
+    text : bytes
+        OBJ text (UTF-8), whole lines.
+
+    Returns
+    -------
+    bytes
+        Of the same length as ``text``.
+    """
+    text = _TRIANGLE_FACE.sub(rb"f \1 \3 \2\4", text)
+
+    def turn(match):
+        parts = _BLANKS.split(match.group(2))  # "", blank, token, blank, token, ...
+        tokens = parts[2::2]
+        parts[2::2] = tokens[:1] + tokens[:0:-1]
+        return match.group(1) + b"".join(parts)
+
+    return _OTHER_FACE.sub(turn, text)
 
 
 def world_positions(source):

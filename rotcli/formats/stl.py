@@ -42,7 +42,7 @@ import os
 import numpy as np
 
 from rotcli.core.bounds import column_bounds
-from rotcli.core.matrix import signed_permutation
+from rotcli.core.matrix import is_mirror, linear_scale, signed_permutation
 from rotcli.errors import InputError
 from rotcli.formats import read_into, require_bake
 
@@ -115,7 +115,12 @@ def binary_mismatch(data):
 
 
 def transform_facets(records, matrix):
-    """Rotate normals (3x3 part) and vertices (full matrix) of facet records.
+    """Transform facet records: vertices by the full matrix, normals by the normal matrix.
+
+    For a similarity ``M = [s Q, t]`` the normal matrix is ``Q`` (unit normals
+    stay unit). When ``M`` mirrors, vertices 2 and 3 of every facet swap
+    places so the winding (and the right-hand-rule normal ``Q n``) stays
+    outward.
 
     Parameters
     ----------
@@ -134,7 +139,20 @@ def transform_facets(records, matrix):
     # FMA use) and never stalls on busy cores (multithreaded dgemm with k = 3 did)
     out = np.einsum("ij,kj->ik", flat, matrix[:3, :3], order="C")
     out.reshape(-1, 12)[:, 3:] += np.tile(matrix[:3, 3], 3)  # 2x faster than adding to out[:, 1:, :]
-    return out.reshape(-1, 4, 3)
+    out = out.reshape(-1, 4, 3)
+    scale = linear_scale(matrix)
+    if scale != 1.0:
+        out[:, 0, :] /= scale
+    if is_mirror(matrix):
+        reverse_winding(out)
+    return out
+
+
+def reverse_winding(records):
+    """Swap vertices 2 and 3 of every facet in place (``records``: shape (n, 4, 3), normal first)."""
+    second = records[:, 2, :].copy()
+    records[:, 2, :] = records[:, 3, :]
+    records[:, 3, :] = second
 
 
 def _rotate_records(named, floats, matrix):
@@ -184,6 +202,8 @@ def _rotate_records(named, floats, matrix):
         vertex = np.broadcast_to(np.arange(4) > 0, special.shape)[special]
         redo[vertex] += matrix[:3, 3]
         out3[special] = redo
+    if is_mirror(matrix):  # mirror:x and the like are signed permutations too
+        reverse_winding(out.reshape(-1, 4, 3))
     floats[...] = out
 
 
@@ -244,7 +264,7 @@ def rotate(source, matrix, *, mode, output_name):
     ----------
     source : rotcli.formats.Source
     matrix : ndarray, shape (4, 4), float64
-        Rigid transform, column vectors (``p' = M @ p``).
+        Similarity transform (rotation, uniform scale, mirror, translation), column vectors (``p' = M @ p``).
     mode : str
         Must be ``"bake"``.
     output_name : str
@@ -399,7 +419,7 @@ class BinaryStream:
         out : binary file object or None
             Where the rotated file goes; ``None`` only checks (dry run).
         matrix : ndarray, shape (4, 4), float64
-            Rigid transform, column vectors (``p' = M @ p``).
+            Similarity transform (rotation, uniform scale, mirror, translation), column vectors (``p' = M @ p``).
 
         Raises
         ------

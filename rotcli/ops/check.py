@@ -30,28 +30,39 @@ in the order a failure is reported:
     why ``S`` is a magnitude and not the bounding-box diagonal. Text formats
     written with round-trip formatting are far inside this bound.
 ``winding``
-    No face's normal points against ``M`` times its input normal (cosine
-    below −0.5; slivers too thin for their orientation to survive rounding
-    are skipped), and a closed mesh's signed volume keeps its sign (unless
-    the volume is within its tolerance of zero).
+    No face's normal points against the expected one (cosine below −0.5;
+    slivers too thin for their orientation to survive rounding are skipped),
+    and a closed mesh's signed volume keeps its sign (unless the volume is
+    within its tolerance of zero). When ``M`` mirrors, the expected face is
+    the input face with its winding reversed, ``(a, b, c) → (a, c, b)``: a
+    mirrored mesh written without that is inside out and fails here.
 ``closed``
     A mesh that was a closed oriented manifold still is: manifold3d decides,
     or past :func:`rotcli.ops.manifold.manifold_face_limit` faces the sorted
     half-edge list of :mod:`rotcli.ops.topology`; each mesh record's
     ``topology`` says which, before and after.
 ``volume``
-    For closed meshes ``|V_out − V_in| ≤ max(1e-6 |V_in|, √3 · tol · A_in)``;
+    With ``s`` the transform's uniform scale (1 for rotations) and the
+    expected ``V = s³ V_in``, ``A = s² A_in``:
+    for closed meshes ``|V_out − V| ≤ max(1e-6 |V|, √3 · tol · A)``;
     the second term is the most that moving every vertex by the position
     tolerance can change the volume (first order: area × displacement), the
     absolute floor that keeps tiny or far-from-origin meshes from failing on
     float32 rounding. Volumes of open meshes depend on the reference point
     and are not compared.
 ``area``
-    ``|A_out − A_in| ≤ max(1e-6 A_in, √3 · tol · P_in)`` with ``P`` the sum of
+    ``|A_out − A| ≤ max(1e-6 A, √3 · tol · s P_in)`` with ``P`` the sum of
     all face perimeters (the area's sensitivity to vertex displacement).
 ``faces``
     The triangles index the same vertices in the same order (indexed formats
-    of one family only).
+    of one family only); under a mirror, the input's triangles reversed as
+    above, in any order and rotation (a reversed polygon may be triangulated
+    from another corner).
+``tangents``
+    glTF to glTF: every TANGENT's w (the bitangent sign) times the sign of
+    its instance's world determinant equals the input's times the sign of
+    ``det M``: a bake under a mirror negates w, node mode keeps it (the
+    mirror is in the node).
 
 Volumes and areas are computed in float64 from the files' values
 (:func:`rotcli.ops.manifold.surface_measures`). Draco/meshopt glTF geometry
@@ -60,14 +71,17 @@ compares every mesh instance's world matrix with ``M ·`` the input's (within
 ``1e-9`` of the largest entry); the other tests are reported ``skipped``.
 """
 
+from pathlib import Path
+
 import numpy as np
 
+from rotcli.core.matrix import is_mirror, linear_scale
 from rotcli.errors import CheckFailed
 from rotcli.ops import meshes as mesh_io
 from rotcli.ops.manifold import analyse, surface_measures
 
 #: Test names in the order a failure is reported.
-TESTS = ("counts", "positions", "winding", "closed", "volume", "area", "faces")
+TESTS = ("counts", "positions", "winding", "closed", "volume", "area", "faces", "tangents")
 #: Relative tolerance on volume and area (DESIGN §5).
 RELATIVE = 1e-6
 #: Position tolerance as a multiple of the largest coordinate magnitude (see module docstring).
@@ -90,8 +104,9 @@ def verify_rotation(input_path, output_path, matrix, *, input_format=None, outpu
     input_path, output_path : str or os.PathLike
         The original and the written file.
     matrix : array_like, shape (4, 4)
-        The rigid transform that was applied (column vectors, ``p' = M p``,
-        pivot included).
+        The similarity transform that was applied (column vectors,
+        ``p' = M p``, pivot included): ``M = [s Q, t]`` with a uniform scale
+        ``s`` and an orthogonal ``Q`` (a mirror when ``det Q = −1``).
     input_format, output_format : str, optional
         Format names overriding the extensions.
 
@@ -129,6 +144,9 @@ def verify_rotation(input_path, output_path, matrix, *, input_format=None, outpu
         records = _check_compressed(before, after, matrix, failures, applied)
     else:
         records = _check_meshes(before, after, matrix, failures, applied)
+        if before.gltf is not None and after.gltf is not None and not failures.get("counts"):
+            _check_tangents(before, after, Path(input_path).parent, Path(output_path).parent, matrix,
+                            failures, applied)
     tests = {test: "fail" if test in failures else "pass" if test in applied else "skipped" for test in TESTS}
     report["tests"] = tests
     report.update(_summary(records))
@@ -185,20 +203,32 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
         )
         return record
     applied.update(("positions", "winding", "area"))
-    rotation = matrix[:3, :3]
-    expected = mesh_in.vertices @ rotation.T + matrix[:3, 3]
+    linear = matrix[:3, :3]
+    expected = mesh_in.vertices @ linear.T + matrix[:3, 3]
+    # a mirror must come with reversed winding: (a, b, c) -> (a, c, b)
+    mirrored = is_mirror(matrix)
+    faces_in = mesh_in.faces[:, [0, 2, 1]] if mirrored else mesh_in.faces
+    faces_out = mesh_out.faces
+    same_faces = indexed and np.array_equal(faces_in, faces_out)
+    if mirrored and indexed and not same_faces:
+        # a reversed polygon may be triangulated from another corner: the same triangles,
+        # in another order and rotation; pair them up before comparing
+        order = _rotated_match(faces_in, faces_out)
+        same_faces = order is not None
+        faces_out = faces_out if order is None else faces_out[order]
+    s = linear_scale(matrix)
     scale = max(_magnitude(mesh_in.vertices), _magnitude(mesh_out.vertices), float(np.abs(matrix[:3, 3]).max()))
     tolerance = POSITION_FACTOR * scale
     where = "face {}"
     if indexed:
         errors = _vertex_errors(mesh_out.vertices, expected)
         where = "vertex {}"
-        turned = _in_pieces(_turned_faces, expected, mesh_in.faces, mesh_out.vertices, mesh_out.faces, tolerance)
+        turned = _in_pieces(_turned_faces, expected, faces_in, mesh_out.vertices, faces_out, tolerance)
     elif mode == "corner":
-        errors = _in_pieces(_corner_errors, expected, mesh_in.faces, mesh_out.vertices, mesh_out.faces, tolerance)
-        turned = _in_pieces(_turned_faces, expected, mesh_in.faces, mesh_out.vertices, mesh_out.faces, tolerance)
+        errors = _in_pieces(_corner_errors, expected, faces_in, mesh_out.vertices, faces_out, tolerance)
+        turned = _in_pieces(_turned_faces, expected, faces_in, mesh_out.vertices, faces_out, tolerance)
     else:
-        want, got = expected[mesh_in.faces], mesh_out.vertices[mesh_out.faces]
+        want, got = expected[faces_in], mesh_out.vertices[faces_out]
         found, unfound = _match_faces(want, got, tolerance), _match_faces(got, want, tolerance)
         if (found < 0).any() or (unfound < 0).any():
             side, face = ("input", np.argmax(found < 0)) if (found < 0).any() else ("output", np.argmax(unfound < 0))
@@ -238,29 +268,34 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
 
     record["signed_volume_before"] = volume_in if closed else None
     record["signed_volume_after"] = volume_out if closed else None
-    record["volume_rel_error"] = _relative(volume_out, volume_in) if closed else None
-    record["volume_tolerance"] = max(RELATIVE * abs(volume_in), np.sqrt(3.0) * tolerance * area_in) if closed else None
-    meaningful = closed and abs(volume_in) > record["volume_tolerance"]
+    volume_want, area_want = volume_in * s**3, area_in * s**2
+    record["volume_rel_error"] = _relative(volume_out, volume_want) if closed else None
+    record["volume_tolerance"] = (max(RELATIVE * abs(volume_want), np.sqrt(3.0) * tolerance * area_want)
+                                  if closed else None)
+    meaningful = closed and abs(volume_want) > record["volume_tolerance"]
     if meaningful and state_out["closed"] and np.sign(volume_in) != np.sign(volume_out):
         _fail(failures, "winding", f"{label}'s signed volume changed sign ({volume_in:.9g} -> {volume_out:.9g}): "
               "turned inside out")
-    if closed and not abs(volume_out - volume_in) <= record["volume_tolerance"]:
-        _fail(failures, "volume", f"{label}'s volume changed from {volume_in:.9g} to {volume_out:.9g} "
+    scaled = f" (s³ · input = {volume_want:.9g})" if s != 1.0 else ""
+    if closed and not abs(volume_out - volume_want) <= record["volume_tolerance"]:
+        _fail(failures, "volume", f"{label}'s volume changed from {volume_in:.9g} to {volume_out:.9g}{scaled} "
               f"(relative {record['volume_rel_error']:.3g})")
 
-    area_tolerance = max(RELATIVE * area_in, np.sqrt(3.0) * tolerance * perimeter_in)
-    record.update(area_before=area_in, area_after=area_out, area_rel_error=_relative(area_out, area_in),
+    area_tolerance = max(RELATIVE * area_want, np.sqrt(3.0) * tolerance * perimeter_in * s)
+    record.update(area_before=area_in, area_after=area_out, area_rel_error=_relative(area_out, area_want),
                   area_tolerance=area_tolerance)
-    if not abs(area_out - area_in) <= area_tolerance:
-        _fail(failures, "area", f"{label}'s surface area changed from {area_in:.9g} to {area_out:.9g} "
+    if not abs(area_out - area_want) <= area_tolerance:
+        scaled = f" (s² · input = {area_want:.9g})" if s != 1.0 else ""
+        _fail(failures, "area", f"{label}'s surface area changed from {area_in:.9g} to {area_out:.9g}{scaled} "
               f"(relative {record['area_rel_error']:.3g})")
 
     if indexed:
         applied.add("faces")
-    if indexed and not np.array_equal(mesh_in.faces, mesh_out.faces):
-        face = int(np.flatnonzero((mesh_in.faces != mesh_out.faces).any(axis=1))[0])
-        _fail(failures, "faces", f"{label} face {face} indexes vertices {mesh_out.faces[face].tolist()}, "
-              f"the input {mesh_in.faces[face].tolist()}")
+    if indexed and not same_faces:
+        face = int(np.flatnonzero((faces_in != faces_out).any(axis=1))[0])
+        reversed_note = " reversed (the transform mirrors)" if mirrored else ""
+        _fail(failures, "faces", f"{label} face {face} indexes vertices {faces_out[face].tolist()}, "
+              f"the input{reversed_note} {faces_in[face].tolist()}")
     return record
 
 
@@ -280,6 +315,25 @@ def _in_pieces(test, expected, faces_in, vertices_out, faces_out, tolerance):
     if not results:
         return test(np.zeros((0, 3, 3)), np.zeros((0, 3, 3)), tolerance)
     return np.concatenate(results)
+
+
+def _rotated_match(want, got):
+    """Indices into ``got`` listing its triangles in ``want``'s order, or ``None`` when the two
+    sets of triangles differ; a triangle matches its own rotations (same orientation) only."""
+    if want.shape != got.shape:
+        return None
+
+    def canonical(faces):
+        first = np.argmin(faces, axis=1)[:, None]
+        return np.take_along_axis(faces, (first + np.arange(3)) % 3, axis=1)
+
+    a, b = canonical(want), canonical(got)
+    order_a, order_b = np.lexsort(a.T[::-1]), np.lexsort(b.T[::-1])
+    if not np.array_equal(a[order_a], b[order_b]):
+        return None
+    order = np.empty(len(want), dtype=np.int64)
+    order[order_a] = order_b
+    return order
 
 
 _CYCLIC = ((1, 2, 0), (2, 0, 1))
@@ -371,6 +425,31 @@ def _turned_faces(want, got, tolerance):
     judged = size_want > 8.0 * np.sqrt(3.0) * tolerance * perimeter
     dots = np.einsum("ij,ij->i", n_want, n_got)
     return np.flatnonzero(judged & (dots < -0.5 * size_want * size_got))
+
+
+def _check_tangents(before, after, folder_in, folder_out, matrix, failures, applied):
+    """TANGENT w, the bitangent sign, must follow the handedness: ``w · sign(det W)`` of every
+    vertex is the input's times ``sign(det M)`` (bake negates w under a mirror; node mode puts the
+    mirror in ``W`` instead)."""
+    try:
+        signs_in = mesh_io.gltf_tangent_signs(before, folder_in)
+        signs_out = mesh_io.gltf_tangent_signs(after, folder_out)
+    except (KeyError, IndexError, TypeError, ValueError, OSError):
+        return  # a layout the plain tangent reader cannot follow: the test is reported skipped
+    if not signs_in:
+        return
+    applied.add("tangents")
+    if [(n, p, len(w)) for n, p, _, w in signs_in] != [(n, p, len(w)) for n, p, _, w in signs_out]:
+        _fail(failures, "tangents", "the TANGENT attributes of the mesh instances differ in number or length")
+        return
+    flip = float(np.sign(np.linalg.det(matrix[:3, :3])))
+    for (node, p, hand_in, w_in), (_, _, hand_out, w_out) in zip(signs_in, signs_out):
+        wrong = np.flatnonzero(w_out * hand_out != w_in * hand_in * flip)
+        if len(wrong):
+            expected = "negated, the transform mirrors" if flip < 0 else "kept"
+            _fail(failures, "tangents", f"nodes[{node}] primitive {p}: TANGENT w (bitangent sign) of vertex "
+                  f"{int(wrong[0])} is wrong ({len(wrong)} vertices in all; expected {expected})")
+            return
 
 
 def _check_compressed(before, after, matrix, failures, applied):

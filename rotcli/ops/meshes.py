@@ -431,6 +431,83 @@ def node_matrix(node):
     return matrix
 
 
+#: glTF componentType -> numpy dtype (little-endian), for :func:`gltf_tangent_signs`.
+_COMPONENT_DTYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
+
+
+def gltf_tangent_signs(loaded, folder):
+    """The TANGENT w (bitangent sign) of every triangle primitive of every mesh instance.
+
+    Read from the JSON and the buffers directly (trimesh drops tangents), so
+    ``--check`` can verify the handedness a mirror must flip.
+
+    Parameters
+    ----------
+    loaded : LoadedFile
+        A glTF/GLB file read by :func:`load`.
+    folder : pathlib.Path
+        Where its external buffers are.
+
+    Returns
+    -------
+    list of tuple (int, int, float, ndarray (n,) float64)
+        ``(node, primitive, sign of det(world), sign of w per vertex)`` in
+        depth-first scene order, for primitives that have a TANGENT.
+
+    Raises
+    ------
+    KeyError, IndexError, ValueError, OSError
+        For references this plain reader cannot follow.
+    """
+    import base64
+
+    from rotcli.formats.gltf_document import uri_path
+
+    doc = loaded.gltf
+    buffers = {}
+
+    def buffer(index):
+        if index not in buffers:
+            uri = doc["buffers"][index].get("uri")
+            if uri is None:
+                length = struct.unpack_from("<I", loaded.data, 12)[0]
+                buffers[index] = loaded.data[28 + length:]
+            elif uri.startswith("data:"):
+                buffers[index] = base64.b64decode(uri.split(",", 1)[1])
+            else:
+                buffers[index] = (folder / uri_path(uri)).read_bytes()
+        return buffers[index]
+
+    def column(index, k):
+        acc = doc["accessors"][index]
+        dtype, width = np.dtype(_COMPONENT_DTYPES[acc["componentType"]]), 4
+        values = np.zeros(acc["count"])
+        if "bufferView" in acc:
+            view = doc["bufferViews"][acc["bufferView"]]
+            stride = view.get("byteStride", dtype.itemsize * width)
+            start = view.get("byteOffset", 0) + acc.get("byteOffset", 0) + k * dtype.itemsize
+            values = np.ndarray((acc["count"],), dtype, buffer(view["buffer"]), start, (stride,)).astype(np.float64)
+        sparse = acc.get("sparse")
+        if sparse:
+            ind, val = sparse["indices"], sparse["values"]
+            iv, vv = doc["bufferViews"][ind["bufferView"]], doc["bufferViews"][val["bufferView"]]
+            rows = np.frombuffer(buffer(iv["buffer"]), _COMPONENT_DTYPES[ind["componentType"]], sparse["count"],
+                                 iv.get("byteOffset", 0) + ind.get("byteOffset", 0))
+            packed = np.frombuffer(buffer(vv["buffer"]), dtype, sparse["count"] * width,
+                                   vv.get("byteOffset", 0) + val.get("byteOffset", 0))
+            values[rows.astype(np.int64)] = packed.reshape(-1, width)[:, k]
+        return values
+
+    found = []
+    for node, mesh, world in gltf_instances(doc):
+        handedness = float(np.sign(np.linalg.det(world[:3, :3])))
+        for p, primitive in enumerate(doc["meshes"][mesh].get("primitives", [])):
+            tangent = primitive.get("attributes", {}).get("TANGENT")
+            if tangent is not None and primitive.get("mode", 4) in (4, 5, 6):
+                found.append((node, p, handedness, np.sign(column(tangent, 3))))
+    return found
+
+
 def gltf_mesh_counts(document, mesh_index):
     """``(vertices, faces)`` of a glTF mesh from its accessors' counts (triangle primitives only)."""
     accessors = document.get("accessors", [])
@@ -516,7 +593,7 @@ def _load_trimesh(source, from_bytes=False):
         world = vertices @ rotation.T + np.asarray(transform, dtype=np.float64)[:3, 3]
         if np.linalg.det(rotation) < 0:
             # A mirroring node turns the front faces inside out (glTF §3.7.4): restore outward winding.
-            faces = faces[:, ::-1]
+            faces = faces[:, [0, 2, 1]]
         meshes.append(WorldMesh(str(geometry_name), _node_name(scene, node), world, faces))
     return meshes
 

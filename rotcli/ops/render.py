@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rotcli.core.matrix import is_mirror
 from rotcli.errors import UsageError
 from rotcli.ops import camera
 from rotcli.ops.bitmap_font import draw_label, luminance, text_mask  # noqa: F401 (text_mask: part of the API)
@@ -186,6 +187,12 @@ def render_picture(
         renderer = shared_renderer(width, height)
         scene = pyrender.Scene(bg_color=[*colour, 1.0], ambient_light=[camera.AMBIENT] * 3)
         mesh_node = scene.add(_pyrender_mesh(pyrender, meshes))
+        drawn = {name: (mesh_node, pose) for name, pose in poses.items()}
+        if matrix is not None and is_mirror(matrix):
+            # OpenGL keeps counter-clockwise front faces under a node pose with det < 0, so a
+            # mirror as a pose shows the inside: draw a copy that trimesh transformed and rewound
+            mirrored = [mesh.copy(include_cache=True).apply_transform(poses["after"]) for mesh in meshes]
+            drawn["after"] = (scene.add(_pyrender_mesh(pyrender, mirrored)), np.eye(4))
         lens = pyrender.PerspectiveCamera(yfov=math.radians(camera.YFOV_DEGREES), aspectRatio=width / height,
                                           znear=znear, zfar=zfar)
         camera_node = scene.add(lens)
@@ -201,7 +208,10 @@ def render_picture(
                 for node, light_pose in zip(light_nodes, camera.light_poses(pose)):
                     scene.set_pose(node, light_pose)
                 for name in columns:
-                    scene.set_pose(mesh_node, poses[name])
+                    node, node_pose = drawn[name]
+                    for other, _ in drawn.values():
+                        other.mesh.is_visible = other is node
+                    scene.set_pose(node, node_pose)
                     rgb = draw(renderer, scene)
                     if labels:
                         draw_label(rgb, f"{name} {view}", colour)
