@@ -276,3 +276,14 @@ def test_sigkill_leaves_old_or_complete_new_destination(tmp_path):
             tmp.unlink()
     assert sum(outcomes.values()) == len(moments)
     assert [p.name for p in out.iterdir()] == ["big.stl"]
+
+
+def test_missing_input_with_an_existing_destination_is_exit_3(tmp_path):
+    """The overwrite-the-input test must not trip over an input that does not exist."""
+    dest = tmp_path / "old.glb"
+    dest.write_bytes(b"old bytes")
+    proc = subprocess.run([sys.executable, "-m", "rotcli", "apply", str(tmp_path / "missing.glb"), "-r", "x:90",
+                           "-o", str(dest)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 3, proc.stderr
+    assert proc.stderr.strip().splitlines() == [f"rotcli: error: {tmp_path / 'missing.glb'}: no such file"]
+    assert dest.read_bytes() == b"old bytes"

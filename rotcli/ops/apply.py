@@ -108,7 +108,7 @@ def plan_outputs(inputs, *, output=None, out_dir=None, in_place=False, input_for
             if key in seen:
                 raise UsageError(f"{seen[key]} and {name} would both be written to {dest}")
             seen[key] = name
-            if not in_place and name != "-" and os.path.exists(dest) and os.path.samefile(dest, name):
+            if not in_place and name != "-" and _same_file(dest, name):
                 raise UsageError(f"{dest}: the output would overwrite the input; use --in-place to mean that")
         job_mode = mode or ("node" if fmt_out in SCENE_FORMATS else "bake")
         jobs.append(Job(name, dest, fmt_in, fmt_out, job_mode, in_place))
@@ -294,7 +294,7 @@ def _stage_companions(job, copies, stage):
     undone with ``stage``; returns their destinations.
     """
     folder = Path(job.output).parent
-    if job.input != "-" and _same_folder(folder, Path(job.input).parent):
+    if job.input != "-" and _same_file(folder, Path(job.input).parent):
         return []
     targets = []
     for relative, origin in sorted(copies.items()):
@@ -379,7 +379,7 @@ def _stage_outputs(job, source, rotated, stage):
     """
     destination = Path(job.output)
     folder = destination.parent
-    same_folder = source.path is not None and _same_folder(folder, source.path.parent)
+    same_folder = source.path is not None and _same_file(folder, source.path.parent)
     protected = {os.path.realpath(p) for p in rotated.copies.values()}
     if source.path is not None:
         protected.add(os.path.realpath(source.path))
@@ -402,8 +402,10 @@ def _stage_outputs(job, source, rotated, stage):
     return [str(target) for target in companions] + [str(destination)]
 
 
-def _same_folder(a, b):
+def _same_file(a, b):
+    """Whether two paths name one file or folder; ``False`` when either is missing or unreachable
+    (a missing input is reported when it is read, exit 3; an unwritable path when written, exit 4)."""
     try:
         return os.path.samefile(a, b)
-    except OSError:  # missing, or a path through a regular file: the write reports it as exit 4
+    except OSError:
         return False
