@@ -181,6 +181,21 @@ def test_apply_render_writes_the_same_picture_as_render(tmp_path, gl):
     assert_one_error_line(run("apply", src, src, "-r", "y:90", "--out-dir", tmp_path / "d", "--render", picture), 2)
 
 
+def test_apply_render_over_many_inputs_names_each_picture(tmp_path, gl):
+    sources = [sample(tmp_path, name)[0] for name in ("bracket.stl", "bracket.obj", "bracket_zup.stl")]
+    result = run("apply", *sources, "-r", "y:90", "--pivot", "center", "--out-dir", tmp_path / "o",
+                 "--render", tmp_path / "pics" / "{stem}-{ext}.png")
+    assert result.code == 0, result.stderr
+    for src in sources:
+        direct = tmp_path / f"direct-{src.name}.png"
+        assert run("render", src, "-r", "y:90", "--pivot", "center", "-o", direct).code == 0
+        assert (tmp_path / "pics" / f"{src.stem}-{src.suffix[1:]}.png").read_bytes() == direct.read_bytes()
+    # one name for several pictures is refused before anything is written
+    clash = run("apply", *sources, "-r", "y:90", "--out-dir", tmp_path / "p", "--render", tmp_path / "one.png")
+    assert_one_error_line(clash, 2)
+    assert "{stem}" in clash.stderr and not (tmp_path / "p").exists() and not (tmp_path / "one.png").exists()
+
+
 def test_stdout_output_with_companions_warns(tmp_path):
     (src,) = sample(tmp_path, "bracket.gltf")
     result = run("apply", src, "-r", "x:90", "-o", "-")

@@ -21,7 +21,9 @@ MODES = ("node", "bake")
               help="Rotate about the origin, the bounding-box centre, the vertex centroid, or a point.")
 @click.option("--mode", type=click.Choice(MODES), help="glTF: node adds a root node (default), bake rewrites vertex data. STL/OBJ are always baked.")
 @click.option("--check", is_flag=True, help="Re-read each output and verify it independently (exit 1 on failure).")
-@click.option("--render", "render_path", metavar="IMAGE", help="Also write the before/after picture (one input only).")
+@click.option("--render", "render_path", metavar="IMAGE",
+              help="Also write each input's before/after picture; with several inputs name them with a field, "
+                   "e.g. pics/{stem}.png (fields as in 'rotcli render --name').")
 @click.option("--strict", is_flag=True, help="Fail (exit 3) when a cross-format run cannot carry something over.")
 @click.option("--dry-run", is_flag=True, help="Print the plan and the matrix; write nothing.")
 @click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True, help="Process files in parallel.")
@@ -63,8 +65,13 @@ def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render
         raise UsageError("-o - writes the mesh to standard output; it cannot be combined with --json or --dry-run")
     if check and ("-" in inputs or to_stdout):
         raise UsageError("--check needs a file input and a file output")
-    if render_path and (len(inputs) != 1 or "-" in inputs):
-        raise UsageError("--render draws one input file; give exactly one")
+    pictures = None
+    if render_path:
+        if "-" in inputs:
+            raise UsageError("--render draws input files, not standard input")
+        from rotcli.ops.render_batch import plan_apply_pictures
+
+        pictures = {task.input: task for task in plan_apply_pictures(list(inputs), render_path)}
     from rotcli.ops.apply import apply_task
     from rotcli.ops.batch import executor_for, run_batch
 
@@ -94,11 +101,23 @@ def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render
             click.echo(json.dumps(record))
         elif dry_run:
             _print_plan(record)
-    if render_path and records and not dry_run:
-        from rotcli.ops.render import render_before_after
-
-        render_before_after(plan[0].input, _array(records[0]["matrix"]), render_path)
+    if pictures and records and not dry_run:
+        exit_code = _render(pictures, records) or exit_code
     return exit_code
+
+
+def _render(pictures, records):
+    """Draw each rotated input before | after its record's matrix, in one process and one
+    OpenGL renderer; return the first problem's exit code (0: all drawn)."""
+    from rotcli.cli.render import _run
+    from rotcli.ops.render_batch import RenderSettings
+
+    code = 0
+    for record in records:
+        settings = RenderSettings(rotation=_array(record["matrix"]))  # the pivot is in the matrix
+        code = code or _run([pictures[record["input"]]], settings, 1, batch=False, report_dir=None,
+                            junit_path=None)
+    return code
 
 
 def _array(rows):

@@ -86,7 +86,7 @@ class FileTask:
     pictures: tuple = field(default_factory=tuple)
 
 
-def plan_batch(inputs, *, out_dir, template=DEFAULT_TEMPLATE, views=("iso",), golden_dir=None):
+def plan_batch(inputs, *, out_dir, template=DEFAULT_TEMPLATE, views=("iso",), golden_dir=None, option="--name"):
     """One :class:`FileTask` per input, output names from ``template`` under ``out_dir``.
 
     Parameters
@@ -99,6 +99,8 @@ def plan_batch(inputs, *, out_dir, template=DEFAULT_TEMPLATE, views=("iso",), go
     views : tuple of str
     golden_dir : str or os.PathLike, optional
         Baselines: each picture's baseline has the picture's path relative to ``out_dir``.
+    option : str
+        The command-line option that gave ``template``, for messages.
 
     Raises
     ------
@@ -108,7 +110,7 @@ def plan_batch(inputs, *, out_dir, template=DEFAULT_TEMPLATE, views=("iso",), go
     """
     from rotcli.ops import images
 
-    fields = _template_fields(template)
+    fields = _template_fields(template, option)
     per_view = "view" in fields
     seen = {}
     tasks = []
@@ -122,14 +124,14 @@ def plan_batch(inputs, *, out_dir, template=DEFAULT_TEMPLATE, views=("iso",), go
                       "parent": source.resolve().parent.name, "view": group[0], "index": str(index)}
             relative = template.format(**values)
             if Path(relative).is_absolute() or ".." in Path(relative).parts or not Path(relative).name:
-                raise UsageError(f"bad --name {template!r}: {relative!r} must be a file name inside --out-dir")
+                raise UsageError(f"bad {option} {template!r}: {relative!r} must be a file name inside its folder")
             images.check_writable_name(relative)
             output = Path(out_dir) / relative
             key = os.path.normcase(os.path.normpath(str(output)))
             if key in seen:
                 raise UsageError(
                     f"{seen[key]} and {path} would both be rendered to {output}: "
-                    f"use --name with {{parent}}, {{name}} or {{index}} to tell them apart")
+                    f"use {option} with {{stem}}, {{parent}}, {{name}} or {{index}} to tell them apart")
             seen[key] = path
             golden = None if golden_dir is None else str(Path(golden_dir) / relative)
             pictures.append(PictureTask(views=group, output=str(output), golden=golden))
@@ -208,15 +210,40 @@ def _picture(input_path, picture, meshes, matrix, settings):
     return render_report.picture_record(input_path, picture, result.status, result.message, result)
 
 
-def _template_fields(template):
+def plan_apply_pictures(inputs, path_template):
+    """``apply --render``: one before/after picture per input, at ``path_template``.
+
+    Parameters
+    ----------
+    inputs : list of str
+    path_template : str
+        A picture path whose file name may hold :data:`TEMPLATE_FIELDS`
+        (``pics/{stem}.png``); several inputs need a field that tells them apart.
+
+    Returns
+    -------
+    list of FileTask
+
+    Raises
+    ------
+    UsageError
+        Fields in the folder part, a bad template, or two inputs with one picture.
+    """
+    folder, name = os.path.split(path_template)
+    if "{" in folder or "}" in folder:
+        raise UsageError(f"bad --render {path_template!r}: fields go in the file name, not the folder")
+    return plan_batch(inputs, out_dir=folder or ".", template=name, option="--render")
+
+
+def _template_fields(template, option="--name"):
     """The field names of ``template``; raises UsageError for unknown fields or bad braces."""
     try:
         parsed = list(string.Formatter().parse(template))
     except ValueError as exc:
-        raise UsageError(f"bad --name {template!r}: {exc}") from None
+        raise UsageError(f"bad {option} {template!r}: {exc}") from None
     names = {name for _text, name, _spec, _conv in parsed if name is not None}
     unknown = sorted(n for n in names if n not in TEMPLATE_FIELDS)
     if unknown or any(spec or conv for _t, n, spec, conv in parsed if n is not None):
-        raise UsageError(f"bad --name {template!r}: fields are {', '.join('{' + f + '}' for f in TEMPLATE_FIELDS)}"
+        raise UsageError(f"bad {option} {template!r}: fields are {', '.join('{' + f + '}' for f in TEMPLATE_FIELDS)}"
                          " (no format specs)")
     return names
