@@ -2,7 +2,47 @@
 
 Layers, data flowing one way: :mod:`rotcli.core` (pure numpy rotation math and
 the spec language) → :mod:`rotcli.formats` / :mod:`rotcli.ops` (file formats,
-checks, rendering, image comparison) → :mod:`rotcli.cli` (click commands).
+checks, rendering, image comparison) → :mod:`rotcli.api` (the public Python
+functions) → :mod:`rotcli.cli` (click commands over those functions).
+
+The public functions are attributes of this package, loaded on first use
+(PEP 562), so ``import rotcli`` imports neither numpy nor trimesh::
+
+    import rotcli
+    rotcli.matrix("y:90")                                    # 4x4 numpy array
+    rotcli.apply_file("part.stl", "part-yup.stl", "zup-to-yup", check=True)
+
+See :mod:`rotcli.api` for every function and :mod:`rotcli.errors` for what they raise.
 """
 
 __version__ = "0.1.0"
+
+#: Public names -> the module that defines them (imported by :func:`__getattr__` when first read).
+_LAZY = {
+    "matrix": "rotcli.api",
+    "explain": "rotcli.api",
+    "info": "rotcli.api",
+    "compare_images": "rotcli.api",
+    "render_file": "rotcli.api",
+    "apply_file": "rotcli.api",
+    "ApplyRecord": "rotcli.api",
+    "CompareReport": "rotcli.api",
+    "RenderRecord": "rotcli.api",
+}
+
+__all__ = ["__version__", *_LAZY]
+
+
+def __getattr__(name):
+    module_name = _LAZY.get(name)
+    if module_name is None:
+        raise AttributeError(f"module 'rotcli' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module_name), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted({*globals(), *_LAZY})

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import assert_one_error_line, run
+from rotcli.cli.compare import summary_lines
 from rotcli.ops import compare, images
 
 H, W = 50, 80  # 4000 pixels: 1 pixel = 0.025 %
@@ -188,4 +189,4 @@ def test_library_thresholds_and_report():
     assert report.passed and report.verdict == "pass" and report.pixels_over_fail == 4
     assert report.percent_over_fail == pytest.approx(0.1)
     assert "matches" in report.message
-    assert compare.summary_lines(report)[-1] == "PASS"
+    assert summary_lines(report.to_dict())[-1] == "PASS"

@@ -73,24 +73,38 @@ def command(reference, actual, metric, fail, failpercent, warn, warnpercent, dif
     """
     import warnings
 
+    from rotcli.api import compare_images
     from rotcli.cli.output import echo_json
     from rotcli.errors import CheckFailed, RotcliWarning
-    from rotcli.ops import compare, images
 
-    limits = thresholds_from(metric, fail, failpercent, warn, warnpercent)
-    if diff_path is not None:
-        images.check_writable_name(diff_path)
-    report = compare.compare_files(reference, actual, limits)
-    if diff_path is not None and report.mean_error is not None:
-        compare.write_diff(diff_path, reference, actual, limits)
+    report = compare_images(reference, actual, metric=metric, fail=fail, failpercent=failpercent, warn=warn,
+                            warnpercent=warnpercent, diff=diff_path)
     if as_json:
-        echo_json(report.to_dict())
+        echo_json(report)
     else:
-        for line in compare.summary_lines(report):
+        for line in summary_lines(report):
             click.echo(line)
-    if report.verdict == "warn":
-        warnings.warn(report.message, RotcliWarning)
-    if report.verdict == "fail":
-        raise CheckFailed(report.message)
+    if report["verdict"] == "warn":
+        warnings.warn(report["message"], RotcliWarning)
+    if report["verdict"] == "fail":
+        raise CheckFailed(report["message"])
     return 0
 
+
+def summary_lines(report):
+    """Human-readable lines for the terminal from a :func:`rotcli.api.compare_images` report."""
+    if report["mean_error"] is None:
+        return [report["message"], report["verdict"].upper()]
+    psnr = "inf" if report["psnr"] is None else f"{report['psnr']:.2f} dB"
+    width, height = report["actual_size"]
+    x, y = report["max_error_at"]
+    return [
+        f"{report['actual']} vs {report['reference']} ({width}x{height}, metric {report['metric']})",
+        f"  mean error {report['mean_error']:.6g}, RMS {report['rms_error']:.6g}, PSNR {psnr}",
+        f"  max error {report['max_error']:.6g} at ({x}, {y})",
+        f"  {report['pixels_over_fail']} pixels ({report['percent_over_fail']:.3g}%) over {report['fail_threshold']:g}"
+        f" (fail above {report['fail_percent_allowed']:g}%)",
+        f"  {report['pixels_over_warn']} pixels ({report['percent_over_warn']:.3g}%) over {report['warn_threshold']:g}"
+        f" (warn above {report['warn_percent_allowed']:g}%)",
+        report["verdict"].upper(),
+    ]

@@ -24,12 +24,11 @@ def command(specs, as_json):
         $ rotcli explain euler:ZYX:30,90,10 --json
         $ rotcli explain mirror:x scale:0.01
     """
-    from rotcli.core.describe import describe_transform
-    from rotcli.core.spec import parse_specs
+    from rotcli.api import explain
 
-    data = describe_transform(parse_specs(specs))
+    data = explain(*specs)
     if as_json:
-        echo_json({"specs": list(specs), **data})
+        echo_json(data)
         return
     for line in _text_lines(specs, data):
         click.echo(line)

@@ -29,9 +29,9 @@ def command(input_path, fmt, as_json):
         $ rotcli info part.stl
         $ rotcli info scene.glb --json | jq '.meshes[] | select(.closed | not)'
     """
-    from rotcli.ops.info import file_info
+    from rotcli.api import info as file_info
 
-    info = file_info(input_path, fmt)
+    info = file_info(input_path, fmt=fmt)
     if as_json:
         echo_json(info)
         return

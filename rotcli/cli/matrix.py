@@ -41,17 +41,10 @@ def command(specs, pivot, inverse, passive, fmt, precision):
         $ rotcli matrix z:90 --pivot 1,0,0 --format gltf
         $ rotcli matrix mirror:z scale:0.01
     """
-    from rotcli.core.matrix import about_pivot, invert
-    from rotcli.core.spec import parse_specs
-    from rotcli.errors import UsageError
-    from rotcli.ops.pivot import parse_pivot
+    from rotcli.api import matrix
+    from rotcli.core.matrix import invert
 
-    m = parse_specs(specs)
-    if pivot is not None:
-        point = parse_pivot(pivot)
-        if isinstance(point, str):
-            raise UsageError(f"--pivot {pivot}: 'rotcli matrix' has no geometry; give X,Y,Z")
-        m = about_pivot(m, point)
+    m = matrix(*specs, pivot=pivot)
     if inverse:
         m = invert(m)
     if passive:

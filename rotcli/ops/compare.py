@@ -283,24 +283,6 @@ def write_diff(path, reference_path, actual_path, limits, *, background=(0.0, 0.
     return True
 
 
-def summary_lines(report):
-    """Human-readable lines (no trailing newline) for the terminal."""
-    if report.mean_error is None:
-        return [report.message, report.verdict.upper()]
-    t = report.thresholds
-    psnr = "inf" if report.psnr is None else f"{report.psnr:.2f} dB"
-    return [
-        f"{report.actual} vs {report.reference} ({report.actual_size[0]}x{report.actual_size[1]}, metric {t.metric})",
-        f"  mean error {report.mean_error:.6g}, RMS {report.rms_error:.6g}, PSNR {psnr}",
-        f"  max error {report.max_error:.6g} at ({report.max_error_at[0]}, {report.max_error_at[1]})",
-        f"  {report.pixels_over_fail} pixels ({report.percent_over_fail:.3g}%) over {t.fail:g}"
-        f" (fail above {t.failpercent:g}%)",
-        f"  {report.pixels_over_warn} pixels ({report.percent_over_warn:.3g}%) over {t.warn:g}"
-        f" (warn above {t.warnpercent:g}%)",
-        report.verdict.upper(),
-    ]
-
-
 def _verdict(report):
     t = report.thresholds
     if report.percent_over_fail > t.failpercent:

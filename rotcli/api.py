@@ -1,0 +1,557 @@
+"""The public Python API: what each ``rotcli`` command does, as functions.
+
+Layer 3 of the design (between :mod:`rotcli.ops` and :mod:`rotcli.cli`): the
+commands are thin click wrappers over these functions, so a script and the
+command line run the same code. Every name here is also reachable as
+``rotcli.<name>`` without importing this module first (``rotcli/__init__.py``
+loads it on first use, so ``import rotcli`` stays free of numpy).
+
+Conventions (written once in :mod:`rotcli.core`): right-handed coordinates,
+**active** rotations, column vectors ``p' = M @ p``; angles in degrees unless
+suffixed (``rad``, ``turn``); several specs compose with the **first applied
+first**, ``M = S_n ··· S_1``; a pivot ``c`` gives ``T(c) · M · T(−c)``.
+
+Results are plain JSON-ready dicts (the same objects the commands print with
+``--json``), described by the :class:`typing.TypedDict` classes below, so they
+pickle, travel between processes (``concurrent.futures``, Dask) and serialise
+as they are. Problems raise :class:`rotcli.errors.RotcliError` subclasses
+(never :class:`SystemExit`); lesser news goes through :mod:`warnings` as
+:class:`rotcli.errors.RotcliWarning`. Every function is a top-level function
+with plain arguments: ``client.map(rotcli.apply_file, sources, targets, ...)``
+works as it stands.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, TypedDict
+
+from rotcli.errors import CheckFailed, UsageError
+
+__all__ = [
+    "ApplyRecord",
+    "CompareReport",
+    "RenderRecord",
+    "apply_file",
+    "compare_images",
+    "explain",
+    "info",
+    "matrix",
+    "render_file",
+]
+
+
+class ApplyRecord(TypedDict, total=False):
+    """What :func:`apply_file` returns: the record ``rotcli apply --json`` prints for one file.
+
+    Keys
+    ----
+    input, output : str
+        The source and the destination (``output`` is ``None`` for a dry run without one).
+    format, output_format : str
+        Format names (``stl``, ``obj``, ``gltf``, ``glb``, ``ply``, ...).
+    mode : str
+        ``node`` or ``bake``.
+    path : str
+        ``native`` (lossless, same format family) or ``trimesh`` (a conversion).
+    matrix : list of 4 lists of 4 float
+        The matrix applied, pivot included, row-major.
+    counts : dict of str -> int
+        Vertices, faces, ... as the format counts them.
+    losses : list of str
+        What a cross-format run could not carry over (empty for lossless runs).
+    written : list of str
+        Every file written, companions (``.mtl``, textures, ``.bin``) first.
+    seconds : float
+        Wall time of the file.
+    check : dict
+        Only with ``check=True``: the verification report (:mod:`rotcli.ops.check`).
+    """
+
+    input: str
+    output: str | None
+    format: str
+    output_format: str
+    mode: str
+    path: str
+    matrix: list
+    counts: dict
+    losses: list
+    written: list
+    seconds: float
+    check: dict
+
+
+class CompareReport(TypedDict):
+    """What :func:`compare_images` returns: the ``rotcli compare --json`` report.
+
+    ``verdict`` is ``pass``, ``warn`` or ``fail``; ``message`` says why in one
+    line. The statistics (``mean_error``, ``rms_error``, ``psnr`` in dB,
+    ``max_error`` at ``max_error_at`` = ``[x, y]`` with y down) are ``None``
+    when the sizes differ; ``percent_over_fail`` is compared with
+    ``fail_percent_allowed`` (likewise for warn).
+    """
+
+    verdict: str
+    message: str
+    reference: str
+    actual: str
+    reference_size: list
+    actual_size: list
+    metric: str
+    mean_error: float | None
+    rms_error: float | None
+    psnr: float | None
+    max_error: float | None
+    max_error_at: list | None
+    pixels: int
+    fail_threshold: float
+    fail_percent_allowed: float
+    pixels_over_fail: int
+    percent_over_fail: float
+    warn_threshold: float
+    warn_percent_allowed: float
+    pixels_over_warn: int
+    percent_over_warn: float
+
+
+class RenderRecord(TypedDict):
+    """What :func:`render_file` returns.
+
+    Keys
+    ----
+    input, output : str
+        The mesh file and the picture written.
+    matrix : list of 4 lists of 4 float, or None
+        The rotation drawn in the *after* column (pivot included); ``None``
+        when the input was drawn alone.
+    size : [int, int]
+        One panel's width and height in pixels.
+    views : list of str
+        One grid row each.
+    written : list of str
+        The picture, then ``before`` / ``after`` columns when asked for.
+    golden : str or None
+        ``match`` or ``updated`` after a golden check; ``None`` without one.
+    """
+
+    input: str
+    output: str
+    matrix: list | None
+    size: list
+    views: list
+    written: list
+    golden: str | None
+
+
+def matrix(*specs: str, pivot: Any = None):
+    """The 4x4 matrix of one or more rotation specs (``rotcli matrix``).
+
+    Parameters
+    ----------
+    *specs : str
+        Specs such as ``"y:90"``, ``"axis:1,1,0:45"``, ``"quat:1,0,0,0"``,
+        ``"zup-to-yup"``, ``"scale:0.01"``; the first is applied first.
+    pivot : str or sequence of 3 float, optional
+        Rotate about this point: ``T(c) · M · T(−c)``. ``"X,Y,Z"`` or three
+        numbers (a matrix has no geometry, so ``center``/``centroid`` are refused).
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 4), float64
+        Active, for column vectors: ``p' = M @ p``. Right-angle turns about
+        the coordinate axes are exact (entries 0 and ±1).
+
+    Raises
+    ------
+    SpecError
+        A spec does not parse or is not an allowed transform.
+    UsageError
+        No spec, or a bad pivot.
+
+    Examples
+    --------
+    >>> import rotcli
+    >>> rotcli.matrix("y:90") @ [1, 0, 0, 1]
+    array([ 0.,  0., -1.,  1.])
+    """
+    from rotcli.core.matrix import about_pivot
+
+    m = _parse(specs)
+    if pivot is not None:
+        point = _pivot_value(pivot)
+        if isinstance(point, str):
+            raise UsageError(f"pivot {pivot!r}: a matrix has no geometry to find the {point} of; give X,Y,Z")
+        m = about_pivot(m, point)
+    return m
+
+
+def explain(*specs: str) -> dict:
+    """One rotation every way (``rotcli explain --json``).
+
+    Parameters
+    ----------
+    *specs : str
+        As in :func:`matrix`; they are composed first.
+
+    Returns
+    -------
+    dict
+        ``specs``, ``matrix`` (4 rows), ``determinant``, ``orthonormality_error``,
+        ``quaternion_wxyz`` / ``quaternion_xyzw`` (canonical, w ≥ 0), ``axis``,
+        ``angle_deg``, ``angle_rad``, ``rotation_vector`` (radians),
+        ``euler`` (each of the 24 sequences → ``angles_deg`` and
+        ``gimbal_lock``) and ``axis_alignment`` (``alpha_deg``, ``beta_deg``,
+        ``theta_deg``, ``max_error``, ``note``). Plain floats and lists.
+
+    Raises
+    ------
+    SpecError, UsageError
+
+    Examples
+    --------
+    >>> import rotcli
+    >>> rotcli.explain("axis:0,0,1:90")["quaternion_xyzw"]
+    [0.0, 0.0, 0.7071067811865475, 0.7071067811865476]
+    """
+    from rotcli.core.describe import describe_transform
+
+    return {"specs": list(specs), **describe_transform(_parse(specs))}
+
+
+def info(path: str | os.PathLike, *, fmt: str | None = None) -> dict:
+    """Format, counts, bounds and manifold properties of a mesh file (``rotcli info --json``).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The mesh file (``-`` reads standard input; give ``fmt`` then).
+    fmt : str, optional
+        The format when the extension does not say (``stl``, ``obj``, ``glb``, ...).
+
+    Returns
+    -------
+    dict
+        ``file``, ``format``, ``encoding``, ``geometry``, ``counts`` (vertices,
+        faces, meshes, instances, nodes, materials, textures, animations,
+        skins), ``bounds`` (``min``, ``max``, ``center``, ``centroid``, or
+        ``None`` without vertices) and ``meshes`` (one row per mesh instance:
+        ``closed``, ``volume``, ``area``, ``genus``, ``status`` through manifold3d).
+
+    Raises
+    ------
+    InputError
+        Missing, unreadable, malformed or unsupported input.
+    """
+    from rotcli.ops.info import file_info
+
+    return file_info(os.fspath(path), fmt)
+
+
+def compare_images(
+    reference: str | os.PathLike,
+    actual: str | os.PathLike,
+    *,
+    metric: str = "abs",
+    fail: float | None = None,
+    failpercent: float | None = None,
+    warn: float | None = None,
+    warnpercent: float | None = None,
+    diff: str | os.PathLike | None = None,
+) -> CompareReport:
+    """Compare an image with a golden reference, like ``idiff`` (``rotcli compare --json``).
+
+    A pixel fails when its error (``abs``: the largest channel difference of
+    opaque sRGB in [0, 1]; ``flip``: NVIDIA FLIP) exceeds ``fail``; the
+    verdict is ``fail`` when more than ``failpercent`` % of the pixels fail,
+    else ``warn`` when more than ``warnpercent`` % exceed ``warn``, else
+    ``pass``. Images of different sizes fail. ``None`` thresholds take the
+    metric's defaults (:data:`rotcli.ops.compare.DEFAULTS`), which pass
+    renderer noise and fail a rotation 2° off.
+
+    A mismatch is a result, not an error: read ``report["verdict"]``.
+
+    Parameters
+    ----------
+    reference, actual : str or os.PathLike
+        Image files (PNG, EXR, TIFF, JPEG, ...).
+    metric : {"abs", "flip"}
+    fail, failpercent, warn, warnpercent : float, optional
+    diff : str or os.PathLike, optional
+        Also write a difference image here (when the sizes match).
+
+    Returns
+    -------
+    CompareReport
+
+    Raises
+    ------
+    InputError
+        An image is missing or unreadable.
+    UsageError
+        A bad metric or threshold, or a ``diff`` name of no known image format.
+    """
+    from rotcli.ops import compare, images
+
+    limits = compare.thresholds(metric, fail=fail, failpercent=failpercent, warn=warn, warnpercent=warnpercent)
+    if diff is not None:
+        images.check_writable_name(diff)
+    report = compare.compare_files(reference, actual, limits)
+    if diff is not None and report.mean_error is not None:
+        compare.write_diff(diff, reference, actual, limits)
+    return report.to_dict()
+
+
+def render_file(
+    src: str | os.PathLike,
+    image: str | os.PathLike,
+    *specs: str,
+    pivot: Any = "origin",
+    size: Any = 512,
+    views: Any = "iso",
+    background: Any = "white",
+    labels: bool = True,
+    before: str | os.PathLike | None = None,
+    after: str | os.PathLike | None = None,
+    golden: str | os.PathLike | None = None,
+    update_golden: bool = False,
+    metric: str = "abs",
+    fail: float | None = None,
+    failpercent: float | None = None,
+    warn: float | None = None,
+    warnpercent: float | None = None,
+) -> RenderRecord:
+    """Render a mesh file before | after a rotation with one shared camera (``rotcli render``).
+
+    Parameters
+    ----------
+    src : str or os.PathLike
+        The mesh file.
+    image : str or os.PathLike
+        The picture; its extension picks the format (``.png``, ``.exr``, ``.tif``, ``.jpg``).
+    *specs : str
+        The rotation (as in :func:`matrix`); none draws the input alone.
+    pivot : str or sequence of 3 float
+        ``"origin"``, ``"center"`` (bounding box), ``"centroid"``, ``"X,Y,Z"`` or a point.
+    size : int, (int, int) or str
+        One panel: ``512``, ``(640, 480)`` or ``"640x480"``.
+    views : str or sequence of str
+        ``iso``, ``front``, ``back``, ``left``, ``right``, ``top``, ``bottom``;
+        several make a grid, one row each (``"iso,top"`` or ``["iso", "top"]``).
+    background : str or sequence of 3 float
+        Opaque background: a name, ``#rrggbb`` or sRGB in [0, 1].
+    labels : bool
+        Small "BEFORE ISO" labels in the panels.
+    before, after : str or os.PathLike, optional
+        Also write the before / after column alone.
+    golden : str or os.PathLike, optional
+        Compare the picture with this reference (thresholds as in
+        :func:`compare_images`); a missing reference is written and fails.
+    update_golden : bool
+        With ``golden``: rewrite the reference instead (also ``ROTCLI_UPDATE_GOLDEN=1``).
+    metric, fail, failpercent, warn, warnpercent
+        Golden thresholds, as in :func:`compare_images`.
+
+    Returns
+    -------
+    RenderRecord
+
+    Raises
+    ------
+    CheckFailed
+        The golden check failed (``.report``: the comparison, ``.diff``: the
+        diff image written beside the picture) or the reference was missing.
+    InputError, UsageError, OutputError
+    RenderEnvironmentError
+        No OpenGL context (EGL) can be created.
+    """
+    from rotcli.core.matrix import about_pivot
+    from rotcli.ops import compare, golden as golden_check, images, render
+    from rotcli.ops.pivot import pivot_point
+
+    panel = render.parse_size(_size_text(size))
+    view_names = render.parse_views(views if isinstance(views, str) else ",".join(views))
+    colour = render.parse_colour(background)
+    limits = compare.thresholds(metric, fail=fail, failpercent=failpercent, warn=warn, warnpercent=warnpercent)
+    for path in (image, before, after, golden):
+        if path is not None:
+            images.check_writable_name(path)
+    if after is not None and not specs:
+        raise UsageError("--after needs a rotation (-r SPEC)")
+    if update_golden and golden is None:
+        raise UsageError("--update-golden needs --golden REF")
+    pivot_value = _pivot_value(pivot)
+    rotation = _parse(specs) if specs else None
+    if rotation is None and not (isinstance(pivot_value, str) and pivot_value == "origin"):
+        raise UsageError("--pivot needs a rotation (-r SPEC)")
+    meshes = render.load_meshes(os.fspath(src))
+    m = None
+    if rotation is not None:
+        m = about_pivot(rotation, pivot_point(pivot_value, render.world_positions(meshes)))
+    picture = render.render_picture(meshes, m, size=panel, views=view_names, background=colour, labels=labels)
+    render.write_picture(picture, image, before_path=before, after_path=after)
+    written = [os.fspath(p) for p in (image, before, after) if p is not None]
+    status = None
+    if golden is not None:
+        result = golden_check.check_golden(image, golden, limits, update=golden_check.update_requested(update_golden),
+                                           background=colour)
+        status = result.status
+    return {
+        "input": os.fspath(src),
+        "output": os.fspath(image),
+        "matrix": None if m is None else _rows(m),
+        "size": list(panel),
+        "views": list(view_names),
+        "written": written,
+        "golden": status,
+    }
+
+
+def apply_file(
+    src: str | os.PathLike,
+    dst: str | os.PathLike | None,
+    *specs: str,
+    mode: str | None = None,
+    pivot: Any = "origin",
+    check: bool = False,
+    strict: bool = False,
+    dry_run: bool = False,
+    durable: bool = False,
+    input_format: str | None = None,
+    output_format: str | None = None,
+) -> ApplyRecord:
+    """Rotate one mesh file into ``dst``, atomically (``rotcli apply SRC -o DST``).
+
+    Same-format runs change only what the rotation changes (lossless: see the
+    README's fidelity table); another output extension converts through
+    trimesh and warns (:class:`~rotcli.errors.RotcliWarning`) about what could
+    not be carried over. ``dst`` is written through a temporary file in its
+    folder and renamed into place, so it is always either the old file or the
+    complete new one; a task that runs twice (a Dask retry) writes the same bytes.
+
+    Parameters
+    ----------
+    src, dst : str or os.PathLike
+        Input and output paths; the output's extension picks its format.
+        ``dst`` may be ``None`` only with ``dry_run``. To replace ``src``,
+        pass the same path as ``dst``.
+    *specs : str
+        The rotation (as in :func:`matrix`); the first is applied first.
+    mode : {None, "node", "bake"}
+        glTF/GLB: ``node`` adds a root node carrying the transform, ``bake``
+        rewrites the vertex data. ``None``: ``node`` for glTF/GLB outputs,
+        ``bake`` otherwise (STL and OBJ are always baked).
+    pivot : str or sequence of 3 float
+        ``"origin"``, ``"center"`` (bounding-box centre), ``"centroid"`` (mean
+        of the distinct vertices), ``"X,Y,Z"`` or a point.
+    check : bool
+        Re-read the output and verify it independently (world positions,
+        counts, volume, area, winding, closedness: the README's ``--check``).
+    strict : bool
+        Make any loss of a cross-format run an :class:`~rotcli.errors.InputError`.
+    dry_run : bool
+        Compute the record, write nothing.
+    durable : bool
+        ``fsync`` each file before renaming it into place.
+    input_format, output_format : str, optional
+        Override the formats the file names imply.
+
+    Returns
+    -------
+    ApplyRecord
+
+    Raises
+    ------
+    CheckFailed
+        ``check`` found a difference; ``.record`` holds the record, with
+        its ``check`` report.
+    SpecError, UsageError
+        A bad spec, pivot or destination.
+    InputError
+        Unreadable, malformed or unsupported input, or a loss under ``strict``.
+    OutputError
+        ``dst`` cannot be written.
+    """
+    from rotcli.ops.apply import plan_outputs
+
+    if dst is None and not dry_run:
+        raise UsageError("say where the result goes: give dst (or dry_run=True)")
+    m = _parse(specs)
+    src, dst = os.fspath(src), None if dst is None else os.fspath(dst)
+    in_place = dst is not None and os.path.exists(dst) and os.path.exists(src) and os.path.samefile(src, dst)
+    job = plan_outputs([src], output=None if in_place else dst, in_place=in_place,
+                       input_format=input_format, output_format=output_format, mode=mode)[0]
+    record, _ = apply_job(job, m, pivot=_pivot_value(pivot), check=check, strict=strict,
+                          write=not dry_run, durable=durable)
+    return record
+
+
+def apply_job(job, m, *, pivot="origin", check=False, strict=False, write=True, durable=False):
+    """Rotate one planned file: the step that :func:`apply_file`, ``rotcli apply`` and its batches share.
+
+    Parameters
+    ----------
+    job : rotcli.ops.apply.Job
+        One input and its destination (:func:`rotcli.ops.apply.plan_outputs`).
+    m : numpy.ndarray, shape (4, 4)
+        The composed transform before the pivot.
+    pivot : str or numpy.ndarray, shape (3,)
+        A value of :func:`rotcli.ops.pivot.parse_pivot`.
+    check, strict, write, durable
+        As in :func:`apply_file` (``write=False`` is a dry run).
+
+    Returns
+    -------
+    record : ApplyRecord
+    data : bytes or None
+        The output's bytes when it goes to standard output (``job.output == "-"``).
+
+    Raises
+    ------
+    CheckFailed
+        With ``.record`` (including its ``check`` report).
+    RotcliError
+        Any other problem of this file.
+    """
+    from rotcli.ops.apply import apply_file as apply_planned
+
+    return apply_planned(job, m, pivot=pivot, strict=strict, write=write, durable=durable, check=check and write)
+
+
+def _parse(specs):
+    """Compose spec strings (at least one) into a 4x4 matrix."""
+    from rotcli.core.spec import parse_specs
+
+    if not specs:
+        raise UsageError("give at least one rotation spec, e.g. 'y:90'")
+    for spec in specs:
+        if not isinstance(spec, str):
+            raise UsageError(f"a spec is a string such as 'y:90', got {type(spec).__name__} {spec!r}; "
+                             "pass several specs as separate arguments (*specs)")
+    return parse_specs(specs)
+
+
+def _pivot_value(pivot):
+    """A pivot word or point from a string (``--pivot`` syntax) or a sequence of three numbers."""
+    from rotcli.ops.pivot import parse_pivot
+
+    if isinstance(pivot, str):
+        return parse_pivot(pivot)
+    try:
+        values = [float(v) for v in pivot]
+    except (TypeError, ValueError):
+        values = []
+    if len(values) != 3:
+        raise UsageError(f"bad pivot {pivot!r}: expected origin, center, centroid, 'X,Y,Z' or three numbers")
+    return parse_pivot(",".join(repr(v) for v in values))
+
+
+def _size_text(size):
+    if isinstance(size, (tuple, list)):
+        return "x".join(str(v) for v in size)
+    return str(size)
+
+
+def _rows(m):
+    return [[float(v) + 0.0 for v in row] for row in m]
+
