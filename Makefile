@@ -38,7 +38,7 @@ demo: $(VENV)/.installed
 	@echo "wrote $(OUT)/bracket-yup.obj (with its .mtl and texture) and $(OUT)/bracket-before-after.png"
 
 test: $(VENV)/.test-installed node_modules/.installed
-	$(PY) -m pytest -q -n 2
+	$(PY) -m pytest -q -n 2 --dist loadgroup
 
 bench: $(VENV)/.test-installed
 	$(PY) benchmarks/bench_startup.py

@@ -27,13 +27,18 @@ MODES = ("node", "bake")
 @click.option("--strict", is_flag=True, help="Fail (exit 3) when a cross-format run cannot carry something over.")
 @click.option("--dry-run", is_flag=True, help="Print the plan and the matrix; write nothing.")
 @click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True, help="Process files in parallel.")
+@click.option("--scheduler", metavar="ADDRESS|auto",
+              help="Run each file as one task on a Dask cluster (tcp://HOST:8786; auto: DASK_SCHEDULER_ADDRESS). "
+                   "Workers must see the same paths. Needs pip install 'rotcli[dask]'.")
+@click.option("--scheduler-timeout", type=click.FloatRange(min=0, min_open=True), default=5.0, show_default=True,
+              metavar="SECONDS", help="Give up reaching the scheduler after this long (exit 4).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON record per file on stdout.")
 @click.option("--fsync", "durable", is_flag=True,
               help="Flush each output to disk before renaming it into place (survives power loss; slower).")
 @click.option("--from", "input_format", metavar="FORMAT", help="Format of the input (needed for '-').")
 @click.option("--to", "output_format", metavar="FORMAT", help="Format of the output (default for '-': the input's).")
 def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render_path, strict, dry_run, jobs,
-            as_json, durable, input_format, output_format):
+            scheduler, scheduler_timeout, as_json, durable, input_format, output_format):
     """Rotate mesh files (STL, OBJ, glTF/GLB; PLY, OFF, 3MF through trimesh).
 
     Same-format runs change only what the rotation changes; cross-format runs
@@ -47,6 +52,7 @@ def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render
         rotcli apply part.stl -r zup-to-yup -o part-yup.stl
         rotcli apply scene.glb -r y:90 --pivot center -o turned.glb --check
         rotcli apply *.obj -r x:-90 --out-dir yup/ --jobs 2
+        rotcli apply assets/*.glb -r zup-to-yup --out-dir /shared/out --scheduler tcp://HOST:8786
         cat in.stl | rotcli apply - --from stl -r x:90 -o - > out.stl
     """
     from rotcli.core.spec import parse_specs
@@ -78,7 +84,11 @@ def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render
     options = {"pivot": pivot_value, "strict": strict, "write": not dry_run, "check": check and not dry_run,
                "durable": durable}
     tasks = [(job, matrix, options) for job in plan]
-    outcomes = run_batch(apply_task, tasks, executor=executor_for(jobs, len(tasks)))
+    if scheduler is not None:
+        executor = _cluster_executor(scheduler, scheduler_timeout, jobs, inputs, output)
+    else:
+        executor = executor_for(jobs, len(tasks))
+    outcomes = run_batch(apply_task, tasks, executor=executor)
     exit_code = 0
     records = []
     for outcome in _progress(outcomes, len(tasks), show=len(tasks) > 1 and sys.stderr.isatty()):
@@ -134,6 +144,18 @@ def _print_plan(record):
         click.echo("  " + " ".join(format_number(v) for v in row))
     for loss in record["losses"]:
         click.echo(f"  would lose: {loss}")
+
+
+def _cluster_executor(scheduler, timeout, jobs, inputs, output):
+    """The Dask executor of ``--scheduler``, after refusing what a cluster cannot do."""
+    from rotcli.errors import UsageError
+    from rotcli.ops.cluster import DaskExecutor, scheduler_address
+
+    if jobs > 1:
+        raise UsageError("--jobs runs a local pool and --scheduler a cluster: give one of them")
+    if "-" in inputs or output == "-":
+        raise UsageError("--scheduler needs file inputs and outputs: the workers read and write paths, not '-'")
+    return DaskExecutor(scheduler_address(scheduler), timeout)
 
 
 def _progress(outcomes, total, show):

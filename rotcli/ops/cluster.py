@@ -1,0 +1,199 @@
+"""Batches on a Dask distributed cluster: ``--scheduler ADDRESS``.
+
+:class:`DaskExecutor` is one more executor of the batch runner
+(:mod:`rotcli.ops.batch`): ``run(fn, tasks)`` sends each task as one Dask task
+(``client.map(..., pure=False)``: the default ``pure=True`` would merge and
+cache "identical" calls, wrong for functions that write files), keeps a
+reference to every future (Dask forgets work nothing refers to) and yields
+``(index, result)`` pairs as they finish (``distributed.as_completed``); the
+runner puts them back in input order. Closing the generator cancels what has
+not run yet.
+
+What a cluster run relies on, and what it keeps:
+
+- **Shared paths.** Workers read the inputs and write the outputs themselves,
+  so every path must mean the same file on every worker (a shared filesystem
+  mounted at the same place). A task runs in the submitting process's working
+  directory (:func:`run_in_directory`), so relative paths, records and
+  messages are exactly those of a local run.
+- **Identical bytes.** The task is the same function a local batch runs.
+- **Lost workers.** When a worker dies, the scheduler reruns its tasks on
+  another one; each output is written through a temporary file and renamed
+  (:mod:`rotcli.atomic`), so a destination is always old or complete, and a
+  task that runs twice writes the same bytes twice. A SIGKILLed worker can
+  leave a ``.rotcli-*.tmp`` file behind, as any SIGKILL can.
+- **Bounded connection.** :func:`connect` gives up after ``timeout`` seconds
+  with an :class:`~rotcli.errors.OutputError` (exit 4, an environment error).
+
+``distributed`` is an optional dependency (``pip install 'rotcli[dask]'``),
+imported only here and only when a scheduler is asked for.
+"""
+
+import asyncio
+import os
+import threading
+
+from rotcli.errors import OutputError, UsageError
+
+#: What to install for ``--scheduler``.
+EXTRA = "pip install 'rotcli[dask]'"
+#: Default ``--scheduler-timeout``: seconds to reach the scheduler before exit 4.
+DEFAULT_TIMEOUT = 5.0
+#: ``--scheduler auto`` reads this Dask setting (environment: ``DASK_SCHEDULER_ADDRESS``).
+AUTO = "auto"
+
+
+def import_distributed():
+    """Import :mod:`distributed`, or explain how to get it.
+
+    Raises
+    ------
+    UsageError
+        The optional Dask packages are not installed.
+    """
+    try:
+        import distributed
+    except ImportError as exc:
+        raise UsageError(f"--scheduler needs Dask distributed, which is not installed ({exc}): {EXTRA}") from None
+    return distributed
+
+
+def scheduler_address(option):
+    """The address ``--scheduler`` names.
+
+    Parameters
+    ----------
+    option : str
+        ``tcp://HOST:PORT`` (any address Dask accepts), or ``auto`` for Dask's
+        own ``scheduler-address`` setting, which the ``DASK_SCHEDULER_ADDRESS``
+        environment variable or a Dask config file sets.
+
+    Raises
+    ------
+    UsageError
+        ``auto`` with no address configured, or an empty address; the Dask
+        packages missing.
+    """
+    import_distributed()
+    text = option.strip()
+    if text.lower() != AUTO:
+        if not text:
+            raise UsageError("--scheduler: give the scheduler's address, e.g. tcp://HOST:8786, or auto")
+        return text
+    import dask.config
+
+    address = dask.config.get("scheduler-address", None)
+    if not address:
+        raise UsageError("--scheduler auto: Dask has no scheduler address configured "
+                         "(set DASK_SCHEDULER_ADDRESS=tcp://HOST:8786 or scheduler-address in Dask's config)")
+    return str(address)
+
+
+def connect(address, timeout=DEFAULT_TIMEOUT):
+    """A :class:`distributed.Client` of the scheduler at ``address``, within ``timeout`` seconds.
+
+    Raises
+    ------
+    OutputError
+        The scheduler cannot be reached (or does not answer) in time.
+    UsageError
+        The Dask packages are missing.
+    """
+    distributed = import_distributed()
+    try:
+        # Client(timeout=...) bounds the TCP connect but not the handshake: a server that accepts
+        # and never answers would hang it forever. Ask the scheduler who it is first, within the deadline.
+        asyncio.run(asyncio.wait_for(_identity(address, timeout), timeout))
+        return distributed.Client(address, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError, asyncio.TimeoutError) as exc:
+        raise OutputError(f"cannot reach the Dask scheduler at {address} within {timeout:g} s: "
+                          f"{_one_line(exc)}") from None
+    except ValueError as exc:  # an address Dask cannot parse
+        raise UsageError(f"--scheduler {address}: {_one_line(exc)}") from None
+
+
+async def _identity(address, timeout):
+    """The scheduler's answer to ``identity`` (raises ``OSError`` when nobody answers like a scheduler)."""
+    from distributed.comm import connect as open_comm
+
+    comm = await open_comm(address, timeout=timeout)
+    try:
+        await comm.write({"op": "identity", "reply": True})
+        answer = await comm.read()
+    finally:
+        comm.abort()
+    if not isinstance(answer, dict) or answer.get("type") != "Scheduler":
+        raise OSError(f"{address} answered, but not as a Dask scheduler")
+    return answer
+
+
+class DaskExecutor:
+    """Run a batch's tasks on a Dask cluster (see the module docstring).
+
+    Parameters
+    ----------
+    address : str
+        The scheduler's address (:func:`scheduler_address`).
+    timeout : float
+        Seconds to reach the scheduler.
+    """
+
+    def __init__(self, address, timeout=DEFAULT_TIMEOUT):
+        self.address = address
+        self.timeout = timeout
+
+    def run(self, fn, tasks):
+        """Yield ``(index, fn(task))`` for every task as the cluster finishes them."""
+        import functools
+
+        distributed = import_distributed()
+        client = connect(self.address, self.timeout)
+        futures = []
+        try:
+            task_fn = functools.partial(run_in_directory, os.getcwd(), fn)
+            futures = client.map(task_fn, list(tasks), pure=False)
+            index_of = {future.key: index for index, future in enumerate(futures)}
+            for future in distributed.as_completed(futures, loop=client.loop):
+                index = index_of[future.key]
+                try:
+                    result = future.result()
+                except (distributed.KilledWorker, distributed.client.FutureCancelledError, OSError) as exc:
+                    raise OutputError(f"the Dask cluster at {self.address} lost task {index + 1} of {len(tasks)}: "
+                                      f"{type(exc).__name__}: {_one_line(exc)}") from None
+                yield index, result
+        finally:
+            pending = [future for future in futures if not future.done()]
+            if pending:
+                client.cancel(pending)
+            client.close()
+
+
+#: One rotcli task at a time per worker process: the working directory is process-wide.
+_DIRECTORY_LOCK = threading.Lock()
+
+
+def run_in_directory(cwd, fn, task):
+    """Run ``fn(task)`` on a worker in the submitting process's working directory.
+
+    Paths in the task then mean what they meant where the batch was started
+    (given a shared filesystem mounted at the same place); the worker's own
+    directory is restored afterwards. Where ``cwd`` does not exist on the
+    worker, the task runs where the worker is (absolute paths still work).
+    """
+    with _DIRECTORY_LOCK:
+        before = os.getcwd()
+        try:
+            os.chdir(cwd)
+        except OSError:
+            return fn(task)
+        try:
+            return fn(task)
+        finally:
+            os.chdir(before)
+
+
+def _one_line(exc):
+    text = " ".join(str(exc).split())
+    if not text and isinstance(exc, (TimeoutError, asyncio.TimeoutError)):
+        return "no answer"
+    return text or type(exc).__name__
