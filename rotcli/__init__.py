@@ -25,9 +25,9 @@ _LAZY = {
     "compare_images": "rotcli.api",
     "render_file": "rotcli.api",
     "apply_file": "rotcli.api",
-    "ApplyRecord": "rotcli.api",
-    "CompareReport": "rotcli.api",
-    "RenderRecord": "rotcli.api",
+    "ApplyRecord": "rotcli.records",
+    "CompareReport": "rotcli.records",
+    "RenderRecord": "rotcli.records",
 }
 
 __all__ = ["__version__", *_LAZY]

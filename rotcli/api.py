@@ -12,7 +12,8 @@ suffixed (``rad``, ``turn``); several specs compose with the **first applied
 first**, ``M = S_n ··· S_1``; a pivot ``c`` gives ``T(c) · M · T(−c)``.
 
 Results are plain JSON-ready dicts (the same objects the commands print with
-``--json``), described by the :class:`typing.TypedDict` classes below, so they
+``--json``), described by the :class:`typing.TypedDict` classes of
+:mod:`rotcli.records`, so they
 pickle, travel between processes (``concurrent.futures``, Dask) and serialise
 as they are. Problems raise :class:`rotcli.errors.RotcliError` subclasses
 (never :class:`SystemExit`); lesser news goes through :mod:`warnings` as
@@ -24,14 +25,14 @@ works as it stands.
 from __future__ import annotations
 
 import os
-from typing import Any, TypedDict
+from typing import TYPE_CHECKING, Any
 
 from rotcli.errors import CheckFailed, UsageError
 
+if TYPE_CHECKING:  # the record types cost start-up time to create; rotcli.<name> loads them on use
+    from rotcli.records import ApplyRecord, CompareReport, RenderRecord
+
 __all__ = [
-    "ApplyRecord",
-    "CompareReport",
-    "RenderRecord",
     "apply_file",
     "compare_images",
     "explain",
@@ -39,109 +40,6 @@ __all__ = [
     "matrix",
     "render_file",
 ]
-
-
-class ApplyRecord(TypedDict, total=False):
-    """What :func:`apply_file` returns: the record ``rotcli apply --json`` prints for one file.
-
-    Keys
-    ----
-    input, output : str
-        The source and the destination (``output`` is ``None`` for a dry run without one).
-    format, output_format : str
-        Format names (``stl``, ``obj``, ``gltf``, ``glb``, ``ply``, ...).
-    mode : str
-        ``node`` or ``bake``.
-    path : str
-        ``native`` (lossless, same format family) or ``trimesh`` (a conversion).
-    matrix : list of 4 lists of 4 float
-        The matrix applied, pivot included, row-major.
-    counts : dict of str -> int
-        Vertices, faces, ... as the format counts them.
-    losses : list of str
-        What a cross-format run could not carry over (empty for lossless runs).
-    written : list of str
-        Every file written, companions (``.mtl``, textures, ``.bin``) first.
-    seconds : float
-        Wall time of the file.
-    check : dict
-        Only with ``check=True``: the verification report (:mod:`rotcli.ops.check`).
-    """
-
-    input: str
-    output: str | None
-    format: str
-    output_format: str
-    mode: str
-    path: str
-    matrix: list
-    counts: dict
-    losses: list
-    written: list
-    seconds: float
-    check: dict
-
-
-class CompareReport(TypedDict):
-    """What :func:`compare_images` returns: the ``rotcli compare --json`` report.
-
-    ``verdict`` is ``pass``, ``warn`` or ``fail``; ``message`` says why in one
-    line. The statistics (``mean_error``, ``rms_error``, ``psnr`` in dB,
-    ``max_error`` at ``max_error_at`` = ``[x, y]`` with y down) are ``None``
-    when the sizes differ; ``percent_over_fail`` is compared with
-    ``fail_percent_allowed`` (likewise for warn).
-    """
-
-    verdict: str
-    message: str
-    reference: str
-    actual: str
-    reference_size: list
-    actual_size: list
-    metric: str
-    mean_error: float | None
-    rms_error: float | None
-    psnr: float | None
-    max_error: float | None
-    max_error_at: list | None
-    pixels: int
-    fail_threshold: float
-    fail_percent_allowed: float
-    pixels_over_fail: int
-    percent_over_fail: float
-    warn_threshold: float
-    warn_percent_allowed: float
-    pixels_over_warn: int
-    percent_over_warn: float
-
-
-class RenderRecord(TypedDict):
-    """What :func:`render_file` returns.
-
-    Keys
-    ----
-    input, output : str
-        The mesh file and the picture written.
-    matrix : list of 4 lists of 4 float, or None
-        The rotation drawn in the *after* column (pivot included); ``None``
-        when the input was drawn alone.
-    size : [int, int]
-        One panel's width and height in pixels.
-    views : list of str
-        One grid row each.
-    written : list of str
-        The picture, then ``before`` / ``after`` columns when asked for.
-    golden : str or None
-        ``match`` or ``updated`` after a golden check; ``None`` without one.
-    """
-
-    input: str
-    output: str
-    matrix: list | None
-    size: list
-    views: list
-    written: list
-    golden: str | None
 
 
 def matrix(*specs: str, pivot: Any = None):

@@ -1,6 +1,7 @@
 """The public Python API (rotcli.api, reached as rotcli.<name>) and the README's "Python API" section."""
 
 import doctest
+import importlib
 import importlib.resources
 import json
 import os
@@ -48,9 +49,11 @@ def test_matrix_and_explain_load_numpy_but_no_mesh_or_render_library():
 
 
 def test_public_names_are_listed_and_unknown_ones_raise_attribute_error():
-    for name in ("matrix", "explain", "info", "compare_images", "render_file", "apply_file", "ApplyRecord"):
+    for name in ("matrix", "explain", "info", "compare_images", "render_file", "apply_file"):
         assert name in dir(rotcli) and name in rotcli.__all__
         assert getattr(rotcli, name) is getattr(importlib.import_module("rotcli.api"), name)
+    for name in ("ApplyRecord", "CompareReport", "RenderRecord"):
+        assert getattr(rotcli, name) is getattr(importlib.import_module("rotcli.records"), name)
     with pytest.raises(AttributeError, match="no attribute 'rotate_everything'"):
         rotcli.rotate_everything
 

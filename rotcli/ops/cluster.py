@@ -153,13 +153,16 @@ class DaskExecutor:
             task_fn = functools.partial(run_in_directory, os.getcwd(), fn)
             futures = client.map(task_fn, list(tasks), pure=False)
             index_of = {future.key: index for index, future in enumerate(futures)}
-            for future in distributed.as_completed(futures, loop=client.loop):
+            # with_results: results are gathered in batches in the background, not one round trip each
+            finished = distributed.as_completed(futures, loop=client.loop, with_results=True, raise_errors=False)
+            for future, result in finished:
                 index = index_of[future.key]
-                try:
-                    result = future.result()
-                except (distributed.KilledWorker, distributed.client.FutureCancelledError, OSError) as exc:
-                    raise OutputError(f"the Dask cluster at {self.address} lost task {index + 1} of {len(tasks)}: "
-                                      f"{type(exc).__name__}: {_one_line(exc)}") from None
+                if future.status != "finished":
+                    try:
+                        future.result()
+                    except (distributed.KilledWorker, distributed.client.FutureCancelledError, OSError) as exc:
+                        raise OutputError(f"the Dask cluster at {self.address} lost task {index + 1} of "
+                                          f"{len(tasks)}: {type(exc).__name__}: {_one_line(exc)}") from None
                 yield index, result
         finally:
             pending = [future for future in futures if not future.done()]
