@@ -44,6 +44,7 @@ bench: $(VENV)/.test-installed
 	$(PY) benchmarks/bench_startup.py
 	$(PY) benchmarks/bench_render.py
 	$(PY) benchmarks/bench_apply.py $(BENCH_ARGS)
+	$(PY) benchmarks/bench_cluster.py
 
 fuzz: $(VENV)/.test-installed
 	$(PY) fuzz/run_fuzz.py --seconds $(FUZZ_SECONDS)
