@@ -13,9 +13,8 @@ first**, ``M = S_n ··· S_1``; a pivot ``c`` gives ``T(c) · M · T(−c)``.
 
 Results are plain JSON-ready dicts (the same objects the commands print with
 ``--json``), described by the :class:`typing.TypedDict` classes of
-:mod:`rotcli.records`, so they
-pickle, travel between processes (``concurrent.futures``, Dask) and serialise
-as they are. Problems raise :class:`rotcli.errors.RotcliError` subclasses
+:mod:`rotcli.records`, so they pickle, travel between processes
+(``concurrent.futures``, Dask) and serialise as they are. Problems raise :class:`rotcli.errors.RotcliError` subclasses
 (never :class:`SystemExit`); lesser news goes through :mod:`warnings` as
 :class:`rotcli.errors.RotcliWarning`. Every function is a top-level function
 with plain arguments: ``client.map(rotcli.apply_file, sources, targets, ...)``
@@ -376,6 +375,8 @@ def apply_file(
         raise UsageError("say where the result goes: give dst (or dry_run=True)")
     m = _parse(specs)
     src, dst = os.fspath(src), None if dst is None else os.fspath(dst)
+    if "-" in (src, dst):
+        raise UsageError("apply_file reads and writes files; '-' (standard input/output) is for the command line")
     in_place = dst is not None and os.path.exists(dst) and os.path.exists(src) and os.path.samefile(src, dst)
     job = plan_outputs([src], output=None if in_place else dst, in_place=in_place,
                        input_format=input_format, output_format=output_format, mode=mode)[0]

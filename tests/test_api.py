@@ -217,6 +217,8 @@ def test_apply_file_errors_are_rotcli_errors(tmp_path):
         rotcli.apply_file(source, tmp_path / "out.stl", "y:ninety")
     with pytest.raises(UsageError, match="say where"):
         rotcli.apply_file(source, None, "y:90")
+    with pytest.raises(UsageError, match="standard input/output"):
+        rotcli.apply_file(source, "-", "y:90")
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     with pytest.raises(OutputError):
