@@ -26,7 +26,7 @@ from __future__ import annotations
 import os
 from typing import TYPE_CHECKING, Any
 
-from rotcli.errors import CheckFailed, UsageError
+from rotcli.errors import UsageError
 
 if TYPE_CHECKING:  # the record types cost start-up time to create; rotcli.<name> loads them on use
     from rotcli.records import ApplyRecord, CompareReport, RenderRecord
@@ -342,8 +342,9 @@ def apply_file(
         ``"origin"``, ``"center"`` (bounding-box centre), ``"centroid"`` (mean
         of the distinct vertices), ``"X,Y,Z"`` or a point.
     check : bool
-        Re-read the output and verify it independently (world positions,
-        counts, volume, area, winding, closedness: the README's ``--check``).
+        Verify the written output independently (world positions, counts,
+        volume, area, winding, closedness: the README's ``--check``) before
+        it replaces ``dst``.
     strict : bool
         Make any loss of a cross-format run an :class:`~rotcli.errors.InputError`.
     dry_run : bool
@@ -360,8 +361,8 @@ def apply_file(
     Raises
     ------
     CheckFailed
-        ``check`` found a difference; ``.record`` holds the record, with
-        its ``check`` report.
+        ``check`` found a difference; ``dst`` is as it was. ``.record``
+        holds the record, with its ``check`` report.
     SpecError, UsageError
         A bad spec, pivot or destination.
     InputError
@@ -369,7 +370,7 @@ def apply_file(
     OutputError
         ``dst`` cannot be written.
     """
-    from rotcli.ops.apply import plan_outputs
+    from rotcli.ops.apply import apply_file as apply_planned, plan_outputs
 
     if dst is None and not dry_run:
         raise UsageError("say where the result goes: give dst (or dry_run=True)")
@@ -380,41 +381,9 @@ def apply_file(
     in_place = dst is not None and os.path.exists(dst) and os.path.exists(src) and os.path.samefile(src, dst)
     job = plan_outputs([src], output=None if in_place else dst, in_place=in_place,
                        input_format=input_format, output_format=output_format, mode=mode)[0]
-    record, _ = apply_job(job, m, pivot=_pivot_value(pivot), check=check, strict=strict,
-                          write=not dry_run, durable=durable)
+    record, _ = apply_planned(job, m, pivot=_pivot_value(pivot), strict=strict, write=not dry_run,
+                              durable=durable, check=check and not dry_run)
     return record
-
-
-def apply_job(job, m, *, pivot="origin", check=False, strict=False, write=True, durable=False):
-    """Rotate one planned file: the step that :func:`apply_file`, ``rotcli apply`` and its batches share.
-
-    Parameters
-    ----------
-    job : rotcli.ops.apply.Job
-        One input and its destination (:func:`rotcli.ops.apply.plan_outputs`).
-    m : numpy.ndarray, shape (4, 4)
-        The composed transform before the pivot.
-    pivot : str or numpy.ndarray, shape (3,)
-        A value of :func:`rotcli.ops.pivot.parse_pivot`.
-    check, strict, write, durable
-        As in :func:`apply_file` (``write=False`` is a dry run).
-
-    Returns
-    -------
-    record : ApplyRecord
-    data : bytes or None
-        The output's bytes when it goes to standard output (``job.output == "-"``).
-
-    Raises
-    ------
-    CheckFailed
-        With ``.record`` (including its ``check`` report).
-    RotcliError
-        Any other problem of this file.
-    """
-    from rotcli.ops.apply import apply_file as apply_planned
-
-    return apply_planned(job, m, pivot=pivot, strict=strict, write=write, durable=durable, check=check and write)
 
 
 def _parse(specs):

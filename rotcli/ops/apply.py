@@ -317,8 +317,7 @@ def _check_staged(job, record, stage):
         record["check"] = verify_rotation(job.input, temporary, _array(record["matrix"]),
                                           input_format=job.input_format, output_format=job.output_format)
     except CheckFailed as exc:
-        report = getattr(exc, "report", None) or {}
-        report["output"] = job.output
+        report = _naming_destination(getattr(exc, "report", None) or {}, temporary, job.output)
         record["check"] = report
         record["written"] = []
         error = CheckFailed(str(exc).replace(str(temporary), str(job.output)))
@@ -327,7 +326,20 @@ def _check_staged(job, record, stage):
         raise error from None
     except InputError as exc:
         raise InputError(str(exc).replace(str(temporary), str(job.output))) from None
-    record["check"]["output"] = job.output
+    _naming_destination(record["check"], temporary, job.output)
+
+
+def _naming_destination(report, temporary, destination):
+    """The check report with the destination's name where the temporary's stood.
+
+    Readers name a mesh without a name of its own after its file (OBJ, STL), so
+    the report would otherwise carry the random temporary name.
+    """
+    report["output"] = destination
+    for mesh in report.get("meshes", []):
+        if isinstance(mesh.get("name"), str):
+            mesh["name"] = mesh["name"].replace(Path(temporary).name, Path(destination).name)
+    return report
 
 
 def _array(rows):
