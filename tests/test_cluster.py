@@ -250,3 +250,37 @@ def test_the_progress_bar_counts_cluster_tasks_on_a_terminal(tmp_path, cluster):
     assert done.returncode == 0, screen
     assert b"rotating" in screen and b"100%" in screen
     assert len(tree(tmp_path / "out")) >= len(names)
+
+
+def test_sigterm_mid_batch_cancels_the_tasks_not_started_and_leaves_no_partial_output(tmp_path, cluster):
+    local_cluster, client = cluster
+    client.wait_for_workers(2, timeout=60)
+    source = corpus_path("obj/fandisk.obj")
+    (tmp_path / "in").mkdir()
+    names = []
+    for index in range(40):
+        shutil.copyfile(source, tmp_path / "in" / f"part{index:02}.obj")
+        names.append(f"in/part{index:02}.obj")
+    out = tmp_path / "out"
+    batch = subprocess.Popen([ROTCLI, "apply", *names, "-r", "x:33", "--check", "--out-dir", "out",
+                              "--scheduler", local_cluster.scheduler_address],
+                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and batch.poll() is None and not (out.is_dir() and any(out.glob("*.obj"))):
+        time.sleep(0.02)
+    assert batch.poll() is None, "the batch ended before it could be interrupted"
+    batch.send_signal(signal.SIGTERM)
+    _, stderr = batch.communicate(timeout=60)
+    assert batch.returncode == 128 + signal.SIGTERM
+    assert stderr.splitlines()[-1] == "rotcli: error: interrupted by SIGTERM"
+    # what was running when the client left finishes; nothing else starts
+    settle = time.monotonic() + 30
+    while time.monotonic() < settle and any(client.processing().values()):
+        time.sleep(0.1)
+    written = sorted(out.glob("*.obj"))
+    assert 0 < len(written) < len(names)
+    expected = tmp_path / "expected.obj"
+    import rotcli as api
+
+    api.apply_file(source, expected, "x:33")
+    assert all(path.read_bytes() == expected.read_bytes() for path in written)
