@@ -145,13 +145,16 @@ class DaskExecutor:
     def run(self, fn, tasks):
         """Yield ``(index, fn(task))`` for every task as the cluster finishes them."""
         import functools
+        import pickle
 
         distributed = import_distributed()
         client = connect(self.address, self.timeout)
         futures = []
         try:
-            task_fn = functools.partial(run_in_directory, os.getcwd(), fn)
-            futures = client.map(task_fn, list(tasks), pure=False)
+            # tasks and results travel as pickled bytes: Dask ships bytes as they are, while it walks
+            # tuples, dicts and arrays object by object (measured 1-3 ms a task on 2 busy cores)
+            task_fn = functools.partial(run_pickled, os.getcwd(), fn)
+            futures = client.map(task_fn, [pickle.dumps(task, protocol=5) for task in tasks], pure=False)
             index_of = {future.key: index for index, future in enumerate(futures)}
             # with_results: results are gathered in batches in the background, not one round trip each
             finished = distributed.as_completed(futures, loop=client.loop, with_results=True, raise_errors=False)
@@ -163,7 +166,7 @@ class DaskExecutor:
                     except (distributed.KilledWorker, distributed.client.FutureCancelledError, OSError) as exc:
                         raise OutputError(f"the Dask cluster at {self.address} lost task {index + 1} of "
                                           f"{len(tasks)}: {type(exc).__name__}: {_one_line(exc)}") from None
-                yield index, result
+                yield index, pickle.loads(result)
         finally:
             pending = [future for future in futures if not future.done()]
             if pending:
@@ -173,6 +176,13 @@ class DaskExecutor:
 
 #: One rotcli task at a time per worker process: the working directory is process-wide.
 _DIRECTORY_LOCK = threading.Lock()
+
+
+def run_pickled(cwd, fn, blob):
+    """On a worker: unpickle the task, :func:`run_in_directory` it, pickle the result."""
+    import pickle
+
+    return pickle.dumps(run_in_directory(cwd, fn, pickle.loads(blob)), protocol=5)
 
 
 def run_in_directory(cwd, fn, task):
