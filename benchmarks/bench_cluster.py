@@ -83,15 +83,11 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--files", type=int, default=400)
-    parser.add_argument("--malloc-trim", type=int, metavar="BYTES",
-                        help="MALLOC_TRIM_THRESHOLD_ for the workers (Dask's nanny sets 65536 by default)")
     args = parser.parse_args(argv)
 
     import dask
     import distributed
 
-    if args.malloc_trim is not None:
-        dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": args.malloc_trim})
 
     from rotcli.ops.cluster import DaskExecutor, connect
 
@@ -140,8 +136,8 @@ def main(argv=None):
     shutil.rmtree(work, ignore_errors=True)
     print(f"{args.files} files, {megabytes:.0f} MB (STL 1.0 MB, OBJ 1.7 MB, GLB 0.5 MB in turn), "
           f"{args.rounds} interleaved rounds, {os.cpu_count()} CPUs, Python {sys.version.split()[0]}, "
-          f"distributed {distributed.__version__}, worker MALLOC_TRIM_THRESHOLD_ "
-          f"{dask.config.get('distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_', None)}")
+          f"distributed {distributed.__version__}, worker environment "
+          f"{dict(dask.config.get('distributed.nanny.pre-spawn-environ', {}))}")
     pool = statistics.median(times["--jobs 2"])
     for name, values in times.items():
         print(f"  {name:<32} wall s {stats(values)}   {args.files / statistics.median(values):6.1f} files/s")
