@@ -211,14 +211,18 @@ def render_file(
     before: str | os.PathLike | None = None,
     after: str | os.PathLike | None = None,
     golden: str | os.PathLike | None = None,
-    update_golden: bool = False,
+    update_golden: bool | str = False,
     metric: str = "abs",
     fail: float | None = None,
     failpercent: float | None = None,
     warn: float | None = None,
     warnpercent: float | None = None,
 ) -> RenderRecord:
-    """Render a mesh file before | after a rotation with one shared camera (``rotcli render``).
+    """Render a mesh file before | after a rotation with one shared camera (``rotcli render -o``).
+
+    The picture is drawn by the same per-file step as ``rotcli render`` and its
+    batches (:func:`rotcli.ops.render_batch.render_file`), so its bytes are
+    those of the command.
 
     Parameters
     ----------
@@ -242,34 +246,41 @@ def render_file(
     before, after : str or os.PathLike, optional
         Also write the before / after column alone.
     golden : str or os.PathLike, optional
-        Compare the picture with this reference (thresholds as in
-        :func:`compare_images`); a missing reference is written and fails.
-    update_golden : bool
-        With ``golden``: rewrite the reference instead (also ``ROTCLI_UPDATE_GOLDEN=1``).
+        Compare the picture with this baseline (thresholds as in
+        :func:`compare_images`). A missing baseline is written for review
+        and fails (with ``CI`` set it is not written).
+    update_golden : bool or {"missing", "failed", "all"}
+        With ``golden``: rewrite the baseline when it is missing, missing or
+        failing (``True``), or always; also ``ROTCLI_UPDATE_GOLDEN``.
     metric, fail, failpercent, warn, warnpercent
         Golden thresholds, as in :func:`compare_images`.
 
     Returns
     -------
     RenderRecord
+        The picture's record, as in ``rotcli render --report``'s ``report.json``.
 
     Raises
     ------
     CheckFailed
-        The golden check failed (``.report``: the comparison, ``.diff``: the
-        diff image written beside the picture) or the reference was missing.
+        The golden check failed or the baseline was missing; ``.record`` is the
+        record (``diff`` and ``triptych`` name the images written beside the picture).
     InputError, UsageError, OutputError
     RenderEnvironmentError
         No OpenGL context (EGL) can be created.
     """
-    from rotcli.core.matrix import about_pivot
+    import warnings
+
+    from rotcli import errors
     from rotcli.ops import compare, golden as golden_check, images, render
-    from rotcli.ops.pivot import pivot_point
+    from rotcli.ops.render_batch import FileTask, PictureTask, RenderSettings, render_file as render_planned
 
     panel = render.parse_size(_size_text(size))
     view_names = render.parse_views(views if isinstance(views, str) else ",".join(views))
     colour = render.parse_colour(background)
     limits = compare.thresholds(metric, fail=fail, failpercent=failpercent, warn=warn, warnpercent=warnpercent)
+    paths = [None if p is None else os.fspath(p) for p in (src, image, before, after, golden)]
+    src, image, before, after, golden = paths
     for path in (image, before, after, golden):
         if path is not None:
             images.check_writable_name(path)
@@ -281,27 +292,26 @@ def render_file(
     rotation = _parse(specs) if specs else None
     if rotation is None and not (isinstance(pivot_value, str) and pivot_value == "origin"):
         raise UsageError("--pivot needs a rotation (-r SPEC)")
-    meshes = render.load_meshes(os.fspath(src))
-    m = None
-    if rotation is not None:
-        m = about_pivot(rotation, pivot_point(pivot_value, render.world_positions(meshes)))
-    picture = render.render_picture(meshes, m, size=panel, views=view_names, background=colour, labels=labels)
-    render.write_picture(picture, image, before_path=before, after_path=after)
-    written = [os.fspath(p) for p in (image, before, after) if p is not None]
-    status = None
-    if golden is not None:
-        result = golden_check.check_golden(image, golden, limits, update=golden_check.update_requested(update_golden),
-                                           background=colour)
-        status = result.status
-    return {
-        "input": os.fspath(src),
-        "output": os.fspath(image),
-        "matrix": None if m is None else _rows(m),
-        "size": list(panel),
-        "views": list(view_names),
-        "written": written,
-        "golden": status,
-    }
+    scope = golden_check.update_scope(update_golden or None) if golden is not None else None
+    settings = RenderSettings(rotation=rotation, pivot=pivot_value, size=panel, background=colour, labels=labels,
+                              limits=limits if golden is not None else None, scope=scope, ci=golden_check.in_ci())
+    task = FileTask(src, (PictureTask(view_names, image, golden, before, after),))
+    (record,) = render_planned(task, settings)
+    for message in record["warnings"]:
+        warnings.warn(message, errors.RotcliWarning)
+    if record["status"] == "error":  # the per-file step records errors; a Python caller gets the exception
+        cls = getattr(errors, str(record["error"]), None)
+        cls = cls if isinstance(cls, type) and issubclass(cls, errors.RotcliError) else errors.RotcliError
+        failure = cls.__new__(cls)
+        Exception.__init__(failure, record["message"])
+        raise failure
+    if not record["passed"]:
+        failure = errors.CheckFailed(record["message"])
+        failure.record = record
+        raise failure
+    if record["status"] == "warn":
+        warnings.warn(f"golden check: {record['message']}", errors.RotcliWarning)
+    return record
 
 
 def apply_file(
@@ -420,6 +430,4 @@ def _size_text(size):
     return str(size)
 
 
-def _rows(m):
-    return [[float(v) + 0.0 for v in row] for row in m]
 

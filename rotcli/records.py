@@ -84,29 +84,46 @@ class CompareReport(TypedDict):
 
 
 class RenderRecord(TypedDict):
-    """What :func:`render_file` returns.
+    """What :func:`rotcli.api.render_file` returns: the picture's record of ``render --report``'s ``report.json``.
 
     Keys
     ----
-    input, output : str
-        The mesh file and the picture written.
-    matrix : list of 4 lists of 4 float, or None
-        The rotation drawn in the *after* column (pivot included); ``None``
-        when the input was drawn alone.
-    size : [int, int]
-        One panel's width and height in pixels.
-    views : list of str
-        One grid row each.
-    written : list of str
-        The picture, then ``before`` / ``after`` columns when asked for.
+    input : str
+        The mesh file.
+    view : str
+        The views of the picture, comma-separated (one grid row each).
+    image : str
+        The picture written.
     golden : str or None
-        ``match`` or ``updated`` after a golden check; ``None`` without one.
+        Its baseline, or ``None`` without a golden check.
+    status : str
+        ``rendered`` (no check), ``pass``, ``warn``, ``updated`` or ``created``
+        (failures raise instead).
+    passed : bool
+    message : str
+        One line (the golden check's verdict, or empty).
+    exit_code : int
+        0.
+    error, diff, triptych : None
+        Set only on records of failures.
+    compare : dict or None
+        ``rotcli compare --json`` of baseline vs picture (:class:`CompareReport`).
+    seconds : float
+    warnings : list of str
+        Also issued as :class:`~rotcli.errors.RotcliWarning`.
     """
 
     input: str
-    output: str
-    matrix: list | None
-    size: list
-    views: list
-    written: list
+    view: str
+    image: str
     golden: str | None
+    status: str
+    passed: bool
+    message: str
+    exit_code: int
+    error: str | None
+    diff: str | None
+    triptych: str | None
+    compare: dict | None
+    seconds: float
+    warnings: list

@@ -11,6 +11,7 @@ import shutil
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -259,24 +260,36 @@ def test_render_file_writes_the_cli_picture(tmp_path, gl):
     assert cli.code == 0, cli.stderr
     record = rotcli.render_file(source, tmp_path / "api.png", "zup-to-yup", pivot="center", size=(64, 48),
                                 views=["iso", "top"], after=tmp_path / "api-after.png")
-    assert record["written"] == [str(tmp_path / "api.png"), str(tmp_path / "api-after.png")]
-    assert record["size"] == [64, 48] and record["views"] == ["iso", "top"] and record["golden"] is None
+    assert record["image"] == str(tmp_path / "api.png") and record["view"] == "iso,top"
+    assert record["status"] == "rendered" and record["golden"] is None
     assert (tmp_path / "api.png").read_bytes() == (tmp_path / "cli.png").read_bytes()
     assert (tmp_path / "api-after.png").read_bytes() == (tmp_path / "cli-after.png").read_bytes()
 
 
 @pytest.mark.render
-def test_render_file_golden_check(tmp_path, gl):
+def test_render_file_golden_check(tmp_path, gl, monkeypatch):
+    monkeypatch.delenv("CI", raising=False)
+    monkeypatch.delenv("ROTCLI_UPDATE_GOLDEN", raising=False)
     source = SAMPLES / "bracket.stl"
     golden = tmp_path / "golden.png"
-    with pytest.raises(CheckFailed, match="did not exist"):
+    with pytest.raises(CheckFailed, match="did not exist") as caught:
         rotcli.render_file(source, tmp_path / "a.png", "x:90", size=64, golden=golden)
-    assert rotcli.render_file(source, tmp_path / "b.png", "x:90", size=64, golden=golden)["golden"] == "match"
-    with pytest.raises(CheckFailed, match="golden check failed") as caught:
+    assert caught.value.record["status"] == "missing" and golden.is_file()
+    record = rotcli.render_file(source, tmp_path / "b.png", "x:90", size=64, golden=golden)
+    assert record["status"] == "pass" and record["compare"]["verdict"] == "pass"
+    with pytest.raises(CheckFailed) as caught:
         rotcli.render_file(source, tmp_path / "c.png", "x:80", size=64, golden=golden)
-    assert caught.value.report.verdict == "fail"
+    assert caught.value.record["status"] == "fail" and Path(caught.value.record["diff"]).is_file()
     record = rotcli.render_file(source, tmp_path / "d.png", "x:80", size=64, golden=golden, update_golden=True)
-    assert record["golden"] == "updated" and golden.read_bytes() == (tmp_path / "d.png").read_bytes()
+    assert record["status"] == "updated" and golden.read_bytes() == (tmp_path / "d.png").read_bytes()
+
+
+@pytest.mark.render
+def test_render_file_errors_are_the_rotcli_error_classes(tmp_path, gl):
+    broken = corpus_path("broken/glb-WrongJsonLength/WrongJsonLength.glb")
+    with pytest.raises(InputError, match="WrongJsonLength.glb"):
+        rotcli.render_file(broken, tmp_path / "a.png", "x:90", size=64)
+    assert not (tmp_path / "a.png").exists()
 
 
 def test_render_file_refuses_bad_arguments_before_rendering(tmp_path):
