@@ -284,3 +284,26 @@ def test_sigterm_mid_batch_cancels_the_tasks_not_started_and_leaves_no_partial_o
 
     api.apply_file(source, expected, "x:33")
     assert all(path.read_bytes() == expected.read_bytes() for path in written)
+
+
+@pytest.mark.render
+def test_render_batch_on_the_cluster_draws_the_local_pictures(tmp_path, cluster, gl):
+    local_cluster, _ = cluster
+    names = mixed_inputs(tmp_path)
+    shutil.copyfile(corpus_path("broken/glb-WrongJsonLength/WrongJsonLength.glb"), tmp_path / "in" / "broken.glb")
+    names.insert(1, "in/broken.glb")
+    args = ["render", *names, "-r", "zup-to-yup", "--pivot", "center", "--size", "48", "--view", "iso,top",
+            "--name", "{index}-{stem}.png"]
+    local = rotcli(*args, "--out-dir", "local", "--report", "report-local", cwd=tmp_path)
+    remote = rotcli(*args, "--out-dir", "cluster", "--report", "report-cluster",
+                    "--scheduler", local_cluster.scheduler_address, cwd=tmp_path)
+    assert local.returncode == 3, local.stderr
+    assert (remote.returncode, remote.stderr.replace("cluster", "OUT")) == (3, local.stderr.replace("local", "OUT"))
+    assert tree(tmp_path / "cluster") == tree(tmp_path / "local")
+    assert len(tree(tmp_path / "local")) == len(names) - 1
+
+
+def test_render_scheduler_refuses_jobs(tmp_path):
+    assert_one_error_line(run("render", SAMPLES / "bracket.stl", "-o", tmp_path / "a.png", "--jobs", "2",
+                              "--scheduler", "tcp://127.0.0.1:8786"), 2)
+    assert not list(tmp_path.iterdir())

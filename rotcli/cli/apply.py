@@ -149,13 +149,11 @@ def _print_plan(record):
 def _cluster_executor(scheduler, timeout, jobs, inputs, output):
     """The Dask executor of ``--scheduler``, after refusing what a cluster cannot do."""
     from rotcli.errors import UsageError
-    from rotcli.ops.cluster import DaskExecutor, scheduler_address
+    from rotcli.ops.cluster import cluster_executor
 
-    if jobs > 1:
-        raise UsageError("--jobs runs a local pool and --scheduler a cluster: give one of them")
     if "-" in inputs or output == "-":
         raise UsageError("--scheduler needs file inputs and outputs: the workers read and write paths, not '-'")
-    return DaskExecutor(scheduler_address(scheduler), timeout)
+    return cluster_executor(scheduler, timeout, jobs=jobs)
 
 
 def _progress(outcomes, total, show):

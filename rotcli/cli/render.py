@@ -40,10 +40,14 @@ UPDATE_SCOPES = ("missing", "failed", "all")
 @click.option("--junit", "junit_path", metavar="FILE", help="Write JUnit XML, one testcase per picture.")
 @click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True,
               help="Worker processes, each with its own OpenGL context.")
+@click.option("--scheduler", metavar="ADDRESS|auto",
+              help="Render each file as one task on a Dask cluster (as in 'rotcli apply --scheduler').")
+@click.option("--scheduler-timeout", type=click.FloatRange(min=0, min_open=True), default=5.0, show_default=True,
+              metavar="SECONDS", help="Give up reaching the scheduler after this long (exit 4).")
 @threshold_options
 def command(inputs, specs, pivot, output, out_dir, template, size, view, background, labels, before_path,
-            after_path, golden_path, golden_dir, update_scope, report_dir, junit_path, jobs, metric, fail,
-            failpercent, warn, warnpercent):
+            after_path, golden_path, golden_dir, update_scope, report_dir, junit_path, jobs, scheduler,
+            scheduler_timeout, metric, fail, failpercent, warn, warnpercent):
     """Render INPUT before | after a rotation, side by side, with one shared camera.
 
     Both panels use the same camera, fitted to a sphere holding the original
@@ -107,10 +111,15 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
         tasks = [FileTask(inputs[0], (PictureTask(views, output, golden_path, before_path, after_path),))]
     settings = RenderSettings(rotation=rotation, pivot=pivot_value, size=panel, background=colour, labels=labels,
                               limits=limits if checking else None, scope=scope, ci=golden.in_ci())
-    return _run(tasks, settings, jobs, batch=batch, report_dir=report_dir, junit_path=junit_path)
+    executor = None
+    if scheduler is not None:
+        from rotcli.ops.cluster import cluster_executor
+
+        executor = cluster_executor(scheduler, scheduler_timeout, jobs=jobs)
+    return _run(tasks, settings, jobs, batch=batch, report_dir=report_dir, junit_path=junit_path, executor=executor)
 
 
-def _run(tasks, settings, jobs, *, batch, report_dir, junit_path):
+def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None):
     """Render every task, print one line per problem, write the reports; return the exit code."""
     from rotcli.cli import exit_code_for
     from rotcli.ops import render_report
@@ -118,7 +127,7 @@ def _run(tasks, settings, jobs, *, batch, report_dir, junit_path):
 
     records = []
     try:
-        for file_records in run_tasks(tasks, settings, jobs):
+        for file_records in run_tasks(tasks, settings, jobs, executor=executor):
             for record in file_records:
                 if record["status"] == "error":
                     record["exit_code"] = exit_code_for(_error_instance(record["error"]))

@@ -127,6 +127,20 @@ async def _identity(address, timeout):
     return answer
 
 
+def cluster_executor(option, timeout=DEFAULT_TIMEOUT, *, jobs=1):
+    """The executor of ``--scheduler OPTION`` (:func:`scheduler_address`) for a command that also has ``--jobs``.
+
+    Raises
+    ------
+    UsageError
+        ``--jobs`` above 1 as well (a local pool and a cluster exclude each
+        other), or what :func:`scheduler_address` refuses.
+    """
+    if jobs > 1:
+        raise UsageError("--jobs runs a local pool and --scheduler a cluster: give one of them")
+    return DaskExecutor(scheduler_address(option), timeout)
+
+
 class DaskExecutor:
     """Run a batch's tasks on a Dask cluster (see the module docstring).
 

@@ -30,7 +30,7 @@ class Interrupted(BaseException):
         self.signum = signum
 
 
-def run_tasks(tasks, settings, jobs=1):
+def run_tasks(tasks, settings, jobs=1, executor=None):
     """Yield the records of every task (``list`` per task), in input order.
 
     Parameters
@@ -39,6 +39,10 @@ def run_tasks(tasks, settings, jobs=1):
     settings : rotcli.ops.render_batch.RenderSettings
     jobs : int
         Worker processes; 1 renders in this process with its shared renderer.
+    executor : object, optional
+        An executor of :mod:`rotcli.ops.batch` (``--scheduler``: a Dask
+        cluster whose worker processes each hold their own OpenGL context);
+        ``jobs`` is then unused.
 
     Raises
     ------
@@ -50,6 +54,11 @@ def run_tasks(tasks, settings, jobs=1):
     from rotcli.ops.render_batch import render_file
 
     with _signals_raise():
+        if executor is not None:
+            from rotcli.ops.batch import run_batch
+
+            yield from run_batch(_render_file_star, [(task, settings) for task in tasks], executor=executor)
+            return
         if jobs <= 1 or len(tasks) <= 1:
             for task in tasks:
                 yield render_file(task, settings)
