@@ -61,12 +61,14 @@ def test_executor_for_picks_serial_for_one_job_or_one_task():
 
 def test_closing_the_batch_cancels_pending_tasks_and_stops_the_workers(tmp_path):
     tasks = [(str(tmp_path), i) for i in range(20)]
+    # processes other tests of this pytest worker left behind are not this executor's
+    others = set(multiprocessing.active_children())
     results = batch.run_batch(_mark, tasks, executor=batch.ProcessExecutor(jobs=2))
     assert next(results) == 0
     results.close()
     started = len(list(tmp_path.glob("*.started")))
     assert started < 8, started  # two workers, a few tasks each at most, never all twenty
-    assert multiprocessing.active_children() == []
+    assert set(multiprocessing.active_children()) - others == set()
     time.sleep(0.5)
     assert len(list(tmp_path.glob("*.started"))) == started  # nothing runs after close
 
