@@ -158,10 +158,15 @@ class ProcessExecutor:
                 yield futures[future], future.result()
             pool.shutdown(wait=True)
         finally:
-            if any(not future.done() for future in futures):
+            cancelled = any(not future.done() for future in futures)
+            if cancelled:
                 pool.shutdown(wait=False, cancel_futures=True)
                 _stop(set(multiprocessing.active_children()) - before)
             pool.shutdown(wait=True)
+            if cancelled:
+                # the pool's manager thread may start a replacement for a worker that was
+                # just stopped (Python 3.11's process accounting); it must not outlive the batch
+                _stop(set(multiprocessing.active_children()) - before)
 
 
 # --------------------------------------------------------------------------- inside a worker process
