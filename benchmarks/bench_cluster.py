@@ -147,6 +147,11 @@ def main(argv=None):
     print(f"connect cost: import distributed +{extra_import:.3f} s (python -c pass "
           f"{statistics.median(imports['pass']):.3f} s); reaching the scheduler {stats(reach)} s")
     print(f"per-task overhead (no-op tasks through the Dask executor, 2 workers): {stats(noop)} ms")
+    # with every core busy, the cluster's own work (scheduler, worker event loops: the no-op batch)
+    # cannot overlap the rotations, so the pool's time plus it bounds the cluster's time from below
+    overhead = statistics.median(noop) * args.files / 1000
+    print(f"ceiling on this machine: --jobs 2 time / (that + {args.files} no-op tasks' {overhead:.2f} s) = "
+          f"{pool / (pool + overhead):.2f} of the pool's throughput")
 
 
 if __name__ == "__main__":
