@@ -16,6 +16,10 @@ from rotcli.errors import CheckFailed, InputError, RotcliWarning
 from rotcli.ops import batch
 
 
+def _square(task):
+    return task * task
+
+
 def _slow_square(task):
     """Later tasks finish first, so completion order is the reverse of input order."""
     index, count = task
@@ -50,6 +54,12 @@ class ReversedExecutor:
 def test_results_come_in_input_order(executor):
     tasks = [(i, 6) for i in range(6)]
     assert list(batch.run_batch(_slow_square, tasks, executor=executor)) == [i * i for i in range(6)]
+
+
+def test_many_small_tasks_travel_in_chunks_and_keep_their_order():
+    tasks = list(range(103))  # 103 // (8 * 2) = 6 per chunk, the last one short
+    results = list(batch.run_batch(_square, tasks, executor=batch.ProcessExecutor(jobs=2)))
+    assert results == [i * i for i in range(103)]
 
 
 def test_executor_for_picks_serial_for_one_job_or_one_task():
