@@ -265,7 +265,7 @@ def _utf8(source):
     """An OBJ re-encoded as UTF-8 without a byte-order mark, the only text trimesh reads; other sources as they are."""
     if source.format != "obj":
         return source
-    from rotcli.formats.obj import utf8_source
+    from rotcli.formats.obj_text import utf8_source
 
     return utf8_source(source)
 

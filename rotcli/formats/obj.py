@@ -13,7 +13,7 @@ UTF-16 (LE or BE, with its byte-order mark, as some Windows tools save OBJ),
 which is read as UTF-8 and written back in UTF-16, every other character
 unchanged. A UTF-8 byte-order mark is kept as it is; UTF-32, invalid UTF-16
 and NUL bytes (binary data, or UTF-16 without its mark) are an
-:class:`~rotcli.errors.InputError`. :func:`utf8_source` gives the text to
+:class:`~rotcli.errors.InputError`. :func:`rotcli.formats.obj_text.utf8_source` gives the text to
 readers that know only UTF-8 without a mark (trimesh, for ``info``,
 ``--check``, ``render`` and conversions). A
 ``v x y z w`` line is the point ``xyz / w``: ``w`` is kept and the translation
@@ -56,6 +56,19 @@ import numpy as np
 from rotcli.core.matrix import is_mirror, linear_scale
 from rotcli.errors import InputError, RotcliWarning
 from rotcli.formats import require_bake
+from rotcli.formats.obj_text import (
+    MALFORMED,
+    NO_VERTICES,
+    NUL,
+    RANGE,
+    encoded_text,
+    no_vertices_message,
+    nul_message,
+    ranked_error,
+    text_encoding,
+    utf8_text,
+    utf16_cut,
+)
 from rotcli.formats.textnum import NUMBER, format_numbers, format_table, parse_joined, parse_numbers
 
 NAMES = ("obj",)
@@ -265,127 +278,6 @@ def _weights(rests, is_vn):
     return weights
 
 
-#: Ranks of the problems an OBJ can have, in the order the whole-file reading
-#: meets them (the streamed reading reports the same one).
-_DECODING, _NUL, _MALFORMED, _RANGE, _NO_VERTICES = range(5)
-
-
-def _obj_error(rank, message):
-    """An :class:`~rotcli.errors.InputError` with its ``rank``, which orders it against the problems of other pieces.
-
-    A plain ``InputError`` (not a subclass), so that every command, the batch
-    runners included, reports it by its class as it reports any other.
-    """
-    error = InputError(message)
-    error.rank = rank
-    return error
-
-
-def nul_message(name):
-    """The message for a file with NUL bytes (binary data, or UTF-16 without its mark)."""
-    return f"{name}: contains NUL bytes; not a text OBJ file (UTF-16 text needs a byte-order mark)"
-
-
-def no_vertices_message(name):
-    """The message for a file without ``v`` lines."""
-    return f"{name}: no vertices ('v' lines); not an OBJ mesh"
-
-
-UTF8_BOM = b"\xef\xbb\xbf"
-#: UTF-16 byte-order marks and their codecs.
-_UTF16 = ((b"\xff\xfe", "utf-16-le"), (b"\xfe\xff", "utf-16-be"))
-#: UTF-32 byte-order marks (the little-endian one starts like UTF-16's).
-_UTF32 = (b"\xff\xfe\x00\x00", b"\x00\x00\xfe\xff")
-
-
-def text_encoding(head, name):
-    """The byte-order mark an OBJ starts with and the codec of the text after it.
-
-    Parameters
-    ----------
-    head : bytes
-        The file's first bytes (4 are enough).
-    name : str
-        For messages.
-
-    Returns
-    -------
-    bom : bytes
-        ``b""``, the UTF-8 mark or a UTF-16 mark; kept as it is in the output.
-    codec : str or None
-        ``"utf-16-le"``/``"utf-16-be"``, or ``None`` for bytes read as they are
-        (UTF-8, ASCII, or any other ASCII-compatible text).
-
-    Raises
-    ------
-    InputError
-        UTF-32, which no OBJ reader reads.
-    """
-    if head.startswith(_UTF32):
-        raise _obj_error(_DECODING, f"{name}: UTF-32 text is not supported; save the OBJ as UTF-8 or UTF-16")
-    if head.startswith(UTF8_BOM):
-        return UTF8_BOM, None
-    for bom, codec in _UTF16:
-        if head.startswith(bom):
-            return bom, codec
-    return b"", None
-
-
-def utf8_text(raw, codec, name, offset):
-    """Text after the byte-order mark as UTF-8 bytes (``raw`` itself when ``codec`` is ``None``).
-
-    Parameters
-    ----------
-    raw : bytes
-    codec : str or None
-    name : str
-    offset : int
-        Where ``raw`` starts in the file, for the message.
-
-    Raises
-    ------
-    InputError
-        Bytes that are not valid text in ``codec``, naming the byte offset.
-    """
-    if codec is None:
-        return raw
-    try:
-        return raw.decode(codec).encode("utf-8")
-    except UnicodeDecodeError as exc:
-        where = offset + exc.start
-        raise _obj_error(_DECODING, f"{name}: byte {where}: not valid {codec.upper()} text ({exc.reason})") from None
-
-
-def encoded_text(text, codec):
-    """UTF-8 ``text`` back in ``codec`` (the inverse of :func:`utf8_text`)."""
-    return text if codec is None else text.decode("utf-8").encode(codec)
-
-
-def utf8_source(source):
-    """The OBJ with its text in UTF-8 and no byte-order mark, for readers that know only that (trimesh).
-
-    Parameters
-    ----------
-    source : rotcli.formats.Source
-
-    Returns
-    -------
-    rotcli.formats.Source
-        ``source`` itself when it has no byte-order mark.
-
-    Raises
-    ------
-    InputError
-        As :func:`utf8_text`.
-    """
-    from rotcli.formats import Source
-
-    bom, codec = text_encoding(source.data[:4], source.name)
-    if not bom:
-        return source
-    return Source(utf8_text(source.data[len(bom):], codec, source.name, len(bom)), source.path, source.format)
-
-
 class _Layout:
     """An OBJ (or one piece of whole lines of it) split into its lines, with the ``v``/``vn`` numbers located.
 
@@ -434,7 +326,7 @@ class _Layout:
             self.prefix, self.codec = text_encoding(source.data, name)
             data = utf8_text(source.data[len(self.prefix):], self.codec, name, len(self.prefix))
         if b"\x00" in data:
-            raise _obj_error(_NUL, nul_message(name))
+            raise ranked_error(NUL, nul_message(name))
         self.data = data
         self.first_line = first_line
         self.starts, self.ends = _line_bounds(data)
@@ -442,7 +334,7 @@ class _Layout:
         self.index = np.flatnonzero(is_v | is_vn)
         self.has_faces = bool(is_f.any())
         if self.index.size == 0 and not piece:
-            raise _obj_error(_NO_VERTICES, no_vertices_message(name))
+            raise ranked_error(NO_VERTICES, no_vertices_message(name))
         self.is_vn = is_vn[self.index]
         self.runs = self._simple_runs() if self.index.size else []
         if self.runs is None:
@@ -451,7 +343,7 @@ class _Layout:
             self.values, self.weights, self.simple = np.zeros((0, 3)), np.ones(0), None
         if not np.isfinite(self.values).all():
             row = int(np.flatnonzero(~np.isfinite(self.values).all(axis=1))[0])
-            raise _obj_error(_RANGE, f"{name}: line {first_line + self.index[row] + 1}: number out of float64 range")
+            raise ranked_error(RANGE, f"{name}: line {first_line + self.index[row] + 1}: number out of float64 range")
         self.counts = {
             "vertices": int(np.count_nonzero(is_v)),
             "faces": int(np.count_nonzero(is_f)),
@@ -517,10 +409,10 @@ class _Layout:
             if not _VERTEX_LINE.match(line):
                 keyword = line.split(None, 1)[0].decode("latin-1")
                 shown = line.rstrip(b"\r").decode("latin-1")
-                raise _obj_error(
-                    _MALFORMED, f"{name}: line {self.first_line + i + 1}: expected 3 numbers after {keyword!r}, got {shown!r}"
+                raise ranked_error(
+                    MALFORMED, f"{name}: line {self.first_line + i + 1}: expected 3 numbers after {keyword!r}, got {shown!r}"
                 )
-        raise _obj_error(_MALFORMED, f"{name}: malformed 'v'/'vn' lines")  # pragma: no cover - split and match agree
+        raise ranked_error(MALFORMED, f"{name}: malformed 'v'/'vn' lines")  # pragma: no cover - split and match agree
 
     def positions(self):
         """The ``v`` points (xyz, divided by ``w`` where given), shape (n, 3), float64."""
@@ -931,9 +823,9 @@ class ObjStream:
             if problem is not None:
                 # only a problem the whole-file reading meets first can replace it
                 if b"\x00" in text:
-                    problem = min(problem, _obj_error(_NUL, nul_message(self.name)),
+                    problem = min(problem, ranked_error(NUL, nul_message(self.name)),
                                   key=lambda e: e.rank)
-                elif problem.rank > _MALFORMED:
+                elif problem.rank > MALFORMED:
                     try:
                         _Layout(Source(text, self.path, "obj"), first_line=first_line, piece=True)
                     except InputError as exc:
@@ -948,7 +840,7 @@ class ObjStream:
                 counts[key] += layout.counts[key]
             yield layout, text
         if problem is None and not counts["vertices"] + counts["normals"]:
-            problem = _obj_error(_NO_VERTICES, no_vertices_message(self.name))
+            problem = ranked_error(NO_VERTICES, no_vertices_message(self.name))
         if problem is not None:
             raise problem
         self.counts = counts
@@ -977,7 +869,7 @@ class ObjStream:
         carry = self._head[offset:]
         for block in self._blocks(spool):
             data = carry + block if carry else block
-            cut = _utf16_cut(data, self.codec) if self.codec else len(data)
+            cut = utf16_cut(data, self.codec) if self.codec else len(data)
             yield utf8_text(data[:cut], self.codec, self.name, offset)
             offset += cut
             carry = data[cut:]
@@ -1027,11 +919,3 @@ class ObjStream:
 def _identity(stat):
     """What tells that a file changed: device, inode, size, modification time."""
     return stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns
-
-
-def _utf16_cut(data, codec):
-    """Length of the longest prefix of ``data`` that ends between two UTF-16 code points."""
-    cut = len(data) & ~1
-    if cut and 0xD8 <= data[cut - 1 if codec == "utf-16-le" else cut - 2] <= 0xDB:
-        cut -= 2  # a high surrogate: its pair is in the next block
-    return cut

@@ -147,7 +147,7 @@ def _trimesh_file(path):
     if path.suffix.lower() != ".obj":
         return {"file_obj": str(path), "resolver": _resolver(path)}
     from rotcli.formats import read_source
-    from rotcli.formats.obj import utf8_source
+    from rotcli.formats.obj_text import utf8_source
     from rotcli.ops.meshes import trimesh_file
 
     source = read_source(path)

@@ -200,7 +200,7 @@ def _load(source):
         meshes = [] if compressed else _load_trimesh(source)
         return LoadedFile(name, source.format, encoding, meshes, document, compressed, data)
     if source.format == "obj":
-        from rotcli.formats.obj import text_encoding, utf8_source
+        from rotcli.formats.obj_text import text_encoding, utf8_source
 
         encoding = text_encoding(data[:4], name)[1] or "ascii"
         text = utf8_source(source)  # trimesh reads UTF-8 without a byte-order mark only
@@ -606,7 +606,7 @@ def trimesh_file(source, from_bytes=False, resolver=None):
     source : rotcli.formats.Source
     from_bytes : bool
         ``source.data`` is not what the file holds (an OBJ re-encoded by
-        :func:`rotcli.formats.obj.utf8_source`): read the bytes, resolving
+        :func:`rotcli.formats.obj_text.utf8_source`): read the bytes, resolving
         companions beside the file. Standard input is always read from its bytes.
     resolver : trimesh.resolvers.Resolver, optional
         The resolver to use (else trimesh's, or the file's folder for ``from_bytes``).
