@@ -24,6 +24,7 @@ import os
 import numpy as np
 
 from rotcli.ops import topology
+from rotcli.ops.manifold_adapter import measure_solid
 from rotcli.ops.meshes import weld
 
 #: Default largest face count analysed by manifold3d: about 1.2 GiB of its structures
@@ -107,18 +108,10 @@ def analyse(vertices, faces, *, welded=False, path=None):
         return _result(False, None, 0.0, 0.0, None, "NoError", 0, path)
     if path == "edges":
         return _analyse_edges(vertices, faces, signed_volume, area, components)
-    import manifold3d
-
-    mesh = manifold3d.Mesh(
-        vert_properties=np.ascontiguousarray(vertices, dtype=np.float32),
-        tri_verts=np.ascontiguousarray(faces, dtype=np.uint32),
-    )
-    solid = manifold3d.Manifold(mesh)
-    status = solid.status().name
-    if status != "NoError" or solid.is_empty():
+    status, volume, solid_area = measure_solid(vertices, faces)
+    if volume is None:
         return _result(False, None, signed_volume, area, None, status, components, path)
-    volume, area = float(solid.volume()), float(solid.surface_area())
-    del solid, mesh
+    area = solid_area
     return _result(True, volume, signed_volume, area, _genus(faces, len(vertices), components), status, components,
                    path)
 
