@@ -84,3 +84,26 @@ def test_parse_joined_refuses_what_it_cannot_read_exactly(text):
 def test_format_grid_puts_each_columns_separator():
     values = np.array([[1.0, 2.0, 3.0], [4.5, -0.0, 1e-7]])
     assert textnum.format_grid(values, [b" ", b"|", b"\n"]) == b"1 2|3\n4.5 0|1e-07"
+
+
+class _OrjsonSpellingExponentsWithoutPlus:
+    """orjson 3.10.0 as seen: ``1.2345678901234567e300`` where newer releases write ``e+300``."""
+
+    OPT_SERIALIZE_NUMPY = 0
+
+    @staticmethod
+    def dumps(values, option=0):
+        import orjson
+
+        return orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY).replace(b"e+", b"e")
+
+
+@pytest.mark.skipif(textnum._orjson is None, reason="orjson is not installed")
+def test_an_orjson_that_spells_the_sentinel_otherwise_is_refused(monkeypatch):
+    monkeypatch.setattr(textnum, "_orjson", _OrjsonSpellingExponentsWithoutPlus)
+    assert not textnum._orjson_agrees()
+    values = np.array([1e-6, 2.5, 1e300, 3e-5])
+    assert textnum._bracketed(values.copy()) is None
+    assert textnum.format_numbers(values) == _reference(values)
+    assert textnum.format_joined(values, b" ") == b" ".join(_reference(values))
+    assert textnum.format_table(values.reshape(2, 2), b" ", b"\n") == b"1e-06 2.5\n1e+300 3e-05"

@@ -158,7 +158,8 @@ _PROBES = (1.0, 3.0, -7.0, 0.1, 0.5, 2.5e-3, 1e-4, 9.999999999999999e-05, 1e-05,
 def _orjson_agrees():
     """Whether this orjson spells the probe values as ``repr`` does (else it is not used)."""
     flat = np.array(_PROBES)
-    return _bracketed(flat.copy())[1:-1] == _repr_joined(flat, b",")
+    text = _bracketed(flat.copy())
+    return text is not None and text[1:-1] == _repr_joined(flat, b",")
 
 
 def _bracketed(flat):
@@ -173,7 +174,8 @@ def _bracketed(flat):
         return None
     small = np.flatnonzero((flat != 0) & (np.abs(flat) < _SMALL))
     if small.size:
-        respelled = [repr(v).encode("ascii") for v in flat[small].tolist()]
+        originals = flat[small]
+        respelled = [repr(v).encode("ascii") for v in originals.tolist()]
         flat[small] = _SENTINEL
     text = _orjson.dumps(flat, option=_orjson.OPT_SERIALIZE_NUMPY).replace(b".0,", b",")
     if text.endswith(b".0]"):
@@ -181,6 +183,9 @@ def _bracketed(flat):
     if small.size:
         # only a +-_SENTINEL token contains this text, and no value was +-_SENTINEL
         pieces = text.split(_SENTINEL_TEXT)
+        if len(pieces) != small.size + 1:
+            flat[small] = originals  # callers fall back to repr on these values
+            return None  # this orjson spells the sentinel otherwise (3.10.0-3.11.6 write e300, not e+300)
         merged = [None] * (2 * len(pieces) - 1)
         merged[0::2] = pieces
         merged[1::2] = respelled
