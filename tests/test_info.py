@@ -151,7 +151,7 @@ def test_missing_truncated_and_unknown_inputs(tmp_path):
     no_end = tmp_path / "no_end.stl"
     no_end.write_text("solid x\n facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 0 0\n"
                       "   vertex 0 1 0\n  endloop\n endfacet\n")
-    assert "malformed ASCII STL" in run("info", no_end).stderr
+    assert "no 'endsolid'" in run("info", no_end).stderr  # the message apply gives
     (tmp_path / "x.xyz").write_text("1 2 3")
     assert_one_error_line(run("info", tmp_path / "x.xyz"), 3)
 

@@ -189,7 +189,7 @@ def _load(source):
         raise InputError(f"{name}: empty file")
     if source.format == "stl":
         encoding = stl_encoding(data, name)
-        meshes = _load_stl(data, name, encoding)
+        meshes = _load_stl(source, encoding)
         return LoadedFile(name, "stl", encoding, meshes, data=data)
     if source.format in ("gltf", "glb"):
         document = read_gltf_json(data, name, source.format)
@@ -522,13 +522,13 @@ def gltf_mesh_counts(document, mesh_index):
     return vertices, faces
 
 
-def _load_stl(data, name, encoding):
+def _load_stl(source, encoding):
     if encoding == "binary":
         with np.errstate(invalid="ignore"):  # signalling NaNs; refused by require_finite after loading
-            corners = read_stl_binary(data).astype(np.float64).reshape(-1, 3)
+            corners = read_stl_binary(source.data).astype(np.float64).reshape(-1, 3)
         solids = [("", corners)]
     else:
-        solids = _read_stl_ascii(data, name)
+        solids = _read_stl_ascii(source)
     return _stl_meshes(solids)
 
 
@@ -546,15 +546,24 @@ def _stl_meshes(solids):
     return meshes
 
 
-def _read_stl_ascii(data, name):
+def _read_stl_ascii(source):
     from trimesh.exchange.stl import load_stl_ascii
 
+    from rotcli.formats import stl
+
+    # rotcli's grammar decides what is an ASCII STL, with apply's messages (trimesh 4.0 reads a
+    # solid without "endsolid" that later versions refuse); trimesh then reads the numbers, independently.
+    stl.world_positions(source)
+    data, name = source.data, source.name
     try:
         with _quiet_trimesh():
             loaded = load_stl_ascii(BytesIO(data))
     except Exception as exc:
         raise InputError(f"{name}: malformed ASCII STL: {_one_line(exc)}") from None
-    parts = loaded["geometry"] if "geometry" in loaded else {loaded["metadata"]["name"]: loaded}
+    if "geometry" in loaded:
+        parts = loaded["geometry"]
+    else:  # trimesh 4.0 gives a lone solid no "metadata"
+        parts = {loaded.get("metadata", {}).get("name", ""): loaded}
     if not parts and re.search(rb"(?i)\bvertex\b", data):
         raise InputError(f"{name}: malformed ASCII STL: facets outside a complete 'solid … endsolid' block")
     solids = []
