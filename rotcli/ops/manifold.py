@@ -6,17 +6,17 @@ closed, consistently oriented surface). Topology is taken by position: exactly
 coincident vertices are welded first, so a triangle soup (STL) or a mesh split
 along normal/UV seams (glTF, OBJ) is measured as the surface it draws.
 
-Volume and area are also computed here in float64 with numpy (divergence
-theorem, summed piece by piece), for meshes manifold3d refuses and for
-``apply --check``, whose tolerances need numbers computed the same way before
-and after.
+Volume and area are computed here in float64 with numpy (divergence
+theorem, summed piece by piece) for every mesh, closed or not: manifold3d only
+judges, since its own measures come from float32 positions and change with its
+version (2.x sums in float32 too), and ``apply --check``'s tolerances need
+numbers computed the same way before and after.
 
 manifold3d holds the whole mesh in its own structures, about 300 bytes per
 face (a 23.6M-face mesh peaked at 7.5 GiB). Past :func:`manifold_face_limit`
 faces the ``edges`` path of :mod:`rotcli.ops.topology` decides closedness
 instead, from a sorted half-edge list (24 bytes per face); genus and
-components are computed the same way on both paths, and volume and area
-then come from numpy. Results say which path was taken (``topology``).
+components are computed the same way on both paths. Results say which path was taken (``topology``).
 """
 
 import os
@@ -76,12 +76,12 @@ def analyse(vertices, faces, *, welded=False, path=None):
     -------
     dict
         ``closed`` (bool): manifold3d accepted it and it has faces.
-        ``volume`` (float or None): manifold3d's volume when closed (negative
+        ``volume`` (float or None): when closed, ``signed_volume`` (negative
         when the surface is inside out), else ``None``.
         ``signed_volume`` (float): numpy divergence-theorem volume, measured
         from the mean of the referenced vertices (so an open mesh's value does
         not change when the mesh is rotated or moved).
-        ``area`` (float): manifold3d's surface area when closed, else numpy's.
+        ``area`` (float): surface area (numpy, float64, on both paths).
         ``genus`` (int or None): when closed, the sum of the components'
         genera, ``components − χ/2`` with ``χ = V − E + F`` (manifold3d's own
         ``genus()`` is ``1 − χ/2``, i.e. −1 for two spheres).
@@ -107,22 +107,29 @@ def analyse(vertices, faces, *, welded=False, path=None):
     if len(faces) == 0:
         return _result(False, None, 0.0, 0.0, None, "NoError", 0, path)
     if path == "edges":
-        return _analyse_edges(vertices, faces, signed_volume, area, components)
-    status, volume, solid_area = measure_solid(vertices, faces)
+        return _analyse_edges(vertices, faces, signed_volume, area, components, path)
+    status, volume, _ = measure_solid(vertices, faces)
+    if (status == "NoError" and volume is None) or (status == "NonFiniteVertex" and np.isfinite(vertices).all()):
+        # What manifold3d cannot judge from float32 positions: 2.x and 3.x build an empty solid from
+        # some closed meshes that 4.x keeps (a flat box, a vertex far beyond the others), and a
+        # coordinate past float32's range (3.4e38) becomes infinite. The edge rule judges those,
+        # so that every version gives the same verdict.
+        return _analyse_edges(vertices, faces, signed_volume, area, components, path)
     if volume is None:
         return _result(False, None, signed_volume, area, None, status, components, path)
-    area = solid_area
-    return _result(True, volume, signed_volume, area, _genus(faces, len(vertices), components), status, components,
-                   path)
+    # manifold3d only judges: its own measures come from float32 positions (2.x also sums in
+    # float32), so they would change with its version; numpy's float64 ones do not.
+    return _result(True, signed_volume, signed_volume, area, _genus(faces, len(vertices), components), status,
+                   components, path)
 
 
-def _analyse_edges(vertices, faces, signed_volume, area, components):
+def _analyse_edges(vertices, faces, signed_volume, area, components, path):
     if not np.isfinite(vertices).all():
-        return _result(False, None, signed_volume, area, None, "NonFiniteVertex", components, "edges")
+        return _result(False, None, signed_volume, area, None, "NonFiniteVertex", components, path)
     if not topology.is_closed(faces, len(vertices)):
-        return _result(False, None, signed_volume, area, None, "NotManifold", components, "edges")
+        return _result(False, None, signed_volume, area, None, "NotManifold", components, path)
     genus = _genus(faces, len(vertices), components)
-    return _result(True, signed_volume, signed_volume, area, genus, "NoError", components, "edges")
+    return _result(True, signed_volume, signed_volume, area, genus, "NoError", components, path)
 
 
 def _genus(faces, vertex_count, components):

@@ -58,10 +58,10 @@ def measure_solid(vertices, faces, *, module=None):
     """
     manifold3d = module if module is not None else _import()
     failure = _failure_type(manifold3d)
-    mesh = manifold3d.Mesh(
-        vert_properties=np.ascontiguousarray(vertices, dtype=np.float32).reshape(-1, 3),
-        tri_verts=np.ascontiguousarray(faces, dtype=np.uint32).reshape(-1, 3),
-    )
+    with np.errstate(over="ignore"):  # a coordinate past float32's range: manifold3d says NonFiniteVertex
+        positions = np.ascontiguousarray(vertices, dtype=np.float32).reshape(-1, 3)
+    triangles = np.ascontiguousarray(faces, dtype=np.uint32).reshape(-1, 3)
+    mesh = manifold3d.Mesh(vert_properties=positions, tri_verts=triangles)
     try:
         solid = manifold3d.Manifold(mesh)
         status = status_name(solid.status())
