@@ -11,6 +11,7 @@ reads differently (4.x, 5.x). The flat and far cases are where manifold3d's own
 judgement changes with its version (float32 positions; an empty solid).
 """
 
+import base64
 import json
 import os
 import re
@@ -221,3 +222,87 @@ def test_ascii_stl_without_endsolid_is_refused_as_apply_refuses_it(tmp_path):
         assert code == 3 and err.count("\n") == 1 and "no 'endsolid'" in err, err
     with pytest.raises(InputError, match="no 'endsolid'"):
         rotcli.info(source)
+
+
+# --------------------------------------------------------------------------- render: trimesh -> pyrender
+
+
+def gltf_triangle(material, *, uv=False, image=None):
+    """A one-triangle .gltf (data: URIs) with ``material``; optionally TEXCOORD_0 and an embedded PNG."""
+    blob = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype="<f4").tobytes()
+    attributes = {"POSITION": 0}
+    views = [{"buffer": 0, "byteOffset": 0, "byteLength": 36}]
+    accessors = [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0],
+                  "max": [1, 1, 0]}]
+    if uv:
+        views.append({"buffer": 0, "byteOffset": 36, "byteLength": 24})
+        accessors.append({"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC2"})
+        attributes["TEXCOORD_0"] = 1
+        blob += np.array([[0, 0], [1, 0], [0, 1]], dtype="<f4").tobytes()
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": attributes, "material": 0}]}], "materials": [material],
+           "accessors": accessors, "bufferViews": views,
+           "buffers": [{"byteLength": len(blob), "uri": "data:application/octet-stream;base64,"
+                        + base64.b64encode(blob).decode()}]}
+    if image is not None:
+        doc["images"] = [{"uri": "data:image/png;base64," + base64.b64encode(image).decode()}]
+        doc["textures"] = [{"source": 0}]
+    return json.dumps(doc).encode()
+
+
+def render(tmp_path, source):
+    """``rotcli render`` of ``source`` (installed, subprocess): (exit code, stderr, RGB pixels or None)."""
+    from rotcli.ops.images import read_rgb
+
+    picture = tmp_path / "picture.png"
+    code, _, err = cli("render", source, "-r", "z:90", "-o", picture, "--size", "48")
+    assert_no_internal_error(code, err)
+    return code, err, read_rgb(picture) if code == 0 else None
+
+
+@pytest.mark.render
+def test_base_colour_without_normals_is_drawn_in_its_colour(tmp_path, gl):
+    # trimesh turns such a material into one colour that pyrender's flat shading indexes (IndexError)
+    source = tmp_path / "red.gltf"
+    source.write_bytes(gltf_triangle({"pbrMetallicRoughness": {"baseColorFactor": [1.0, 0.0, 0.0, 1.0]}}))
+    code, err, pixels = render(tmp_path, source)
+    assert code == 0 and err == "", err
+    red = (pixels[..., 0] > 0.3) & (pixels[..., 1] < 0.1) & (pixels[..., 2] < 0.1)
+    assert red.sum() > 50
+    record = rotcli.render_file(source, tmp_path / "api.png", "z:90", size=48)
+    assert record["status"] == "rendered" and record["warnings"] == []
+
+
+@pytest.mark.render
+def test_texture_coordinates_pyrender_refuses_are_drawn_plain_with_a_warning(tmp_path, gl):
+    # "vt u" (v omitted, as the OBJ format allows) beside "vt u v": pyrender raises ValueError
+    source = tmp_path / "uv.obj"
+    vertices, faces = box()
+    source.write_bytes(obj_bytes(None, None, vertex_lines=[f"v {x} {y} {z}" for x, y, z in vertices.tolist()]
+                                 + ["vt 0.5"] + [f"vt 0.{k} 0.5" for k in range(1, 8)],
+                                 face_lines=[f"f {a + 1}/{a + 1} {b + 1}/{b + 1} {c + 1}/{c + 1}"
+                                             for a, b, c in faces.tolist()]))
+    code, err, pixels = render(tmp_path, source)
+    assert code == 0, err
+    (line,) = err.splitlines()
+    assert line.startswith(f"rotcli: warning: {source}: mesh 0: pyrender cannot draw its colours or texture")
+    assert "drawn in the default colour" in line
+    assert (np.ptp(pixels.reshape(-1, 3), axis=0) > 0.2).any()  # something was drawn on the background
+
+
+@pytest.mark.render
+def test_a_texture_image_that_cannot_be_decoded_is_left_out_with_a_warning(tmp_path, gl):
+    from rotcli.ops.images import write_rgb
+
+    png = tmp_path / "texture.png"
+    write_rgb(png, np.full((64, 64, 3), 0.5))
+    broken = png.read_bytes()
+    broken = broken[:broken.index(b"IDAT") + 12] + b"\0" * 40 + broken[-12:]  # header intact, pixels not
+    source = tmp_path / "textured.gltf"
+    source.write_bytes(gltf_triangle({"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}, uv=True,
+                                     image=broken))
+    code, err, pixels = render(tmp_path, source)
+    assert code == 0, err
+    (line,) = err.splitlines()
+    assert line.startswith(f"rotcli: warning: {source}: a texture image cannot be decoded (")
+    assert line.endswith("drawn without it")

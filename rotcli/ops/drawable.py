@@ -138,7 +138,7 @@ def _load_scene(trimesh, path):
             continue
         if len(geometry.faces) == 0:
             continue
-        meshes.append(_baked(geometry, np.asarray(world, dtype=np.float64)))
+        meshes.append(_baked(trimesh, geometry, np.asarray(world, dtype=np.float64), path))
     return meshes, skipped
 
 
@@ -155,9 +155,17 @@ def _trimesh_file(path):
     return {**trimesh_file(text, from_bytes=text is not source), "file_type": "obj"}
 
 
-def _baked(geometry, world):
+def _baked(trimesh, geometry, world, path):
     """A copy of ``geometry`` in world space; vertex normals the file brought are kept."""
-    mesh = geometry.copy(include_cache=True)
+    from rotcli.ops.offscreen import one_line
+
+    try:
+        mesh = geometry.copy(include_cache=True)
+    except Exception as exc:  # trimesh decodes a texture image only now (PIL): a broken one fails here
+        warnings.warn(f"{path}: a texture image cannot be decoded ({one_line(exc) or type(exc).__name__}); "
+                      "drawn without it", RotcliWarning)
+        geometry.visual = trimesh.visual.ColorVisuals()
+        mesh = geometry.copy(include_cache=True)
     if not np.array_equal(world, np.eye(4)):
         mesh.apply_transform(world)  # trimesh turns cached normals and flips winding for mirrors
     return mesh

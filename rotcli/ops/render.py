@@ -24,17 +24,19 @@ checks use tolerances.
 """
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from rotcli.core.matrix import is_mirror
-from rotcli.errors import UsageError
+from rotcli.errors import InputError, RotcliWarning, UsageError
 from rotcli.ops import camera
 from rotcli.ops.bitmap_font import draw_label, luminance, text_mask  # noqa: F401 (text_mask: part of the API)
 from rotcli.ops.camera import VIEWS
 from rotcli.ops.drawable import load_meshes, world_positions
-from rotcli.ops.offscreen import GL_LOCK, draw, gl_renderer_name, import_pyrender, release_scene, shared_renderer
+from rotcli.ops.offscreen import (GL_LOCK, draw, gl_renderer_name, import_pyrender, one_line, release_scene,
+                                  shared_renderer)
 
 __all__ = [
     "VIEWS", "COLOURS", "DEFAULT_SIZE", "DEFAULT_BACKGROUND", "GUTTER", "Picture", "parse_size", "parse_views",
@@ -141,7 +143,8 @@ def parse_colour(text):
 
 
 def render_picture(
-    meshes, matrix=None, *, size=DEFAULT_SIZE, views=("iso",), background=DEFAULT_BACKGROUND, labels=True
+    meshes, matrix=None, *, size=DEFAULT_SIZE, views=("iso",), background=DEFAULT_BACKGROUND, labels=True,
+    source="the mesh",
 ):
     """Draw ``meshes`` before and after ``matrix`` with one shared camera per view.
 
@@ -160,6 +163,8 @@ def render_picture(
         Opaque background colour (:func:`parse_colour`).
     labels : bool
         Draw small "BEFORE ISO"-style labels in the panels' top-left corners.
+    source : str
+        What warnings call the meshes (the file's path).
 
     Returns
     -------
@@ -186,13 +191,13 @@ def render_picture(
     with GL_LOCK:
         renderer = shared_renderer(width, height)
         scene = pyrender.Scene(bg_color=[*colour, 1.0], ambient_light=[camera.AMBIENT] * 3)
-        mesh_node = scene.add(_pyrender_mesh(pyrender, meshes))
+        mesh_node = scene.add(_pyrender_mesh(pyrender, meshes, source))
         drawn = {name: (mesh_node, pose) for name, pose in poses.items()}
         if matrix is not None and is_mirror(matrix):
             # OpenGL keeps counter-clockwise front faces under a node pose with det < 0, so a
             # mirror as a pose shows the inside: draw a copy that trimesh transformed and rewound
             mirrored = [mesh.copy(include_cache=True).apply_transform(poses["after"]) for mesh in meshes]
-            drawn["after"] = (scene.add(_pyrender_mesh(pyrender, mirrored)), np.eye(4))
+            drawn["after"] = (scene.add(_pyrender_mesh(pyrender, mirrored, source)), np.eye(4))
         lens = pyrender.PerspectiveCamera(yfov=math.radians(camera.YFOV_DEGREES), aspectRatio=width / height,
                                           znear=znear, zfar=zfar)
         camera_node = scene.add(lens)
@@ -270,7 +275,8 @@ def render_before_after(
     if after_path is not None and matrix is None:
         raise UsageError("--after needs a rotation (-r SPEC)")
     picture = render_picture(
-        load_meshes(input_path), matrix, size=size, views=views, background=background, labels=labels
+        load_meshes(input_path), matrix, size=size, views=views, background=background, labels=labels,
+        source=str(input_path),
     )
     write_picture(picture, image_path, before_path=before_path, after_path=after_path)
     return picture
@@ -291,15 +297,15 @@ def write_picture(picture, image_path, *, before_path=None, after_path=None):
         images.write_rgb(after_path, picture.columns["after"])
 
 
-def _pyrender_mesh(pyrender, meshes):
+def _pyrender_mesh(pyrender, meshes, name="the mesh"):
     """One pyrender Mesh with a primitive per input mesh, in order (fixed draw order)."""
     primitives = []
-    for mesh in meshes:
+    for index, mesh in enumerate(meshes):
         material = None
         visual = mesh.visual
         if visual.kind == "texture" and getattr(visual, "uv", None) is None:
             mesh = mesh.copy(include_cache=True)
-            mesh.visual = visual.to_color()
+            mesh.visual = _material_colour(mesh, visual)
             visual = mesh.visual
         if not visual.defined or _placeholder_texture(visual):
             material = pyrender.MetallicRoughnessMaterial(
@@ -308,7 +314,12 @@ def _pyrender_mesh(pyrender, meshes):
         # Smooth shading only with normals the file brought: recomputed vertex normals
         # would round the edges of faceted CAD parts and STL files.
         smooth = "vertex_normals" in mesh._cache and visual.kind != "face"
-        converted = pyrender.Mesh.from_trimesh(mesh, material=material, smooth=smooth).primitives
+        try:
+            converted = pyrender.Mesh.from_trimesh(mesh, material=material, smooth=smooth).primitives
+        except Exception as exc:  # pyrender refuses texture coordinates and colours trimesh accepts
+            warnings.warn(f"{name}: mesh {index}: pyrender cannot draw its colours or texture "
+                          f"({one_line(exc) or type(exc).__name__}); drawn in the default colour", RotcliWarning)
+            converted = _plain_primitives(pyrender, mesh, name)
         if not _closed_outward(mesh):
             # Open or inconsistently wound surfaces show their back faces; closed ones are
             # culled, which halves llvmpipe's frame time and cannot change the picture.
@@ -316,6 +327,31 @@ def _pyrender_mesh(pyrender, meshes):
                 primitive.material.doubleSided = True
         primitives.extend(converted)
     return pyrender.Mesh(primitives=primitives)
+
+
+def _material_colour(mesh, visual):
+    """Vertex colours of a material without texture coordinates (a glTF ``baseColorFactor`` alone)."""
+    import trimesh
+
+    mesh.visual = visual.to_color()
+    colours = np.asarray(mesh.visual.vertex_colors)
+    if colours.ndim == 1:  # trimesh may give one colour, which pyrender's flat shading cannot index (IndexError)
+        mesh.visual = trimesh.visual.ColorVisuals(mesh, vertex_colors=np.tile(colours, (len(mesh.vertices), 1)))
+    return mesh.visual
+
+
+def _plain_primitives(pyrender, mesh, name):
+    """The primitives of ``mesh``'s triangles alone, in the default material, flat shaded."""
+    import trimesh
+
+    plain = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=False)
+    material = pyrender.MetallicRoughnessMaterial(baseColorFactor=list(DEFAULT_BASE_COLOUR), metallicFactor=0.0,
+                                                  roughnessFactor=0.65)
+    try:
+        return pyrender.Mesh.from_trimesh(plain, material=material, smooth=False).primitives
+    except Exception as exc:
+        reason = one_line(exc) or type(exc).__name__
+        raise InputError(f"cannot render {name}: pyrender refuses its triangles ({reason})") from exc
 
 
 def _placeholder_texture(visual):

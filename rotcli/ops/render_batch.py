@@ -201,7 +201,7 @@ def _picture(input_path, picture, meshes, matrix, settings):
     from rotcli.ops import golden, render, render_report
 
     drawn = render.render_picture(meshes, matrix, size=settings.size, views=picture.views,
-                                  background=settings.background, labels=settings.labels)
+                                  background=settings.background, labels=settings.labels, source=str(input_path))
     render.write_picture(drawn, picture.output, before_path=picture.before, after_path=picture.after)
     if picture.golden is None:
         return render_report.picture_record(input_path, picture, "rendered", "")
