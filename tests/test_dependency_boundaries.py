@@ -306,3 +306,13 @@ def test_a_texture_image_that_cannot_be_decoded_is_left_out_with_a_warning(tmp_p
     (line,) = err.splitlines()
     assert line.startswith(f"rotcli: warning: {source}: a texture image cannot be decoded (")
     assert line.endswith("drawn without it")
+
+
+@pytest.mark.render
+@pytest.mark.parametrize("relative", ["obj/cube_usemtl/cube_usemtl.obj", "obj/box/box.obj"])
+def test_obj_materials_without_texture_coordinates_render(tmp_path, gl, relative):
+    from conftest import corpus_path
+
+    code, err, pixels = render(tmp_path, corpus_path(relative))
+    assert code == 0 and err == "", err
+    assert (np.ptp(pixels.reshape(-1, 3), axis=0) > 0.2).any()
