@@ -25,6 +25,8 @@ _LAZY = {
     "compare_images": "rotcli.api",
     "render_file": "rotcli.api",
     "apply_file": "rotcli.api",
+    "versions": "rotcli.api",
+    "doctor": "rotcli.api",
     "ApplyRecord": "rotcli.records",
     "CompareReport": "rotcli.records",
     "RenderRecord": "rotcli.records",

@@ -34,10 +34,12 @@ if TYPE_CHECKING:  # the record types cost start-up time to create; rotcli.<name
 __all__ = [
     "apply_file",
     "compare_images",
+    "doctor",
     "explain",
     "info",
     "matrix",
     "render_file",
+    "versions",
 ]
 
 
@@ -394,6 +396,58 @@ def apply_file(
     record, _ = apply_planned(job, m, pivot=_pivot_value(pivot), strict=strict, write=not dry_run,
                               durable=durable, check=check and not dry_run)
     return record
+
+
+def versions() -> dict:
+    """rotcli's, Python's and its dependencies' versions (``rotcli --version --json``).
+
+    Read from the installed distributions' metadata; nothing is imported.
+
+    Returns
+    -------
+    dict
+        ``rotcli``, ``python`` (``version``, ``implementation``), ``platform``
+        and ``packages``: name -> version for numpy, trimesh, manifold3d,
+        OpenImageIO, pyrender, PyOpenGL, click, orjson (``None`` when
+        missing), and dask/distributed when installed.
+
+    Examples
+    --------
+    >>> import rotcli
+    >>> rotcli.versions()["rotcli"] == rotcli.__version__
+    True
+    """
+    from rotcli.ops.environment import stack_versions
+
+    return stack_versions()
+
+
+def doctor(*, timeout: float = 30.0) -> dict:
+    """What this machine gives rotcli, for a bug report (``rotcli doctor --json``).
+
+    Everything :func:`versions` says, plus the renderer, vendor and version
+    strings of an offscreen OpenGL context created on each platform (EGL,
+    OSMesa) in a child process, or why none could be created; whether the
+    Khronos glTF-Validator (node and the npm package) and a Draco decoder
+    (``DracoPy``) are available.
+
+    Parameters
+    ----------
+    timeout : float
+        Seconds each platform's child process may take before it is stopped.
+
+    Returns
+    -------
+    dict
+        The keys of :func:`versions`, ``rendering`` (``platform``: the one
+        ``rotcli render`` uses, ``usable``, ``platforms``: per platform ``ok``,
+        ``renderer``, ``vendor``, ``version``, ``error``; ``hint``),
+        ``gltf_validator``, ``draco`` and ``ok`` (rendering is usable). Never
+        raises for what is missing: that is the report.
+    """
+    from rotcli.ops.environment import report
+
+    return report(timeout=timeout)
 
 
 def _parse(specs):

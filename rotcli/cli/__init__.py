@@ -27,6 +27,7 @@ COMMANDS = {
     "render": "Render a mesh before and after a rotation to an image.",
     "compare": "Compare two images like idiff (golden-image checks).",
     "info": "Report counts, bounds and manifold properties of a mesh file.",
+    "doctor": "Report the versions and OpenGL support (paste it into bug reports).",
 }
 
 #: Exit code for each library error class; the first matching entry wins.
@@ -65,11 +66,14 @@ def _command_module_exists(name):
     return os.path.exists(os.path.join(os.path.dirname(__file__), f"{name}.py"))
 
 
-@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(package_name="rotcli", message="rotcli %(version)s")
+@click.group(cls=LazyGroup, invoke_without_command=True, no_args_is_help=True,
+             context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--version", "show_version", is_flag=True,
+              help="Show rotcli's version (first line: rotcli X.Y.Z), Python's and the dependencies', and exit.")
+@click.option("--json", "as_json", is_flag=True, help="With --version: print the versions as one JSON object.")
 @click.option("--debug", is_flag=True, envvar="ROTCLI_DEBUG", help="Show tracebacks for errors.")
 @click.pass_context
-def cli(ctx, debug):
+def cli(ctx, show_version, as_json, debug):
     """Rotate mesh files losslessly and render before/after pictures.
 
     Angles are degrees unless suffixed (rad, turn); rotations are active, with
@@ -82,6 +86,22 @@ def cli(ctx, debug):
         rotcli apply part.stl -r zup-to-yup -o part-yup.stl
     """
     ctx.obj = {"debug": debug}
+    if show_version:
+        # metadata only (rotcli.ops.environment imports no dependency): as fast as a bare version line
+        from rotcli.ops.environment import stack_versions, version_lines
+
+        found = stack_versions()
+        if as_json:
+            from rotcli.cli.output import echo_json
+
+            echo_json(found)
+        else:
+            click.echo("\n".join(version_lines(found)))
+        ctx.exit(0)
+    if as_json:
+        raise click.UsageError("--json before a command goes with --version; a command's --json follows its name")
+    if ctx.invoked_subcommand is None:
+        raise click.UsageError("Missing command.")
 
 
 def main(argv=None):

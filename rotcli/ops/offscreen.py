@@ -132,6 +132,11 @@ def release_scene(renderer, scene):
 
 def gl_renderer_name():
     """The OpenGL renderer string of the shared context (e.g. ``llvmpipe (LLVM 15.0.6, 256 bits)``)."""
+    return gl_strings()["renderer"]
+
+
+def gl_strings():
+    """``renderer``, ``vendor`` and ``version`` strings of the shared context (created if need be)."""
     import_pyrender()
     with GL_LOCK:
         renderer = shared_renderer(*(renderer_size() or (16, 16)))
@@ -139,7 +144,9 @@ def gl_renderer_name():
         from OpenGL import GL
 
         try:
-            return GL.glGetString(GL.GL_RENDERER).decode(errors="replace")
+            return {key: (GL.glGetString(name) or b"").decode(errors="replace")
+                    for key, name in (("renderer", GL.GL_RENDERER), ("vendor", GL.GL_VENDOR),
+                                      ("version", GL.GL_VERSION))}
         finally:
             renderer._platform.make_uncurrent()
 
