@@ -408,7 +408,7 @@ def versions() -> dict:
     dict
         ``rotcli``, ``python`` (``version``, ``implementation``), ``platform``
         and ``packages``: name -> version for numpy, trimesh, manifold3d,
-        OpenImageIO, pyrender, PyOpenGL, click, orjson (``None`` when
+        OpenImageIO, pyrender, PyOpenGL, click, orjson, lxml (``None`` when
         missing), and dask/distributed when installed.
 
     Examples

@@ -29,7 +29,7 @@ import numpy as np
 from rotcli.errors import InputError, RotcliWarning, UsageError
 
 #: Output formats this path writes.
-OUTPUT_FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf")
+OUTPUT_FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf", "3mf")
 
 #: glTF extensions whose meshes trimesh cannot decode, with the compression name.
 _COMPRESSION = {
@@ -49,6 +49,8 @@ _CAN_HOLD = {
             "face colours", "node hierarchy", "separate meshes"},
 }
 _CAN_HOLD["gltf"] = _CAN_HOLD["glb"]
+# trimesh writes a 3MF's meshes as objects and its nodes as components and build items, nothing else
+_CAN_HOLD["3mf"] = {"separate meshes", "node hierarchy"}
 
 
 def gltf_json(data):
@@ -483,6 +485,8 @@ def _export(scene, to_format, output_name):
         if mtl is not None:
             files[f"{stem}.mtl"] = mtl
         return text.encode(), files
+    if to_format == "3mf":
+        return _stable_3mf(trimesh.exchange.threemf.export_3MF(scene)), {}
     meshes = [g for g in _flat_meshes(scene) if isinstance(g, trimesh.Trimesh)]
     mesh = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
     if to_format == "stl":
@@ -490,6 +494,36 @@ def _export(scene, to_format, output_name):
     if to_format == "ply":
         return trimesh.exchange.ply.export_ply(mesh, encoding="binary"), {}
     return trimesh.exchange.off.export_off(mesh).encode(), {}
+
+
+_UUID = re.compile(rb'(UUID=")[0-9a-fA-F-]{36}(")')
+
+
+def _stable_3mf(data):
+    """trimesh's 3MF with the same bytes on every run: its random ``p:UUID`` values derived from the content.
+
+    The UUIDs (3MF production extension) become name-based UUIDs of the model
+    with its UUIDs blanked and their position, so a file keeps its identifiers
+    from run to run and two different files do not share them.
+    """
+    import hashlib
+    import uuid
+    import zipfile
+
+    with zipfile.ZipFile(io.BytesIO(data)) as archive:
+        entries = [(info, archive.read(info)) for info in archive.infolist()]
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w") as archive:
+        for info, content in entries:
+            if info.filename.endswith(".model"):
+                digest = hashlib.sha256(_UUID.sub(rb"\g<1>\g<2>", content)).hexdigest()
+                numbers = iter(range(1, len(content)))
+                content = _UUID.sub(lambda m: m[1] + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rotcli:3mf:{digest}:"
+                                                                    f"{next(numbers)}")).encode() + m[2], content)
+            stable = zipfile.ZipInfo(info.filename, date_time=(1980, 1, 1, 0, 0, 0))
+            stable.compress_type, stable.external_attr = info.compress_type, info.external_attr
+            archive.writestr(stable, content)
+    return out.getvalue()
 
 
 def convert(source, matrix, *, to_format, output_name):

@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 #: Distributions every install has, in the order ``--version`` lists them.
-STACK = ("numpy", "trimesh", "manifold3d", "OpenImageIO", "pyrender", "PyOpenGL", "click", "orjson")
+STACK = ("numpy", "trimesh", "manifold3d", "OpenImageIO", "pyrender", "PyOpenGL", "click", "orjson", "lxml")
 #: Distributions listed only when installed (the ``dask`` extra).
 OPTIONAL = ("dask", "distributed")
 #: Offscreen platforms probed, in order; ``rotcli render`` uses ``PYOPENGL_PLATFORM``, else the first.
