@@ -20,7 +20,7 @@ import pytest
 
 from conftest import SAMPLES, assert_one_error_line, corpus_path, run
 
-distributed = pytest.importorskip("distributed", reason="the Dask extra is not installed (pip install 'rotcli[dask]')")
+distributed = pytest.importorskip("distributed", reason="the Dask extra is not installed (pip install '.[dask]')")
 
 # keep both halves of the module on one pytest-xdist worker, so one cluster serves them (make test: --dist loadgroup)
 pytestmark = pytest.mark.xdist_group("dask-cluster")
@@ -211,7 +211,8 @@ def test_scheduler_without_the_dask_extra_is_a_usage_error_naming_it(tmp_path):
             "'--scheduler', 'tcp://127.0.0.1:8786']))")
     done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
-    assert done.stderr.count("\n") == 1 and "pip install 'rotcli[dask]'" in done.stderr
+    assert done.stderr.count("\n") == 1 and "pip install '.[dask]' in a rotcli checkout" in done.stderr
+    assert "pip install 'rotcli-0.1.0-py3-none-any.whl[dask]' from a wheel" in done.stderr
     assert not list(tmp_path.iterdir())
 
 

@@ -29,7 +29,8 @@ MODES = ("node", "bake")
 @click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True, help="Process files in parallel.")
 @click.option("--scheduler", metavar="ADDRESS|auto",
               help="Run each file as one task on a Dask cluster (tcp://HOST:8786; auto: DASK_SCHEDULER_ADDRESS). "
-                   "Workers must see the same paths. Needs pip install 'rotcli[dask]'.")
+                   "Workers must see the same paths. Needs the dask extra: pip install '.[dask]' in a "
+                   "rotcli checkout.")
 @click.option("--scheduler-timeout", type=click.FloatRange(min=0, min_open=True), default=5.0, show_default=True,
               metavar="SECONDS", help="Give up reaching the scheduler after this long (exit 4).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON record per file on stdout.")

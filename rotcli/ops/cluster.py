@@ -25,7 +25,8 @@ What a cluster run relies on, and what it keeps:
 - **Bounded connection.** :func:`connect` gives up after ``timeout`` seconds
   with an :class:`~rotcli.errors.OutputError` (exit 4, an environment error).
 
-``distributed`` is an optional dependency (``pip install 'rotcli[dask]'``),
+``distributed`` is an optional dependency (the ``dask`` extra; rotcli is not
+on PyPI, so :data:`EXTRA` says how to install it from a checkout or a wheel),
 imported only here and only when a scheduler is asked for.
 """
 
@@ -33,10 +34,12 @@ import asyncio
 import os
 import threading
 
+from rotcli import __version__
 from rotcli.errors import OutputError, UsageError
 
-#: What to install for ``--scheduler``.
-EXTRA = "pip install 'rotcli[dask]'"
+#: What to install for ``--scheduler`` (rotcli is not on PyPI: 'rotcli[dask]' would find nothing).
+EXTRA = (f"install the dask extra: pip install '.[dask]' in a rotcli checkout, "
+         f"or pip install 'rotcli-{__version__}-py3-none-any.whl[dask]' from a wheel")
 #: Default ``--scheduler-timeout``: seconds to reach the scheduler before exit 4.
 DEFAULT_TIMEOUT = 5.0
 #: ``--scheduler auto`` reads this Dask setting (environment: ``DASK_SCHEDULER_ADDRESS``).
