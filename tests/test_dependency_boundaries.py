@@ -316,3 +316,27 @@ def test_obj_materials_without_texture_coordinates_render(tmp_path, gl, relative
     code, err, pixels = render(tmp_path, corpus_path(relative))
     assert code == 0 and err == "", err
     assert (np.ptp(pixels.reshape(-1, 3), axis=0) > 0.2).any()
+
+
+def strict_json(text):
+    """``json.loads`` that refuses NaN and Infinity (which are not JSON)."""
+    def refuse(constant):
+        raise ValueError(f"not JSON: {constant}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_measures_that_overflow_float64_are_null_and_not_compared(tmp_path):
+    # finite coordinates whose cross products overflow: volume and area cannot be measured in float64
+    source = tmp_path / "huge.obj"
+    source.write_bytes(obj_bytes(*far_vertex(1e308)))
+    code, out, err = cli("info", "--json", source)
+    assert code == 0, err
+    (row,) = strict_json(out)["meshes"]
+    assert (row["closed"], row["status"], row["volume"], row["area"]) == (True, "NoError", None, None)
+    code, out, err = cli("apply", source, "-r", "x:90", "-o", tmp_path / "turned.obj", "--check", "--json")
+    assert code == 0, err
+    check = strict_json(out)["check"]
+    (mesh,) = check["meshes"]
+    assert check["passed"] and check["tests"]["positions"] == "pass" and check["tests"]["closed"] == "pass"
+    assert mesh["area_before"] is None and mesh["signed_volume_before"] is None

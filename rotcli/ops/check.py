@@ -266,25 +266,32 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
               f"{label} was a closed manifold and is not any more ({_JUDGE[state_out['topology']]}: "
               f"{state_out['status']})")
 
-    record["signed_volume_before"] = volume_in if closed else None
-    record["signed_volume_after"] = volume_out if closed else None
+    # coordinates near float64's limit (1e308) overflow the sums: such a mesh's volume and area cannot
+    # be measured, so they are not compared (nor reported as NaN, which JSON cannot hold); positions were
+    measurable = bool(np.isfinite([volume_in, area_in, perimeter_in, volume_out, area_out]).all())
     volume_want, area_want = volume_in * s**3, area_in * s**2
-    record["volume_rel_error"] = _relative(volume_out, volume_want) if closed else None
+    closed_measured = closed and measurable
+    record["signed_volume_before"] = volume_in if closed_measured else None
+    record["signed_volume_after"] = volume_out if closed_measured else None
+    record["volume_rel_error"] = _relative(volume_out, volume_want) if closed_measured else None
     record["volume_tolerance"] = (max(RELATIVE * abs(volume_want), np.sqrt(3.0) * tolerance * area_want)
-                                  if closed else None)
-    meaningful = closed and abs(volume_want) > record["volume_tolerance"]
+                                  if closed_measured else None)
+    meaningful = closed_measured and abs(volume_want) > record["volume_tolerance"]
     if meaningful and state_out["closed"] and np.sign(volume_in) != np.sign(volume_out):
         _fail(failures, "winding", f"{label}'s signed volume changed sign ({volume_in:.9g} -> {volume_out:.9g}): "
               "turned inside out")
     scaled = f" (s³ · input = {volume_want:.9g})" if s != 1.0 else ""
-    if closed and not abs(volume_out - volume_want) <= record["volume_tolerance"]:
+    if closed_measured and not abs(volume_out - volume_want) <= record["volume_tolerance"]:
         _fail(failures, "volume", f"{label}'s volume changed from {volume_in:.9g} to {volume_out:.9g}{scaled} "
               f"(relative {record['volume_rel_error']:.3g})")
 
-    area_tolerance = max(RELATIVE * area_want, np.sqrt(3.0) * tolerance * perimeter_in * s)
-    record.update(area_before=area_in, area_after=area_out, area_rel_error=_relative(area_out, area_want),
-                  area_tolerance=area_tolerance)
-    if not abs(area_out - area_want) <= area_tolerance:
+    if measurable:
+        area_tolerance = max(RELATIVE * area_want, np.sqrt(3.0) * tolerance * perimeter_in * s)
+        record.update(area_before=area_in, area_after=area_out, area_rel_error=_relative(area_out, area_want),
+                      area_tolerance=area_tolerance)
+    else:
+        record.update(area_before=None, area_after=None, area_rel_error=None, area_tolerance=None)
+    if measurable and not abs(area_out - area_want) <= area_tolerance:
         scaled = f" (s² · input = {area_want:.9g})" if s != 1.0 else ""
         _fail(failures, "area", f"{label}'s surface area changed from {area_in:.9g} to {area_out:.9g}{scaled} "
               f"(relative {record['area_rel_error']:.3g})")
