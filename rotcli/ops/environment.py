@@ -13,12 +13,12 @@ there. Only the platform ``rotcli render`` uses is needed: the others and the
 tools are reported, not required.
 """
 
-import json
 import os
-import shutil
-import subprocess
+import re
 import sys
 from pathlib import Path
+
+# json, shutil and subprocess are imported by the doctor's functions only: --version stays as light as before
 
 #: Distributions every install has, in the order ``--version`` lists them.
 STACK = ("numpy", "trimesh", "manifold3d", "OpenImageIO", "pyrender", "PyOpenGL", "click", "orjson", "lxml")
@@ -33,6 +33,7 @@ PROBE_TIMEOUT = 30.0
 DRACO_MODULE = "DracoPy"
 VALIDATOR_PACKAGE = "gltf-validator"
 
+_VERSION = re.compile(r"^Version:[ \t]*(\S+)", re.M)
 _PROBE = """
 import json, sys
 from rotcli.errors import RotcliError
@@ -56,24 +57,33 @@ def stack_versions():
         name -> version, ``None`` for a missing one of :data:`STACK`;
         :data:`OPTIONAL` ones appear only when installed.
     """
-    from importlib import metadata
-
-    def version(name):
-        try:
-            return metadata.version(name)
-        except metadata.PackageNotFoundError:
-            return None
-
-    packages = {name: version(name) for name in STACK}
-    packages.update((name, found) for name in OPTIONAL if (found := version(name)) is not None)
+    packages = {name: installed_version(name) for name in STACK}
+    packages.update((name, found) for name in OPTIONAL if (found := installed_version(name)) is not None)
     machine = os.uname() if hasattr(os, "uname") else None
     return {
-        "rotcli": version("rotcli") or "unknown",
+        "rotcli": installed_version("rotcli") or "unknown",
         "python": {"version": ".".join(map(str, sys.version_info[:3])),
                    "implementation": sys.implementation.name.replace("cpython", "CPython").replace("pypy", "PyPy")},
         "platform": f"{machine.sysname} {machine.machine}" if machine else sys.platform,
         "packages": packages,
     }
+
+
+def installed_version(name):
+    """The version of an installed distribution, or ``None``: its metadata's ``Version:`` header.
+
+    Only the header block is read (``importlib.metadata.version`` parses the
+    whole file as e-mail, 4x slower over the stack: numpy's holds its README).
+    """
+    from importlib import metadata
+
+    try:
+        found = metadata.distribution(name)
+    except metadata.PackageNotFoundError:
+        return None
+    text = found.read_text("METADATA") or found.read_text("PKG-INFO") or ""
+    match = _VERSION.search(text.split("\n\n", 1)[0])
+    return match[1] if match else found.version
 
 
 def version_lines(versions):
@@ -107,6 +117,8 @@ def probe_platform(platform, *, timeout=PROBE_TIMEOUT):
         (``GL_RENDERER``/``GL_VENDOR``/``GL_VERSION``, ``None`` when not ok) and
         ``error`` (one line, ``None`` when ok).
     """
+    import subprocess
+
     result = {"platform": platform, "ok": False, "renderer": None, "vendor": None, "version": None, "error": None}
     package_root = str(Path(__file__).resolve().parents[2])  # the folder holding rotcli/, for the child's imports
     env = dict(os.environ, PYOPENGL_PLATFORM=platform)
@@ -145,6 +157,10 @@ def validator_status(start=None):
         ``package`` (folder or ``None``), ``package_version`` and ``reason``
         (one line when not available, else ``None``).
     """
+    import json
+    import shutil
+    import subprocess
+
     status = {"available": False, "node": shutil.which("node"), "node_version": None, "package": None,
               "package_version": None, "reason": None}
     for folder in _validator_folders(start):
@@ -181,12 +197,7 @@ def draco_status():
     except Exception as exc:  # ImportError, or a broken build raising anything while loading
         status["reason"] = _one_line(exc) or type(exc).__name__
         return status
-    from importlib import metadata
-
-    try:
-        status["version"] = metadata.version(DRACO_MODULE)
-    except metadata.PackageNotFoundError:
-        status["version"] = getattr(module, "__version__", None)
+    status["version"] = installed_version(DRACO_MODULE) or getattr(module, "__version__", None)
     status["available"] = True
     return status
 
@@ -270,6 +281,8 @@ def _validator_folders(start):
 
 
 def _last_json_line(text):
+    import json
+
     for line in reversed((text or "").splitlines()):
         line = line.strip()
         if line.startswith("{"):
