@@ -340,3 +340,12 @@ def test_measures_that_overflow_float64_are_null_and_not_compared(tmp_path):
     (mesh,) = check["meshes"]
     assert check["passed"] and check["tests"]["positions"] == "pass" and check["tests"]["closed"] == "pass"
     assert mesh["area_before"] is None and mesh["signed_volume_before"] is None
+
+
+def test_multi_primitive_gltf_nodes_are_named_after_the_node():
+    # trimesh 4.x names a primitive's frame "<node>_<6 hex digits>", 5.x "<node>_<n>"
+    from conftest import corpus_path
+
+    rows = rotcli.info(corpus_path("gltf/TestScene-gltf/TestScene.gltf"))["meshes"]
+    assert [row["node"] for row in rows] == ["d8", "d8", "Cube_1", "d8 (1)", "d8 (1)", "Cylinder", "Plane", "Sphere",
+                                             "Cube"]

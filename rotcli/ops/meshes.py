@@ -630,11 +630,12 @@ def trimesh_file(source, from_bytes=False, resolver=None):
 
 
 def _node_name(scene, node):
-    # trimesh gives the 2nd, 3rd, ... primitive of a glTF node a child frame named
-    # "<node>_<6 random hex digits>": report the glTF node so that output is deterministic.
+    # trimesh gives the primitives of a multi-primitive glTF node child frames named
+    # "<node>_<6 random hex digits>" (4.x) or "<node>_<n>" (5.x): report the glTF node, so that
+    # output is deterministic and the same with either.
     parent = scene.graph.transforms.parents.get(node)
     name = str(node)
-    if parent is not None and re.fullmatch(re.escape(str(parent)) + r"_[0-9a-f]{6}", name):
+    if parent is not None and re.fullmatch(re.escape(str(parent)) + r"_(?:[0-9a-f]{6}|[0-9]+)", name):
         return str(parent)
     return name
 
