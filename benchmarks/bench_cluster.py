@@ -89,7 +89,7 @@ def main(argv=None):
     import distributed
 
 
-    from rotcli.ops.cluster import DaskExecutor, connect
+    from rotcli.ops.run.cluster import DaskExecutor, connect
 
     rotcli = shutil.which("rotcli", path=os.path.dirname(sys.executable)) or "rotcli"
     files = batch_files(args.files)

@@ -66,7 +66,7 @@ def speed(runs):
     ):
         print(f"{label:32s} {fresh_import(code, runs) * 1000:8.0f} ms")
 
-    from rotcli.ops import camera, offscreen, render
+    from rotcli.ops.render import camera, offscreen, render
 
     start = time.perf_counter()
     name = render.gl_renderer_name()
@@ -105,7 +105,8 @@ def thresholds_table():
     from scipy.spatial.transform import Rotation
 
     import OpenImageIO as oiio
-    from rotcli.ops import compare, render
+    from rotcli.ops.golden import compare
+    from rotcli.ops.render import render
 
     abs_levels, flip_levels = (0.05, 0.1, 0.2, 0.25, 0.3), (0.1, 0.2, 0.3)
 

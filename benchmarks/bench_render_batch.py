@@ -171,7 +171,7 @@ def cold_rows(tmp, args):
     import trimesh
 
     cube.write_bytes(trimesh.creation.box().export(file_type="stl"))
-    floor_code = ("from rotcli.ops.offscreen import gl_renderer_name, import_pyrender; import_pyrender(); "
+    floor_code = ("from rotcli.ops.render.offscreen import gl_renderer_name, import_pyrender; import_pyrender(); "
                   "import trimesh, OpenImageIO; gl_renderer_name()")
     python_only, floor, cold = [], [], []
     for _ in range(args.cold):  # interleaved, so load changes hit all three alike

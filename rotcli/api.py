@@ -142,7 +142,7 @@ def info(path: str | os.PathLike, *, fmt: str | None = None) -> dict:
     InputError
         Missing, unreadable, malformed or unsupported input.
     """
-    from rotcli.ops.info import file_info
+    from rotcli.ops.inspect.info import file_info
 
     return file_info(os.fspath(path), fmt)
 
@@ -165,7 +165,7 @@ def compare_images(
     verdict is ``fail`` when more than ``failpercent`` % of the pixels fail,
     else ``warn`` when more than ``warnpercent`` % exceed ``warn``, else
     ``pass``. Images of different sizes fail. ``None`` thresholds take the
-    metric's defaults (:data:`rotcli.ops.compare.DEFAULTS`), which pass
+    metric's defaults (:data:`rotcli.ops.golden.compare.DEFAULTS`), which pass
     renderer noise and fail a rotation 2° off.
 
     A mismatch is a result, not an error: read ``report["verdict"]``.
@@ -190,7 +190,8 @@ def compare_images(
     UsageError
         A bad metric or threshold, or a ``diff`` name of no known image format.
     """
-    from rotcli.ops import compare, images
+    from rotcli.ops.golden import compare
+    from rotcli.ops.render import images
 
     limits = compare.thresholds(metric, fail=fail, failpercent=failpercent, warn=warn, warnpercent=warnpercent)
     if diff is not None:
@@ -223,7 +224,7 @@ def render_file(
     """Render a mesh file before | after a rotation with one shared camera (``rotcli render -o``).
 
     The picture is drawn by the same per-file step as ``rotcli render`` and its
-    batches (:func:`rotcli.ops.render_batch.render_file`), so its bytes are
+    batches (:func:`rotcli.ops.golden.render_batch.render_file`), so its bytes are
     those of the command.
 
     Parameters
@@ -274,8 +275,9 @@ def render_file(
     import warnings
 
     from rotcli import errors
-    from rotcli.ops import compare, golden as golden_check, images, render
-    from rotcli.ops.render_batch import FileTask, PictureTask, RenderSettings, render_file as render_planned
+    from rotcli.ops.golden import compare, golden as golden_check
+    from rotcli.ops.golden.render_batch import FileTask, PictureTask, RenderSettings, render_file as render_planned
+    from rotcli.ops.render import images, render
 
     panel = render.parse_size(_size_text(size))
     view_names = render.parse_views(views if isinstance(views, str) else ",".join(views))
@@ -382,7 +384,7 @@ def apply_file(
     OutputError
         ``dst`` cannot be written.
     """
-    from rotcli.ops.apply import apply_file as apply_planned, plan_outputs
+    from rotcli.ops.transform.apply import apply_file as apply_planned, plan_outputs
 
     if dst is None and not dry_run:
         raise UsageError("say where the result goes: give dst (or dry_run=True)")
@@ -417,7 +419,7 @@ def versions() -> dict:
     >>> rotcli.versions()["rotcli"] == rotcli.__version__
     True
     """
-    from rotcli.ops.environment import stack_versions
+    from rotcli.ops.doctor.environment import stack_versions
 
     return stack_versions()
 
@@ -445,7 +447,7 @@ def doctor(*, timeout: float = 30.0) -> dict:
         ``gltf_validator``, ``draco`` and ``ok`` (rendering is usable). Never
         raises for what is missing: that is the report.
     """
-    from rotcli.ops.environment import report
+    from rotcli.ops.doctor.environment import report
 
     return report(timeout=timeout)
 
@@ -465,7 +467,7 @@ def _parse(specs):
 
 def _pivot_value(pivot):
     """A pivot word or point from a string (``--pivot`` syntax) or a sequence of three numbers."""
-    from rotcli.ops.pivot import parse_pivot
+    from rotcli.ops.scene.pivot import parse_pivot
 
     if isinstance(pivot, str):
         return parse_pivot(pivot)

@@ -33,7 +33,7 @@ class ApplyRecord(TypedDict, total=False):
     seconds : float
         Wall time of the file.
     check : dict
-        Only with ``check=True``: the verification report (:mod:`rotcli.ops.check`).
+        Only with ``check=True``: the verification report (:mod:`rotcli.ops.transform.check`).
     """
 
     input: str

@@ -32,7 +32,7 @@ def update_golden(request):
 def gl():
     """The OpenGL renderer string; skips when no context can be created."""
     from rotcli.errors import RenderEnvironmentError
-    from rotcli.ops import render
+    from rotcli.ops.render import render
 
     try:
         return render.gl_renderer_name()

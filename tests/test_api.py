@@ -133,7 +133,7 @@ def test_info_of_a_malformed_file_raises_input_error(tmp_path):
 
 
 def _picture(path, shift=0):
-    from rotcli.ops import images
+    from rotcli.ops.render import images
 
     pixels = np.full((40, 40, 3), 255, np.uint8)
     pixels[10:30, 10 + shift:30 + shift] = 0
@@ -231,7 +231,7 @@ def test_apply_file_errors_are_rotcli_errors(tmp_path):
 
 def test_apply_file_check_failure_raises_check_failed_with_the_record(tmp_path, monkeypatch):
     # the check re-reads the output with an independent reader; make that reader see the wrong rotation
-    import rotcli.ops.check as check
+    import rotcli.ops.transform.check as check
 
     real = check.verify_rotation
     monkeypatch.setattr(check, "verify_rotation", lambda i, o, m, **kw: real(i, o, rotcli.matrix("x:91"), **kw))

@@ -1,4 +1,4 @@
-"""The batch runner (rotcli.ops.batch): input order whatever the executor, cancellation, captured errors.
+"""The batch runner (rotcli.ops.run.batch): input order whatever the executor, cancellation, captured errors.
 
 These are the contract other executors (render's batch, the Dask executor)
 rely on, tested with real worker processes.
@@ -13,7 +13,7 @@ import warnings
 import pytest
 
 from rotcli.errors import CheckFailed, InputError, RotcliWarning
-from rotcli.ops import batch
+from rotcli.ops.run import batch
 
 
 def _square(task):

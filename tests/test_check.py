@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 
 from conftest import CORPUS, corpus_files, corpus_path
 from rotcli.errors import CheckFailed
-from rotcli.ops.check import TESTS, verify_rotation
+from rotcli.ops.transform.check import TESTS, verify_rotation
 
 STL_RECORD = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
 
@@ -261,7 +261,7 @@ def test_check_passes_across_formats(box_stl, tmp_path):
 
 
 def test_cross_format_matching_is_order_free_and_keeps_winding():
-    from rotcli.ops.check import _match_faces
+    from rotcli.ops.transform.check import _match_faces
 
     rng = np.random.default_rng(0)
     want = rng.normal(size=(500, 3, 3))
@@ -414,7 +414,7 @@ def test_the_report_says_how_closedness_was_decided(tmp_path, topology):
 
 
 def test_a_torn_mesh_fails_closed_naming_the_judge(tmp_path, topology):
-    from rotcli.ops import check
+    from rotcli.ops.transform import check
 
     source, output = rotate_into(tmp_path, "obj/fandisk.obj", M)
     # Re-point one corner of one face at another vertex: counts and positions stay, the surface tears.

@@ -12,7 +12,7 @@ import pytest
 
 from conftest import SAMPLES
 from rotcli.errors import CheckFailed
-from rotcli.ops.check import verify_rotation
+from rotcli.ops.transform.check import verify_rotation
 from test_check import STL_RECORD, rigid, stl_bytes, stl_records
 
 MIRROR = rigid() @ np.diag([1.0, -1.0, 1.0, 1.0])

@@ -1,4 +1,4 @@
-"""``rotcli compare`` and rotcli.ops.compare on synthetic images: thresholds, exit codes, report."""
+"""``rotcli compare`` and rotcli.ops.golden.compare on synthetic images: thresholds, exit codes, report."""
 
 import json
 
@@ -7,7 +7,8 @@ import pytest
 
 from conftest import assert_one_error_line, run
 from rotcli.cli.compare import summary_lines
-from rotcli.ops import compare, images
+from rotcli.ops.golden import compare
+from rotcli.ops.render import images
 
 H, W = 50, 80  # 4000 pixels: 1 pixel = 0.025 %
 

@@ -252,7 +252,7 @@ def gltf_triangle(material, *, uv=False, image=None):
 
 def render(tmp_path, source):
     """``rotcli render`` of ``source`` (installed, subprocess): (exit code, stderr, RGB pixels or None)."""
-    from rotcli.ops.images import read_rgb
+    from rotcli.ops.render.images import read_rgb
 
     picture = tmp_path / "picture.png"
     code, _, err = cli("render", source, "-r", "z:90", "-o", picture, "--size", "48")
@@ -292,7 +292,7 @@ def test_texture_coordinates_pyrender_refuses_are_drawn_plain_with_a_warning(tmp
 
 @pytest.mark.render
 def test_a_texture_image_that_cannot_be_decoded_is_left_out_with_a_warning(tmp_path, gl):
-    from rotcli.ops.images import write_rgb
+    from rotcli.ops.render.images import write_rgb
 
     png = tmp_path / "texture.png"
     write_rgb(png, np.full((64, 64, 3), 0.5))

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 import rotcli
-from rotcli.ops import environment
+from rotcli.ops.doctor import environment
 
 from conftest import REPO, run
 

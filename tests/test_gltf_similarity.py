@@ -146,7 +146,7 @@ def test_bake_scale_keeps_normals_unit_and_scales_morph_deltas_linearly():
 
 def test_check_fails_a_mirror_bake_whose_tangent_w_was_not_negated(tmp_path):
     from rotcli.errors import CheckFailed
-    from rotcli.ops.check import verify_rotation
+    from rotcli.ops.transform.check import verify_rotation
 
     src = corpus_path("gltf/NormalTangentMirrorTest-glb/NormalTangentMirrorTest.glb")
     out = tmp_path / "o.glb"

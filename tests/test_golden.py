@@ -11,7 +11,8 @@ import pytest
 from conftest import assert_one_error_line, run
 from golden_plugin import GOLDEN
 from rotcli.errors import CheckFailed
-from rotcli.ops import compare, golden, images, render
+from rotcli.ops.golden import compare, golden
+from rotcli.ops.render import images, render
 
 pytestmark = pytest.mark.render
 

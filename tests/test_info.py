@@ -1,4 +1,4 @@
-"""``rotcli info`` and :func:`rotcli.ops.info.file_info` on corpus files of every family."""
+"""``rotcli info`` and :func:`rotcli.ops.inspect.info.file_info` on corpus files of every family."""
 
 import json
 import struct
@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from conftest import assert_one_error_line, corpus_files, corpus_path, run
-from rotcli.ops import meshes
-from rotcli.ops.info import COUNT_KEYS, file_info
-from rotcli.ops.pivot import pivot_point
+from rotcli.ops.inspect.info import COUNT_KEYS, file_info
+from rotcli.ops.scene import meshes
+from rotcli.ops.scene.pivot import pivot_point
 
 MESH_KEYS = {"name", "node", "vertices", "faces", "closed", "volume", "signed_volume", "area", "genus",
              "components", "status", "topology"}

@@ -1,12 +1,12 @@
-"""Known answers for :mod:`rotcli.ops.manifold`: closedness, volume, area, genus, components."""
+"""Known answers for :mod:`rotcli.ops.inspect.manifold`: closedness, volume, area, genus, components."""
 
 import numpy as np
 import pytest
 
 from conftest import corpus_path
-from rotcli.ops import meshes
-from rotcli.ops import manifold, topology
-from rotcli.ops.manifold import analyse, count_components, surface_measures
+from rotcli.ops.inspect import manifold, topology
+from rotcli.ops.inspect.manifold import analyse, count_components, surface_measures
+from rotcli.ops.scene import meshes
 
 
 def box(size=(1.0, 2.0, 3.0), offset=(0.0, 0.0, 0.0)):

@@ -1,4 +1,4 @@
-""":mod:`rotcli.ops.manifold_adapter`: one verdict whichever style the installed manifold3d reports in.
+""":mod:`rotcli.ops.inspect.manifold_adapter`: one verdict whichever style the installed manifold3d reports in.
 
 Stand-ins imitate the three styles of the supported versions (2.x enum without
 ``.name``, 3.x enum with ``.name``, 4.x ``ManifoldError`` with and without a
@@ -11,7 +11,7 @@ import types
 import numpy as np
 import pytest
 
-from rotcli.ops.manifold_adapter import STATUS_NAMES, error_name, measure_solid, status_name
+from rotcli.ops.inspect.manifold_adapter import STATUS_NAMES, error_name, measure_solid, status_name
 
 CUBE_VERTICES = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=np.float64)
 CUBE_FACES = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],

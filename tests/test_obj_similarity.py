@@ -54,7 +54,7 @@ def test_closed_obj_stays_outward_and_other_lines_stay(tmp_path, spec, volume):
 
 def test_a_mirror_written_without_reversing_faces_fails_the_check(tmp_path):
     from rotcli.errors import CheckFailed
-    from rotcli.ops.check import verify_rotation
+    from rotcli.ops.transform.check import verify_rotation
 
     src = SAMPLES / "bracket.obj"
     out = tmp_path / "b.obj"

@@ -88,7 +88,7 @@ def small_pieces(monkeypatch):
 def no_whole_reads(monkeypatch):
     """Make the in-memory reader fail, so that a test proves the run streamed."""
     import rotcli.formats
-    import rotcli.ops.apply as apply_module
+    import rotcli.ops.transform.apply as apply_module
 
     def refuse(*args, **kwargs):
         raise AssertionError("the streamed path must not read the whole file")
@@ -127,7 +127,7 @@ def test_standard_input_streams_into_a_file(tmp_path, monkeypatch, pivot, encodi
     want = _in_memory(data, args)
     assert want.code == 0, want.stderr
     import rotcli.formats
-    import rotcli.ops.apply as apply_module
+    import rotcli.ops.transform.apply as apply_module
 
     monkeypatch.setattr(obj.ObjStream, "PIECE", 512)
     monkeypatch.setattr(apply_module, "read_source", None)  # the in-memory reader is not called

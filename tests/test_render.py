@@ -1,4 +1,4 @@
-"""rotcli.ops.render and ``rotcli render``: corpus families, conventions, determinism, errors."""
+"""rotcli.ops.render.render and ``rotcli render``: corpus families, conventions, determinism, errors."""
 
 import os
 import subprocess
@@ -9,7 +9,7 @@ import pytest
 
 from conftest import REPO, assert_one_error_line, corpus_path, run
 from rotcli.errors import UsageError
-from rotcli.ops import camera, images, render
+from rotcli.ops.render import camera, images, render
 
 SIZE = 96
 FAMILIES = {

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from conftest import REPO, assert_one_error_line, corpus_path, run
-from rotcli.ops import images, offscreen, render, render_report
-from rotcli.ops.triptych import GAP, strip_height
+from rotcli.ops.golden import render_report
+from rotcli.ops.golden.triptych import GAP, strip_height
+from rotcli.ops.render import images, offscreen, render
 
 pytestmark = pytest.mark.render
 

@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from conftest import SAMPLES
-from rotcli.ops.compare import compare_files, thresholds
+from rotcli.ops.golden.compare import compare_files, thresholds
 
 
 def rotcli(*args):

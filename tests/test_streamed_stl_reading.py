@@ -8,7 +8,7 @@ import pytest
 from conftest import corpus_files, corpus_path
 from rotcli.errors import InputError
 from rotcli.formats import read_source
-from rotcli.ops import meshes
+from rotcli.ops.scene import meshes
 
 
 def assert_same_as_general(path):

@@ -193,7 +193,7 @@ def test_right_angle_fast_path_matches_general_arithmetic():
 
 
 def test_apply_streams_without_reading_the_file_whole(tmp_path, monkeypatch):
-    import rotcli.ops.apply as apply_module
+    import rotcli.ops.transform.apply as apply_module
 
     def refuse(*args, **kwargs):
         raise AssertionError("the streamed path must not read the whole file")
@@ -298,7 +298,7 @@ def test_ascii_peak_memory_is_bounded_by_the_piece(tmp_path, monkeypatch):
 
 def test_apply_streams_ascii_without_reading_the_file_whole(tmp_path, monkeypatch):
     import rotcli.formats
-    import rotcli.ops.apply as apply_module
+    import rotcli.ops.transform.apply as apply_module
 
     def refuse(*args, **kwargs):
         raise AssertionError("the streamed path must not read the whole file")

@@ -87,8 +87,8 @@ def cli(ctx, show_version, as_json, debug):
     """
     ctx.obj = {"debug": debug}
     if show_version:
-        # metadata only (rotcli.ops.environment imports no dependency): as fast as a bare version line
-        from rotcli.ops.environment import stack_versions, version_lines
+        # metadata only (rotcli.ops.doctor.environment imports no dependency): as fast as a bare version line
+        from rotcli.ops.doctor.environment import stack_versions, version_lines
 
         found = stack_versions()
         if as_json:

@@ -58,8 +58,8 @@ def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render
     """
     from rotcli.core.spec import parse_specs
     from rotcli.errors import UsageError
-    from rotcli.ops.apply import plan_outputs
-    from rotcli.ops.pivot import parse_pivot
+    from rotcli.ops.scene.pivot import parse_pivot
+    from rotcli.ops.transform.apply import plan_outputs
 
     matrix = parse_specs(specs)
     pivot_value = parse_pivot(pivot)
@@ -76,11 +76,11 @@ def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render
     if render_path:
         if "-" in inputs:
             raise UsageError("--render draws input files, not standard input")
-        from rotcli.ops.render_batch import plan_apply_pictures
+        from rotcli.ops.golden.render_batch import plan_apply_pictures
 
         pictures = {task.input: task for task in plan_apply_pictures(list(inputs), render_path)}
-    from rotcli.ops.apply import apply_task
-    from rotcli.ops.batch import executor_for, run_batch
+    from rotcli.ops.run.batch import executor_for, run_batch
+    from rotcli.ops.transform.apply import apply_task
 
     options = {"pivot": pivot_value, "strict": strict, "write": not dry_run, "check": check and not dry_run,
                "durable": durable}
@@ -121,7 +121,7 @@ def _render(pictures, records):
     """Draw each rotated input before | after its record's matrix, in one process and one
     OpenGL renderer; return the first problem's exit code (0: all drawn)."""
     from rotcli.cli.render import _run
-    from rotcli.ops.render_batch import RenderSettings
+    from rotcli.ops.golden.render_batch import RenderSettings
 
     code = 0
     for record in records:
@@ -150,7 +150,7 @@ def _print_plan(record):
 def _cluster_executor(scheduler, timeout, jobs, inputs, output):
     """The Dask executor of ``--scheduler``, after refusing what a cluster cannot do."""
     from rotcli.errors import UsageError
-    from rotcli.ops.cluster import cluster_executor
+    from rotcli.ops.run.cluster import cluster_executor
 
     if "-" in inputs or output == "-":
         raise UsageError("--scheduler needs file inputs and outputs: the workers read and write paths, not '-'")

@@ -7,9 +7,9 @@ def threshold_options(function):
     """The ``--fail/--failpercent/--warn/--warnpercent/--metric`` options (shared with ``render``).
 
     Each defaults to ``None``, meaning the metric's default in
-    :data:`rotcli.ops.compare.DEFAULTS` (declared once there; the help shows it).
+    :data:`rotcli.ops.golden.compare.DEFAULTS` (declared once there; the help shows it).
     """
-    from rotcli.ops.compare import DEFAULTS
+    from rotcli.ops.golden.compare import DEFAULTS
 
     def shown(name):
         return ", ".join(f"{metric} {getattr(limits, name):g}" for metric, limits in DEFAULTS.items())
@@ -32,8 +32,8 @@ def threshold_options(function):
 
 
 def thresholds_from(metric, fail, failpercent, warn, warnpercent):
-    """Build :class:`rotcli.ops.compare.Thresholds` from the shared options."""
-    from rotcli.ops.compare import thresholds
+    """Build :class:`rotcli.ops.golden.compare.Thresholds` from the shared options."""
+    from rotcli.ops.golden.compare import thresholds
 
     return thresholds(metric, fail=fail, failpercent=failpercent, warn=warn, warnpercent=warnpercent)
 

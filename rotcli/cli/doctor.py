@@ -32,7 +32,7 @@ def command(as_json, timeout):
     """
     from rotcli.api import doctor
     from rotcli.errors import CheckFailed
-    from rotcli.ops.environment import report_lines
+    from rotcli.ops.doctor.environment import report_lines
 
     found = doctor(timeout=timeout)
     if as_json:

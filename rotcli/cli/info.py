@@ -40,7 +40,7 @@ def command(input_path, fmt, as_json):
 
 
 def format_text(info):
-    """Lines of the text report for a :func:`rotcli.ops.info.file_info` dict."""
+    """Lines of the text report for a :func:`rotcli.ops.inspect.info.file_info` dict."""
     counts = info["counts"]
     pairs = [
         ("file", info["file"]),

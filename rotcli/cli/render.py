@@ -77,8 +77,9 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
         rotcli render assets/*.glb --out-dir out --golden-dir golden --report report --junit junit.xml
     """
     from rotcli.errors import UsageError
-    from rotcli.ops import golden, images, render
-    from rotcli.ops.render_batch import DEFAULT_TEMPLATE, FileTask, PictureTask, RenderSettings, plan_batch
+    from rotcli.ops.golden import golden
+    from rotcli.ops.golden.render_batch import DEFAULT_TEMPLATE, FileTask, PictureTask, RenderSettings, plan_batch
+    from rotcli.ops.render import images, render
 
     panel = render.parse_size(size)
     views = render.parse_views(view)
@@ -113,7 +114,7 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
                               limits=limits if checking else None, scope=scope, ci=golden.in_ci())
     executor = None
     if scheduler is not None:
-        from rotcli.ops.cluster import cluster_executor
+        from rotcli.ops.run.cluster import cluster_executor
 
         executor = cluster_executor(scheduler, scheduler_timeout, jobs=jobs)
     return _run(tasks, settings, jobs, batch=batch, report_dir=report_dir, junit_path=junit_path, executor=executor)
@@ -122,8 +123,8 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
 def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None):
     """Render every task, print one line per problem, write the reports; return the exit code."""
     from rotcli.cli import exit_code_for
-    from rotcli.ops import render_report
-    from rotcli.ops.render_pool import Interrupted, run_tasks
+    from rotcli.ops.golden import render_report
+    from rotcli.ops.golden.render_pool import Interrupted, run_tasks
 
     records = []
     try:
@@ -171,19 +172,19 @@ def _summary(totals):
 def _write_reports(records, settings, code, report_dir, junit_path):
     from pathlib import Path
 
-    from rotcli.ops import render_report
-    from rotcli.ops.offscreen import gl_renderer_name
+    from rotcli.ops.golden import render_report
+    from rotcli.ops.render.offscreen import gl_renderer_name
 
     drawn = any(r["image"] for r in records)
     document = render_report.build_report(records, limits=settings.limits,
                                           gl_renderer=gl_renderer_name() if drawn else None, exit_code=code)
     if report_dir is not None:
-        from rotcli.ops.render_html import write_html_report
+        from rotcli.ops.golden.render_html import write_html_report
 
         render_report.write_json(Path(report_dir) / "report.json", document)
         write_html_report(report_dir, document)
     if junit_path is not None:
-        from rotcli.ops.render_junit import write_junit
+        from rotcli.ops.golden.render_junit import write_junit
 
         write_junit(junit_path, records, gl_renderer=document["gl_renderer"],
                     rotcli_version=document["rotcli_version"])
@@ -203,7 +204,7 @@ def _rotation(specs, pivot):
     """Parse the specs (``None`` when there are none) and the pivot, before any file is read."""
     from rotcli.core.spec import parse_specs
     from rotcli.errors import UsageError
-    from rotcli.ops.pivot import parse_pivot
+    from rotcli.ops.scene.pivot import parse_pivot
 
     pivot_value = parse_pivot(pivot)
     if not specs:

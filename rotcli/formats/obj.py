@@ -776,7 +776,7 @@ class ObjStream:
     def distinct_positions(self):
         """The distinct ``v`` points (each piece's, then merged), shape (k, 3), float64.
 
-        Their mean is :func:`rotcli.ops.pivot.pivot_point`'s ``centroid`` of
+        Their mean is :func:`rotcli.ops.scene.pivot.pivot_point`'s ``centroid`` of
         all the points; this holds every distinct point at once.
         """
         parts = [np.unique(layout.positions(), axis=0) for layout, _text in self._layouts(spool=True)]

@@ -37,7 +37,7 @@ _VERSION = re.compile(r"^Version:[ \t]*(\S+)", re.M)
 _PROBE = """
 import json, sys
 from rotcli.errors import RotcliError
-from rotcli.ops.offscreen import gl_strings
+from rotcli.ops.render.offscreen import gl_strings
 try:
     found = gl_strings()
 except RotcliError as exc:  # the reason alone: rotcli's hint is for the platform render uses
@@ -120,7 +120,7 @@ def probe_platform(platform, *, timeout=PROBE_TIMEOUT):
     import subprocess
 
     result = {"platform": platform, "ok": False, "renderer": None, "vendor": None, "version": None, "error": None}
-    package_root = str(Path(__file__).resolve().parents[2])  # the folder holding rotcli/, for the child's imports
+    package_root = str(Path(__file__).resolve().parents[3])  # the folder holding rotcli/, for the child's imports
     env = dict(os.environ, PYOPENGL_PLATFORM=platform)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
     try:
@@ -234,7 +234,7 @@ def report(*, platforms=None, timeout=PROBE_TIMEOUT):
     working = [probe["platform"] for probe in probes if probe["ok"]]
     hint = None
     if not usable:
-        from rotcli.ops.offscreen import NO_OPENGL_HINT
+        from rotcli.ops.render.offscreen import NO_OPENGL_HINT
 
         hint = (f"set PYOPENGL_PLATFORM={working[0]} (it creates a context here)" if working else NO_OPENGL_HINT)
     return {
@@ -275,7 +275,7 @@ def report_lines(found):
 def _validator_folders(start):
     here = Path(start or os.getcwd()).resolve()
     folders = [parent / "node_modules" / VALIDATOR_PACKAGE for parent in (here, *here.parents)]
-    folders.append(Path(__file__).resolve().parents[2] / "node_modules" / VALIDATOR_PACKAGE)
+    folders.append(Path(__file__).resolve().parents[3] / "node_modules" / VALIDATOR_PACKAGE)
     folders += [Path(p) / VALIDATOR_PACKAGE for p in os.environ.get("NODE_PATH", "").split(os.pathsep) if p]
     return folders
 

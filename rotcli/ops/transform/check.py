@@ -1,6 +1,6 @@
 """``apply --check``: re-read a written file and verify it is the input rotated by M.
 
-Both files are read with :func:`rotcli.ops.meshes.load` (trimesh, plus a
+Both files are read with :func:`rotcli.ops.scene.meshes.load` (trimesh, plus a
 numpy binary-STL reader), never with the native writers' code in
 :mod:`rotcli.formats`. Files of one format family are compared mesh by mesh
 in file order (the native writers keep meshes, vertices and faces in place).
@@ -38,8 +38,8 @@ in the order a failure is reported:
     mirrored mesh written without that is inside out and fails here.
 ``closed``
     A mesh that was a closed oriented manifold still is: manifold3d decides,
-    or past :func:`rotcli.ops.manifold.manifold_face_limit` faces the sorted
-    half-edge list of :mod:`rotcli.ops.topology`; each mesh record's
+    or past :func:`rotcli.ops.inspect.manifold.manifold_face_limit` faces the sorted
+    half-edge list of :mod:`rotcli.ops.inspect.topology`; each mesh record's
     ``topology`` says which, before and after.
 ``volume``
     With ``s`` the transform's uniform scale (1 for rotations) and the
@@ -65,7 +65,7 @@ in the order a failure is reported:
     mirror is in the node).
 
 Volumes and areas are computed in float64 from the files' values
-(:func:`rotcli.ops.manifold.surface_measures`). Draco/meshopt glTF geometry
+(:func:`rotcli.ops.inspect.manifold.surface_measures`). Draco/meshopt glTF geometry
 cannot be decoded here: counts come from the accessors and ``positions``
 compares every mesh instance's world matrix with ``M ·`` the input's (within
 ``1e-9`` of the largest entry); the other tests are reported ``skipped``.
@@ -77,8 +77,8 @@ import numpy as np
 
 from rotcli.core.matrix import is_mirror, linear_scale
 from rotcli.errors import CheckFailed
-from rotcli.ops import meshes as mesh_io
-from rotcli.ops.manifold import analyse, surface_measures
+from rotcli.ops.inspect.manifold import analyse, surface_measures
+from rotcli.ops.scene import meshes as mesh_io
 
 #: Test names in the order a failure is reported.
 TESTS = ("counts", "positions", "winding", "closed", "volume", "area", "faces", "tangents")
@@ -92,7 +92,7 @@ MATRIX_RELATIVE = 1e-9
 PIECE_FACES = 1 << 18
 
 _FAMILY = {"glb": "gltf"}
-#: How a failed ``closed`` test names the judge (see :mod:`rotcli.ops.manifold`).
+#: How a failed ``closed`` test names the judge (see :mod:`rotcli.ops.inspect.manifold`).
 _JUDGE = {"manifold3d": "manifold3d", "edges": "edge list"}
 
 

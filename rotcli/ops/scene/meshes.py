@@ -10,7 +10,7 @@ writer bug cannot hide itself by being read back the same wrong way.
   order, with the node's world transform applied here (never ``force='mesh'``,
   which drops normals, and nothing that makes trimesh recompute normals).
 - Plain OBJ files (``v``/``vn``/``vt``/``f`` lines only, the form big scans
-  take) are read in pieces by :mod:`rotcli.ops.plain_obj`, with the result
+  take) are read in pieces by :mod:`rotcli.ops.scene.plain_obj`, with the result
   trimesh would give and a fraction of its memory; every other OBJ goes
   through trimesh.
 - STL: encoding decided by the size rule (``84 + 50·n == size``, a few
@@ -42,7 +42,7 @@ import numpy as np
 from rotcli.errors import InputError
 from rotcli.formats import format_from_name, read_source
 from rotcli.formats.convert import require_finite, validate
-from rotcli.ops import plain_obj
+from rotcli.ops.scene import plain_obj
 
 #: glTF extensions whose geometry trimesh cannot decode here.
 COMPRESSION_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression")

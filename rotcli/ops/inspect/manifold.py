@@ -14,7 +14,7 @@ numbers computed the same way before and after.
 
 manifold3d holds the whole mesh in its own structures, about 300 bytes per
 face (a 23.6M-face mesh peaked at 7.5 GiB). Past :func:`manifold_face_limit`
-faces the ``edges`` path of :mod:`rotcli.ops.topology` decides closedness
+faces the ``edges`` path of :mod:`rotcli.ops.inspect.topology` decides closedness
 instead, from a sorted half-edge list (24 bytes per face); genus and
 components are computed the same way on both paths. Results say which path was taken (``topology``).
 """
@@ -23,9 +23,9 @@ import os
 
 import numpy as np
 
-from rotcli.ops import topology
-from rotcli.ops.manifold_adapter import measure_solid
-from rotcli.ops.meshes import weld
+from rotcli.ops.inspect import topology
+from rotcli.ops.inspect.manifold_adapter import measure_solid
+from rotcli.ops.scene.meshes import weld
 
 #: Default largest face count analysed by manifold3d: about 1.2 GiB of its structures
 #: at 300 bytes per face, so that ``apply --check`` (two meshes, one at a time, beside
@@ -62,12 +62,12 @@ def analyse(vertices, faces, *, welded=False, path=None):
     ----------
     vertices : array_like, shape (n, 3)
         Positions (any float type; float64 world space from
-        :mod:`rotcli.ops.meshes`).
+        :mod:`rotcli.ops.scene.meshes`).
     faces : array_like, shape (m, 3), int
         Triangles, counter-clockwise seen from outside.
     welded : bool, optional
         The caller has already merged exactly coincident vertices (as
-        :func:`rotcli.ops.meshes.load` does for STL); skips that step.
+        :func:`rotcli.ops.scene.meshes.load` does for STL); skips that step.
     path : {"manifold3d", "edges"}, optional
         How closedness is decided; by default :func:`topology_path` of the
         face count.

@@ -17,7 +17,7 @@ from rotcli.atomic import Staged
 from rotcli.core.matrix import about_pivot
 from rotcli.errors import CheckFailed, InputError, OutputError, RotcliWarning, UsageError
 from rotcli.formats import format_from_name, native_module, read_source
-from rotcli.ops.pivot import needs_positions, pivot_point
+from rotcli.ops.scene.pivot import needs_positions, pivot_point
 
 #: Formats that carry a scene graph, where ``--mode node`` is the default.
 SCENE_FORMATS = ("gltf", "glb")
@@ -134,19 +134,19 @@ def _output_format(dest, output_format, input_format):
 
 
 def apply_task(task):
-    """Run :func:`apply_file` for one ``(job, matrix, options)`` task of a batch (:mod:`rotcli.ops.batch`).
+    """Run :func:`apply_file` for one ``(job, matrix, options)`` task of a batch (:mod:`rotcli.ops.run.batch`).
 
     ``options`` holds :func:`apply_file`'s keyword arguments. Top-level so that
     process pools and remote executors can pickle it.
 
     Returns
     -------
-    rotcli.ops.batch.Outcome
+    rotcli.ops.run.batch.Outcome
         ``value`` is ``(record, data)``; after a failed check ``error`` is the
         :class:`~rotcli.errors.CheckFailed` and ``value`` ``(record, None)``
         with ``record["check"]`` the check's report.
     """
-    from rotcli.ops.batch import capture
+    from rotcli.ops.run.batch import capture
 
     job, matrix, options = task
     outcome = capture(apply_file, job, matrix, **options)
@@ -164,7 +164,7 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable
     matrix : ndarray, shape (4, 4)
         The composed rotation, before the pivot.
     pivot : str or ndarray, shape (3,)
-        A value of :func:`rotcli.ops.pivot.parse_pivot`, resolved for this file.
+        A value of :func:`rotcli.ops.scene.pivot.parse_pivot`, resolved for this file.
     strict : bool
         Make any loss of a cross-format run an error.
     write : bool
@@ -173,7 +173,7 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable
         ``fsync`` every file written before renaming it into place
         (:mod:`rotcli.atomic`).
     check : bool
-        Verify the written output (:func:`rotcli.ops.check.verify_rotation`)
+        Verify the written output (:func:`rotcli.ops.transform.check.verify_rotation`)
         before it replaces the destination; a failure leaves every
         destination, companions included, as it was.
 
@@ -310,7 +310,7 @@ def _check_staged(job, record, stage):
 
     Messages and the report name the destination, not the temporary.
     """
-    from rotcli.ops.check import verify_rotation
+    from rotcli.ops.transform.check import verify_rotation
 
     temporary = stage.temporary(Path(job.output))
     try:

@@ -12,7 +12,7 @@ finite numbers), ``vn X Y Z``, ``vt`` with the same number (1–3) of numbers
 on every line, or ``f`` with three corners, every ``f`` line written the same
 way (``i``, ``i/j``, ``i//k`` or ``i/j/k``, unsigned indices within range)
 and each vertex always paired with the same ``vt``/``vn`` index. On such a
-file it gives exactly what :func:`rotcli.ops.meshes.load` gets from trimesh:
+file it gives exactly what :func:`rotcli.ops.scene.meshes.load` gets from trimesh:
 one mesh named after the file, the referenced vertices in file order and the
 faces in file order re-indexed into them (trimesh splits a vertex only when
 it is paired with different ``vt``/``vn`` indices, which plain files rule

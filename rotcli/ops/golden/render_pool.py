@@ -1,6 +1,6 @@
 """Run a render batch serially or in worker processes, and stop it cleanly on a signal.
 
-:func:`run_tasks` calls :func:`rotcli.ops.render_batch.render_file` for each
+:func:`run_tasks` calls :func:`rotcli.ops.golden.render_batch.render_file` for each
 task and yields its records in input order. With ``jobs > 1`` each worker is
 a process with its own OpenGL context (pyrender contexts are per thread, so
 never threads). On SIGINT, SIGTERM, SIGHUP or SIGQUIT pending work is
@@ -35,12 +35,12 @@ def run_tasks(tasks, settings, jobs=1, executor=None):
 
     Parameters
     ----------
-    tasks : list of rotcli.ops.render_batch.FileTask
-    settings : rotcli.ops.render_batch.RenderSettings
+    tasks : list of rotcli.ops.golden.render_batch.FileTask
+    settings : rotcli.ops.golden.render_batch.RenderSettings
     jobs : int
         Worker processes; 1 renders in this process with its shared renderer.
     executor : object, optional
-        An executor of :mod:`rotcli.ops.batch` (``--scheduler``: a Dask
+        An executor of :mod:`rotcli.ops.run.batch` (``--scheduler``: a Dask
         cluster whose worker processes each hold their own OpenGL context);
         ``jobs`` is then unused.
 
@@ -51,11 +51,11 @@ def run_tasks(tasks, settings, jobs=1, executor=None):
     RenderEnvironmentError
         No OpenGL context.
     """
-    from rotcli.ops.render_batch import render_file
+    from rotcli.ops.golden.render_batch import render_file
 
     with _signals_raise():
         if executor is not None:
-            from rotcli.ops.batch import run_batch
+            from rotcli.ops.run.batch import run_batch
 
             yield from run_batch(_render_file_star, [(task, settings) for task in tasks], executor=executor)
             return
@@ -81,7 +81,7 @@ def run_tasks(tasks, settings, jobs=1, executor=None):
 
 
 def _render_file_star(arguments):
-    from rotcli.ops.render_batch import render_file
+    from rotcli.ops.golden.render_batch import render_file
 
     return render_file(*arguments)
 

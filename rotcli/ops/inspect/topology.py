@@ -1,6 +1,6 @@
 """Closedness and connectivity of a triangle mesh from a compact sorted edge list.
 
-This is the path :func:`rotcli.ops.manifold.analyse` takes for meshes too big
+This is the path :func:`rotcli.ops.inspect.manifold.analyse` takes for meshes too big
 for manifold3d (which needs about 300 bytes per face). It holds one 64-bit
 key per half-edge (the two int32 vertex indices ``a``, ``b`` of ``a → b``
 packed into one word, 24 bytes per face) and decides what manifold3d's

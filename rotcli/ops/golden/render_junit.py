@@ -1,7 +1,7 @@
 """JUnit XML for a render batch (``--junit FILE``), the format GitLab, Jenkins and GitHub test reporters read.
 
 One ``<testsuite name="rotcli render">`` with one ``<testcase>`` per picture
-record (:mod:`rotcli.ops.render_report`): ``classname`` is ``rotcli.render``,
+record (:mod:`rotcli.ops.golden.render_report`): ``classname`` is ``rotcli.render``,
 ``name`` is ``INPUT [VIEW]``, ``file`` the input. A ``fail`` or ``missing``
 picture has a ``<failure>`` whose ``message`` is the record's one-line message
 and whose text lists the comparison's numbers; an ``error`` has an
@@ -12,7 +12,7 @@ No time stamp or host name, so the same run gives the same file.
 import xml.etree.ElementTree as ET
 
 from rotcli.atomic import write_atomic
-from rotcli.ops.render_report import totals
+from rotcli.ops.golden.render_report import totals
 
 
 def junit_tree(records, *, gl_renderer=None, rotcli_version=None):

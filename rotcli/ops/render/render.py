@@ -2,11 +2,11 @@
 
 One picture is a grid: one row per view, columns *before* | *after* (or a
 single *input* column when there is no rotation), every panel drawn with the
-same camera (:mod:`rotcli.ops.camera`) so the picture shows the rotation.
+same camera (:mod:`rotcli.ops.render.camera`) so the picture shows the rotation.
 The pieces live in their own modules: loading and checking the file
-(:mod:`rotcli.ops.drawable`), camera and lights (:mod:`rotcli.ops.camera`),
-the process's one OpenGL renderer (:mod:`rotcli.ops.offscreen`) and the label
-font (:mod:`rotcli.ops.bitmap_font`); this module builds the scene, draws the
+(:mod:`rotcli.ops.render.drawable`), camera and lights (:mod:`rotcli.ops.render.camera`),
+the process's one OpenGL renderer (:mod:`rotcli.ops.render.offscreen`) and the label
+font (:mod:`rotcli.ops.render.bitmap_font`); this module builds the scene, draws the
 panels and lays out the grid.
 
 Back faces are drawn (lit from the front side) for open or inconsistently
@@ -31,11 +31,11 @@ import numpy as np
 
 from rotcli.core.matrix import is_mirror
 from rotcli.errors import InputError, RotcliWarning, UsageError
-from rotcli.ops import camera
-from rotcli.ops.bitmap_font import draw_label, luminance, text_mask  # noqa: F401 (text_mask: part of the API)
-from rotcli.ops.camera import VIEWS
-from rotcli.ops.drawable import load_meshes, world_positions
-from rotcli.ops.offscreen import (GL_LOCK, draw, gl_renderer_name, import_pyrender, one_line, release_scene,
+from rotcli.ops.render import camera
+from rotcli.ops.render.bitmap_font import draw_label, luminance, text_mask  # noqa: F401 (text_mask: part of the API)
+from rotcli.ops.render.camera import VIEWS
+from rotcli.ops.render.drawable import load_meshes, world_positions
+from rotcli.ops.render.offscreen import (GL_LOCK, draw, gl_renderer_name, import_pyrender, one_line, release_scene,
                                   shared_renderer)
 
 __all__ = [
@@ -267,7 +267,7 @@ def render_before_after(
     ------
     InputError, UsageError, OutputError, RenderEnvironmentError
     """
-    from rotcli.ops import images
+    from rotcli.ops.render import images
 
     for path in (image_path, before_path, after_path):
         if path is not None:
@@ -288,7 +288,7 @@ def write_picture(picture, image_path, *, before_path=None, after_path=None):
     ``before_path`` gets the *before* column (the *input* column when there is
     no rotation); ``after_path`` the *after* column.
     """
-    from rotcli.ops import images
+    from rotcli.ops.render import images
 
     images.write_rgb(image_path, picture.grid)
     if before_path is not None:

@@ -4,9 +4,9 @@
 per input, holding one :class:`PictureTask` per picture it gives) run by
 :func:`render_file`, a top-level, picklable function that never raises for a
 bad input: it returns one record per picture (schema in
-:mod:`rotcli.ops.render_report`). The same function runs in the CLI's
-process (one shared OpenGL renderer, :mod:`rotcli.ops.offscreen`) or in
-worker processes (:mod:`rotcli.ops.render_pool`), so a picture's bytes never
+:mod:`rotcli.ops.golden.render_report`). The same function runs in the CLI's
+process (one shared OpenGL renderer, :mod:`rotcli.ops.render.offscreen`) or in
+worker processes (:mod:`rotcli.ops.golden.render_pool`), so a picture's bytes never
 depend on how the batch was run.
 
 Output names come from a template (``--name``, default ``{stem}.png``) with the
@@ -45,14 +45,14 @@ class RenderSettings:
     rotation : ndarray, shape (4, 4) or None
         The rotation without its pivot (``None``: draw the input alone).
     pivot : str or ndarray
-        :func:`rotcli.ops.pivot.parse_pivot` value, resolved per file.
+        :func:`rotcli.ops.scene.pivot.parse_pivot` value, resolved per file.
     size : (int, int)
     background : (float, float, float)
     labels : bool
-    limits : rotcli.ops.compare.Thresholds or None
+    limits : rotcli.ops.golden.compare.Thresholds or None
         Thresholds for golden checks.
     scope : str or None
-        Golden update scope (:data:`rotcli.ops.golden.SCOPES`).
+        Golden update scope (:data:`rotcli.ops.golden.golden.SCOPES`).
     ci : bool
         ``CI`` is set: missing baselines are never created silently.
     """
@@ -108,7 +108,7 @@ def plan_batch(inputs, *, out_dir, template=DEFAULT_TEMPLATE, views=("iso",), go
         A bad template, a name outside ``out_dir``, or two pictures with one name
         (checked before any work starts).
     """
-    from rotcli.ops import images
+    from rotcli.ops.render import images
 
     fields = _template_fields(template, option)
     per_view = "view" in fields
@@ -153,10 +153,10 @@ def render_file(task, settings):
     Returns
     -------
     list of dict
-        One record per picture (:func:`rotcli.ops.render_report.picture_record`),
+        One record per picture (:func:`rotcli.ops.golden.render_report.picture_record`),
         in the task's order, each with a ``warnings`` list of messages.
     """
-    from rotcli.ops import render_report
+    from rotcli.ops.golden import render_report
 
     started = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
@@ -187,8 +187,8 @@ def render_file(task, settings):
 
 def _load(path, settings):
     from rotcli.core.matrix import about_pivot
-    from rotcli.ops import render
-    from rotcli.ops.pivot import pivot_point
+    from rotcli.ops.render import render
+    from rotcli.ops.scene.pivot import pivot_point
 
     meshes = render.load_meshes(path)
     matrix = None
@@ -198,7 +198,8 @@ def _load(path, settings):
 
 
 def _picture(input_path, picture, meshes, matrix, settings):
-    from rotcli.ops import golden, render, render_report
+    from rotcli.ops.golden import golden, render_report
+    from rotcli.ops.render import render
 
     drawn = render.render_picture(meshes, matrix, size=settings.size, views=picture.views,
                                   background=settings.background, labels=settings.labels, source=str(input_path))

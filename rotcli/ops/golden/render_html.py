@@ -16,7 +16,7 @@ import shutil
 from pathlib import Path
 
 from rotcli.atomic import write_atomic
-from rotcli.ops.render_report import STATUSES
+from rotcli.ops.golden.render_report import STATUSES
 
 IMAGES = "images"
 _BROWSER_FORMATS = (".png", ".jpg", ".jpeg")
@@ -45,7 +45,7 @@ def write_html_report(report_dir, document):
     report_dir : str or os.PathLike
         Created if missing; ``images/`` in it is replaced.
     document : dict
-        The ``report.json`` document (:func:`rotcli.ops.render_report.build_report`).
+        The ``report.json`` document (:func:`rotcli.ops.golden.render_report.build_report`).
 
     Returns
     -------
@@ -174,7 +174,7 @@ def _copy_image(source, image_dir, stem):
         name = stem + ext
         shutil.copyfile(source, image_dir / name)
         return name
-    from rotcli.ops import images
+    from rotcli.ops.render import images
 
     name = stem + ".png"
     images.write_rgb(image_dir / name, images.read_rgb(source))

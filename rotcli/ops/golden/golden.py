@@ -3,7 +3,7 @@
 Used by ``rotcli render --golden REF`` / ``--golden-dir DIR``. The rules for
 one picture and its baseline (:func:`judge`):
 
-- the baseline exists and matches (:mod:`rotcli.ops.compare` thresholds) →
+- the baseline exists and matches (:mod:`rotcli.ops.golden.compare` thresholds) →
   ``pass`` (``warn`` for a warning verdict: still a pass);
 - it exists and does not match → ``fail``, with ``NAME.diff.png`` and a
   labelled EXPECTED | ACTUAL | DIFF ``NAME.triptych.png`` written beside the
@@ -50,7 +50,7 @@ class GoldenResult:
         ``pass``, ``warn``, ``fail``, ``missing``, ``updated`` or ``created``.
     message : str
         One line saying why.
-    report : rotcli.ops.compare.Report or None
+    report : rotcli.ops.golden.compare.Report or None
         The comparison, when there was a baseline to compare with.
     diff, triptych : pathlib.Path or None
         Images written beside the picture for a failure.
@@ -127,7 +127,7 @@ def judge(image_path, reference_path, limits, *, scope=None, ci=False, backgroun
         The picture just written.
     reference_path : str or os.PathLike
         The baseline.
-    limits : rotcli.ops.compare.Thresholds
+    limits : rotcli.ops.golden.compare.Thresholds
     scope : str or None
         Update scope (:data:`SCOPES`) or ``None`` to only compare.
     ci : bool
@@ -144,7 +144,7 @@ def judge(image_path, reference_path, limits, *, scope=None, ci=False, backgroun
     InputError, OutputError
         An image cannot be read or written.
     """
-    from rotcli.ops import compare
+    from rotcli.ops.golden import compare
 
     image_path, reference_path = Path(image_path), Path(reference_path)
     if scope is not None and scope not in SCOPES:
@@ -222,8 +222,9 @@ def _scope_name(value, where):
 
 
 def _write_failure_images(reference_path, image_path, report, limits, background, diff, triptych):
-    from rotcli.ops import compare, images
-    from rotcli.ops.triptych import compose_triptych
+    from rotcli.ops.golden import compare
+    from rotcli.ops.golden.triptych import compose_triptych
+    from rotcli.ops.render import images
 
     expected = images.read_rgb(reference_path, background)
     actual = images.read_rgb(image_path, background)
@@ -246,6 +247,6 @@ def _store(image_path, reference_path):
     if image_path.suffix.lower() == reference_path.suffix.lower():
         copy_atomic(image_path, reference_path)
         return
-    from rotcli.ops import images
+    from rotcli.ops.render import images
 
     images.write_rgb(reference_path, images.read_rgb(image_path))

@@ -62,7 +62,7 @@ TOTAL_KEYS = {"pass": "passed", "warn": "warned", "fail": "failed", "missing": "
 
 
 def picture_record(input_path, picture, status, message, result=None):
-    """The record of a picture that was drawn (``result``: its :class:`~rotcli.ops.golden.GoldenResult`)."""
+    """The record of a picture that was drawn (``result``: its :class:`~rotcli.ops.golden.golden.GoldenResult`)."""
     report = None if result is None else result.report
     return {
         "input": str(input_path),

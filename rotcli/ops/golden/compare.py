@@ -1,6 +1,6 @@
 """idiff-style image comparison on OpenImageIO (``ImageBufAlgo.compare`` / ``FLIP_diff``).
 
-Images are compared as opaque sRGB in [0, 1] (:func:`rotcli.ops.images.read_rgb`:
+Images are compared as opaque sRGB in [0, 1] (:func:`rotcli.ops.render.images.read_rgb`:
 alpha composited, EXR converted from linear). A pixel's error is
 
 - ``abs`` (default): the largest absolute difference over its R, G, B channels;
@@ -168,7 +168,7 @@ def compare_arrays(reference, actual, limits, *, names=("reference", "actual")):
     Parameters
     ----------
     reference, actual : ndarray, shape (h, w, 3), float32 in [0, 1]
-        sRGB pixels (:func:`rotcli.ops.images.read_rgb`).
+        sRGB pixels (:func:`rotcli.ops.render.images.read_rgb`).
     limits : Thresholds
     names : (str, str)
         How the report names the images.
@@ -215,14 +215,14 @@ def compare_arrays(reference, actual, limits, *, names=("reference", "actual")):
 
 
 def compare_files(reference_path, actual_path, limits, *, background=(0.0, 0.0, 0.0)):
-    """Read two image files (:func:`rotcli.ops.images.read_rgb`) and :func:`compare_arrays` them.
+    """Read two image files (:func:`rotcli.ops.render.images.read_rgb`) and :func:`compare_arrays` them.
 
     Raises
     ------
     InputError
         A file is missing or unreadable.
     """
-    from rotcli.ops import images
+    from rotcli.ops.render import images
 
     reference = images.read_rgb(reference_path, background)
     actual = images.read_rgb(actual_path, background)
@@ -273,7 +273,7 @@ def write_diff(path, reference_path, actual_path, limits, *, background=(0.0, 0.
 
     Returns ``False`` (and writes nothing) when the sizes differ.
     """
-    from rotcli.ops import images
+    from rotcli.ops.render import images
 
     reference = images.read_rgb(reference_path, background)
     actual = images.read_rgb(actual_path, background)

@@ -1,14 +1,14 @@
 """The labelled EXPECTED | ACTUAL | DIFF image written beside a failing picture.
 
 Three same-size panels side by side, each with its name in the 5x7 bitmap
-font (:mod:`rotcli.ops.bitmap_font`), over a caption strip that carries the
+font (:mod:`rotcli.ops.render.bitmap_font`), over a caption strip that carries the
 comparison's numbers, so the image alone says what failed and by how much.
 Pure numpy; pixels are ``(h, w, 3)`` floats in [0, 1].
 """
 
 import numpy as np
 
-from rotcli.ops.bitmap_font import text_mask
+from rotcli.ops.render.bitmap_font import text_mask
 
 #: Pixels between panels and around the caption.
 GAP = 4
@@ -48,8 +48,8 @@ def compose_triptych(expected, actual, difference, report):
     Parameters
     ----------
     expected, actual, difference : ndarray, shape (h, w, 3), float in [0, 1]
-        The baseline, the new picture and :func:`rotcli.ops.compare.diff_image`.
-    report : rotcli.ops.compare.Report
+        The baseline, the new picture and :func:`rotcli.ops.golden.compare.diff_image`.
+    report : rotcli.ops.golden.compare.Report
         The comparison the caption describes.
 
     Returns

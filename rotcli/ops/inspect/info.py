@@ -21,11 +21,11 @@ Schema (every key always present; numbers are float64, non-finite ones become
   distinct corner positions. ``faces`` are triangles.
 - Bounds are world space; ``center`` is the bounding-box centre and
   ``centroid`` the mean of the distinct positions
-  (:func:`rotcli.ops.pivot.pivot_point`, the same points ``--pivot`` uses).
+  (:func:`rotcli.ops.scene.pivot.pivot_point`, the same points ``--pivot`` uses).
 - ``topology`` says how closedness (and so genus and volume) was decided:
   ``"manifold3d"``, or ``"edges"`` for a mesh past
-  :func:`rotcli.ops.manifold.manifold_face_limit` faces (a sorted half-edge
-  list, :mod:`rotcli.ops.topology`; volume and area then from numpy in
+  :func:`rotcli.ops.inspect.manifold.manifold_face_limit` faces (a sorted half-edge
+  list, :mod:`rotcli.ops.inspect.topology`; volume and area then from numpy in
   float64); ``None`` for compressed geometry.
 - Compressed glTF (Draco, meshopt) is not decoded: counts come from the
   accessors, the rows carry ``status`` ``"compressed (not decoded)"`` and
@@ -40,9 +40,9 @@ import numpy as np
 
 from rotcli.core.bounds import column_bounds
 from rotcli.errors import InputError
-from rotcli.ops import meshes as mesh_io
-from rotcli.ops.manifold import analyse
-from rotcli.ops.pivot import pivot_point
+from rotcli.ops.inspect.manifold import analyse
+from rotcli.ops.scene import meshes as mesh_io
+from rotcli.ops.scene.pivot import pivot_point
 
 COUNT_KEYS = ("vertices", "faces", "meshes", "instances", "nodes", "materials", "textures", "animations", "skins")
 COMPRESSED_STATUS = "compressed (not decoded)"

@@ -1,7 +1,7 @@
 """Batches on a Dask distributed cluster: ``--scheduler ADDRESS``.
 
 :class:`DaskExecutor` is one more executor of the batch runner
-(:mod:`rotcli.ops.batch`): ``run(fn, tasks)`` sends each task as one Dask task
+(:mod:`rotcli.ops.run.batch`): ``run(fn, tasks)`` sends each task as one Dask task
 (``client.map(..., pure=False)``: the default ``pure=True`` would merge and
 cache "identical" calls, wrong for functions that write files), keeps a
 reference to every future (Dask forgets work nothing refers to) and yields

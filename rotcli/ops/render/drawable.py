@@ -6,7 +6,7 @@ Every input goes through the same rotcli/formats reader and checks that
 malformed file gets the same one-line message from every command and never
 reaches trimesh or pyrender (a GLB whose BIN chunk is empty, a node cycle, a
 URI outside the asset's folder). STL is read by rotcli itself
-(:func:`rotcli.ops.meshes.load`), which knows the binary/ASCII variants
+(:func:`rotcli.ops.scene.meshes.load`), which knows the binary/ASCII variants
 trimesh gets wrong.
 """
 
@@ -43,7 +43,7 @@ def load_meshes(path):
 
     path = Path(path)
     if _checked_format(path) == "stl":
-        from rotcli.ops.meshes import load
+        from rotcli.ops.scene.meshes import load
 
         meshes = [trimesh.Trimesh(m.vertices, m.faces, process=False) for m in load(path).meshes]
         skipped = 0
@@ -84,7 +84,7 @@ def _checked_format(path):
     except InputError:
         fmt = None
     if fmt is None or fmt == "stl":
-        # STL is parsed (streamed) by rotcli.ops.meshes.load, apply's reader; reading it whole
+        # STL is parsed (streamed) by rotcli.ops.scene.meshes.load, apply's reader; reading it whole
         # here first would double the work for large files. Unknown extensions: trimesh decides.
         if path.is_dir():
             raise InputError(f"{path}: is a folder, not a mesh file")
@@ -115,7 +115,7 @@ def _resolver(path):
 
 def _load_scene(trimesh, path):
     """(world-space meshes, number of non-triangle geometries) of a file trimesh reads."""
-    from rotcli.ops.offscreen import one_line
+    from rotcli.ops.render.offscreen import one_line
 
     logger = logging.getLogger("trimesh")
     level = logger.level
@@ -148,7 +148,7 @@ def _trimesh_file(path):
         return {"file_obj": str(path), "resolver": _resolver(path)}
     from rotcli.formats import read_source
     from rotcli.formats.obj_text import utf8_source
-    from rotcli.ops.meshes import trimesh_file
+    from rotcli.ops.scene.meshes import trimesh_file
 
     source = read_source(path)
     text = utf8_source(source)
@@ -157,7 +157,7 @@ def _trimesh_file(path):
 
 def _baked(trimesh, geometry, world, path):
     """A copy of ``geometry`` in world space; vertex normals the file brought are kept."""
-    from rotcli.ops.offscreen import one_line
+    from rotcli.ops.render.offscreen import one_line
 
     try:
         mesh = geometry.copy(include_cache=True)

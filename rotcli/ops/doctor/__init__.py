@@ -1,0 +1,1 @@
+"""What rotcli runs on: its stack's versions and what rendering can use (rotcli --version, rotcli doctor)."""

@@ -1,0 +1,1 @@
+"""Rotating files (apply) and proving the result by reading it back independently (check)."""
