@@ -11,7 +11,7 @@ import pytest
 from conftest import assert_one_error_line, corpus_files, corpus_path, run
 from rotcli.core.matrix import signed_permutation
 from rotcli.errors import InputError
-from rotcli.formats import stl, stl_ascii
+from rotcli.formats import stl, stl_ascii, stl_records
 
 SPECS = {
     "x90": ["-r", "x:90"],
@@ -180,14 +180,14 @@ def test_right_angle_fast_path_matches_general_arithmetic():
             matrix[np.arange(3), perm] = signs
             assert signed_permutation(matrix[:3, :3]) is not None
             fast = floats.copy()
-            stl._rotate_records(Named, fast, matrix)
-            general = stl.transform_facets(floats.reshape(-1, 4, 3), matrix).reshape(-1, 12).astype(np.float32)
+            stl_records.rotate_records(Named, fast, matrix)
+            general = stl_records.transform_facets(floats.reshape(-1, 4, 3), matrix).reshape(-1, 12).astype(np.float32)
             assert fast.tobytes() == general.tobytes()
     shifted = np.eye(4)
     shifted[0, 3] = 1.0
     fast = floats.copy()
-    stl._rotate_records(Named, fast, shifted)  # a translation takes the general path
-    assert fast.tobytes() == stl.transform_facets(floats.reshape(-1, 4, 3), shifted).reshape(-1, 12).astype(np.float32).tobytes()
+    stl_records.rotate_records(Named, fast, shifted)  # a translation takes the general path
+    assert fast.tobytes() == stl_records.transform_facets(floats.reshape(-1, 4, 3), shifted).reshape(-1, 12).astype(np.float32).tobytes()
     assert signed_permutation(np.diag([2.0, 1.0, 1.0])) is None
     assert signed_permutation([[0, 1, 0], [0, 1, 0], [1, 0, 0]]) is None
 
@@ -237,7 +237,7 @@ def test_ascii_streamed_equals_in_memory(tmp_path, monkeypatch, spec, pivot, var
     monkeypatch.setattr(stl_ascii._RegularAscii, "PIECE", 700)
     src = tmp_path / "in.stl"
     _ascii_stl(src, 120, **variant)
-    assert isinstance(stl.open_stream(src), stl_ascii.AsciiStream)
+    assert isinstance(stl.open_stream(src), stl.AsciiStream)
     args = [*SPECS[spec], "--pivot", pivot]
     want = _in_memory(tmp_path, src, args)
     out = tmp_path / "out.stl"
@@ -262,7 +262,7 @@ def test_ascii_irregular_piece_gives_the_in_memory_result(tmp_path, monkeypatch,
     monkeypatch.setattr(stl_ascii._RegularAscii, "PIECE", 500)
     src = tmp_path / "in.stl"
     data = _ascii_stl(src, 60, middle=middle)
-    assert isinstance(stl.open_stream(src), stl_ascii.AsciiStream)  # its first and last facets are regular
+    assert isinstance(stl.open_stream(src), stl.AsciiStream)  # its first and last facets are regular
     memory = run("apply", "-", "--from", "stl", "-r", "x:30", "-o", "-", input=data)
     out = tmp_path / "out" / "o.stl"
     result = run("apply", src, "-r", "x:30", "-o", out)

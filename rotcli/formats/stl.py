@@ -30,11 +30,15 @@ ASCII
 Streaming
     :func:`open_stream` rotates a file on disk into another file without
     holding it in memory: :class:`BinaryStream` :data:`STREAM_RECORDS` facets
-    at a time, :class:`rotcli.formats.stl_ascii.AsciiStream` (a regular ASCII
-    layout, most exporters' output) about a megabyte of text at a time. Memory stays flat whatever the
-    file size; the bytes and the checks are those of :func:`rotate`. Exact
-    right-angle turns of binary records take a float32 permutation that gives
-    the same bytes as the float64 product (see :func:`_rotate_records`).
+    at a time, :class:`AsciiStream` (a regular ASCII layout, most exporters'
+    output) about a megabyte of text at a time. Memory stays flat whatever
+    the file size; the bytes and the checks are those of :func:`rotate`.
+    Exact right-angle turns of binary records take a float32 permutation
+    that gives the same bytes as the float64 product
+    (:func:`rotcli.formats.stl_records.rotate_records`).
+
+The binary record layout and the facet transform, which the ASCII code uses
+too, are in :mod:`rotcli.formats.stl_records`.
 """
 
 import os
@@ -42,15 +46,20 @@ import os
 import numpy as np
 
 from rotcli.core.bounds import column_bounds
-from rotcli.core.matrix import is_mirror, linear_scale, signed_permutation
 from rotcli.errors import InputError
 from rotcli.formats import read_into, require_bake
+from rotcli.formats.stl_records import (
+    BOM,
+    HEADER_BYTES,
+    RECORD_BYTES,
+    binary_count,
+    binary_mismatch,
+    record_floats,
+    require_finite_vertices,
+    rotate_records,
+)
 
 NAMES = ("stl",)
-
-HEADER_BYTES = 80
-RECORD_BYTES = 50
-BOM = b"\xef\xbb\xbf"
 
 
 def _ascii(source, start):
@@ -58,36 +67,6 @@ def _ascii(source, start):
     from rotcli.formats import stl_ascii
 
     return stl_ascii.parse(source, start)
-
-
-def binary_count(data):
-    """The facet count when ``data`` is a binary STL by its size, else ``None``.
-
-    Parameters
-    ----------
-    data : bytes
-
-    Returns
-    -------
-    int or None
-    """
-    if len(data) < HEADER_BYTES + 4:
-        return None
-    count = int.from_bytes(data[HEADER_BYTES:HEADER_BYTES + 4], "little")
-    extra = len(data) - (HEADER_BYTES + 4 + RECORD_BYTES * count)
-    return count if 0 <= extra < RECORD_BYTES else None
-
-
-def _records(buffer, count):
-    """The 12 float32 of each record (normal, 3 vertices) as a strided view.
-
-    Returns
-    -------
-    ndarray, shape (count, 12), ``<f4``
-        A view into ``buffer`` (writeable when ``buffer`` is a bytearray).
-    """
-    raw = np.frombuffer(buffer, dtype=np.uint8, count=RECORD_BYTES * count, offset=HEADER_BYTES + 4)
-    return raw.reshape(count, RECORD_BYTES)[:, :48].view("<f4")
 
 
 def _kind(source):
@@ -109,110 +88,6 @@ def _kind(source):
     raise InputError(f"{source.name}: {binary_mismatch(data)} and not ASCII STL (does not start with 'solid')")
 
 
-def binary_mismatch(data):
-    count = int.from_bytes(data[HEADER_BYTES:HEADER_BYTES + 4], "little")
-    return f"not a binary STL (size {len(data)} does not match 84 + 50 × count {count})"
-
-
-def transform_facets(records, matrix):
-    """Transform facet records: vertices by the full matrix, normals by the normal matrix.
-
-    For a similarity ``M = [s Q, t]`` the normal matrix is ``Q`` (unit normals
-    stay unit). When ``M`` mirrors, vertices 2 and 3 of every facet swap
-    places so the winding (and the right-hand-rule normal ``Q n``) stays
-    outward.
-
-    Parameters
-    ----------
-    records : ndarray, shape (n, 4, 3)
-        Per facet the normal then three vertices, any float dtype.
-    matrix : ndarray, shape (4, 4), float64
-
-    Returns
-    -------
-    ndarray, shape (n, 4, 3), float64
-    """
-    matrix = np.asarray(matrix, dtype=np.float64)
-    flat = np.asarray(records, dtype=np.float64).reshape(-1, 3)
-    # one contiguous (4n, 3) product is much faster than a batched one. einsum,
-    # not BLAS: its loop gives the same bits on every CPU (BLAS kernels differ in
-    # FMA use) and never stalls on busy cores (multithreaded dgemm with k = 3 did)
-    out = np.einsum("ij,kj->ik", flat, matrix[:3, :3], order="C")
-    out.reshape(-1, 12)[:, 3:] += np.tile(matrix[:3, 3], 3)  # 2x faster than adding to out[:, 1:, :]
-    out = out.reshape(-1, 4, 3)
-    scale = linear_scale(matrix)
-    if scale != 1.0:
-        out[:, 0, :] /= scale
-    if is_mirror(matrix):
-        reverse_winding(out)
-    return out
-
-
-def reverse_winding(records):
-    """Swap vertices 2 and 3 of every facet in place (``records``: shape (n, 4, 3), normal first)."""
-    second = records[:, 2, :].copy()
-    records[:, 2, :] = records[:, 3, :]
-    records[:, 3, :] = second
-
-
-def _rotate_records(named, floats, matrix):
-    """Rotate binary STL records in place, as :func:`transform_facets` then a float32 cast would.
-
-    Parameters
-    ----------
-    named : object with ``name``
-        Names the file in messages.
-    floats : ndarray, shape (m, 12), ``<f4``
-        Writeable view of the records' normal and three vertices.
-    matrix : ndarray, shape (4, 4), float64
-
-    Raises
-    ------
-    InputError
-        Non-finite rotated vertices (before anything of ``floats`` changes).
-
-    Notes
-    -----
-    For exact right-angle turns (:func:`rotcli.core.matrix.signed_permutation`) the float64
-    products are exact, so a float32 permutation gives the same values. Two
-    things differ: a zero result, which the float64 sum always gives as
-    ``+0`` (adding ``+0.0`` to the permutation's possible ``-0`` makes it so
-    and changes nothing else), and non-finite inputs (``inf · 0`` is NaN):
-    rows holding those are recomputed the general way.
-    """
-    records = floats.reshape(-1, 4, 3)
-    matrix = np.asarray(matrix, dtype=np.float64)
-    turn = None if matrix[:3, 3].any() else signed_permutation(matrix[:3, :3])
-    if turn is None:
-        rotated = transform_facets(records, matrix)
-        _require_finite_vertices(named, rotated)
-        floats[...] = rotated.reshape(-1, 12)
-        return
-    columns, signs = turn
-    out = floats[:, (np.arange(0, 12, 3)[:, None] + columns).ravel()]
-    out *= np.tile(signs, 4)
-    out += np.float32(0.0)
-    finite = np.isfinite(out)
-    if not finite.all():
-        out3 = out.reshape(-1, 4, 3)
-        # a row is finite exactly when its input row is (a permutation), as for the rotated float64 values
-        _require_finite_vertices(named, out3)
-        special = ~finite.reshape(-1, 4, 3).all(axis=2)
-        redo = np.einsum("ij,kj->ik", records[special].astype(np.float64), matrix[:3, :3])
-        vertex = np.broadcast_to(np.arange(4) > 0, special.shape)[special]
-        redo[vertex] += matrix[:3, 3]
-        out3[special] = redo
-    if is_mirror(matrix):  # mirror:x and the like are signed permutations too
-        reverse_winding(out.reshape(-1, 4, 3))
-    floats[...] = out
-
-
-def _require_finite_vertices(source, records):
-    """Refuse NaN/infinite vertices (NaN normals, which some exporters write for degenerate facets, pass)."""
-    if not np.isfinite(records[:, 1:, :]).all():
-        raise InputError(f"{source.name}: vertex coordinates are not all finite (NaN or infinity)")
-
-
 def read_facets(source):
     """The facets of an STL, for the trimesh path (cross-format runs).
 
@@ -231,7 +106,7 @@ def read_facets(source):
     """
     kind, value = _kind(source)
     if kind == "binary":
-        records = _records(source.data, value)
+        records = record_floats(source.data, value)
         raw = np.frombuffer(source.data, dtype=np.uint8, count=RECORD_BYTES * value, offset=HEADER_BYTES + 4)
         attributes = raw.reshape(value, RECORD_BYTES)[:, 48:].copy().view("<u2").ravel()
         return records[:, 3:].astype(np.float64).reshape(-1, 3, 3), attributes, 1
@@ -253,7 +128,7 @@ def world_positions(source):
     """
     kind, value = _kind(source)
     if kind == "binary":
-        return _records(source.data, value)[:, 3:].astype(np.float64).reshape(-1, 3)
+        return record_floats(source.data, value)[:, 3:].astype(np.float64).reshape(-1, 3)
     return _ascii(source, value).values.reshape(-1, 4, 3)[:, 1:, :].reshape(-1, 3)
 
 
@@ -294,13 +169,13 @@ def rotate(source, matrix, *, mode, output_name):
     kind, value = _kind(source)
     identity = np.array_equal(matrix, np.eye(4))
     if kind == "binary" and identity:
-        _require_finite_vertices(source, _records(source.data, value).reshape(-1, 4, 3))
+        require_finite_vertices(source, record_floats(source.data, value).reshape(-1, 4, 3))
         data, facets = source.data, value
     elif kind == "binary":
         out = bytearray(source.data)
-        records = _records(out, value)
+        records = record_floats(out, value)
         for first in range(0, value, STREAM_RECORDS):
-            _rotate_records(source, records[first:first + STREAM_RECORDS], matrix)
+            rotate_records(source, records[first:first + STREAM_RECORDS], matrix)
         data, facets = bytes(out), value
     else:
         ascii_file = _ascii(source, value)
@@ -321,8 +196,8 @@ def open_stream(path):
     """A file on disk that can be rotated piece by piece, or ``None``.
 
     Binary STL: only the size and the 84-byte header are read. ASCII STL: the
-    first and last 64 KiB (:func:`rotcli.formats.stl_ascii.open_stream`), which must show a
-    regular layout. ``None`` means the file must go the in-memory way
+    first and last 64 KiB (:func:`rotcli.formats.stl_ascii.detect_stream`),
+    which must show a regular layout. ``None`` means the file must go the in-memory way
     (:func:`rotate`), which also reports why a file is not an STL: a size that
     does not match the facet count, a malformed ASCII STL, or a file that
     cannot be opened.
@@ -333,7 +208,7 @@ def open_stream(path):
 
     Returns
     -------
-    BinaryStream or rotcli.formats.stl_ascii.AsciiStream or None
+    BinaryStream or AsciiStream or None
     """
     try:
         with open(path, "rb") as handle:
@@ -345,7 +220,8 @@ def open_stream(path):
                     return BinaryStream(path, count, size)
             from rotcli.formats import stl_ascii
 
-            return stl_ascii.open_stream(path, handle, head, size)
+            found = stl_ascii.detect_stream(handle, head, size)
+            return AsciiStream(path, *found) if found is not None else None
     except OSError:
         return None
 
@@ -436,9 +312,9 @@ class BinaryStream:
             for records, raw in self._chunks(handle):
                 floats = records[:, :48].view("<f4")
                 if identity:
-                    _require_finite_vertices(self, floats.reshape(-1, 4, 3))
+                    require_finite_vertices(self, floats.reshape(-1, 4, 3))
                 else:
-                    _rotate_records(self, floats, matrix)
+                    rotate_records(self, floats, matrix)
                 if out is not None:
                     out.write(raw)
             tail = handle.read(RECORD_BYTES)
@@ -446,3 +322,72 @@ class BinaryStream:
                 raise InputError(f"{self.name}: the file changed size while it was read")
             if out is not None:
                 out.write(tail)
+
+
+class AsciiStream:
+    """A regular ASCII STL file (:func:`rotcli.formats.stl_ascii.detect_stream`) rotated piece by piece.
+
+    Produces the same bytes and errors as :func:`rotate` on the whole file: a
+    piece that is not regular (or a file that changed since
+    :func:`open_stream`) makes it start over on the in-memory path.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+    name : str
+    counts : dict
+        ``vertices`` (3 per facet) and ``faces``, known after a pass
+        (:meth:`write_rotated` or :meth:`extreme_positions`).
+    """
+
+    def __init__(self, path, layout, start, length):
+        from pathlib import Path
+
+        self.path = Path(path)
+        self.name = str(self.path)
+        self._layout, self._start, self._length = layout, start, length
+        self.counts = {}
+
+    def _open(self):
+        handle = open(self.path, "rb")
+        handle.seek(self._start + len(self._layout.head))
+        return handle
+
+    def _source(self):
+        from rotcli.formats import read_source
+
+        return read_source(self.path, "stl")
+
+    def extreme_positions(self):
+        """Per-axis minima and maxima of the vertices of each piece, shape (2 * pieces, 3), float64."""
+        from rotcli.formats import stl_ascii
+
+        try:
+            with self._open() as handle:
+                return self._layout.extremes(handle, self._length)
+        except stl_ascii.Irregular:
+            return world_positions(self._source())
+
+    def write_rotated(self, out, matrix):
+        """Rotate the file into ``out`` (a binary file object, or ``None`` to only check).
+
+        Raises
+        ------
+        InputError
+            As :func:`rotate`. Bytes already written to ``out`` are then
+            garbage; the caller discards them (atomic writes).
+        """
+        from rotcli.formats import stl_ascii
+
+        try:
+            with self._open() as handle:
+                self._layout.stream(handle, self._length, out, matrix)
+            facets = self._layout.facets
+        except stl_ascii.Irregular:
+            rotated = rotate(self._source(), matrix, mode="bake", output_name="")
+            if out is not None:
+                out.seek(0)
+                out.truncate()
+                out.write(rotated.data)
+            facets = rotated.counts["faces"]
+        self.counts = {"vertices": 3 * facets, "faces": facets}

@@ -5,11 +5,13 @@ numbers change, everything else stays byte-identical, and a malformed file is
 an :class:`~rotcli.errors.InputError` naming the line. :func:`parse` reads a
 whole file: :class:`_RegularAscii` when its text between numbers repeats facet
 after facet (most exporters' output; no per-line work), else the line-by-line
-:class:`_Ascii`, which also words the error messages. :func:`open_stream` /
-:class:`AsciiStream` rotate a regular file on disk piece by piece.
+:class:`_Ascii`, which also words the error messages. :func:`detect_stream`
+finds the layout of a regular file on disk, which
+:class:`rotcli.formats.stl.AsciiStream` rotates piece by piece.
 
 :mod:`rotcli.formats.stl` imports this module only for ASCII files, so the
-binary path never compiles these regular expressions.
+binary path never compiles these regular expressions; the pieces both
+share (facet transform, header constants) are in :mod:`rotcli.formats.stl_records`.
 """
 
 import io
@@ -19,7 +21,7 @@ import numpy as np
 
 from rotcli.core.bounds import column_bounds
 from rotcli.errors import InputError
-from rotcli.formats import stl
+from rotcli.formats.stl_records import BOM, HEADER_BYTES, binary_mismatch, transform_facets
 from rotcli.formats.textnum import NUMBER, format_grid, format_numbers, parse_joined, parse_numbers
 
 _NUMBER_LINE = re.compile(
@@ -66,7 +68,7 @@ class _Ascii:
 
     def rewrite(self, matrix):
         """The file with every normal and vertex rotated (bytes)."""
-        out = stl.transform_facets(self.values.reshape(-1, 4, 3), matrix).reshape(-1, 3)
+        out = transform_facets(self.values.reshape(-1, 4, 3), matrix).reshape(-1, 3)
         parts = list(self.parts)
         for column, k in enumerate((2, 4, 6)):
             parts[k::_STRIDE] = format_numbers(out[:, column])
@@ -96,7 +98,7 @@ def parse(source, start):
     return _RegularAscii.parse(source, start) or _Ascii(source, start)
 
 
-class _Irregular(Exception):
+class Irregular(Exception):
     """A piece of an ASCII STL that does not follow the layout of its first facets."""
 
 
@@ -114,7 +116,7 @@ class _RegularAscii:
     (:func:`rotcli.formats.textnum.parse_joined`). The checks of :class:`_Ascii`
     hold for the whole file because they hold for the same layout with 2 and
     with 3 facets (every count they make grows linearly with the facets). A
-    file or piece that is not regular raises :class:`_Irregular` inside, and
+    file or piece that is not regular raises :class:`Irregular` inside, and
     the caller takes the general path (and its error messages).
 
     Attributes
@@ -207,7 +209,7 @@ class _RegularAscii:
         try:
             for body in self.pieces(handle, length):
                 pieces.append(self._parse(body))
-        except _Irregular:
+        except Irregular:
             return None
         self.values = np.concatenate(pieces)
         self._piece_facets = [len(p) // 4 for p in pieces]
@@ -226,7 +228,7 @@ class _RegularAscii:
 
         Raises
         ------
-        _Irregular
+        Irregular
             The file is shorter than ``length``, does not end in the tail, or
             runs :data:`PIECE` × 4 bytes without an S3.
         """
@@ -236,7 +238,7 @@ class _RegularAscii:
         while remaining > 0:
             block = handle.read(min(self.PIECE, remaining))
             if not block:
-                raise _Irregular
+                raise Irregular
             remaining -= len(block)
             text = carry + block if carry else block
             if not remaining:
@@ -245,34 +247,34 @@ class _RegularAscii:
             cut = text.rfind(s3)
             if cut < 0:
                 if len(text) > 4 * self.PIECE:
-                    raise _Irregular
+                    raise Irregular
                 carry = text
                 continue
             yield text[:cut]
             carry = text[cut + len(s3):]
         if remaining < 0 or handle.read(len(self.tail) + 1) != self.tail:
-            raise _Irregular
+            raise Irregular
         yield carry
 
     def _parse(self, body):
-        """The numbers of one piece, shape (4 * facets, 3); raises :class:`_Irregular`."""
+        """The numbers of one piece, shape (4 * facets, 3); raises :class:`Irregular`."""
         if any(mark in body for mark in _MARKS):
-            raise _Irregular
+            raise Irregular
         for sep in sorted(self._marks, key=len, reverse=True):
             body = body.replace(sep, self._marks[sep])
         # what is left without the number characters: the spaces and marks, in facet order
         layout = body.translate(None, b"0123456789.+-eE")
         facets = (len(layout) + 1) // 12
         if facets < 1 or layout != (self._pattern * facets)[:-1]:
-            raise _Irregular
+            raise Irregular
         values = parse_joined(body.translate(_TO_COMMAS))
         if values is None or values.size != 12 * facets or not np.isfinite(values).all():
-            raise _Irregular
+            raise Irregular
         return values.reshape(-1, 3)
 
     def _text(self, values, matrix):
         """The text of one piece with its numbers rotated (``values`` as :meth:`_parse` returns them)."""
-        out = stl.transform_facets(values.reshape(-1, 4, 3), matrix).reshape(-1, 12)
+        out = transform_facets(values.reshape(-1, 4, 3), matrix).reshape(-1, 12)
         body = format_grid(out, self._after)
         s1, s2, s2b, s3 = self.seps
         for mark, sep in ((b"\x01", s1), (b"\x02", s2), (b"\x03", s2b), (b"\x04", s3)):
@@ -301,7 +303,7 @@ class _RegularAscii:
 
         Raises
         ------
-        _Irregular
+        Irregular
             Bytes already written to ``out`` are then garbage.
         """
         identity = np.array_equal(matrix, np.eye(4))
@@ -339,9 +341,9 @@ _TO_COMMAS = bytes.maketrans(b" \x01\x02\x03\x04", b",,,,,")
 def _ascii_problem(name, text, data):
     """The one-line message for the first problem of a malformed ASCII STL."""
     problem = _first_ascii_problem(name, text)
-    if len(data) >= stl.HEADER_BYTES + 4 and b"\x00" in data[:4096]:
+    if len(data) >= HEADER_BYTES + 4 and b"\x00" in data[:4096]:
         # binary-looking data: the size mismatch is the likelier cause
-        return f"{name}: {stl.binary_mismatch(data)} and not ASCII STL ({problem[len(name) + 2:]})"
+        return f"{name}: {binary_mismatch(data)} and not ASCII STL ({problem[len(name) + 2:]})"
     return problem
 
 
@@ -395,12 +397,11 @@ def _first_ascii_problem(name, text):
     return f"{name}: malformed ASCII STL"  # not reached: the fast checks and this walk agree
 
 
-def open_stream(path, handle, head, size):
-    """An :class:`AsciiStream` for a file whose first and last bytes show a regular layout, else ``None``.
+def detect_stream(handle, head, size):
+    """The regular layout of an ASCII STL on disk from its first and last bytes, else ``None``.
 
     Parameters
     ----------
-    path : str or os.PathLike
     handle : binary file object
         The open file, just after ``head``.
     head : bytes
@@ -408,13 +409,19 @@ def open_stream(path, handle, head, size):
     size : int
         The file's size.
 
+    Returns
+    -------
+    (_RegularAscii, int, int) or None
+        The layout, where the text starts (after a byte-order mark) and its
+        length, for :class:`rotcli.formats.stl.AsciiStream`.
+
     Raises
     ------
     OSError
         When the file cannot be read.
     """
-    head += handle.read(_RegularAscii.PROBE + len(stl.BOM) - len(head))
-    start = len(stl.BOM) if head.startswith(stl.BOM) else 0
+    head += handle.read(_RegularAscii.PROBE + len(BOM) - len(head))
+    start = len(BOM) if head.startswith(BOM) else 0
     if head[start:].lstrip()[:5].lower() != b"solid":
         return None
     length = size - start
@@ -422,69 +429,4 @@ def open_stream(path, handle, head, size):
     handle.seek(start + last_from)
     last = handle.read()
     layout = _RegularAscii.detect(head[:start], head[start:start + _RegularAscii.PROBE], last, last_from)
-    return AsciiStream(path, layout, start, length) if layout is not None else None
-
-
-class AsciiStream:
-    """A regular ASCII STL file (see :class:`_RegularAscii`) rotated piece by piece.
-
-    Produces the same bytes and errors as :func:`rotate` on the whole file: a
-    piece that is not regular (or a file that changed since
-    :func:`open_stream`) makes it start over on the in-memory path.
-
-    Attributes
-    ----------
-    path : pathlib.Path
-    name : str
-    counts : dict
-        ``vertices`` (3 per facet) and ``faces``, known after a pass
-        (:meth:`write_rotated` or :meth:`extreme_positions`).
-    """
-
-    def __init__(self, path, layout, start, length):
-        from pathlib import Path
-
-        self.path = Path(path)
-        self.name = str(self.path)
-        self._layout, self._start, self._length = layout, start, length
-        self.counts = {}
-
-    def _open(self):
-        handle = open(self.path, "rb")
-        handle.seek(self._start + len(self._layout.head))
-        return handle
-
-    def _source(self):
-        from rotcli.formats import read_source
-
-        return read_source(self.path, "stl")
-
-    def extreme_positions(self):
-        """Per-axis minima and maxima of the vertices of each piece, shape (2 * pieces, 3), float64."""
-        try:
-            with self._open() as handle:
-                return self._layout.extremes(handle, self._length)
-        except _Irregular:
-            return stl.world_positions(self._source())
-
-    def write_rotated(self, out, matrix):
-        """Rotate the file into ``out`` (a binary file object, or ``None`` to only check).
-
-        Raises
-        ------
-        InputError
-            As :func:`rotate`. Bytes already written to ``out`` are then
-            garbage; the caller discards them (atomic writes).
-        """
-        try:
-            with self._open() as handle:
-                self._layout.stream(handle, self._length, out, matrix)
-            facets = self._layout.facets
-        except _Irregular:
-            rotated = stl.rotate(self._source(), matrix, mode="bake", output_name="")
-            if out is not None:
-                out.seek(0)
-                out.truncate()
-                out.write(rotated.data)
-            facets = rotated.counts["faces"]
-        self.counts = {"vertices": 3 * facets, "faces": facets}
+    return (layout, start, length) if layout is not None else None
