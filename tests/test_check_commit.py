@@ -58,12 +58,14 @@ if _damage == "obj":
         def __getattr__(self, name):
             return getattr(self.out, name)
 
-    _write = _obj.ObjStream.write_rotated
+    import rotcli.formats.obj_stream as _obj_stream
+
+    _write = _obj_stream.ObjStream.write_rotated
 
     def write_rotated(self, out, matrix):
         return _write(self, _MoveFirstVertex(out) if out is not None else None, matrix)
 
-    _obj.ObjStream.write_rotated = write_rotated
+    _obj_stream.ObjStream.write_rotated = write_rotated
 elif _damage == "stl-stream":
     import rotcli.formats.stl as _stl
 

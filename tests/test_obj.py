@@ -10,7 +10,7 @@ import pytest
 from conftest import corpus_files, corpus_path
 from matrices import X90, about_pivot, random_rotation
 from rotcli.errors import InputError, RotcliWarning, UsageError
-from rotcli.formats import Source, obj, read_source, textnum
+from rotcli.formats import Source, obj, obj_layout, read_source, textnum
 
 MATRICES = {
     "x90": X90,
@@ -192,7 +192,7 @@ def test_fast_path_equals_general_path(rel, monkeypatch):
     source = read_source(corpus_path(rel))
     m = MATRICES["pivot"]
     fast = rotate_quietly(source, m).data
-    monkeypatch.setattr(obj, "_simple_values", lambda block, count: None)
+    monkeypatch.setattr(obj_layout, "_simple_values", lambda block, count: None)
     assert rotate_quietly(source, m).data == fast
 
 

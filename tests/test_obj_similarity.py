@@ -12,7 +12,7 @@ import pytest
 import trimesh
 
 from conftest import SAMPLES, run
-from rotcli.formats.obj import reversed_faces
+from rotcli.formats.obj_layout import reversed_faces
 
 
 @pytest.mark.parametrize("line, turned", [

@@ -10,7 +10,7 @@ import pytest
 
 from conftest import assert_one_error_line, corpus_files, corpus_path, run
 from rotcli.errors import InputError
-from rotcli.formats import obj
+from rotcli.formats import obj, obj_stream
 
 SPECS = {
     "x90": ["-r", "x:90"],
@@ -81,7 +81,7 @@ def _in_memory(data, args):
 @pytest.fixture
 def small_pieces(monkeypatch):
     """Pieces of 512 bytes, so a test file spans dozens (and long lines cross several)."""
-    monkeypatch.setattr(obj.ObjStream, "PIECE", 512)
+    monkeypatch.setattr(obj_stream.ObjStream, "PIECE", 512)
 
 
 @pytest.fixture
@@ -129,7 +129,7 @@ def test_standard_input_streams_into_a_file(tmp_path, monkeypatch, pivot, encodi
     import rotcli.formats
     import rotcli.ops.transform.apply as apply_module
 
-    monkeypatch.setattr(obj.ObjStream, "PIECE", 512)
+    monkeypatch.setattr(obj_stream.ObjStream, "PIECE", 512)
     monkeypatch.setattr(apply_module, "read_source", None)  # the in-memory reader is not called
     monkeypatch.setattr(rotcli.formats, "read_source", None)
     out = tmp_path / "out.obj"
@@ -274,7 +274,7 @@ def test_file_that_grows_during_the_pass_is_an_input_error(tmp_path, small_piece
 
 @pytest.mark.filterwarnings("ignore:.*mtllib 'missing.mtl' not found")
 def test_peak_memory_is_bounded_by_the_piece(tmp_path, monkeypatch):
-    monkeypatch.setattr(obj.ObjStream, "PIECE", 1 << 16)
+    monkeypatch.setattr(obj_stream.ObjStream, "PIECE", 1 << 16)
     src = tmp_path / "in.obj"
     src.write_bytes(_obj_text(vertices=40000, irregular=True).encode())
     assert src.stat().st_size > 3_000_000

@@ -5,7 +5,7 @@ import pytest
 
 from conftest import corpus_files, corpus_path
 from rotcli.errors import InputError
-from rotcli.formats import Source, obj, read_source, stl, stl_ascii, textnum
+from rotcli.formats import Source, obj, obj_layout, read_source, stl, stl_ascii, textnum
 
 MATRIX = np.array([[0.36, 0.48, -0.8, 1.5], [-0.8, 0.6, 0.0, -2.0], [0.48, 0.64, 0.6, 0.25], [0, 0, 0, 1]])
 
@@ -115,11 +115,11 @@ def _obj_text(rows=50, seed=0, eol=b"\n", interleave=False):
 def test_obj_block_path_equals_line_path(variant, monkeypatch):
     data = _obj_text(**variant)
     source = Source(data, None, "obj")
-    fast = obj._Layout(source)
+    fast = obj_layout.Layout(source)
     assert fast.runs is not None
     out = fast.rewrite(MATRIX)
-    monkeypatch.setattr(obj._Layout, "MAX_RUNS", -1)
-    slow = obj._Layout(source)
+    monkeypatch.setattr(obj_layout.Layout, "MAX_RUNS", -1)
+    slow = obj_layout.Layout(source)
     assert slow.runs is None
     assert slow.values.tobytes() == fast.values.tobytes()
     assert slow.rewrite(MATRIX) == out
@@ -139,6 +139,6 @@ def test_obj_unusual_lines_keep_the_general_behaviour(line, monkeypatch):
             return str(error)
 
     fast = outcome()
-    monkeypatch.setattr(obj._Layout, "MAX_RUNS", -1)
-    monkeypatch.setattr(obj, "_json_values", lambda block, count: None)
+    monkeypatch.setattr(obj_layout.Layout, "MAX_RUNS", -1)
+    monkeypatch.setattr(obj_layout, "_json_values", lambda block, count: None)
     assert outcome() == fast

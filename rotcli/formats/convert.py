@@ -370,12 +370,12 @@ def _present(scene, source):
 
 def _obj_companions(source):
     """The ``.mtl`` files and textures an OBJ names that exist (relative paths)."""
-    from rotcli.formats import obj
+    from rotcli.formats.obj_materials import companions
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RotcliWarning)  # trimesh reports missing files itself
         mtllibs = [(0, m[1]) for m in re.finditer(rb"(?m)^[ \t]*mtllib[ \t]+(.+?)[ \t\r]*$", source.data)]
-        return obj.companions(source, mtllibs)
+        return companions(source, mtllibs)
 
 
 def _has_textures(source, materials):
