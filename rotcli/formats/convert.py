@@ -147,11 +147,11 @@ def validate(source):
     if not source.data.strip():
         raise InputError(f"{source.name}: empty file")
     if source.format in ("gltf", "glb"):
-        from rotcli.formats import gltf_document
+        from rotcli.formats import gltf_accessors, gltf_document
 
         document = gltf_document.load(source)
         if compression(document.json) is None:
-            gltf_document.check_data(document)
+            gltf_accessors.check_data(document)
     elif source.format == "obj":
         from rotcli.formats import obj
 

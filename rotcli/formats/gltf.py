@@ -33,7 +33,9 @@ from rotcli.core.quaternion import matrix_from_quaternion
 from rotcli.formats import RotatedFile
 from rotcli.formats import gltf_container as gc
 from rotcli.formats import gltf_document as gd
+from rotcli.formats.gltf_accessors import check_type, read_accessor, undecodable
 from rotcli.formats.gltf_bake import bake, product
+from rotcli.formats.gltf_write import build_glb, data_uri, dump_json, json_number
 
 NAMES = ("gltf", "glb")
 NODE_NAME = "rotcli"
@@ -157,11 +159,11 @@ def world_positions(source):
             if "POSITION" not in (prim.get("attributes") or {}):
                 continue
             where = f"meshes[{node['mesh']}].primitives[{p}]"
-            reason = gd.undecodable(doc, prim, "POSITION", where)
+            reason = undecodable(doc, prim, "POSITION", where)
             if reason:
                 raise doc.error("", f"{reason}; rotcli cannot decode it")
-            gd.check_type(doc, prim["attributes"]["POSITION"], "VEC3", f"{where}.attributes.POSITION")
-            pos = gd.read_accessor(doc, prim["attributes"]["POSITION"])
+            check_type(doc, prim["attributes"]["POSITION"], "VEC3", f"{where}.attributes.POSITION")
+            pos = read_accessor(doc, prim["attributes"]["POSITION"])
             world = graph.world[n]
             out.append(product(pos, world[:3, :3]) + world[:3, 3])
     return np.concatenate(out) if out else np.zeros((0, 3))
@@ -171,7 +173,7 @@ def world_positions(source):
 
 def _matrix_json(matrix):
     """The 16 column-major numbers of a glTF ``node.matrix`` (integral values as ints)."""
-    return [gd.json_number(v) for v in np.asarray(matrix, dtype=np.float64).T.reshape(16)]
+    return [json_number(v) for v in np.asarray(matrix, dtype=np.float64).T.reshape(16)]
 
 
 def _wrap(doc, graph, matrix):
@@ -238,8 +240,8 @@ def _finish(doc, changed, output_name, output_format, counts):
         contents = [changed[b] if b in changed else [doc.buffer(b)] if doc.buffer_size(b) is not None else None
                     for b in range(len(buffers))]
         bin_chunk = gc.embed(doc, contents)
-        json_bytes = gd.dump_json(doc.json, "glb")
-        return RotatedFile(data=gd.build_glb(json_bytes, bin_chunk), counts=counts)
+        json_bytes = dump_json(doc.json, "glb")
+        return RotatedFile(data=build_glb(json_bytes, bin_chunk), counts=counts)
     if not glb_out and doc.container == "glb":
         views = doc.items("bufferViews")
 
@@ -260,7 +262,7 @@ def _finish(doc, changed, output_name, output_format, counts):
                 continue
             data = b"".join(changed[b])
             if to_stdout or not (b in doc.external or embedded_bin):
-                buf["uri"] = gd.data_uri(data)
+                buf["uri"] = data_uri(data)
             else:
                 name = _companion_name(output_name, taken, "{stem}.bin", "{stem}_%d.bin" % b)
                 files[name] = data
@@ -270,9 +272,9 @@ def _finish(doc, changed, output_name, output_format, counts):
             copies[rel] = path
     for rel, path in doc.image_files.values():
         copies[rel] = path
-    json_bytes = gd.dump_json(doc.json, "glb" if glb_out else "gltf")
+    json_bytes = dump_json(doc.json, "glb" if glb_out else "gltf")
     if glb_out:
-        data = gd.build_glb(json_bytes, bin_chunk, doc.extra_chunks)
+        data = build_glb(json_bytes, bin_chunk, doc.extra_chunks)
     else:
         data = json_bytes
     return RotatedFile(data=data, files=files, copies=copies, counts=counts)
@@ -374,8 +376,8 @@ class NodeStream:
                 self.doc.json["nodes"][n]["matrix"] = _matrix_json(matrix)
             if handle is None:
                 return
-            json_bytes = gd.dump_json(self.doc.json, "glb")
-            for piece in gd.build_glb(json_bytes, self.doc.bin_chunk, self.doc.extra_chunks):
+            json_bytes = dump_json(self.doc.json, "glb")
+            for piece in build_glb(json_bytes, self.doc.bin_chunk, self.doc.extra_chunks):
                 if isinstance(piece, gd.FileSpan):
                     if copy_range(handle, piece.file, piece.offset, piece.size) != piece.size:
                         raise gd.changed_while_read(self.doc.name)

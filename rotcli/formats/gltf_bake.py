@@ -26,8 +26,18 @@ import numpy as np
 from rotcli.core.bounds import column_bounds
 from rotcli.core.matrix import signed_permutation
 from rotcli.errors import RotcliWarning
-from rotcli.formats import gltf_document as gd
 from rotcli.formats.byte_spans import Span, shared_ids
+from rotcli.formats.gltf_accessors import (
+    COMPONENT_DTYPES,
+    FLOAT,
+    accessor_layout,
+    check_type,
+    read_accessor,
+    sparse_parts,
+    strided,
+    undecodable,
+)
+from rotcli.formats.gltf_write import json_number
 
 _BAKED = ("POSITION", "NORMAL", "TANGENT")
 _NODE_HINT = "use --mode node, which keeps the data untouched"
@@ -310,7 +320,7 @@ class _Baker:
         if req[0] == "INDICES":
             if len(values) % 3:
                 raise self.doc.error(f"accessors[{acc}]", f"{len(values)} triangle indices are not a multiple of 3")
-            return _reversed_triangles(values, gd.accessor_layout(self.doc, acc)["dtype"], out=out)
+            return _reversed_triangles(values, accessor_layout(self.doc, acc)["dtype"], out=out)
         try:
             return _apply(values, req[0], req[2], out=out)
         except NonFiniteValues as exc:
@@ -339,8 +349,8 @@ class _Baker:
     def _materialize(self, acc, req, new):
         """Write the transformed dense values of ``acc`` into a new bufferView."""
         doc = self.doc
-        values = self.rotated(acc, gd.read_accessor(doc, acc), req)
-        layout = gd.accessor_layout(doc, acc)
+        values = self.rotated(acc, read_accessor(doc, acc), req)
+        layout = accessor_layout(doc, acc)
         hint = layout["buffer"]
         if hint is None and "sparse" in doc.items("accessors")[acc]:
             hint = doc.items("bufferViews")[doc.items("accessors")[acc]["sparse"]["values"]["bufferView"]]["buffer"]
@@ -368,21 +378,21 @@ class _Baker:
             raise self.doc.error("", f"a {kind.removeprefix('d:')} accessor holds non-finite values (NaN/inf)")
         for key, bound in (("min", lo), ("max", hi)):
             if key in entry:
-                entry[key] = [gd.json_number(v) for v in bound]
+                entry[key] = [json_number(v) for v in bound]
 
     # -- in-place rewriting
     def _footprints(self, acc):
         """Layouts of the byte regions an accessor's values occupy: (base, sparse values, sparse indices)."""
         doc = self.doc
-        layout = gd.accessor_layout(doc, acc)
+        layout = accessor_layout(doc, acc)
         values = [layout] if layout["buffer"] is not None else []
-        parts = gd.sparse_parts(doc, acc)
+        parts = sparse_parts(doc, acc)
         others = []
         if parts is not None:
             values.append(parts[1])
             ind = doc.items("accessors")[acc]["sparse"]["indices"]
             iv = doc.items("bufferViews")[ind["bufferView"]]
-            n = parts[0].size * gd.COMPONENT_DTYPES[ind["componentType"]].itemsize
+            n = parts[0].size * COMPONENT_DTYPES[ind["componentType"]].itemsize
             start = iv.get("byteOffset", 0) + ind.get("byteOffset", 0)
             others.append({"buffer": iv["buffer"], "start": start, "stride": n, "elem": n, "count": 1})
         return values, others
@@ -450,12 +460,12 @@ class _Baker:
             footprints = self._footprints(accs[0])[0]
             values = None
             if not footprints or "sparse" in doc.items("accessors")[accs[0]]:
-                values = self.rotated(accs[0], gd.read_accessor(doc, accs[0]), req)
+                values = self.rotated(accs[0], read_accessor(doc, accs[0]), req)
             for f in footprints:
                 span = f["stride"] * (f["count"] - 1) + f["elem"] if f["count"] else 0
                 region, offset = self._edited(f["buffer"]).region(f["start"], f["start"] + span)
-                written = self.rotated(accs[0], gd.strided(doc.buffer(f["buffer"]), f), req,
-                                       out=gd.strided(region, {**f, "start": offset}))
+                written = self.rotated(accs[0], strided(doc.buffer(f["buffer"]), f), req,
+                                       out=strided(region, {**f, "start": offset}))
                 values = written if values is None else values
             for a in accs:
                 self._minmax(doc.items("accessors")[a], req[0], values)
@@ -544,12 +554,12 @@ def bake(doc, graph, matrix):
 def generated_indices(baker, prim, where):
     """A new index accessor listing a non-indexed triangle list's vertices as ``(0, 2, 1), (3, 5, 4), …``."""
     doc = baker.doc
-    position = gd.accessor_layout(doc, prim["attributes"]["POSITION"])
+    position = accessor_layout(doc, prim["attributes"]["POSITION"])
     count = position["count"]
     if count % 3:
         raise doc.error(where, f"a triangle list of {count} vertices is not a multiple of 3")
     ctype = 5123 if count <= 65535 else 5125  # UNSIGNED_SHORT, UNSIGNED_INT
-    order = _reversed_triangles(np.arange(count), gd.COMPONENT_DTYPES[ctype])
+    order = _reversed_triangles(np.arange(count), COMPONENT_DTYPES[ctype])
     view = baker._append(position["buffer"], order.tobytes())
     doc.items("bufferViews")[view]["target"] = 34963
     doc.json["accessors"].append({"bufferView": view, "componentType": ctype, "count": count, "type": "SCALAR"})
@@ -582,7 +592,7 @@ def _keep_claims(doc, baker, groups, identity_key, mirrored):
 
 
 def _check_attribute(doc, prim, sem, where):
-    reason = gd.undecodable(doc, prim, sem, where)
+    reason = undecodable(doc, prim, sem, where)
     if reason:
         raise doc.error("", f"{reason}: baking needs the raw vertex data; {_NODE_HINT}")
     _check_target(doc, prim["attributes"][sem], f"{where}.attributes.{sem}")
@@ -590,8 +600,8 @@ def _check_attribute(doc, prim, sem, where):
 
 def _check_target(doc, acc, where):
     entry = doc.items("accessors")[acc]
-    gd.check_type(doc, acc, "VEC4" if where.endswith("attributes.TANGENT") else "VEC3", where)
-    if entry["componentType"] != gd.FLOAT:
+    check_type(doc, acc, "VEC4" if where.endswith("attributes.TANGENT") else "VEC3", where)
+    if entry["componentType"] != FLOAT:
         raise doc.error(where, f"accessors[{acc}] is quantised (componentType {entry['componentType']}, "
                         f"KHR_mesh_quantization): only FLOAT data can be baked; {_NODE_HINT}")
     for ref in (entry.get("bufferView"), (entry.get("sparse") or {}).get("values", {}).get("bufferView")):
