@@ -11,7 +11,9 @@ Interface of a native format module
     The format names it handles (``("stl",)``, ``("gltf", "glb")``).
 ``world_positions(source) -> ndarray, shape (n, 3), float64``
     World-space vertex positions of the file as it is (node transforms
-    applied for glTF), for pivots (``center``, ``centroid``) and checks.
+    applied for glTF), for pivots (``center``, ``centroid``) and checks;
+    ``source`` is a :class:`Source`. Each module's docstring says which
+    positions it gives (and any errors beyond ``InputError`` for malformed input).
 ``rotate(source, matrix, *, mode, output_name) -> RotatedFile``
     ``matrix`` is the 4x4 float64 rigid transform to apply (column vectors,
     ``p' = M @ p``); ``mode`` is ``"node"`` or ``"bake"`` (formats without a

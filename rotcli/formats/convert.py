@@ -303,16 +303,7 @@ def _flat_meshes(scene):
 
 
 def world_positions(source):
-    """World-space vertex positions of any input trimesh can load.
-
-    Parameters
-    ----------
-    source : rotcli.formats.Source
-
-    Returns
-    -------
-    ndarray, shape (n, 3), float64
-    """
+    """World positions (:mod:`rotcli.formats` interface) of any input trimesh can load, node transforms applied."""
     meshes = _flat_meshes(load_scene(source))
     if not meshes:
         return np.zeros((0, 3))

@@ -130,18 +130,11 @@ def _counts(doc):
 
 
 def world_positions(source):
-    """World-space vertex positions of every displayed mesh instance.
+    """World positions of a glTF/GLB (:mod:`rotcli.formats` interface): those of every displayed mesh instance.
 
-    Parameters
-    ----------
-    source : rotcli.formats.Source
-
-    Returns
-    -------
-    ndarray, shape (n, 3), float64
-        POSITION of each primitive of each mesh node reachable from the default
-        scene (else all scenes, else the parentless nodes), transformed by the
-        node's world matrix. Morph targets and skinning are not applied.
+    POSITION of each primitive of each mesh node reachable from the default
+    scene (else all scenes, else the parentless nodes), transformed by the
+    node's world matrix. Morph targets and skinning are not applied.
 
     Raises
     ------

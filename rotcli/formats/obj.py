@@ -52,16 +52,7 @@ NAMES = ("obj",)
 
 
 def world_positions(source):
-    """Vertex positions of an OBJ: the ``v`` xyz (divided by ``w`` on ``v x y z w`` lines).
-
-    Parameters
-    ----------
-    source : rotcli.formats.Source
-
-    Returns
-    -------
-    ndarray, shape (n, 3), float64
-    """
+    """World positions of an OBJ (:mod:`rotcli.formats` interface): each ``v`` xyz, divided by its ``w`` if any."""
     return Layout(source).positions()
 
 

@@ -116,16 +116,7 @@ def read_facets(source):
 
 
 def world_positions(source):
-    """Vertex positions of an STL, three per facet in file order.
-
-    Parameters
-    ----------
-    source : rotcli.formats.Source
-
-    Returns
-    -------
-    ndarray, shape (3 * facets, 3), float64
-    """
+    """World positions of an STL (:mod:`rotcli.formats` interface): three per facet (n = 3 · facets), in file order."""
     kind, value = _kind(source)
     if kind == "binary":
         return record_floats(source.data, value)[:, 3:].astype(np.float64).reshape(-1, 3)
