@@ -1,7 +1,8 @@
 """The batch runner (rotcli.ops.run.batch): input order whatever the executor, cancellation, captured errors.
 
-These are the contract other executors (render's batch, the Dask executor)
-rely on, tested with real worker processes.
+These are the contract other executors (the Dask executor) and both batches
+on the one process pool (apply's, render's) rely on, tested with real worker
+processes.
 """
 
 import multiprocessing
@@ -34,6 +35,26 @@ def _mark(task):
     return index
 
 
+_STARTS = []  # in a worker: how often the initializer ran there
+
+
+def _start_worker(tag):
+    _STARTS.append((tag, os.getpid()))
+
+
+def _pid_and_starts(task):
+    time.sleep(0.02)
+    return os.getpid(), list(_STARTS)
+
+
+def _late_failure(task):
+    """Task 3 fails at once; the tasks before it finish later (completion order is not input order)."""
+    if task == 3:
+        raise ZeroDivisionError("task 3")
+    time.sleep(0.4)
+    return task
+
+
 def _fails_on_odd(task):
     if task % 2:
         warnings.warn(f"task {task} is odd", RotcliWarning)
@@ -62,11 +83,37 @@ def test_many_small_tasks_travel_in_chunks_and_keep_their_order():
     assert results == [i * i for i in range(103)]
 
 
+def test_the_initializer_runs_once_in_each_worker_before_its_tasks():
+    import functools
+
+    executor = batch.ProcessExecutor(jobs=2, initializer=functools.partial(_start_worker, "gl"))
+    results = list(batch.run_batch(_pid_and_starts, range(40), executor=executor))
+    assert _STARTS == []  # not in this process
+    workers = {pid for pid, _ in results}
+    assert 1 <= len(workers) <= 2 and os.getpid() not in workers
+    for pid, starts in results:
+        assert starts == [("gl", pid)]  # once, in the process that ran the task, before it
+
+
+def test_an_exception_comes_in_input_order_after_the_results_before_it():
+    others = set(multiprocessing.active_children())
+    seen = []
+    with pytest.raises(ZeroDivisionError, match="task 3") as raised:
+        for result in batch.run_batch(_late_failure, range(8), executor=batch.ProcessExecutor(jobs=2)):
+            seen.append(result)
+    assert seen == [0, 1, 2]  # as a serial run gives them, although task 3 failed first
+    assert isinstance(raised.value.__cause__, batch.RemoteTraceback)
+    assert "_late_failure" in str(raised.value.__cause__)  # the worker's traceback, for --debug
+    assert set(multiprocessing.active_children()) - others == set()
+    with pytest.raises(ZeroDivisionError):
+        list(batch.run_batch(_late_failure, range(8)))  # serial: the same exception at the same place
+
+
 def test_executor_for_picks_serial_for_one_job_or_one_task():
     assert isinstance(batch.executor_for(1, 10), batch.SerialExecutor)
     assert isinstance(batch.executor_for(4, 1), batch.SerialExecutor)
-    pool = batch.executor_for(8, 3)
-    assert isinstance(pool, batch.ProcessExecutor) and pool.jobs == 3
+    pool = batch.executor_for(8, 3, initializer=print)
+    assert isinstance(pool, batch.ProcessExecutor) and pool.jobs == 3 and pool.initializer is print
 
 
 def test_closing_the_batch_cancels_pending_tasks_and_stops_the_workers(tmp_path):

@@ -242,6 +242,21 @@ def test_jobs_give_the_same_bytes_as_one_process(gl, tmp_path):
         assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
 
 
+def test_jobs_without_opengl_exit_4_with_the_one_hint_line(tmp_path):
+    """Each worker makes its renderer when it starts; when it cannot, the first picture says why (exit 4)."""
+    inputs = [_write_bracket(tmp_path / f"b{i}.stl", 10.0 * i) for i in range(4)]
+    env = dict(os.environ, PYOPENGL_PLATFORM="egl", __EGL_VENDOR_LIBRARY_FILENAMES="/nonexistent/vendor.json",
+               EGL_DEVICE_ID="99")
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "rotcli", "render", *map(str, inputs), *SIZE, "--out-dir", str(out),
+                           "--jobs", "2"], cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 4, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rotcli: error: cannot create an OpenGL context"), proc.stderr
+    assert "libegl1" in lines[0] and "Traceback" not in proc.stderr
+    assert not out.exists() or not any(out.iterdir())
+
+
 @pytest.mark.parametrize("signum, jobs", [(signal.SIGINT, "1"), (signal.SIGTERM, "1"), (signal.SIGQUIT, "1"),
                                           (signal.SIGINT, "2"), (signal.SIGTERM, "2"), (signal.SIGHUP, "2")])
 def test_a_stop_signal_ends_the_batch_promptly_without_partial_pictures(gl, tmp_path, signum, jobs):

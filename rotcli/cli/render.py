@@ -124,19 +124,16 @@ def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None)
     """Render every task, print one line per problem, write the reports; return the exit code."""
     from rotcli.cli import exit_code_for
     from rotcli.ops.golden import render_report
-    from rotcli.ops.golden.render_pool import Interrupted, run_tasks
+    from rotcli.ops.golden.render_batch import run_tasks
 
     records = []
-    try:
-        for file_records in run_tasks(tasks, settings, jobs, executor=executor):
-            for record in file_records:
-                if record["status"] == "error":
-                    record["exit_code"] = exit_code_for(_error_instance(record["error"]))
-                _print_record(record)
-                records.append(record)
-    except Interrupted as exc:
-        click.echo(f"rotcli: error: {exc}", err=True)
-        return 128 + exc.signum
+    # a termination signal raises rotcli.interrupt.Interrupted here; rotcli.cli.main reports it (exit 128 + N)
+    for file_records in run_tasks(tasks, settings, jobs, executor=executor):
+        for record in file_records:
+            if record["status"] == "error":
+                record["exit_code"] = exit_code_for(_error_instance(record["error"]))
+            _print_record(record)
+            records.append(record)
     code = render_report.batch_exit_code(records)
     if report_dir is not None or junit_path is not None:
         _write_reports(records, settings, code, report_dir, junit_path)

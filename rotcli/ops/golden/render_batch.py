@@ -4,10 +4,12 @@
 per input, holding one :class:`PictureTask` per picture it gives) run by
 :func:`render_file`, a top-level, picklable function that never raises for a
 bad input: it returns one record per picture (schema in
-:mod:`rotcli.ops.golden.render_report`). The same function runs in the CLI's
-process (one shared OpenGL renderer, :mod:`rotcli.ops.render.offscreen`) or in
-worker processes (:mod:`rotcli.ops.golden.render_pool`), so a picture's bytes never
-depend on how the batch was run.
+:mod:`rotcli.ops.golden.render_report`). :func:`run_tasks` runs it on the batch
+runner (:mod:`rotcli.ops.run.batch`, as ``apply`` does): in the CLI's process
+(one shared OpenGL renderer, :mod:`rotcli.ops.render.offscreen`), in worker
+processes (``--jobs``: each with its own renderer,
+:func:`rotcli.ops.render.offscreen.start_worker`) or on a Dask cluster, so a
+picture's bytes never depend on how the batch was run.
 
 Output names come from a template (``--name``, default ``{stem}.png``) with the
 fields of :data:`TEMPLATE_FIELDS`. With ``{view}`` in the template each view
@@ -183,6 +185,43 @@ def render_file(task, settings):
         record["seconds"] = round(seconds, 4)
         record["warnings"] = messages if i == 0 else []
     return records
+
+
+def run_tasks(tasks, settings, jobs=1, executor=None):
+    """Yield the records of every task (``list`` per task), in input order.
+
+    Parameters
+    ----------
+    tasks : list of FileTask
+    settings : RenderSettings
+    jobs : int
+        Worker processes (:func:`rotcli.ops.run.batch.executor_for`); 1 renders
+        in this process with its shared renderer.
+    executor : object, optional
+        An executor of :mod:`rotcli.ops.run.batch` (``--scheduler``: a Dask
+        cluster whose worker processes each hold their own OpenGL context);
+        ``jobs`` is then unused.
+
+    Raises
+    ------
+    rotcli.interrupt.Interrupted
+        A termination signal arrived (after the workers were stopped).
+    RenderEnvironmentError
+        No OpenGL context.
+    """
+    import functools
+
+    from rotcli.ops.render.offscreen import start_worker
+    from rotcli.ops.run.batch import executor_for, run_batch
+
+    if executor is None:
+        executor = executor_for(jobs, len(tasks), initializer=functools.partial(start_worker, *settings.size))
+    yield from run_batch(render_task, [(task, settings) for task in tasks], executor=executor)
+
+
+def render_task(arguments):
+    """:func:`render_file` of one ``(FileTask, RenderSettings)`` batch task (top-level, for worker processes)."""
+    return render_file(*arguments)
 
 
 def _load(path, settings):

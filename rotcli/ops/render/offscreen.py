@@ -100,6 +100,30 @@ def shared_renderer(width, height):
     return _RENDERER
 
 
+def start_worker(width=16, height=16):
+    """Make this process's one renderer: the initializer of a render batch's worker processes.
+
+    Each worker draws every picture it is given with its own renderer, made
+    here before its first task (so its EGL context costs the worker's start,
+    not its first picture) and resized as pictures need. When no context can
+    be made nothing is raised here: the first picture raises the
+    :class:`~rotcli.errors.RenderEnvironmentError` and its message (exit 4).
+    The workers are forked from a process that has drawn nothing yet (the CLI
+    plans the batch first): a child of a process that holds an EGL context
+    would hang in Mesa.
+
+    Parameters
+    ----------
+    width, height : int
+        The size to make it at (the batch's panel size).
+    """
+    try:
+        with GL_LOCK:
+            shared_renderer(width, height)
+    except RenderEnvironmentError:
+        pass
+
+
 def draw(renderer, scene):
     """One frame of ``scene``: ``ndarray (h, w, 3)`` uint8, row 0 at the top."""
     pyrender = import_pyrender()

@@ -1,4 +1,9 @@
-"""Run one function over many tasks: serially, in a local process pool, or elsewhere.
+"""Run one function over many tasks: serially, in the local process pool, or elsewhere.
+
+This is rotcli's one process pool: ``apply`` and ``render`` batches (``--jobs``)
+both run on :class:`ProcessExecutor`, the only place that starts worker
+processes, makes them stop cleanly on a termination signal and collects their
+results.
 
 The pieces, each small and replaceable:
 
@@ -7,32 +12,46 @@ The pieces, each small and replaceable:
   errors and warnings into an :class:`Outcome`, so one bad file never stops
   the others;
 - an **executor**: an object with ``run(fn, tasks)``, a generator yielding
-  ``(index, result)`` pairs *as tasks finish*, in any order. Closing the
-  generator (or an exception thrown into it, e.g.
+  ``(index, result)`` pairs *as tasks finish*, in any order; for a task that
+  raised it may yield ``(index, TaskError(exc))`` instead of raising at once.
+  Closing the generator (or an exception thrown into it, e.g.
   :class:`rotcli.interrupt.Interrupted`) must cancel pending work and stop
   running work before it returns. :class:`SerialExecutor` and
   :class:`ProcessExecutor` are the local ones; a Dask executor is
   ``client.map(fn, tasks, pure=False)`` + ``distributed.as_completed`` with
   ``client.cancel`` in its ``finally``;
 - :func:`run_batch`, which yields the results **in input order** whatever the
-  executor's order, so output (``--json`` lines, messages) is the same for
-  every executor.
+  executor's order, and raises a task's exception when its turn comes, so
+  output (``--json`` lines, messages, pictures drawn before a failure) is
+  the same for every executor.
 
 Interface contract (stable; other executors rely on it)::
 
     for result in run_batch(fn, tasks, executor=ProcessExecutor(jobs=4)):
         ...
 
-Cancellation and signals: a worker of :class:`ProcessExecutor` turns SIGTERM,
-SIGINT, SIGHUP and SIGQUIT into :class:`rotcli.interrupt.Interrupted` while a
-task runs (its atomic writes remove their temporaries) and then exits with
-128 + N; between tasks it exits at once. On cancellation the parent drops the
-pending tasks, sends SIGTERM to the workers and waits for them, so every
-destination is old or complete-new when :func:`run_batch` returns or raises.
+Workers: ``min(jobs, tasks)`` processes, forked on Linux (they start at once,
+without re-importing rotcli; spawned elsewhere). ``initializer`` (picklable:
+a top-level function, or a :func:`functools.partial` of one) runs once in
+each worker before its first task and sets up per-process state, such as a
+render batch's OpenGL renderer (:func:`rotcli.ops.render.offscreen.start_worker`:
+one per worker process, never threads). Many small tasks travel in chunks
+(about eight per worker), few go one by one.
+
+Cancellation and signals: the parent process turns a termination signal into
+:class:`rotcli.interrupt.Interrupted` (:func:`rotcli.interrupt.raising_on_signals`,
+which ``rotcli.cli.main`` holds for every command). A worker of
+:class:`ProcessExecutor` turns SIGTERM, SIGINT, SIGHUP and SIGQUIT into
+:class:`rotcli.interrupt.Interrupted` while a task runs (its atomic writes
+remove their temporaries) and then exits with 128 + N; between tasks it exits
+at once. On cancellation the parent drops the pending tasks, sends SIGTERM to
+the workers and waits for them, so every destination is old or complete-new
+when :func:`run_batch` returns or raises.
 """
 
 import os
 import sys
+import traceback
 import warnings
 from dataclasses import dataclass, field
 
@@ -79,6 +98,34 @@ def capture(fn, *args, **kwargs):
     return outcome
 
 
+class TaskError:
+    """A task's exception on its way to :func:`run_batch`, which raises it in the task's turn (picklable).
+
+    Parameters
+    ----------
+    error : BaseException
+    trace : str
+        The traceback as text where the task ran (another process), or ``""``.
+    """
+
+    def __init__(self, error, trace=""):
+        self.error = error
+        self.trace = trace
+
+    def reraise(self):
+        """Raise :attr:`error`, with the worker's traceback as its cause when there is one."""
+        if self.trace:
+            raise self.error from RemoteTraceback(self.trace)
+        raise self.error
+
+
+class RemoteTraceback(Exception):
+    """Where a task's exception was raised in a worker process (its ``__cause__``, shown with ``--debug``)."""
+
+    def __str__(self):
+        return f"\n\"\"\"\n{self.args[0]}\"\"\""
+
+
 def run_batch(fn, tasks, *, executor=None):
     """Yield ``fn(task)`` for every task, in input order.
 
@@ -97,6 +144,13 @@ def run_batch(fn, tasks, *, executor=None):
     object
         Each task's result, as soon as it and every task before it are done.
         Closing this generator early cancels the remaining tasks.
+
+    Raises
+    ------
+    Exception
+        What a task raised (a bug, or an error the task function lets through),
+        once the results of every task before it have been yielded; the
+        remaining tasks are then cancelled.
     """
     tasks = list(tasks)
     executor = executor if executor is not None else SerialExecutor()
@@ -107,7 +161,10 @@ def run_batch(fn, tasks, *, executor=None):
         for index, result in results:
             waiting[index] = result
             while next_index in waiting:
-                yield waiting.pop(next_index)
+                result = waiting.pop(next_index)
+                if isinstance(result, TaskError):
+                    result.reraise()
+                yield result
                 next_index += 1
     finally:
         results.close()
@@ -115,10 +172,20 @@ def run_batch(fn, tasks, *, executor=None):
         raise RuntimeError(f"the executor returned {next_index} of {len(tasks)} results")
 
 
-def executor_for(jobs, count):
-    """The local executor for ``--jobs``: serial for one job or one task, else a process pool."""
+def executor_for(jobs, count, *, initializer=None):
+    """The local executor for ``--jobs``: serial for one job or one task, else the process pool.
+
+    Parameters
+    ----------
+    jobs : int
+    count : int
+        How many tasks the batch has.
+    initializer : callable, optional
+        For the pool: run once in each worker (:class:`ProcessExecutor`). A
+        serial batch runs in this process, which needs no set-up of its own.
+    """
     if jobs > 1 and count > 1:
-        return ProcessExecutor(jobs=min(jobs, count))
+        return ProcessExecutor(jobs=min(jobs, count), initializer=initializer)
     return SerialExecutor()
 
 
@@ -137,10 +204,15 @@ class ProcessExecutor:
     ----------
     jobs : int
         Number of worker processes.
+    initializer : callable, optional
+        Called with no arguments once in each worker, after its signal
+        handlers are set and before its first task (picklable: a top-level
+        function or a :func:`functools.partial` of one).
     """
 
-    def __init__(self, jobs):
+    def __init__(self, jobs, initializer=None):
         self.jobs = jobs
+        self.initializer = initializer
 
     def run(self, fn, tasks):
         import concurrent.futures
@@ -150,7 +222,7 @@ class ProcessExecutor:
         context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         before = set(multiprocessing.active_children())
         pool = concurrent.futures.ProcessPoolExecutor(max_workers=self.jobs, mp_context=context,
-                                                      initializer=_worker_started)
+                                                      initializer=_worker_started, initargs=(self.initializer,))
         futures = {}
         # many small tasks travel in chunks: one round trip per task was a sixth of a
         # 200-file batch (--jobs 2 1.12x -> 1.3x); few tasks go one by one, so a
@@ -180,13 +252,15 @@ class ProcessExecutor:
 _running = False  # a task is running in this worker (its temporaries need the unwinding)
 
 
-def _worker_started():
+def _worker_started(initializer=None):
     import signal
 
     from rotcli.interrupt import SIGNALS
 
     for number in SIGNALS:
         signal.signal(number, _worker_signal)
+    if initializer is not None:
+        initializer()
 
 
 def _worker_signal(signum, frame):
@@ -219,8 +293,19 @@ def _in_worker(fn, task):
 
 
 def _in_worker_chunk(fn, chunk):
-    """:func:`_in_worker` for each task of ``chunk``, in order; the list of results."""
-    return [_in_worker(fn, task) for task in chunk]
+    """:func:`_in_worker` for each task of ``chunk``, in order; the list of results.
+
+    A task that raises ends the chunk: its :class:`TaskError` is the last item,
+    so the results before it still reach the parent.
+    """
+    results = []
+    for task in chunk:
+        try:
+            results.append(_in_worker(fn, task))
+        except Exception as exc:
+            results.append(TaskError(exc, traceback.format_exc()))
+            break
+    return results
 
 
 def _stop(processes):
