@@ -57,8 +57,11 @@ def run(*args, input=None, env=None):
     env : dict, optional
         Extra environment variables.
     """
-    runner = CliRunner()
-    with runner.isolation(input=input, env=env) as (out, err, _mixed):
+    try:
+        runner = CliRunner(mix_stderr=False)  # click 8.1: stderr apart only when asked
+    except TypeError:
+        runner = CliRunner()  # click >= 8.2: always apart (mix_stderr is gone)
+    with runner.isolation(input=input, env=env) as (out, err, *_mixed):
         code = main([str(a) for a in args])
         sys.stdout.flush()
         sys.stderr.flush()
