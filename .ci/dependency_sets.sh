@@ -8,8 +8,8 @@
 #   wheel   build the wheel, install it (not editable) with pip into a fresh venv and run it
 #           from outside the checkout                                           (.venv-wheel)
 #
-# newest and lowest run SUBSET (info, apply --check, render, the corpus and the dependency
-# boundaries) rather than the whole suite, to keep .ci/run short on a 2-core machine; files
+# newest and lowest run SUBSET (info, apply --check, render, the corpus, the dependency
+# boundaries, the formats through trimesh, --version and doctor) rather than the whole suite, to keep .ci/run short on a 2-core machine; files
 # that are not in this checkout are left out, and no test run at all is a failure.
 # Each venv is made afresh. Interpreters: PYTHON_NEWEST / PYTHON_LOWEST, else python3.13 /
 # python3.10 on PATH, else pyenv's; the wheel's: PYTHON_WHEEL, else python3.
@@ -23,9 +23,10 @@ SUBSET=(
     tests/test_info.py tests/test_check.py tests/test_apply_corpus.py tests/test_render.py
     tests/test_manifold.py tests/test_manifold_adapter.py tests/test_dependency_boundaries.py
     tests/test_hostile.py tests/test_api.py tests/test_textnum.py tests/test_compare.py
+    tests/test_trimesh_formats.py tests/test_doctor.py
 )
 #: What the set's install line shows (the run-time dependencies and the test tools that matter).
-SHOWN="numpy trimesh manifold3d openimageio pyrender pyopengl click orjson scipy pytest hypothesis dask"
+SHOWN="numpy trimesh manifold3d openimageio pyrender pyopengl click orjson lxml scipy pytest hypothesis dask"
 
 die() { echo "rotcli CI: $*" >&2; exit 1; }
 
