@@ -45,6 +45,11 @@ def exit_code_for(exc):
     return next(code for cls, code in EXIT_CODES if isinstance(exc, cls))
 
 
+def batch_exit_code(current, exc):
+    """A batch's exit code once one more file failed with ``exc``: the first failure's code stays."""
+    return current or exit_code_for(exc)
+
+
 class LazyGroup(click.Group):
     """A click group whose subcommands are imported on first use."""
 

@@ -97,10 +97,10 @@ def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render
             click.echo(f"rotcli: warning: {message}", err=True)
         record, data = outcome.value if outcome.value is not None else (None, None)
         if outcome.error is not None:
-            from rotcli.cli import exit_code_for
+            from rotcli.cli import batch_exit_code
 
             click.echo(f"rotcli: error: {' '.join(str(outcome.error).splitlines())}", err=True)
-            exit_code = exit_code or exit_code_for(outcome.error)
+            exit_code = batch_exit_code(exit_code, outcome.error)
             if as_json and record is not None:
                 click.echo(json.dumps(record))
             continue
@@ -157,9 +157,10 @@ def _cluster_executor(scheduler, timeout, jobs, inputs, output):
     return cluster_executor(scheduler, timeout, jobs=jobs)
 
 
-def _progress(outcomes, total, show):
+def _progress(outcomes, total, show, label="rotating"):
+    """The outcomes, with a progress bar on stderr when ``show`` (``rotcli info`` shares it)."""
     if not show:
         yield from outcomes
         return
-    with click.progressbar(outcomes, length=total, label="rotating", file=sys.stderr) as bar:
+    with click.progressbar(outcomes, length=total, label=label, file=sys.stderr) as bar:
         yield from bar

@@ -6,12 +6,21 @@ from rotcli.cli.output import echo_json, format_readable
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.argument("input_path", metavar="INPUT", type=click.Path(allow_dash=True))
+@click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
 @click.option("--from", "fmt", metavar="FORMAT",
-              help="Format of INPUT when its extension does not say (stl, obj, gltf, glb, ...).")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON document (full float precision) instead of text.")
-def command(input_path, fmt, as_json):
-    """Report counts, bounds and manifold properties of a mesh file.
+              help="Format of the inputs when their extensions do not say (stl, obj, gltf, glb, ...).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON document (full float precision) instead of text; with several inputs, "
+                   "one compact JSON object per line (JSON Lines).")
+@click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True, help="Read files in parallel.")
+@click.option("--scheduler", metavar="ADDRESS|auto",
+              help="Read each file as one task on a Dask cluster (tcp://HOST:8786; auto: DASK_SCHEDULER_ADDRESS). "
+                   "Workers must see the same paths. Needs the dask extra: pip install '.[dask]' in a "
+                   "rotcli checkout.")
+@click.option("--scheduler-timeout", type=click.FloatRange(min=0, min_open=True), default=5.0, show_default=True,
+              metavar="SECONDS", help="Give up reaching the scheduler after this long (exit 4).")
+def command(inputs, fmt, as_json, jobs, scheduler, scheduler_timeout):
+    """Report counts, bounds and manifold properties of mesh files.
 
     Shows the format and encoding (binary/ASCII STL, glTF/GLB, OBJ), counts
     (vertices, faces, meshes, nodes, materials, textures, animations, skins),
@@ -23,20 +32,75 @@ def command(input_path, fmt, as_json):
     triangles are welded at coincident corners first. Draco/meshopt glTF is
     counted but not decoded.
 
+    With several inputs the text report has one block per file under a
+    "==> FILE <==" line, and --json prints one object per line, in input
+    order, each with its "file"; an unreadable input gets one error line on
+    stderr (and with --json a {"file", "error", "exit"} record), the others
+    are still read, and the exit code is the first failure's (as in apply).
+
     Example:
 
     \b
         $ rotcli info part.stl
         $ rotcli info scene.glb --json | jq '.meshes[] | select(.closed | not)'
+        $ rotcli info library/*.stl --json --jobs 2 > library.jsonl
     """
-    from rotcli.api import info as file_info
+    from rotcli.errors import UsageError
 
-    info = file_info(input_path, fmt=fmt)
-    if as_json:
-        echo_json(info)
+    if list(inputs).count("-") > 1:
+        raise UsageError("'-' (standard input) can be read only once")
+    if len(inputs) == 1 and scheduler is None:
+        from rotcli.api import info as file_info
+
+        info = file_info(inputs[0], fmt=fmt)
+        if as_json:
+            echo_json(info)
+            return
+        for line in format_text(info):
+            click.echo(line)
         return
-    for line in format_text(info):
-        click.echo(line)
+    return _batch(list(inputs), fmt, as_json, jobs, scheduler, scheduler_timeout)
+
+
+def _batch(inputs, fmt, as_json, jobs, scheduler, scheduler_timeout):
+    """Report on several files through the batch runner (input order, per-file errors); return the exit code."""
+    import json
+    import sys
+
+    from rotcli.cli import batch_exit_code, exit_code_for
+    from rotcli.cli.apply import _cluster_executor, _progress
+    from rotcli.ops.inspect.info import info_task
+    from rotcli.ops.run.batch import executor_for, run_batch
+
+    tasks = [(path, fmt) for path in inputs]
+    if scheduler is not None:
+        executor = _cluster_executor(scheduler, scheduler_timeout, jobs, inputs, None)
+    else:
+        executor = executor_for(jobs, len(tasks))
+    outcomes = run_batch(info_task, tasks, executor=executor)
+    exit_code = 0
+    first = True
+    for path, outcome in zip(inputs, _progress(outcomes, len(tasks), show=sys.stderr.isatty(), label="reading")):
+        for message in outcome.warnings:
+            click.echo(f"rotcli: warning: {message}", err=True)
+        if outcome.error is not None:
+            message = " ".join(str(outcome.error).splitlines())
+            click.echo(f"rotcli: error: {message}", err=True)
+            exit_code = batch_exit_code(exit_code, outcome.error)
+            if as_json:
+                record = {"file": path, "error": message, "exit": exit_code_for(outcome.error)}
+                click.echo(json.dumps(record, ensure_ascii=False, separators=(",", ":")))
+            continue
+        if as_json:
+            click.echo(json.dumps(outcome.value, ensure_ascii=False, allow_nan=False, separators=(",", ":")))
+            continue
+        if not first:
+            click.echo("")
+        first = False
+        click.echo(f"==> {path} <==")
+        for line in format_text(outcome.value):
+            click.echo(line)
+    return exit_code
 
 
 def format_text(info):

@@ -48,6 +48,23 @@ COUNT_KEYS = ("vertices", "faces", "meshes", "instances", "nodes", "materials", 
 COMPRESSED_STATUS = "compressed (not decoded)"
 
 
+def info_task(task):
+    """Run :func:`file_info` for one ``(path, fmt)`` task of a batch (:mod:`rotcli.ops.run.batch`).
+
+    Top-level so that process pools and remote executors can pickle it.
+
+    Returns
+    -------
+    rotcli.ops.run.batch.Outcome
+        ``value`` is the :func:`file_info` dict; ``error`` the library error
+        of an unreadable input.
+    """
+    from rotcli.ops.run.batch import capture
+
+    path, fmt = task
+    return capture(file_info, path, fmt)
+
+
 def file_info(path, fmt=None):
     """Describe a mesh file.
 
