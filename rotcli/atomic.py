@@ -203,7 +203,11 @@ def copy_range(handle, source, offset, count):
     import errno
 
     handle.flush()
-    out, src = handle.fileno(), source.fileno()
+    src = source.fileno()
+    try:
+        out = handle.fileno()
+    except (AttributeError, OSError):  # a handle with no descriptor (standard output's forwarder): write()
+        out = None
 
     def kernel_copy(at, n):
         return os.copy_file_range(src, out, n, at)
@@ -217,8 +221,8 @@ def copy_range(handle, source, offset, count):
         handle.flush()
         return len(part)
 
-    methods = [m for m, ok in ((kernel_copy, hasattr(os, "copy_file_range")),
-                               (kernel_send, hasattr(os, "sendfile")), (buffered, True)) if ok]
+    methods = [m for m, ok in ((kernel_copy, out is not None and hasattr(os, "copy_file_range")),
+                               (kernel_send, out is not None and hasattr(os, "sendfile")), (buffered, True)) if ok]
     done = 0
     for method in methods:
         try:

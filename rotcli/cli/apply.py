@@ -84,6 +84,8 @@ def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render
 
     options = {"pivot": pivot_value, "strict": strict, "write": not dry_run, "check": check and not dry_run,
                "durable": durable}
+    if to_stdout and not dry_run:
+        options["stdout"] = sys.stdout.buffer  # one input: the serial executor, this process
     tasks = [(job, matrix, options) for job in plan]
     if scheduler is not None:
         executor = _cluster_executor(scheduler, scheduler_timeout, jobs, inputs, output)

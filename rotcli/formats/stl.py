@@ -339,6 +339,9 @@ class AsciiStream:
         self._layout, self._start, self._length = layout, start, length
         self.counts = {}
 
+    #: write_rotated may start its output over (seek(0) and truncate) when a piece is not regular
+    REWINDS = True
+
     def _open(self):
         handle = open(self.path, "rb")
         handle.seek(self._start + len(self._layout.head))

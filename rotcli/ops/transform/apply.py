@@ -7,6 +7,8 @@ disk``; :func:`plan_outputs` decides the destinations for a batch and
 :class:`~rotcli.errors.RotcliError` subclasses.
 """
 
+import hashlib
+import io
 import os
 import time
 import warnings
@@ -155,7 +157,7 @@ def apply_task(task):
     return outcome
 
 
-def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable=False, check=False):
+def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable=False, check=False, stdout=None):
     """Rotate one file as planned.
 
     Parameters
@@ -176,6 +178,11 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable
         Verify the written output (:func:`rotcli.ops.transform.check.verify_rotation`)
         before it replaces the destination; a failure leaves every
         destination, companions included, as it was.
+    stdout : binary file object, optional
+        Where the main output goes when ``job.output`` is ``-``: written as it
+        is made (a streamed input piece by piece, otherwise piece after piece
+        of the rotated file, never joined), so standard output costs the
+        memory a file costs. Without it the bytes come back as ``data``.
 
     Returns
     -------
@@ -185,7 +192,8 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable
         ``counts``, ``losses``, ``written`` (paths), ``seconds``, and
         ``check`` (the report) when checked.
     data : bytes or None
-        The main output's bytes when it goes to standard output, else ``None``.
+        The main output's bytes when it goes to standard output and no
+        ``stdout`` was given, else ``None``.
 
     Raises
     ------
@@ -198,9 +206,9 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable
         ``check``, the report) and nothing was written.
     """
     start = time.perf_counter()
-    stream = _stream_for(job, pivot)
+    stream = _stream_for(job, pivot, to_handle=stdout is not None and write)
     if stream is not None:
-        return _apply_streamed(job, stream, matrix, pivot, write, durable, check, start)
+        return _apply_streamed(job, stream, matrix, pivot, write, durable, check, start, stdout)
     module, path_kind = _module_for(job)
     # a GLB bake rotates the BIN chunk where it lies, instead of in a copy
     in_place = path_kind == "native" and job.input_format == "glb" and job.mode == "bake"
@@ -222,10 +230,13 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable
     if write and job.output == "-":
         if rotated.files:
             raise OutputError(f"{source.name}: the {job.output_format} output needs companion files ({', '.join(rotated.files)}), which standard output cannot carry; write to a file")
-        data = rotated.data
-        if rotated.copies:
-            warnings.warn(f"{source.name}: the output on standard output refers to {', '.join(sorted(rotated.copies))}; "
-                          "keep those files beside wherever it is saved", RotcliWarning)
+        _warn_stdout_copies(source.name, rotated.copies)
+        if stdout is None:
+            data = rotated.data
+        else:
+            for piece in rotated.pieces:
+                stdout.write(piece)
+            stdout.flush()
     elif write and job.output is not None:
         with Staged(durable=durable) as stage:
             record["written"] = _stage_outputs(job, source, rotated, stage)
@@ -235,7 +246,13 @@ def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable
     return record, data
 
 
-def _stream_for(job, pivot):
+def _warn_stdout_copies(name, copies):
+    if copies:
+        warnings.warn(f"{name}: the output on standard output refers to {', '.join(sorted(copies))}; "
+                      "keep those files beside wherever it is saved", RotcliWarning)
+
+
+def _stream_for(job, pivot, to_handle=False):
     """The format module's stream of a file that can be rotated without holding it, or ``None``.
 
     Streaming applies to an input rotated into a file (or a dry run) of the
@@ -244,9 +261,10 @@ def _stream_for(job, pivot):
     ``STREAMS_STDIN`` (OBJ), ``--pivot centroid`` where the stream has
     ``distinct_positions`` (OBJ); standard output and everything else take
     the in-memory path, which also reports every malformed input the stream
-    does not take.
+    does not take. Standard output streams too when the caller hands over
+    its handle (``to_handle``).
     """
-    if job.output == "-" or job.input_format != job.output_format:
+    if (job.output == "-" and not to_handle) or job.input_format != job.output_format:
         return None
     module = native_module(job.input_format)
     if job.input == "-" and not getattr(module, "STREAMS_STDIN", False):
@@ -266,10 +284,16 @@ def _is_centroid(pivot):
     return isinstance(pivot, str) and pivot == "centroid"
 
 
-def _apply_streamed(job, stream, matrix, pivot, write, durable, check, start):
+def _apply_streamed(job, stream, matrix, pivot, write, durable, check, start, stdout=None):
     """:func:`apply_file` for a streamed input: the same record, the output written chunk by chunk."""
     m = _pivoted(matrix, pivot, stream.distinct_positions if _is_centroid(pivot) else stream.extreme_positions)
-    if write and job.output is not None:
+    if write and job.output == "-":
+        forward = Forward(stdout, job.input, rewinds=getattr(stream, "REWINDS", False))
+        stream.write_rotated(forward, m)
+        forward.finish()
+        _warn_stdout_copies(job.input, getattr(stream, "copies", {}))
+        record = _record(job, "native", m, stream.counts, [])
+    elif write and job.output is not None:
         destination = Path(job.output)
         with Staged(durable=durable) as stage:
             with stage.open(destination) as handle:
@@ -285,6 +309,92 @@ def _apply_streamed(job, stream, matrix, pivot, write, durable, check, start):
         record = _record(job, "native", m, stream.counts, [])
     record["seconds"] = time.perf_counter() - start
     return record, None
+
+
+class Forward(io.RawIOBase):
+    """A binary handle that passes writes on to a stream that cannot seek (standard output).
+
+    A format's stream writes to a seekable handle; what it does with one is
+    write forward, ask where it is, go to the end it is at, or (an ASCII STL
+    that turns out irregular half way, ``REWINDS``) start over from the first
+    byte. The first three pass through. Starting over is answered by checking
+    that the new bytes repeat the ones already passed on (a SHA-1 of them,
+    kept only for a stream that may rewind) and passing on only what follows;
+    new bytes that differ cannot be taken back: :class:`~rotcli.errors.OutputError`.
+    ``fileno`` is refused, so that :func:`rotcli.atomic.copy_range` copies
+    through :meth:`write` (whose target reports short writes and a closed
+    pipe) instead of in the kernel.
+
+    Parameters
+    ----------
+    target : binary file object
+    name : str
+        The input, for the message.
+    rewinds : bool
+        The stream may start over (keep the digest of what was passed on).
+    """
+
+    def __init__(self, target, name, rewinds=False):
+        super().__init__()
+        self.target, self.name, self.position = target, name, 0
+        self._sent = hashlib.sha1() if rewinds else None
+        self._replay = None  # while starting over: (bytes to match, their digest so far, the digest to match)
+
+    def writable(self):
+        return True
+
+    def seekable(self):
+        return False
+
+    def write(self, data):
+        view = memoryview(data).cast("B")
+        size = len(view)
+        if self._replay is not None:
+            left, digest, expected = self._replay
+            digest.update(view[:left])
+            view = view[left:]
+            left = max(0, left - size)
+            self._replay = (left, digest, expected)
+            if left:
+                return size
+            self._replay = None
+            if digest.digest() != expected:
+                raise self._cannot_rewind()
+        if view:
+            if self._sent is not None:
+                self._sent.update(view)
+            self.target.write(view)
+            self.position += len(view)
+        return size
+
+    def tell(self):
+        return self.position if self._replay is None else self.position - self._replay[0]
+
+    def seek(self, offset, whence=io.SEEK_SET):
+        here = self.tell()
+        wanted = here + offset if whence in (io.SEEK_CUR, io.SEEK_END) else offset
+        if wanted == here:
+            return here
+        if wanted != 0 or self._sent is None:
+            raise self._cannot_rewind()
+        self._replay = (self.position, hashlib.sha1(), self._sent.digest())
+        return 0
+
+    def truncate(self, size=None):
+        return self.tell()  # what is passed on stays; seek() has arranged the start over
+
+    def flush(self):
+        self.target.flush()
+
+    def finish(self):
+        """Flush, once the stream is done; an output that started over and stayed shorter is an error."""
+        if self._replay is not None:
+            raise self._cannot_rewind()
+        self.target.flush()
+
+    def _cannot_rewind(self):
+        return OutputError(f"{self.name}: the output had to start over after {self.position} bytes went to "
+                           "standard output, and differs from them; write to a file instead")
 
 
 def _stage_companions(job, copies, stage):
