@@ -1,7 +1,8 @@
 """Batches on a Dask distributed cluster: ``--scheduler ADDRESS``.
 
 :class:`DaskExecutor` is one more executor of the batch runner
-(:mod:`rotcli.ops.run.batch`): ``run(fn, tasks)`` sends each task as one Dask task
+(:mod:`rotcli.ops.run.batch`): ``run(fn, tasks)`` sends the tasks in chunks
+(about eight per worker thread, :func:`chunk_size`), each chunk one Dask task
 (``client.map(..., pure=False)``: the default ``pure=True`` would merge and
 cache "identical" calls, wrong for functions that write files), keeps a
 reference to every future (Dask forgets work nothing refers to) and yields
@@ -170,9 +171,14 @@ class DaskExecutor:
         try:
             # tasks and results travel as pickled bytes: Dask ships bytes as they are, while it walks
             # tuples, dicts and arrays object by object (measured 1-3 ms a task on 2 busy cores)
+            # many small tasks travel in chunks, as in the local pool: one Dask task per file cost
+            # about 10 ms of scheduling each (400 files of 1 MB: --jobs 2 1.82 s, the cluster 6.14 s)
+            size = chunk_size(len(tasks), sum(client.nthreads().values()))
+            firsts = range(0, len(tasks), size)
             task_fn = functools.partial(run_pickled, os.getcwd(), fn)
-            futures = client.map(task_fn, [pickle.dumps(task, protocol=5) for task in tasks], pure=False)
-            index_of = {future.key: index for index, future in enumerate(futures)}
+            futures = client.map(task_fn, [pickle.dumps(tasks[first:first + size], protocol=5) for first in firsts],
+                                 pure=False)
+            index_of = {future.key: first for first, future in zip(firsts, futures)}
             # with_results: results are gathered in batches in the background, not one round trip each
             finished = distributed.as_completed(futures, loop=client.loop, with_results=True, raise_errors=False)
             for future, result in finished:
@@ -181,9 +187,12 @@ class DaskExecutor:
                     try:
                         future.result()
                     except (distributed.KilledWorker, distributed.client.FutureCancelledError, OSError) as exc:
-                        raise OutputError(f"the Dask cluster at {self.address} lost task {index + 1} of "
+                        last = min(index + size, len(tasks))
+                        which = f"task {last}" if last == index + 1 else f"tasks {index + 1}-{last}"
+                        raise OutputError(f"the Dask cluster at {self.address} lost {which} of "
                                           f"{len(tasks)}: {type(exc).__name__}: {_one_line(exc)}") from None
-                yield index, pickle.loads(result)
+                for offset, item in enumerate(pickle.loads(result)):
+                    yield index + offset, item
         finally:
             pending = [future for future in futures if not future.done()]
             if pending:
@@ -191,15 +200,42 @@ class DaskExecutor:
             client.close()
 
 
+def chunk_size(count, workers):
+    """Tasks per Dask task: about eight chunks per worker thread (as :class:`~rotcli.ops.run.batch.ProcessExecutor`).
+
+    Parameters
+    ----------
+    count : int
+        Tasks in the batch.
+    workers : int
+        Worker threads of the cluster now (0 while none has joined: counted as 1).
+    """
+    return max(1, count // (8 * max(1, workers)))
+
+
 #: One rotcli task at a time per worker process: the working directory is process-wide.
 _DIRECTORY_LOCK = threading.Lock()
 
 
 def run_pickled(cwd, fn, blob):
-    """On a worker: unpickle the task, :func:`run_in_directory` it, pickle the result."""
-    import pickle
+    """On a worker: unpickle a chunk of tasks, :func:`run_in_directory` each in order, pickle the list of results.
 
-    return pickle.dumps(run_in_directory(cwd, fn, pickle.loads(blob)), protocol=5)
+    A task that raises ends the chunk with its :class:`~rotcli.ops.run.batch.TaskError`
+    (the batch runner raises it in its turn), so the results before it still arrive.
+    """
+    import pickle
+    import traceback
+
+    from rotcli.ops.run.batch import TaskError
+
+    results = []
+    for task in pickle.loads(blob):
+        try:
+            results.append(run_in_directory(cwd, fn, task))
+        except Exception as exc:
+            results.append(TaskError(exc, traceback.format_exc()))
+            break
+    return pickle.dumps(results, protocol=5)
 
 
 def run_in_directory(cwd, fn, task):
