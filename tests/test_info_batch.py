@@ -114,3 +114,28 @@ def test_dash_reads_standard_input_alone_and_among_files():
 def test_scheduler_refuses_standard_input():
     done = rotcli("info", "-", GOOD[0], "--from", "stl", "--scheduler", "tcp://127.0.0.1:1", input=b"")
     assert done.returncode == 2, done.stderr
+
+
+def test_a_progress_bar_on_a_terminal_and_none_elsewhere():
+    import pty
+
+    main, secondary = pty.openpty()
+    try:
+        done = subprocess.run([*ROTCLI, "info", *map(str, GOOD), "--json"], stdout=subprocess.PIPE, stderr=secondary,
+                              env=ENV, timeout=300)
+    finally:
+        os.close(secondary)
+    screen = b""
+    while True:
+        try:
+            chunk = os.read(main, 65536)
+        except OSError:  # EIO: the terminal's other end is closed
+            break
+        if not chunk:
+            break
+        screen += chunk
+    os.close(main)
+    assert done.returncode == 0
+    assert len(done.stdout.splitlines()) == len(GOOD)
+    assert b"reading" in screen and b"%" in screen
+    assert rotcli("info", *GOOD, "--json").stderr == b""
