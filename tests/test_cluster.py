@@ -92,6 +92,19 @@ def test_cluster_writes_the_bytes_records_and_messages_of_a_local_run(tmp_path, 
     assert kinds >= {"stl", "obj", "mtl", "gltf", "bin", "glb", "png"}
 
 
+def test_info_on_the_cluster_prints_the_bytes_of_a_local_run(tmp_path, cluster):
+    local_cluster, _ = cluster
+    names = [*mixed_inputs(tmp_path), "in/missing.stl"] * 3  # 18 files: several to a Dask task
+    for options in (["--json"], []):
+        local = rotcli("info", *names, *options, cwd=tmp_path)
+        remote = rotcli("info", *names, *options, "--scheduler", local_cluster.scheduler_address, cwd=tmp_path)
+        assert local.returncode == remote.returncode == 3, remote.stderr
+        assert (remote.stdout, remote.stderr) == (local.stdout, local.stderr)
+        assert remote.stdout.count("tray.stl") >= 3
+    one = rotcli("info", names[0], "--json", "--scheduler", local_cluster.scheduler_address, cwd=tmp_path)
+    assert one.returncode == 0 and one.stdout == rotcli("info", names[0], "--json", cwd=tmp_path).stdout
+
+
 def test_a_malformed_input_gets_its_error_and_the_others_finish(tmp_path, cluster):
     local_cluster, _ = cluster
     names = mixed_inputs(tmp_path)

@@ -26,7 +26,7 @@ def single(path, *options):
     return done.stdout
 
 
-def test_one_input_with_json_is_one_indented_document_as_before():
+def test_one_input_with_json_is_one_document_as_before():
     out = single(GOOD[0], "--json")
     info = json.loads(out)
     assert out == (json.dumps(info, ensure_ascii=False, allow_nan=False) + "\n").encode()

@@ -63,7 +63,10 @@ def command(inputs, fmt, as_json, jobs, scheduler, scheduler_timeout):
 
 
 def _batch(inputs, fmt, as_json, jobs, scheduler, scheduler_timeout):
-    """Report on several files through the batch runner (input order, per-file errors); return the exit code."""
+    """Report on files through the batch runner (input order, per-file errors); return the exit code.
+
+    One input (on a cluster) prints what it prints locally: one document, no header, no error record.
+    """
     import json
     import sys
 
@@ -80,24 +83,30 @@ def _batch(inputs, fmt, as_json, jobs, scheduler, scheduler_timeout):
     outcomes = run_batch(info_task, tasks, executor=executor)
     exit_code = 0
     first = True
-    for path, outcome in zip(inputs, _progress(outcomes, len(tasks), show=sys.stderr.isatty(), label="reading")):
+    several = len(inputs) > 1
+    shown = _progress(outcomes, len(tasks), show=several and sys.stderr.isatty(), label="reading")
+    for path, outcome in zip(inputs, shown):
         for message in outcome.warnings:
             click.echo(f"rotcli: warning: {message}", err=True)
         if outcome.error is not None:
             message = " ".join(str(outcome.error).splitlines())
             click.echo(f"rotcli: error: {message}", err=True)
             exit_code = batch_exit_code(exit_code, outcome.error)
-            if as_json:
+            if as_json and several:
                 record = {"file": path, "error": message, "exit": exit_code_for(outcome.error)}
                 click.echo(json.dumps(record, ensure_ascii=False, separators=(",", ":")))
             continue
         if as_json:
-            click.echo(json.dumps(outcome.value, ensure_ascii=False, allow_nan=False, separators=(",", ":")))
+            if several:
+                click.echo(json.dumps(outcome.value, ensure_ascii=False, allow_nan=False, separators=(",", ":")))
+            else:
+                echo_json(outcome.value)
             continue
         if not first:
             click.echo("")
         first = False
-        click.echo(f"==> {path} <==")
+        if several:
+            click.echo(f"==> {path} <==")
         for line in format_text(outcome.value):
             click.echo(line)
     return exit_code
