@@ -134,8 +134,10 @@ class Ref:
         out = {}
         nodes = self.json.get("nodes", [])
 
+        worlds = {}
+
         def walk(n, parent):
-            world = parent @ self.local(nodes[n])
+            world = worlds[n] = parent @ self.local(nodes[n])
             if "mesh" in nodes[n]:
                 for p, prim in enumerate(self.json["meshes"][nodes[n]["mesh"]]["primitives"]):
                     out[(n, p)] = (world, prim)
@@ -147,7 +149,22 @@ class Ref:
             [n for n in range(len(nodes)) if not any(n in m.get("children", []) for m in nodes)]
         for r in dict.fromkeys(roots):
             walk(r, np.eye(4))
+        self.worlds = worlds
         return out
+
+    def skinning(self, n, prim):
+        """Per-vertex skinning matrices (count, 4, 4) of a skinned node's primitive (glTF §3.7.3.3), or None."""
+        node, attributes = self.json["nodes"][n], prim.get("attributes", {})
+        if "skin" not in node or "JOINTS_0" not in attributes:
+            return None
+        skin = self.json["skins"][node["skin"]]
+        ibm = self.raw(skin["inverseBindMatrices"]).astype(np.float64).reshape(-1, 4, 4).transpose(0, 2, 1)
+        joints = np.stack([self.worlds[j] @ ibm[k] for k, j in enumerate(skin["joints"])])
+        weights = self.raw(attributes["WEIGHTS_0"])
+        if weights.dtype.kind in "iu":
+            weights = weights / np.iinfo(weights.dtype).max
+        picked = joints[self.raw(attributes["JOINTS_0"]).astype(int)]
+        return np.einsum("nc,ncij->nij", weights.astype(np.float64), picked)
 
     def world(self, semantic="POSITION", max_nodes=None):
         """{(node, primitive): world-space values} of POSITION (points) or NORMAL (unit directions)."""
@@ -158,7 +175,14 @@ class Ref:
             if semantic not in prim.get("attributes", {}):
                 continue
             v = self.raw(prim["attributes"][semantic]).astype(np.float64)[:, :3]
-            if semantic == "POSITION":
+            skin = self.skinning(key[0], prim)
+            if skin is not None:
+                if semantic == "POSITION":
+                    out[key] = np.einsum("nij,nj->ni", skin[:, :3, :3], v) + skin[:, :3, 3]
+                else:
+                    d = np.einsum("nji,nj->ni", np.linalg.inv(skin[:, :3, :3]), v)
+                    out[key] = d / np.linalg.norm(d, axis=1, keepdims=True).clip(1e-30)
+            elif semantic == "POSITION":
                 out[key] = v @ w[:3, :3].T + w[:3, 3]
             else:
                 d = v @ np.linalg.inv(w[:3, :3])
@@ -234,8 +258,10 @@ def test_node_mode_world_positions_and_fidelity(rel, mname):
     assert after.json["nodes"][:n_nodes] == before.json["nodes"]
     new = after.json["nodes"][n_nodes:]
     assert len(new) == len(before.json.get("scenes", [])) >= 1
-    for scene, node in zip(after.json["scenes"], new):
-        assert scene["nodes"] == [after.json["nodes"].index(node)]
+    for scene_in, scene, node in zip(before.json["scenes"], after.json["scenes"], new):
+        # Skinned mesh roots stay roots (their joints carry the rotation); the new node replaces the others.
+        kept = [n for n in scene_in["nodes"] if "skin" in before.json["nodes"][n]]
+        assert sorted(scene["nodes"]) == sorted([*kept, after.json["nodes"].index(node)])
         np.testing.assert_array_equal(np.array(node["matrix"]).reshape(4, 4).T, matrix)
     # binary data untouched
     assert after.bin == before.bin

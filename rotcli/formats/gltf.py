@@ -35,6 +35,7 @@ from rotcli.formats import gltf_container as gc
 from rotcli.formats import gltf_document as gd
 from rotcli.formats.gltf_accessors import check_type, read_accessor, undecodable
 from rotcli.formats.gltf_bake import bake, product
+from rotcli.formats.gltf_skin import blend_matrices, skin_points
 from rotcli.formats.gltf_write import build_glb, data_uri, dump_json, json_number
 
 NAMES = ("gltf", "glb")
@@ -134,7 +135,9 @@ def world_positions(source):
 
     POSITION of each primitive of each mesh node reachable from the default
     scene (else all scenes, else the parentless nodes), transformed by the
-    node's world matrix. Morph targets and skinning are not applied.
+    node's world matrix, or for a skinned mesh node by its joints
+    (:mod:`rotcli.formats.gltf_skin`; the node's own transform is ignored, as
+    glTF specifies). Morph targets are not applied.
 
     Raises
     ------
@@ -157,9 +160,47 @@ def world_positions(source):
                 raise doc.error("", f"{reason}; rotcli cannot decode it")
             check_type(doc, prim["attributes"]["POSITION"], "VEC3", f"{where}.attributes.POSITION")
             pos = read_accessor(doc, prim["attributes"]["POSITION"])
+            blend = blend_matrices(doc, graph.world, n, prim, where) if "skin" in node else None
+            if blend is not None:
+                out.append(skin_points(blend, pos))
+                continue
             world = graph.world[n]
             out.append(product(pos, world[:3, :3]) + world[:3, 3])
     return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def skinned_primitives(source):
+    """The skinned primitives of what is displayed, for readers that place meshes by node transforms.
+
+    Returns
+    -------
+    dict of int to list of tuple (int, ndarray (n, 3), ndarray (n, 4, 4))
+        Node index -> ``(primitive index, mesh-space POSITION, per-vertex
+        skinning matrix)`` for each primitive with JOINTS_0/WEIGHTS_0 of each
+        skinned mesh node (:func:`rotcli.formats.gltf_skin.blend_matrices`).
+
+    Raises
+    ------
+    InputError
+        Malformed input or skin data.
+    """
+    doc = gd.load(source)
+    if not doc.items("skins"):
+        return {}
+    graph = _Graph(doc)
+    out = {}
+    for n in graph.descendants(graph.shown_roots(doc)):
+        node = doc.items("nodes")[n]
+        if "skin" not in node or "mesh" not in node:
+            continue
+        for p, prim in enumerate(doc.items("meshes")[node["mesh"]]["primitives"]):
+            where = f"meshes[{node['mesh']}].primitives[{p}]"
+            if "POSITION" not in (prim.get("attributes") or {}) or undecodable(doc, prim, "POSITION", where):
+                continue
+            blend = blend_matrices(doc, graph.world, n, prim, where)
+            if blend is not None:
+                out.setdefault(n, []).append((p, read_accessor(doc, prim["attributes"]["POSITION"]), blend))
+    return out
 
 
 # ---------------------------------------------------------------- node mode
@@ -169,11 +210,28 @@ def _matrix_json(matrix):
     return [json_number(v) for v in np.asarray(matrix, dtype=np.float64).T.reshape(16)]
 
 
+def _kept_at_root(doc, graph, roots):
+    """The roots node mode leaves beside the rotation node: skinned mesh nodes without children.
+
+    A skinned mesh node's own transform and its parents' are ignored (glTF 2.0
+    §3.7.3.3; the validator warns NODE_SKINNED_MESH_NON_ROOT under a parent):
+    its joints carry the pose. So such a root stays a root, and is rotated
+    through its joints, provided every joint is under a root that is wrapped.
+    """
+    skins = doc.items("skins")
+    nodes = graph.nodes
+    candidates = [n for n in roots if "skin" in nodes[n] and "mesh" in nodes[n] and not nodes[n].get("children")]
+    if not candidates:
+        return []
+    wrapped = set(graph.descendants([n for n in roots if n not in candidates]))
+    return [n for n in candidates if set(skins[nodes[n]["skin"]].get("joints") or [None]) <= wrapped]
+
+
 def _wrap(doc, graph, matrix):
     """Append the rotation root node(s) to ``doc.json``; return how many were added."""
     nodes = doc.items("nodes")
     roots_by_scene = graph.wrapped_roots(doc)
-    made, owner = {}, {}
+    made, owner, scene_roots = {}, {}, {}
     for roots in roots_by_scene:
         key = tuple(roots)
         if key in made:
@@ -183,15 +241,21 @@ def _wrap(doc, graph, matrix):
                 raise doc.error("scenes", f"nodes[{n}] is a root of scenes with different root lists; "
                                 "one rotation node cannot wrap both")
             owner[n] = key
+        kept = set(_kept_at_root(doc, graph, key))
         node = {"name": NODE_NAME, "matrix": _matrix_json(matrix)}
         if key:
-            node["children"] = list(key)
+            node["children"] = [n for n in key if n not in kept]
         made[key] = len(nodes)
         nodes.append(node)
+        # The rotation node takes the place of the first root it wraps; skinned roots keep theirs.
+        first = next((n for n in key if n not in kept), None)
+        scene_roots[key] = [made[key] if n == first else n for n in key if n == first or n in kept]
+        if first is None:
+            scene_roots[key].append(made[key])
     if made:
         doc.json["nodes"] = nodes
     for scene, roots in zip(doc.items("scenes"), roots_by_scene):
-        scene["nodes"] = [made[tuple(roots)]]
+        scene["nodes"] = scene_roots[tuple(roots)]
     return len(made)
 
 

@@ -129,6 +129,7 @@ def _load_scene(trimesh, path):
         raise InputError(f"cannot read {path}: {one_line(exc) or type(exc).__name__}") from exc
     finally:
         logger.setLevel(level)
+    skinned = _skinned_frames(scene, path)
     meshes, skipped = [], 0
     for node in scene.graph.nodes_geometry:
         world, name = scene.graph[node]
@@ -138,8 +139,39 @@ def _load_scene(trimesh, path):
             continue
         if len(geometry.faces) == 0:
             continue
-        meshes.append(_baked(trimesh, geometry, np.asarray(world, dtype=np.float64), path))
+        if node in skinned:
+            meshes.append(_skinned(trimesh, geometry, skinned[node], path))
+        else:
+            meshes.append(_baked(trimesh, geometry, np.asarray(world, dtype=np.float64), path))
     return meshes, skipped
+
+
+def _skinned_frames(scene, path):
+    """:func:`rotcli.ops.scene.meshes.gltf_skinned_frames` of a glTF/GLB file (``{}`` for other formats)."""
+    from rotcli.formats import format_from_name, read_source
+    from rotcli.ops.scene.meshes import gltf_skinned_frames
+
+    try:
+        fmt = format_from_name(path.name)
+    except InputError:
+        return {}
+    return gltf_skinned_frames(scene, read_source(path)) if fmt in ("gltf", "glb") else {}
+
+
+def _skinned(trimesh, geometry, blend, path):
+    """A copy of ``geometry`` posed by its joints (``blend``: one 4x4 skinning matrix per vertex)."""
+    from rotcli.formats.gltf_skin import skin_points
+
+    normals = np.asarray(geometry.vertex_normals, dtype=np.float64) if "vertex_normals" in geometry._cache else None
+    mesh = _baked(trimesh, geometry, np.eye(4), path)
+    mesh.vertices = skin_points(blend, np.asarray(geometry.vertices, dtype=np.float64))
+    if np.linalg.det(blend.mean(axis=0)[:3, :3]) < 0:
+        mesh.faces = mesh.faces[:, ::-1]  # a mirroring pose turns front faces inside out
+    if normals is not None:
+        # Normals go by the inverse transpose (the matrix itself for the rigid joints of a rotation).
+        turned = np.einsum("nji,nj->ni", np.linalg.inv(blend[:, :3, :3]), normals)
+        mesh.vertex_normals = turned / np.maximum(np.linalg.norm(turned, axis=1, keepdims=True), 1e-300)
+    return mesh
 
 
 def _trimesh_file(path):

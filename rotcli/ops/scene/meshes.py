@@ -42,6 +42,7 @@ import numpy as np
 from rotcli.errors import InputError
 from rotcli.formats import format_from_name, read_source
 from rotcli.formats.convert import require_finite, validate
+from rotcli.formats.gltf_skin import skin_points
 from rotcli.ops.scene import plain_obj
 
 #: glTF extensions whose geometry trimesh cannot decode here.
@@ -588,6 +589,7 @@ def _load_trimesh(source, from_bytes=False):
                                        process=False)
     except Exception as exc:
         raise InputError(f"{source.name}: cannot read {source.format.upper()}: {_one_line(exc)}") from None
+    skinned = gltf_skinned_frames(scene, source) if source.format in ("gltf", "glb") else {}
     meshes = []
     for node in scene.graph.nodes_geometry:
         transform, geometry_name = scene.graph[node]
@@ -599,12 +601,61 @@ def _load_trimesh(source, from_bytes=False):
         if len(faces) == 0:
             continue
         rotation = np.asarray(transform, dtype=np.float64)[:3, :3]
-        world = vertices @ rotation.T + np.asarray(transform, dtype=np.float64)[:3, 3]
+        if node in skinned:
+            rotation = skinned[node].mean(axis=0)[:3, :3]  # for the handedness only
+            world = skin_points(skinned[node], vertices)
+        else:
+            world = vertices @ rotation.T + np.asarray(transform, dtype=np.float64)[:3, 3]
         if np.linalg.det(rotation) < 0:
             # A mirroring node turns the front faces inside out (glTF §3.7.4): restore outward winding.
             faces = faces[:, [0, 2, 1]]
         meshes.append(WorldMesh(str(geometry_name), _node_name(scene, node), world, faces))
     return meshes
+
+
+def gltf_skinned_frames(scene, source):
+    """The per-vertex skinning matrices of trimesh's frames that draw a skinned glTF primitive.
+
+    trimesh places a skinned mesh by its node's transform, which glTF says
+    is ignored (the joints pose it): these matrices
+    (:func:`rotcli.formats.gltf.skinned_primitives`) put it where viewers draw it.
+
+    Parameters
+    ----------
+    scene : trimesh.Scene
+        ``source`` as ``trimesh.load_scene`` read it.
+    source : rotcli.formats.Source
+        A glTF/GLB file.
+
+    Returns
+    -------
+    dict of str to ndarray (n, 4, 4) float64
+        Frame name (of ``scene.graph.nodes_geometry``) -> one matrix per vertex of its geometry.
+    """
+    from trimesh.util import unique_name
+
+    from rotcli.formats.gltf import skinned_primitives
+
+    skinned = skinned_primitives(source)
+    if not skinned:
+        return {}
+    # trimesh names a node's frame as below (its glTF loader); a node with several primitives gets
+    # one child frame per primitive. The primitive itself is found by its positions.
+    index, counts = {}, {}
+    for i, node in enumerate(read_gltf_json(source.data, source.name, source.format).get("nodes", [])):
+        index[unique_name(node.get("name", str(i)), index, counts=counts)] = i
+    parents = scene.graph.transforms.parents
+    out = {}
+    for frame in scene.graph.nodes_geometry:
+        n = index.get(frame, index.get(parents.get(frame)))
+        if n not in skinned:
+            continue
+        vertices = np.asarray(scene.geometry[scene.graph[frame][1]].vertices, dtype=np.float64)
+        for _, positions, blend in skinned[n]:
+            if positions.shape == vertices.shape and np.array_equal(positions, vertices):
+                out[frame] = blend
+                break
+    return out
 
 
 def trimesh_file(source, from_bytes=False, resolver=None):
