@@ -35,6 +35,7 @@ from rotcli.formats import gltf_container as gc
 from rotcli.formats import gltf_document as gd
 from rotcli.formats.gltf_accessors import check_type, read_accessor, undecodable
 from rotcli.formats.gltf_bake import bake, product
+from rotcli.formats.gltf_instancing import EXTENSION, instance_matrices
 from rotcli.formats.gltf_skin import blend_matrices, skin_points
 from rotcli.formats.gltf_write import build_glb, data_uri, dump_json, json_number
 
@@ -137,7 +138,8 @@ def world_positions(source):
     scene (else all scenes, else the parentless nodes), transformed by the
     node's world matrix, or for a skinned mesh node by its joints
     (:mod:`rotcli.formats.gltf_skin`; the node's own transform is ignored, as
-    glTF specifies). Morph targets are not applied.
+    glTF specifies); a node with ``EXT_mesh_gpu_instancing`` once per
+    instance. Morph targets are not applied.
 
     Raises
     ------
@@ -164,9 +166,37 @@ def world_positions(source):
             if blend is not None:
                 out.append(skin_points(blend, pos))
                 continue
-            world = graph.world[n]
-            out.append(product(pos, world[:3, :3]) + world[:3, 3])
+            instances = instance_matrices(doc, n)
+            for world in [graph.world[n]] if instances is None else graph.world[n] @ instances:
+                out.append(product(pos, world[:3, :3]) + world[:3, 3])
     return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def node_instances(source):
+    """Mesh nodes of what is displayed that use ``EXT_mesh_gpu_instancing``.
+
+    Returns
+    -------
+    dict of int to ndarray (k, 4, 4) float64
+        Node index -> the local matrices of its instances
+        (:func:`rotcli.formats.gltf_instancing.instance_matrices`).
+
+    Raises
+    ------
+    InputError
+        Malformed input or instance accessors.
+    """
+    doc = gd.load(source)
+    if EXTENSION not in doc.json.get("extensionsUsed", []):
+        return {}
+    graph = _Graph(doc)
+    out = {}
+    for n in graph.descendants(graph.shown_roots(doc)):
+        if "mesh" in doc.items("nodes")[n]:
+            instances = instance_matrices(doc, n)
+            if instances is not None:
+                out[n] = instances
+    return out
 
 
 def skinned_primitives(source):

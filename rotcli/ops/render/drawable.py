@@ -129,7 +129,7 @@ def _load_scene(trimesh, path):
         raise InputError(f"cannot read {path}: {one_line(exc) or type(exc).__name__}") from exc
     finally:
         logger.setLevel(level)
-    skinned = _skinned_frames(scene, path)
+    skinned, instanced = _gltf_frames(scene, path)
     meshes, skipped = [], 0
     for node in scene.graph.nodes_geometry:
         world, name = scene.graph[node]
@@ -139,23 +139,32 @@ def _load_scene(trimesh, path):
             continue
         if len(geometry.faces) == 0:
             continue
+        world = np.asarray(world, dtype=np.float64)
         if node in skinned:
             meshes.append(_skinned(trimesh, geometry, skinned[node], path))
+        elif node in instanced:
+            meshes.extend(_baked(trimesh, geometry, world @ instance, path) for instance in instanced[node])
         else:
-            meshes.append(_baked(trimesh, geometry, np.asarray(world, dtype=np.float64), path))
+            meshes.append(_baked(trimesh, geometry, world, path))
     return meshes, skipped
 
 
-def _skinned_frames(scene, path):
-    """:func:`rotcli.ops.scene.meshes.gltf_skinned_frames` of a glTF/GLB file (``{}`` for other formats)."""
+def _gltf_frames(scene, path):
+    """The skinned and the GPU-instanced frames of a glTF/GLB file (:mod:`rotcli.ops.scene.meshes`).
+
+    ``({}, {})`` for other formats.
+    """
     from rotcli.formats import format_from_name, read_source
-    from rotcli.ops.scene.meshes import gltf_skinned_frames
+    from rotcli.ops.scene.meshes import gltf_instanced_frames, gltf_skinned_frames
 
     try:
         fmt = format_from_name(path.name)
     except InputError:
-        return {}
-    return gltf_skinned_frames(scene, read_source(path)) if fmt in ("gltf", "glb") else {}
+        return {}, {}
+    if fmt not in ("gltf", "glb"):
+        return {}, {}
+    source = read_source(path)
+    return gltf_skinned_frames(scene, source), gltf_instanced_frames(scene, source)
 
 
 def _skinned(trimesh, geometry, blend, path):

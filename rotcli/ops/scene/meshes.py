@@ -589,7 +589,9 @@ def _load_trimesh(source, from_bytes=False):
                                        process=False)
     except Exception as exc:
         raise InputError(f"{source.name}: cannot read {source.format.upper()}: {_one_line(exc)}") from None
-    skinned = gltf_skinned_frames(scene, source) if source.format in ("gltf", "glb") else {}
+    gltf = source.format in ("gltf", "glb")
+    skinned = gltf_skinned_frames(scene, source) if gltf else {}
+    instanced = gltf_instanced_frames(scene, source) if gltf else {}
     meshes = []
     for node in scene.graph.nodes_geometry:
         transform, geometry_name = scene.graph[node]
@@ -600,16 +602,16 @@ def _load_trimesh(source, from_bytes=False):
         faces = np.asarray(geometry.faces, dtype=np.int64).reshape(-1, 3)
         if len(faces) == 0:
             continue
-        rotation = np.asarray(transform, dtype=np.float64)[:3, :3]
+        transform = np.asarray(transform, dtype=np.float64)
         if node in skinned:
-            rotation = skinned[node].mean(axis=0)[:3, :3]  # for the handedness only
-            world = skin_points(skinned[node], vertices)
+            placed = [(skin_points(skinned[node], vertices), skinned[node].mean(axis=0))]  # the mean: handedness
         else:
-            world = vertices @ rotation.T + np.asarray(transform, dtype=np.float64)[:3, 3]
-        if np.linalg.det(rotation) < 0:
+            placed = [(vertices @ t[:3, :3].T + t[:3, 3], t)
+                      for t in ([transform] if node not in instanced else transform @ instanced[node])]
+        for world, t in placed:
             # A mirroring node turns the front faces inside out (glTF §3.7.4): restore outward winding.
-            faces = faces[:, [0, 2, 1]]
-        meshes.append(WorldMesh(str(geometry_name), _node_name(scene, node), world, faces))
+            kept = faces[:, [0, 2, 1]] if np.linalg.det(t[:3, :3]) < 0 else faces
+            meshes.append(WorldMesh(str(geometry_name), _node_name(scene, node), world, kept))
     return meshes
 
 
@@ -632,15 +634,54 @@ def gltf_skinned_frames(scene, source):
     dict of str to ndarray (n, 4, 4) float64
         Frame name (of ``scene.graph.nodes_geometry``) -> one matrix per vertex of its geometry.
     """
-    from trimesh.util import unique_name
-
     from rotcli.formats.gltf import skinned_primitives
 
     skinned = skinned_primitives(source)
     if not skinned:
         return {}
+    out = {}
+    for frame, n in _frame_nodes(scene, source).items():
+        if n not in skinned:
+            continue
+        # The primitive is found by its positions (trimesh keeps them as stored).
+        vertices = np.asarray(scene.geometry[scene.graph[frame][1]].vertices, dtype=np.float64)
+        for _, positions, blend in skinned[n]:
+            if positions.shape == vertices.shape and np.array_equal(positions, vertices):
+                out[frame] = blend
+                break
+    return out
+
+
+def gltf_instanced_frames(scene, source):
+    """The ``EXT_mesh_gpu_instancing`` instances of trimesh's frames (trimesh draws each node once).
+
+    Parameters
+    ----------
+    scene : trimesh.Scene
+        ``source`` as ``trimesh.load_scene`` read it.
+    source : rotcli.formats.Source
+        A glTF/GLB file.
+
+    Returns
+    -------
+    dict of str to ndarray (k, 4, 4) float64
+        Frame name -> the local matrices of its node's instances: instance
+        ``i`` is drawn with ``frame transform @ matrices[i]``.
+    """
+    from rotcli.formats.gltf import node_instances
+
+    instanced = node_instances(source)
+    if not instanced:
+        return {}
+    return {frame: instanced[n] for frame, n in _frame_nodes(scene, source).items() if n in instanced}
+
+
+def _frame_nodes(scene, source):
+    """Geometry frame of ``scene.graph.nodes_geometry`` -> the glTF node index that placed it."""
+    from trimesh.util import unique_name
+
     # trimesh names a node's frame as below (its glTF loader); a node with several primitives gets
-    # one child frame per primitive. The primitive itself is found by its positions.
+    # one child frame per primitive.
     index, counts = {}, {}
     for i, node in enumerate(read_gltf_json(source.data, source.name, source.format).get("nodes", [])):
         index[unique_name(node.get("name", str(i)), index, counts=counts)] = i
@@ -648,13 +689,8 @@ def gltf_skinned_frames(scene, source):
     out = {}
     for frame in scene.graph.nodes_geometry:
         n = index.get(frame, index.get(parents.get(frame)))
-        if n not in skinned:
-            continue
-        vertices = np.asarray(scene.geometry[scene.graph[frame][1]].vertices, dtype=np.float64)
-        for _, positions, blend in skinned[n]:
-            if positions.shape == vertices.shape and np.array_equal(positions, vertices):
-                out[frame] = blend
-                break
+        if n is not None:
+            out[frame] = n
     return out
 
 

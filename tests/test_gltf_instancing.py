@@ -1,0 +1,126 @@
+"""EXT_mesh_gpu_instancing (issue 20 item 3): every instance counted, drawn, pivoted and checked.
+
+Fixtures (tests/data/instancing, made by make_fixtures.py there and glTF-Transform 4.5.1's
+``instance``): boxes7.glb draws Box seven times from seven nodes, boxes7_instanced.glb draws it
+seven times from one node with TRANSLATION/ROTATION/SCALE instance accessors.
+"""
+
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from conftest import REPO, assert_one_error_line, run
+from rotcli import api
+from rotcli.errors import CheckFailed
+from rotcli.formats import gltf, read_source
+from validator import validate_many
+
+DATA = REPO / "tests" / "data" / "instancing"
+PLAIN, INSTANCED = DATA / "boxes7.glb", DATA / "boxes7_instanced.glb"
+SPEC = ["axis:1,2,3:40", "x:90"]
+
+
+def _info(path):
+    result = run("info", path, "--json")
+    assert result.code == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+def _glb_json(path):
+    data = path.read_bytes()
+    length = struct.unpack_from("<I", data, 12)[0]
+    return json.loads(data[20:20 + length]), data
+
+
+def _rewrite(path, out, edit):
+    """Write ``out``: ``path`` (a GLB) with ``edit(json, bin)`` applied (the BIN chunk is a bytearray)."""
+    doc, data = _glb_json(path)
+    length = struct.unpack_from("<I", data, 12)[0]
+    binary = bytearray(data[28 + length:])
+    edit(doc, binary)
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    total = 28 + len(text) + len(binary)
+    out.write_bytes(struct.pack("<III", 0x46546C67, 2, total) + struct.pack("<II", len(text), 0x4E4F534A) + text
+                    + struct.pack("<II", len(binary), 0x004E4942) + bytes(binary))
+    return out
+
+
+def test_the_fixture_uses_the_extension():
+    doc, _ = _glb_json(INSTANCED)
+    assert doc["extensionsUsed"] == ["EXT_mesh_gpu_instancing"]
+    assert len(doc["nodes"]) == 1 and "EXT_mesh_gpu_instancing" in doc["nodes"][0]["extensions"]
+
+
+def test_info_counts_every_instance_and_has_the_plain_bounds():
+    plain, instanced = _info(PLAIN), _info(INSTANCED)
+    assert instanced["counts"]["instances"] == plain["counts"]["instances"] == 7
+    assert len(instanced["meshes"]) == 7
+    assert instanced["counts"]["vertices"] == plain["counts"]["vertices"]
+    for key in ("min", "max", "center", "centroid"):
+        np.testing.assert_allclose(instanced["bounds"][key], plain["bounds"][key], atol=1e-6)
+    assert sum(m["area"] for m in instanced["meshes"]) == pytest.approx(sum(m["area"] for m in plain["meshes"]),
+                                                                        rel=1e-6)
+
+
+def test_world_positions_include_every_instance():
+    plain = gltf.world_positions(read_source(PLAIN))
+    instanced = gltf.world_positions(read_source(INSTANCED))
+    assert instanced.shape == plain.shape == (7 * 24, 3)
+    np.testing.assert_allclose(instanced, plain, atol=1e-6)
+
+
+@pytest.mark.parametrize("pivot", ["origin", "center", "centroid"])
+def test_node_mode_is_checked_and_validator_clean(tmp_path, pivot):
+    out = tmp_path / "out.glb"
+    result = run("apply", INSTANCED, *[a for s in SPEC for a in ("-r", s)], "--pivot", pivot, "-o", out, "--check")
+    assert result.code == 0, result.stderr
+    (report,) = validate_many([out])
+    assert report["issues"]["numErrors"] == 0 and report["issues"]["numWarnings"] == 0
+    assert _info(out)["counts"]["instances"] == 7
+    plain_out = tmp_path / "plain.glb"
+    assert run("apply", PLAIN, *[a for s in SPEC for a in ("-r", s)], "--pivot", pivot, "-o", plain_out).code == 0
+    np.testing.assert_allclose(gltf.world_positions(read_source(out)), gltf.world_positions(read_source(plain_out)),
+                               atol=1e-5)
+
+
+def test_check_fails_when_one_instance_is_moved(tmp_path):
+    from rotcli.ops.transform.check import verify_rotation
+
+    out = tmp_path / "out.glb"
+    assert run("apply", INSTANCED, "-r", "y:90", "-o", out).code == 0
+    m = api.matrix("y:90")
+    assert verify_rotation(INSTANCED, out, m)["passed"]
+
+    def move_instance_3(doc, binary):
+        acc = doc["accessors"][doc["nodes"][0]["extensions"]["EXT_mesh_gpu_instancing"]["attributes"]["TRANSLATION"]]
+        view = doc["bufferViews"][acc["bufferView"]]
+        offset = view.get("byteOffset", 0) + acc.get("byteOffset", 0) + 3 * view.get("byteStride", 12)
+        x = struct.unpack_from("<f", binary, offset)[0]
+        struct.pack_into("<f", binary, offset, x + 0.5)
+
+    bad = _rewrite(out, tmp_path / "bad.glb", move_instance_3)
+    with pytest.raises(CheckFailed, match="positions: mesh 3"):
+        verify_rotation(INSTANCED, bad, m)
+
+
+@pytest.mark.render
+def test_render_draws_every_instance(gl, tmp_path):
+    common = ["-r", "y:30", "--size", "128", "--no-labels"]
+    assert run("render", PLAIN, *common, "-o", tmp_path / "plain.png").code == 0
+    assert run("render", INSTANCED, *common, "-o", tmp_path / "instanced.png").code == 0
+    result = run("compare", tmp_path / "plain.png", tmp_path / "instanced.png")
+    assert result.code == 0, result.stderr
+    # One box alone is a different picture: the comparison can fail.
+    one = _rewrite(INSTANCED, tmp_path / "one.glb", lambda doc, _: doc["nodes"][0].pop("extensions"))
+    assert run("render", one, *common, "-o", tmp_path / "one.png").code == 0
+    assert run("compare", tmp_path / "plain.png", tmp_path / "one.png").code == 1
+
+
+def test_bake_refuses_instancing_with_exit_3(tmp_path):
+    result = run("apply", INSTANCED, "-r", "y:90", "--mode", "bake", "-o", tmp_path / "out.glb")
+    assert_one_error_line(result, 3)
+    assert "EXT_mesh_gpu_instancing" in result.stderr
+    assert not (tmp_path / "out.glb").exists()
