@@ -119,8 +119,38 @@ def test_render_draws_every_instance(gl, tmp_path):
     assert run("compare", tmp_path / "plain.png", tmp_path / "one.png").code == 1
 
 
-def test_bake_refuses_instancing_with_exit_3(tmp_path):
-    result = run("apply", INSTANCED, "-r", "y:90", "--mode", "bake", "-o", tmp_path / "out.glb")
+@pytest.mark.parametrize("spec", [SPEC, ["mirror:1,-2,0.5", "scale:2.5", *SPEC]], ids=["rotation", "similarity"])
+@pytest.mark.parametrize("pivot", ["origin", "centroid"])
+def test_bake_turns_the_instances_where_node_mode_puts_them(tmp_path, spec, pivot):
+    args = [a for s in spec for a in ("-r", s)] + ["--pivot", pivot]
+    baked, node = tmp_path / "baked.glb", tmp_path / "node.glb"
+    result = run("apply", INSTANCED, *args, "--mode", "bake", "-o", baked, "--check")
+    assert result.code == 0, result.stderr
+    assert run("apply", INSTANCED, *args, "-o", node).code == 0
+    want = gltf.world_positions(read_source(node))
+    np.testing.assert_allclose(gltf.world_positions(read_source(baked)), want, atol=2e-6 * np.abs(want).max())
+    doc_in, _ = _glb_json(INSTANCED)
+    doc_out, _ = _glb_json(baked)
+    assert doc_out["nodes"] == [{**doc_in["nodes"][0], "extensions": doc_out["nodes"][0]["extensions"]}]
+    assert doc_out["meshes"] == doc_in["meshes"]  # the instances turn, the mesh is kept
+    (report,) = validate_many([baked])
+    assert report["issues"]["numErrors"] == 0 and report["issues"]["numWarnings"] == 0
+    assert _info(baked)["counts"]["instances"] == 7
+
+
+def test_bake_refuses_instances_it_would_shear(tmp_path):
+    """Under a parent scaled unevenly, L = N^-1 M N shears: no instance TRS holds it, so exit 3."""
+
+    def stretched_parent(doc, _):
+        doc["nodes"].append({"scale": [1.0, 3.0, 0.5], "children": [0]})
+        doc["scenes"][0]["nodes"] = [1]
+
+    src = _rewrite(INSTANCED, tmp_path / "stretched.glb", stretched_parent)
+    out = tmp_path / "out.glb"
+    result = run("apply", src, "-r", "axis:1,2,3:40", "--mode", "bake", "-o", out)
     assert_one_error_line(result, 3)
-    assert "EXT_mesh_gpu_instancing" in result.stderr
-    assert not (tmp_path / "out.glb").exists()
+    assert "EXT_mesh_gpu_instancing" in result.stderr and "sheared" in result.stderr
+    assert not out.exists()
+    # A half turn about y commutes with the stretch (L = M, no shear): baked and checked.
+    result = run("apply", src, "-r", "y:180", "--mode", "bake", "-o", out, "--check")
+    assert result.code == 0, result.stderr

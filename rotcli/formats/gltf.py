@@ -14,8 +14,9 @@ Two modes:
     space so that the world-space result equals node mode while node transforms
     stay unchanged: a mesh drawn by a node with world matrix ``N`` gets
     ``L = N^-1 M N``. A mesh (or accessor) needed with several different ``L``
-    is duplicated. Skins, animated transforms at or above geometry, GPU
-    instancing and compressed or quantised geometry cannot be baked: they raise
+    is duplicated; GPU instances (``EXT_mesh_gpu_instancing``) get their
+    TRS turned by ``L`` instead. Skins, animated transforms at or above
+    geometry and compressed or quantised geometry cannot be baked: they raise
     :class:`rotcli.errors.InputError` suggesting ``--mode node``. The baking
     itself lives in :mod:`rotcli.formats.gltf_bake`; the container, accessors
     and checks in :mod:`rotcli.formats.gltf_document`.

@@ -11,8 +11,10 @@ front faces stay front faces: each triangle's indices ``(a, b, c)`` become
 so (its vertex data stays as it is), and TANGENT w (the bitangent sign) is
 negated; triangle strips and fans are refused. A mesh or accessor needed
 with several different ``L`` is duplicated; byte ranges shared by several
-accessors (writers that deduplicate buffers) are rotated once. Skins, animated
-transforms at or above geometry, GPU instancing and compressed or quantised
+accessors (writers that deduplicate buffers) are rotated once. A node with
+``EXT_mesh_gpu_instancing`` keeps its mesh as it is and gets new instance
+accessors holding the TRS of ``L · I_k`` (refused where that is sheared).
+Skins, animated transforms at or above geometry and compressed or quantised
 data cannot be baked and raise :class:`rotcli.errors.InputError` suggesting
 ``--mode node``.
 """
@@ -25,6 +27,7 @@ import numpy as np
 
 from rotcli.core.bounds import column_bounds
 from rotcli.core.matrix import signed_permutation
+from rotcli.core.quaternion import quaternion_from_matrix, xyzw
 from rotcli.errors import RotcliWarning
 from rotcli.formats.byte_spans import Span, shared_ids
 from rotcli.formats.gltf_accessors import (
@@ -37,6 +40,7 @@ from rotcli.formats.gltf_accessors import (
     strided,
     undecodable,
 )
+from rotcli.formats.gltf_instancing import EXTENSION, instance_attributes, instance_matrices
 from rotcli.formats.gltf_write import json_number
 
 _BAKED = ("POSITION", "NORMAL", "TANGENT")
@@ -50,8 +54,6 @@ def _check_bakeable(doc, graph, instances):
         if "skin" in nodes[n]:
             raise doc.error(f"nodes[{n}]", f"the mesh is skinned (skins[{nodes[n]['skin']}]): "
                             f"baking cannot rotate skinned geometry; {_NODE_HINT}")
-        if "EXT_mesh_gpu_instancing" in (nodes[n].get("extensions") or {}):
-            raise doc.error(f"nodes[{n}]", f"uses EXT_mesh_gpu_instancing, which baking cannot rotate; {_NODE_HINT}")
     above = set()
     for n in instances:
         while n is not None and n not in above:
@@ -486,7 +488,7 @@ def bake(doc, graph, matrix):
     _check_bakeable(doc, graph, instances)
     determinant = float(np.linalg.det(np.asarray(matrix, dtype=np.float64)[:3, :3]))
     mirrored = determinant < 0
-    groups = {}
+    groups, instanced = {}, {}
     for n, node in enumerate(nodes):
         if "mesh" not in node:
             continue
@@ -503,9 +505,14 @@ def bake(doc, graph, matrix):
                 raise doc.error(f"nodes[{n}]", f"world transform is singular (zero scale); cannot bake; {_NODE_HINT}")
         else:
             local = np.eye(4)
+        if n in reachable and instance_attributes(node) is not None:
+            # Instances are drawn by world · I_k: L · I_k puts each where node mode does, the mesh untouched.
+            instanced[n] = local
+            local = np.eye(4)
         key = (np.round(local, 12) + 0.0).tobytes()
         groups.setdefault(node["mesh"], {}).setdefault(key, (local, []))[1].append(n)
     baker = _Baker(doc)
+    turned_instances = {n: _turned_instances(doc, n, local) for n, local in instanced.items()}
     identity_key = np.eye(4).tobytes()
     for m in sorted(groups):
         for key, (local, _) in groups[m].items():
@@ -547,8 +554,52 @@ def bake(doc, graph, matrix):
                 meshes.append(mesh)
                 for n in users:
                     nodes[n]["mesh"] = len(meshes) - 1
+    for n, trs in turned_instances.items():
+        attributes = instance_attributes(nodes[n])
+        hint = _instance_buffer(doc, attributes)
+        for name, values in zip(("TRANSLATION", "ROTATION", "SCALE"), trs):
+            view = baker._append(hint, values.astype("<f4").tobytes())
+            doc.json["accessors"].append({"bufferView": view, "componentType": FLOAT, "count": len(values),
+                                          "type": "VEC3" if values.shape[1] == 3 else "VEC4"})
+            attributes[name] = len(doc.json["accessors"]) - 1
     baker.write_in_place()
     return {b: buf.pieces() for b, buf in baker.writable.items()}
+
+
+def _turned_instances(doc, n, local):
+    """The TRS of ``local · I_k`` for each instance ``I_k`` of node ``n``: (translations, xyzw rotations, scales).
+
+    Raises
+    ------
+    InputError
+        An instance whose turned transform is no translation·rotation·scale
+        (a shear, from a node world matrix that scales unevenly).
+    """
+    where = f"nodes[{n}].extensions.{EXTENSION}"
+    turned = local @ instance_matrices(doc, n)
+    linear = turned[:, :3, :3]
+    scales = np.linalg.norm(linear, axis=1)  # column norms
+    flip = np.linalg.det(linear) < 0
+    scales[flip, 0] *= -1  # a mirror is a negative scale
+    if not np.all(np.abs(scales) > 0):
+        raise doc.error(where, f"an instance has a zero scale; cannot bake; {_NODE_HINT}")
+    rotations = linear / scales[:, None, :]
+    gram = np.einsum("kji,kjl->kil", rotations, rotations)
+    bad = np.flatnonzero(np.abs(gram - np.eye(3)).max(axis=(1, 2)) > 1e-9)
+    if len(bad):
+        raise doc.error(where, f"instance {bad[0]} rotated is sheared (its node's world transform scales unevenly), "
+                        f"which an instance's translation/rotation/scale cannot hold; {_NODE_HINT}")
+    quaternions = np.array([xyzw(quaternion_from_matrix(r)) for r in rotations])
+    return turned[:, :3, 3], quaternions, scales
+
+
+def _instance_buffer(doc, attributes):
+    """The buffer of a node's instance accessors (new ones go beside them)."""
+    for a in attributes.values():
+        view = doc.items("accessors")[a].get("bufferView")
+        if view is not None:
+            return doc.items("bufferViews")[view]["buffer"]
+    return None
 
 
 def generated_indices(baker, prim, where):
