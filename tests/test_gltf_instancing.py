@@ -7,19 +7,23 @@ seven times from one node with TRANSLATION/ROTATION/SCALE instance accessors.
 
 import json
 import struct
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REPO, run
+from validator import validate_many
 
-from conftest import REPO, assert_one_error_line, run
 from rotcli import api
 from rotcli.errors import CheckFailed
 from rotcli.formats import gltf, read_source
-from validator import validate_many
 
 DATA = REPO / "tests" / "data" / "instancing"
 PLAIN, INSTANCED = DATA / "boxes7.glb", DATA / "boxes7_instanced.glb"
 SPEC = ["axis:1,2,3:40", "x:90"]
+ROTCLI = str(Path(sys.executable).with_name("rotcli"))
 
 
 def _info(path):
@@ -147,9 +151,11 @@ def test_bake_refuses_instances_it_would_shear(tmp_path):
 
     src = _rewrite(INSTANCED, tmp_path / "stretched.glb", stretched_parent)
     out = tmp_path / "out.glb"
-    result = run("apply", src, "-r", "axis:1,2,3:40", "--mode", "bake", "-o", out)
-    assert_one_error_line(result, 3)
-    assert "EXT_mesh_gpu_instancing" in result.stderr and "sheared" in result.stderr
+    proc = subprocess.run([ROTCLI, "apply", str(src), "-r", "axis:1,2,3:40", "--mode", "bake", "-o", str(out)],
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 3
+    (line,) = proc.stderr.splitlines()
+    assert line.startswith("rotcli: error: ") and "EXT_mesh_gpu_instancing" in line and "sheared" in line
     assert not out.exists()
     # A half turn about y commutes with the stretch (L = M, no shear): baked and checked.
     result = run("apply", src, "-r", "y:180", "--mode", "bake", "-o", out, "--check")

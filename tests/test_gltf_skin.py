@@ -11,13 +11,13 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import CORPUS, corpus_files, corpus_path, run
+from validator import validate_many
+
 from rotcli import api
 from rotcli.errors import CheckFailed
 from rotcli.formats import gltf, read_source
 from rotcli.formats.gltf_document import load
-from validator import validate_many
 
 SPEC = ["-r", "axis:1,2,3:40", "-r", "x:90", "--pivot", "0.5,-2,3"]
 

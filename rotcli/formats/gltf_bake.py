@@ -40,7 +40,11 @@ from rotcli.formats.gltf_accessors import (
     strided,
     undecodable,
 )
-from rotcli.formats.gltf_instancing import EXTENSION, instance_attributes, instance_matrices
+from rotcli.formats.gltf_instancing import (
+    EXTENSION,
+    instance_attributes,
+    instance_matrices,
+)
 from rotcli.formats.gltf_write import json_number
 
 _BAKED = ("POSITION", "NORMAL", "TANGENT")
