@@ -636,6 +636,8 @@ def gltf_skinned_frames(scene, source):
     """
     from rotcli.formats.gltf import skinned_primitives
 
+    if not read_gltf_json(source.data, source.name, source.format).get("skins"):
+        return {}
     skinned = skinned_primitives(source)
     if not skinned:
         return {}
@@ -669,7 +671,10 @@ def gltf_instanced_frames(scene, source):
         ``i`` is drawn with ``frame transform @ matrices[i]``.
     """
     from rotcli.formats.gltf import node_instances
+    from rotcli.formats.gltf_instancing import EXTENSION
 
+    if EXTENSION not in _list(read_gltf_json(source.data, source.name, source.format).get("extensionsUsed")):
+        return {}
     instanced = node_instances(source)
     if not instanced:
         return {}
