@@ -98,7 +98,7 @@ def _golden_setup(tmp_path):
     """Three brackets and a golden folder made from them; returns (inputs, out, golden)."""
     inputs = [_write_bracket(tmp_path / f"part{i}.stl", 10.0 * i) for i in range(3)]
     out, golden = tmp_path / "out", tmp_path / "golden"
-    result = run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden", "all")
+    result = run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden=all", env=NO_CI)
     assert result.code == 0, result.stderr
     assert sorted(p.name for p in golden.iterdir()) == ["part0.png", "part1.png", "part2.png"]
     return inputs, out, golden
@@ -142,7 +142,7 @@ def test_update_scopes(gl, tmp_path, scope, rewritten):
     pixels[0, 0] = np.clip(pixels[0, 0] - 2 / 255, 0, 1)
     images.write_rgb(golden / "part0.png", pixels)
     before = {p.name: p.read_bytes() for p in golden.iterdir()}
-    result = run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden", scope,
+    result = run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, f"--update-golden={scope}",
                  env=NO_CI)
     changed = {p.name for p in golden.iterdir() if before.get(p.name) != p.read_bytes()}
     assert changed == rewritten
@@ -155,7 +155,7 @@ def test_update_golden_without_a_scope_means_failed_and_the_environment_variable
     inputs, out, golden = _golden_setup(tmp_path)
     _write_bracket(inputs[1], 14.0)
     stamp = (golden / "part0.png").stat().st_mtime_ns
-    result = run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden")
+    result = run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden", env=NO_CI)
     assert result.code == 0 and "updated golden image" in result.stderr and "part1" in result.stderr
     assert (golden / "part0.png").stat().st_mtime_ns == stamp  # a passing baseline is never rewritten
     _write_bracket(inputs[1], 18.0)
@@ -172,13 +172,78 @@ def test_ci_never_creates_a_missing_baseline_silently(gl, tmp_path):
         result = run("render", source, *SIZE, *args, env={"CI": "true"})
         assert result.code == 1
         message = [line for line in result.stderr.splitlines() if line.startswith("rotcli: error: ")]
-        assert len(message) == 1 and "CI" in message[0] and "--update-golden missing" in message[0]
+        assert len(message) == 1 and "CI" in message[0] and "--update-golden=missing" in message[0]
         assert not (golden / "part.png").exists()
-    # an explicit update is not silent: it creates the baseline and says so
-    result = run("render", source, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden", "missing",
+    # an explicit update is not silent: it creates the baseline, says it was written on CI and fails
+    result = run("render", source, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden=missing",
                  env={"CI": "true"})
-    assert result.code == 0 and "created golden image" in result.stderr
+    assert result.code == 1
+    (line,) = [line for line in result.stderr.splitlines() if line.startswith("rotcli: error: ")]
+    assert "created golden image" in line and "on CI" in line
     assert (golden / "part.png").is_file()
+
+
+def test_update_golden_takes_its_scope_only_after_an_equals_sign(gl, tmp_path):
+    a, b = _write_bracket(tmp_path / "a.stl"), _write_bracket(tmp_path / "b.stl", 30.0)
+    out, golden = tmp_path / "out", tmp_path / "golden"
+    result = run("render", a, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden", b, env=NO_CI)
+    assert result.code == 0, result.stderr  # b is an input, drawn and given its baseline, not a scope
+    assert sorted(p.name for p in golden.iterdir()) == ["a.png", "b.png"]
+    old = run("render", a, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden", "all", env=NO_CI)
+    assert_one_error_line(old, 2)
+    assert "--update-golden=all" in old.stderr
+    assert_one_error_line(run("render", a, *SIZE, "--out-dir", out, "--golden-dir", golden,
+                              "--update-golden=some", env=NO_CI), 2)
+
+
+def _report_files(tmp_path):
+    document = json.loads((tmp_path / "report" / "report.json").read_text())
+    suite = ET.parse(tmp_path / "junit.xml").getroot().find("testsuite")
+    page = (tmp_path / "report" / "index.html").read_text()
+    return document, suite, page
+
+
+@pytest.mark.parametrize("how", ["flag", "environment"])
+def test_a_baseline_written_on_ci_is_announced_and_fails_unless_allowed(gl, tmp_path, how):
+    inputs, out, golden = _golden_setup(tmp_path)
+    _write_bracket(inputs[1], 14.0)
+    (golden / "part2.png").unlink()
+    reports = ["--report", tmp_path / "report", "--junit", tmp_path / "junit.xml"]
+    env = {"CI": "1"} if how == "flag" else {"CI": "1", "ROTCLI_UPDATE_GOLDEN": "1"}
+    update = ["--update-golden"] if how == "flag" else []
+    result = run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, *update, *reports, env=env)
+    assert result.code == 1, result.stderr
+    errors = [line for line in result.stderr.splitlines() if line.startswith("rotcli: error: ")]
+    assert len(errors) == 2 and all("on CI (CI=1)" in line for line in errors)
+    assert "updated golden image" in errors[0] and "created golden image" in errors[1]
+    document, suite, page = _report_files(tmp_path)
+    assert document["totals"]["ci_writes"] == 2 and document["totals"]["passed"] == 1
+    assert document["exit_code"] == 1
+    written = [r for r in document["records"] if r["status"] == "ci-write"]
+    assert [r["golden_write"] for r in written] == ["updated", "created"]
+    assert not any(r["passed"] for r in written) and all(r["exit_code"] == 1 for r in written)
+    assert suite.get("failures") == "2" and suite.get("skipped") == "0"
+    assert [c.find("failure").get("type") for c in suite.iter("testcase") if c.find("failure") is not None] == [
+        "ci-write", "ci-write"]
+    assert page.count('data-status="ci-write"') == 2 and "2 of 3 pictures failed" in page
+    # allowed: exit 0, still marked as written on CI (skipped in JUnit), never as passed
+    result = run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden=all",
+                 "--allow-update-in-ci", *reports, env=env)
+    assert result.code == 0, result.stderr
+    assert result.stderr.count("rotcli: warning: ") == 3 and "on CI" in result.stderr
+    document, suite, page = _report_files(tmp_path)
+    assert document["totals"]["ci_writes"] == 3 and document["totals"]["passed"] == 0
+    assert suite.get("skipped") == "3" and suite.get("failures") == "0"
+
+
+@pytest.mark.parametrize("ci", [None, "true"])
+def test_a_missing_golden_dir_is_one_line(gl, tmp_path, ci):
+    inputs = [_write_bracket(tmp_path / f"part{i}.stl", 10.0 * i) for i in range(3)]
+    golden = tmp_path / "nowhere"
+    result = run("render", *inputs, *SIZE, "--out-dir", tmp_path / "out", "--golden-dir", golden, env={"CI": ci})
+    assert_one_error_line(result, 1)
+    assert str(golden) in result.stderr and "3 baselines missing" in result.stderr
+    assert golden.is_dir() == (ci is None)
 
 
 def test_report_json_and_junit_carry_compare_json_numbers(gl, tmp_path):
@@ -363,7 +428,8 @@ def test_the_readme_makefile_rule_fails_again_on_a_rerun_after_a_failure(gl, tmp
         (assets / relative.split("/")[-1]).write_bytes(corpus_path(relative).read_bytes())
     baselines = subprocess.run([sys.executable, "-m", "rotcli", "render", *sorted(map(str, assets.iterdir())),
                                 "--size", "256", "--out-dir", "build/pictures", "--golden-dir", "golden",
-                                "--update-golden", "all"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+                                "--update-golden=all"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                               env={k: v for k, v in os.environ.items() if k != "CI"})
     assert baselines.returncode == 0, baselines.stderr
 
     def make():

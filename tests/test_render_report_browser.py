@@ -42,7 +42,8 @@ def _open(browser, page_path):
 def test_report_page_loads_clean_with_every_image_and_failures_first(gl, tmp_path, browser):
     inputs = [_write_bracket(tmp_path / f"part{i}.stl", 5.0 * i) for i in range(4)]
     out, golden, report = tmp_path / "out", tmp_path / "golden", tmp_path / "report"
-    assert run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden", "all").code == 0
+    assert run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden=all",
+               env={"CI": None}).code == 0
     _write_bracket(inputs[1], 8.0)    # a small failure
     _write_bracket(inputs[3], 40.0)   # a large one: listed first
     (golden / "part2.png").unlink()   # missing baseline

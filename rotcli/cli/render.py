@@ -5,9 +5,34 @@ import click
 from rotcli.cli.compare import threshold_options, thresholds_from
 
 UPDATE_SCOPES = ("missing", "failed", "all")
+_UPDATE = "--update-golden"
+_UPDATE_SCOPE = "--update-golden-scope"
 
 
-@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+class _RenderCommand(click.Command):
+    """``--update-golden`` is a flag; its scope comes only as ``--update-golden=SCOPE``.
+
+    click gives an option with an optional value (``is_flag=False, flag_value=...``)
+    the next word as its value when that word is no option, so
+    ``--update-golden bracket.obj`` took the file as the scope (click 8.1 and 8.3
+    alike). Rewriting ``--update-golden=SCOPE`` into a hidden option before click
+    parses keeps the next word an input on every click version.
+    """
+
+    def parse_args(self, ctx, args):
+        rewritten = []
+        for i, arg in enumerate(args):
+            if arg == "--":
+                rewritten += args[i:]
+                break
+            if arg.startswith(_UPDATE + "="):
+                rewritten += [_UPDATE, _UPDATE_SCOPE, arg[len(_UPDATE) + 1:]]
+            else:
+                rewritten.append(arg)
+        return super().parse_args(ctx, rewritten)
+
+
+@click.command(cls=_RenderCommand, context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
 @click.option("-r", "--rotate", "-t", "--transform", "specs", multiple=True, metavar="SPEC",
               help="A transform spec: rotation, scale, mirror, translate (see 'rotcli matrix --help'; "
@@ -32,10 +57,14 @@ UPDATE_SCOPES = ("missing", "failed", "all")
               help="With -o: compare the picture with REF (thresholds as in 'rotcli compare').")
 @click.option("--golden-dir", metavar="DIR",
               help="With --out-dir: compare each picture with the baseline of the same name in DIR.")
-@click.option("--update-golden", "update_scope", type=click.Choice(UPDATE_SCOPES), is_flag=False,
-              flag_value="failed", default=None, metavar="[missing|failed|all]",
-              help="Rewrite baselines: missing ones, missing or failed ones (the default scope), or all. "
+@click.option(_UPDATE, "update_flag", is_flag=True,
+              help="Rewrite baselines: --update-golden=missing (absent ones), --update-golden=failed (missing or "
+                   "failed ones; a bare --update-golden), --update-golden=all. The scope takes '=' only. "
                    "Also ROTCLI_UPDATE_GOLDEN=SCOPE (1 = failed).")
+@click.option(_UPDATE_SCOPE, "update_scope", type=click.Choice(UPDATE_SCOPES), hidden=True)
+@click.option("--allow-update-in-ci", is_flag=True,
+              help="With CI set: a baseline written by this run does not fail it (it is still reported as a "
+                   "write made on CI, never as a pass).")
 @click.option("--report", "report_dir", metavar="DIR", help="Write DIR/index.html and DIR/report.json.")
 @click.option("--junit", "junit_path", metavar="FILE", help="Write JUnit XML, one testcase per picture.")
 @click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True,
@@ -46,8 +75,8 @@ UPDATE_SCOPES = ("missing", "failed", "all")
               metavar="SECONDS", help="Give up reaching the scheduler after this long (exit 4).")
 @threshold_options
 def command(inputs, specs, pivot, output, out_dir, template, size, view, background, labels, before_path,
-            after_path, golden_path, golden_dir, update_scope, report_dir, junit_path, jobs, scheduler,
-            scheduler_timeout, metric, fail, failpercent, warn, warnpercent):
+            after_path, golden_path, golden_dir, update_flag, update_scope, allow_update_in_ci, report_dir,
+            junit_path, jobs, scheduler, scheduler_timeout, metric, fail, failpercent, warn, warnpercent):
     """Render INPUT before | after a rotation, side by side, with one shared camera.
 
     Both panels use the same camera, fitted to a sphere holding the original
@@ -63,7 +92,10 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
     against the baseline of the same name: a mismatch writes NAME.diff.png
     and NAME.triptych.png (EXPECTED | ACTUAL | DIFF) beside the picture; a
     missing baseline is written for review and fails (with CI=true it is not
-    written); --update-golden rewrites missing or failed baselines. Exit 0
+    written); --update-golden rewrites missing or failed baselines
+    (--update-golden=missing|failed|all: the scope takes '=' only). With CI
+    set, a baseline written by an update is reported as written on CI and
+    exits 1 unless --allow-update-in-ci. Exit 0
     when every picture passes (warnings included), 1 on a failure or a
     missing baseline; an unreadable input is reported and the batch goes on
     (its exit code is that of the first problem, in input order).
@@ -101,8 +133,10 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
             images.check_writable_name(path)
     if after_path is not None and not specs:
         raise UsageError("--after needs a rotation (-r SPEC)")
+    update_scope = update_scope or ("failed" if update_flag else None)
     if update_scope is not None and golden_path is None and golden_dir is None:
         raise UsageError("--update-golden needs --golden REF or --golden-dir DIR")
+    _check_scope_words(inputs, update_flag)
     checking = golden_path is not None or golden_dir is not None
     scope = golden.update_scope(update_scope) if checking else None
     rotation, pivot_value = _rotation(specs, pivot)
@@ -111,17 +145,26 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
     else:
         tasks = [FileTask(inputs[0], (PictureTask(views, output, golden_path, before_path, after_path),))]
     settings = RenderSettings(rotation=rotation, pivot=pivot_value, size=panel, background=colour, labels=labels,
-                              limits=limits if checking else None, scope=scope, ci=golden.in_ci())
+                              limits=limits if checking else None, scope=scope, ci=golden.in_ci(),
+                              allow_ci_writes=allow_update_in_ci)
     executor = None
     if scheduler is not None:
         from rotcli.ops.run.cluster import cluster_executor
 
         executor = cluster_executor(scheduler, scheduler_timeout, jobs=jobs)
-    return _run(tasks, settings, jobs, batch=batch, report_dir=report_dir, junit_path=junit_path, executor=executor)
+    import os
+
+    absent = golden_dir if golden_dir is not None and not os.path.isdir(golden_dir) else None
+    return _run(tasks, settings, jobs, batch=batch, report_dir=report_dir, junit_path=junit_path, executor=executor,
+                absent_golden_dir=absent)
 
 
-def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None):
-    """Render every task, print one line per problem, write the reports; return the exit code."""
+def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None, absent_golden_dir=None):
+    """Render every task, print one line per problem, write the reports; return the exit code.
+
+    When ``absent_golden_dir`` (a ``--golden-dir`` that did not exist) leaves
+    every picture ``missing``, that is said in one line instead of one per picture.
+    """
     from rotcli.cli import exit_code_for
     from rotcli.ops.golden import render_report
     from rotcli.ops.golden.render_batch import run_tasks
@@ -132,11 +175,23 @@ def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None)
         for record in file_records:
             if record["status"] == "error":
                 record["exit_code"] = exit_code_for(_error_instance(record["error"]))
-            _print_record(record)
+            if absent_golden_dir is None or record["status"] != "missing":
+                _print_record(record)
             records.append(record)
     code = render_report.batch_exit_code(records)
     if report_dir is not None or junit_path is not None:
         _write_reports(records, settings, code, report_dir, junit_path)
+    missing = sum(1 for r in records if r["status"] == "missing")
+    if absent_golden_dir is not None and missing:
+        if settings.ci:
+            done = ("CI is set, so none was created; run the same command with --update-golden=missing outside CI, "
+                    "check the new images and commit them")
+        else:
+            done = "wrote them from the pictures: check them and keep them (a missing baseline is not a pass)"
+        click.echo(f"rotcli: error: golden directory {absent_golden_dir} does not exist: {missing} "
+                   f"{'baseline' if missing == 1 else 'baselines'} missing; {done}", err=True)
+        if missing == len(records):
+            return code
     if batch:
         click.echo(f"rotcli: {_summary(render_report.totals(records))}"
                    + (f" (report: {report_dir}/index.html)" if report_dir else ""), err=True)
@@ -153,14 +208,17 @@ def _print_record(record):
         click.echo(f"rotcli: warning: golden check: {record['message']}", err=True)
     elif status in ("updated", "created"):
         click.echo(f"rotcli: {status} golden image {record['golden']}", err=True)
+    elif status == "ci-write":
+        click.echo(f"rotcli: {'error' if record['exit_code'] else 'warning'}: {record['message']}", err=True)
 
 
 def _summary(totals):
     """``9 pictures: 5 passed, 2 failed, 1 missing, 1 error``."""
     parts = []
-    for key in ("passed", "warned", "failed", "missing", "errors", "updated", "created", "rendered"):
+    words = {"ci_writes": "written on CI"}
+    for key in ("passed", "warned", "failed", "missing", "ci_writes", "errors", "updated", "created", "rendered"):
         if totals[key]:
-            word = "error" if key == "errors" and totals[key] == 1 else key
+            word = "error" if key == "errors" and totals[key] == 1 else words.get(key, key)
             parts.append(f"{totals[key]} {word}")
     noun = "picture" if totals["pictures"] == 1 else "pictures"
     return f"{totals['pictures']} {noun}: " + ", ".join(parts) if parts else f"no {noun}"
@@ -195,6 +253,17 @@ def _error_instance(name):
     if not (isinstance(cls, type) and issubclass(cls, errors.RotcliError)):
         cls = errors.RotcliError
     return cls.__new__(cls)
+
+
+def _check_scope_words(inputs, update_flag):
+    """``--update-golden all`` (the old spelling) leaves ``all`` an input: say how to write it instead."""
+    import os
+
+    from rotcli.errors import UsageError
+
+    for word in inputs:
+        if update_flag and word in UPDATE_SCOPES and not os.path.exists(word):
+            raise UsageError(f"no input file {word!r}: an update scope takes '=' (--update-golden={word})")
 
 
 def _rotation(specs, pivot):

@@ -11,7 +11,7 @@ one picture and its baseline (:func:`judge`):
 - it is missing → ``missing`` (a failure): the baseline is written from the
   picture for review, except when ``CI`` is set (:func:`in_ci`), where it is
   never created silently and the message says how to create it;
-- an update scope (``--update-golden [missing|failed|all]`` or
+- an update scope (``--update-golden[=missing|failed|all]`` or
   ``ROTCLI_UPDATE_GOLDEN``, :func:`update_scope`) rewrites baselines:
   ``missing`` creates absent ones, ``failed`` (the default) also rewrites
   failing ones, ``all`` rewrites every one. A rewritten baseline is
@@ -158,7 +158,7 @@ def judge(image_path, reference_path, limits, *, scope=None, ci=False, backgroun
         if ci:
             return GoldenResult("missing", (
                 f"golden image {reference_path} is missing and CI is set, so it was not created; "
-                f"run the same command with --update-golden missing outside CI, check the new image "
+                f"run the same command with --update-golden=missing outside CI, check the new image "
                 f"and commit it"))
         _store(image_path, reference_path)
         return GoldenResult("missing", (

@@ -56,7 +56,10 @@ class RenderSettings:
     scope : str or None
         Golden update scope (:data:`rotcli.ops.golden.golden.SCOPES`).
     ci : bool
-        ``CI`` is set: missing baselines are never created silently.
+        ``CI`` is set: missing baselines are never created silently, and a
+        baseline written by an update is a ``ci-write`` record.
+    allow_ci_writes : bool
+        ``--allow-update-in-ci``: a ``ci-write`` record does not fail the batch.
     """
 
     rotation: object = None
@@ -67,6 +70,7 @@ class RenderSettings:
     limits: object = None
     scope: str | None = None
     ci: bool = False
+    allow_ci_writes: bool = False
 
 
 @dataclass(frozen=True)
@@ -247,6 +251,8 @@ def _picture(input_path, picture, meshes, matrix, settings):
         return render_report.picture_record(input_path, picture, "rendered", "")
     result = golden.judge(picture.output, picture.golden, settings.limits, scope=settings.scope,
                           ci=settings.ci, background=settings.background)
+    if settings.ci and result.reference_written:
+        return render_report.ci_write_record(input_path, picture, result, allowed=settings.allow_ci_writes)
     return render_report.picture_record(input_path, picture, result.status, result.message, result)
 
 

@@ -27,7 +27,8 @@ h1{font-size:22px;margin:0 0 12px}h2{font-size:18px;margin:28px 0 8px}h3{font-si
 table.summary td,table.summary th{padding:2px 12px 2px 0;text-align:left}
 table.numbers{border-collapse:collapse;margin:6px 0}table.numbers td{padding:1px 10px 1px 0}
 .status{display:inline-block;padding:0 6px;border-radius:3px;color:#fff;font-weight:600;font-size:12px}
-.status.error,.status.fail{background:#c62828}.status.missing{background:#ef6c00}.status.warn{background:#b08900}
+.status.error,.status.fail{background:#c62828}.status.missing,.status.ci-write{background:#ef6c00}
+.status.warn{background:#b08900}ul.warnings{margin:4px 0;color:#7a5c00}
 .status.pass,.status.rendered,.status.updated,.status.created{background:#2e7d32}
 .trio{display:flex;gap:8px;flex-wrap:wrap;align-items:flex-start}
 figure{margin:0}figcaption{font-size:12px;font-weight:600;letter-spacing:.05em;color:#555}
@@ -58,10 +59,12 @@ def write_html_report(report_dir, document):
         shutil.rmtree(image_dir)
     image_dir.mkdir(parents=True, exist_ok=True)
     records = list(enumerate(document["records"], start=1))
-    failing = sorted((item for item in records if item[1]["status"] in ("error", "fail", "missing")),
+    failing = sorted((item for item in records if item[1]["status"] in ("error", "fail", "missing", "ci-write")),
                      key=_severity)
-    warned = [item for item in records if item[1]["status"] == "warn"]
-    passed = [item for item in records if item[1]["passed"] and item[1]["status"] != "warn"]
+    warned = [item for item in records
+              if item[1]["passed"] and (item[1]["status"] == "warn" or item[1].get("warnings"))]
+    warned_at = {index for index, _record in warned}
+    passed = [item for item in records if item[1]["passed"] and item[0] not in warned_at]
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -91,7 +94,7 @@ def write_html_report(report_dir, document):
 def _severity(item):
     """Sort key: errors, then failures with the most pixels over the threshold, then missing baselines."""
     _index, record = item
-    rank = {"error": 0, "fail": 1, "missing": 2}[record["status"]]
+    rank = {"error": 0, "fail": 1, "missing": 2, "ci-write": 3}[record["status"]]
     data = record.get("compare") or {}
     share = data.get("percent_over_fail")
     return rank, -(share if share is not None else float("inf")), _index
@@ -99,7 +102,7 @@ def _severity(item):
 
 def _title(document):
     totals = document["totals"]
-    bad = totals["failed"] + totals["missing"] + totals["errors"]
+    bad = totals["failed"] + totals["missing"] + totals["errors"] + totals["ci_writes"]
     return f"{bad} of {totals['pictures']} pictures failed" if bad else f"all {totals['pictures']} pictures passed"
 
 
@@ -107,7 +110,8 @@ def _summary(document):
     totals = document["totals"]
     rows = [("Pictures", f"{totals['pictures']} from {totals['files']} files")]
     for status in STATUSES:
-        key = {"pass": "passed", "warn": "warned", "fail": "failed", "error": "errors"}.get(status, status)
+        key = {"pass": "passed", "warn": "warned", "fail": "failed", "error": "errors",
+               "ci-write": "ci_writes"}.get(status, status)
         if totals.get(key):
             rows.append((f'<span class="status {status}">{status}</span>', str(totals[key])))
     limits = document.get("thresholds")
@@ -129,6 +133,9 @@ def _case(index, record, image_dir, *, full):
     lines = [f'<div class="case" id="case-{index}" data-status="{status}">',
              f'<h3><span class="status {status}">{status}</span> {_e(title)}</h3>',
              f"<p>{_e(record['message'])}</p>" if record["message"] else ""]
+    if record.get("warnings"):
+        items = "".join(f"<li>{_e(message)}</li>" for message in record["warnings"])
+        lines.append(f'<ul class="warnings">{items}</ul>')
     if full:
         lines.append(_numbers(record))
     figures = []

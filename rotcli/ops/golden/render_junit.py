@@ -5,7 +5,9 @@ record (:mod:`rotcli.ops.golden.render_report`): ``classname`` is ``rotcli.rende
 ``name`` is ``INPUT [VIEW]``, ``file`` the input. A ``fail`` or ``missing``
 picture has a ``<failure>`` whose ``message`` is the record's one-line message
 and whose text lists the comparison's numbers; an ``error`` has an
-``<error type="InputError">``; a warning is written to ``<system-out>``.
+``<error type="InputError">``; a baseline written on CI (``ci-write``) is a
+``<failure type="ci-write">``, or ``<skipped>`` with ``--allow-update-in-ci``
+(never a plain pass); the record's warnings and messages go to ``<system-out>``.
 No time stamp or host name, so the same run gives the same file.
 """
 
@@ -18,10 +20,12 @@ from rotcli.ops.golden.render_report import totals
 def junit_tree(records, *, gl_renderer=None, rotcli_version=None):
     """The ``<testsuites>`` element of ``records``."""
     counts = totals(records)
-    failures = counts["failed"] + counts["missing"]
+    ci_failures = sum(1 for r in records if r["status"] == "ci-write" and r["exit_code"])
+    failures = counts["failed"] + counts["missing"] + ci_failures
+    skipped = counts["ci_writes"] - ci_failures
     seconds = f"{sum(r.get('seconds', 0.0) for r in records):.3f}"
     attributes = {"name": "rotcli render", "tests": str(len(records)), "failures": str(failures),
-                  "errors": str(counts["errors"]), "skipped": "0", "time": seconds}
+                  "errors": str(counts["errors"]), "skipped": str(skipped), "time": seconds}
     root = ET.Element("testsuites", attributes)
     suite = ET.SubElement(root, "testsuite", attributes)
     properties = ET.SubElement(suite, "properties")
@@ -39,8 +43,16 @@ def junit_tree(records, *, gl_renderer=None, rotcli_version=None):
         elif status == "error":
             error = ET.SubElement(case, "error", {"message": record["message"], "type": record["error"] or "error"})
             error.text = record["message"]
-        elif status in ("warn", "updated", "created"):
-            ET.SubElement(case, "system-out").text = record["message"]
+        elif status == "ci-write" and record["exit_code"]:
+            failure = ET.SubElement(case, "failure", {"message": record["message"], "type": "ci-write"})
+            failure.text = details(record)
+        elif status == "ci-write":
+            ET.SubElement(case, "skipped", {"message": record["message"]})
+        output = [f"warning: {w}" for w in record.get("warnings", [])]
+        if status in ("warn", "updated", "created", "ci-write"):
+            output.append(record["message"])
+        if output:
+            ET.SubElement(case, "system-out").text = "\n".join(output)
     ET.indent(root)
     return root
 

@@ -12,7 +12,7 @@ Every picture of a batch gives one record (a JSON object); ``report.json`` is
                      "warn_threshold", "warn_percent_allowed"},  # null without golden checks
       "exit_code": 1,
       "totals": {"pictures", "files", "passed", "warned", "failed", "missing",
-                 "updated", "created", "rendered", "errors"},
+                 "ci_writes", "updated", "created", "rendered", "errors"},
       "records": [RECORD, ...]                                  # in input order, then view order
     }
 
@@ -25,7 +25,8 @@ and a RECORD is
       "view": "iso",                  # the views of the picture, comma-separated
       "image": "out/chair.png",       # the picture (null when the input could not be read)
       "golden": "golden/chair.png",   # its baseline, or null without --golden-dir
-      "status": "fail",               # pass | warn | fail | missing | updated | created | rendered | error
+      "status": "fail",               # pass | warn | fail | missing | ci-write | updated | created | rendered
+                                      # | error (ci-write: a baseline written with CI set, never a pass)
       "passed": false,                # status is pass, warn, updated, created or rendered
       "message": "...",               # one line, as printed on stderr for failures
       "exit_code": 1,                 # 0 passed, 1 fail/missing, 2-4 the error's exit code
@@ -33,6 +34,8 @@ and a RECORD is
       "diff": "out/chair.diff.png",   # for fail: the diff image beside the picture, else null
       "triptych": "out/chair.triptych.png",
       "compare": {...},               # rotcli compare --json of baseline vs picture, or null
+      "golden_write": null,           # for ci-write: created | updated
+      "removed": [],                  # for error: pictures of an earlier run deleted so none is stale
       "seconds": 0.21,                # wall time of this picture (the file's time shared out)
       "warnings": []                  # rotcli: warning lines for this input
     }
@@ -50,14 +53,15 @@ from rotcli.atomic import write_atomic
 SCHEMA = "rotcli-render-report/1"
 #: Keys of a record, in order (``seconds`` and ``warnings`` are added by the batch runner).
 RECORD_KEYS = ("input", "view", "image", "golden", "status", "passed", "message", "exit_code", "error", "diff",
-               "triptych", "compare", "seconds", "warnings")
+               "triptych", "compare", "golden_write", "removed", "seconds", "warnings")
 #: Keys of the document.
 REPORT_KEYS = ("schema", "rotcli_version", "gl_renderer", "thresholds", "exit_code", "totals", "records")
 #: Record statuses, worst first (the order the HTML page sorts failures in).
-STATUSES = ("error", "fail", "missing", "warn", "updated", "created", "pass", "rendered")
+STATUSES = ("error", "fail", "missing", "ci-write", "warn", "updated", "created", "pass", "rendered")
 PASSING = ("pass", "warn", "updated", "created", "rendered")
 #: Totals key of each status.
-TOTAL_KEYS = {"pass": "passed", "warn": "warned", "fail": "failed", "missing": "missing", "updated": "updated",
+TOTAL_KEYS = {"pass": "passed", "warn": "warned", "fail": "failed", "missing": "missing", "ci-write": "ci_writes",
+              "updated": "updated",
               "created": "created", "rendered": "rendered", "error": "errors"}
 
 
@@ -77,7 +81,27 @@ def picture_record(input_path, picture, status, message, result=None):
         "diff": None if result is None or result.diff is None else str(result.diff),
         "triptych": None if result is None or result.triptych is None else str(result.triptych),
         "compare": None if report is None else report.to_dict(),
+        "golden_write": None,
+        "removed": [],
     }
+
+
+def ci_write_record(input_path, picture, result, *, allowed=False):
+    """The record of a baseline written while ``CI`` is set (``result.status`` ``created`` or ``updated``).
+
+    It never passes: its status is ``ci-write`` and its exit code 1, or 0 when
+    ``allowed`` (``--allow-update-in-ci``).
+    """
+    import os
+
+    hint = ("allowed by --allow-update-in-ci" if allowed
+            else "not a pass: review it and commit it, or run with --allow-update-in-ci")
+    message = (f"{result.status} golden image {picture.golden} on CI (CI={os.environ.get('CI', '')}); "
+               f"a baseline written on CI is {hint}")
+    record = picture_record(input_path, picture, "ci-write", message, result)
+    record["exit_code"] = 0 if allowed else 1
+    record["golden_write"] = result.status
+    return record
 
 
 def error_record(input_path, picture, exc):
@@ -99,6 +123,8 @@ def error_record(input_path, picture, exc):
         "diff": None,
         "triptych": None,
         "compare": None,
+        "golden_write": None,
+        "removed": [],
     }
 
 
