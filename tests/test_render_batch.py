@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -288,7 +289,7 @@ def test_an_unreadable_input_is_reported_and_the_batch_goes_on(gl, tmp_path):
     broken = corpus_path("broken/glb-WrongJsonLength/WrongJsonLength.glb")
     out = tmp_path / "out"
     result = run("render", broken, good, *SIZE, "--out-dir", out)
-    assert result.code == 3  # apply's batch rule: the first problem's exit code
+    assert result.code == 3
     errors = [line for line in result.stderr.splitlines() if line.startswith("rotcli: error: ")]
     assert len(errors) == 1 and str(broken) in errors[0]
     assert (out / "good.png").is_file() and not (out / "WrongJsonLength.png").exists()
@@ -320,6 +321,73 @@ def test_jobs_without_opengl_exit_4_with_the_one_hint_line(tmp_path):
     assert len(lines) == 1 and lines[0].startswith("rotcli: error: cannot create an OpenGL context"), proc.stderr
     assert "libegl1" in lines[0] and "Traceback" not in proc.stderr
     assert not out.exists() or not any(out.iterdir())
+
+
+ROTCLI = str(Path(sys.executable).with_name("rotcli"))
+#: glvnd's libEGL finds no vendor library: no EGL context can be made (as in test_doctor.py).
+NO_EGL = {"__EGL_VENDOR_LIBRARY_DIRS": "/nonexistent", "PYOPENGL_PLATFORM": "egl"}
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_without_an_opengl_context_every_input_is_an_error_record_in_all_three_reports(gl, tmp_path, jobs):
+    inputs, out, golden = _golden_setup(tmp_path)  # drawn once with a context: pictures of an earlier run
+    report, junit = tmp_path / "report", tmp_path / "junit.xml"
+    env = {k: v for k, v in os.environ.items() if k != "CI"}
+    proc = subprocess.run([ROTCLI, "render", *map(str, inputs), *map(str, SIZE), "--out-dir", str(out),
+                           "--golden-dir", str(golden), "--report", str(report), "--junit", str(junit),
+                           "--jobs", jobs], env=dict(env, **NO_EGL), capture_output=True, text=True, timeout=300)
+    if proc.returncode == 0:
+        pytest.skip("this machine's libEGL ignores __EGL_VENDOR_LIBRARY_DIRS (not glvnd)")
+    assert proc.returncode == 4, proc.stderr
+    (line,) = proc.stderr.splitlines()
+    assert line.startswith("rotcli: error: cannot create an OpenGL context") and "Traceback" not in line
+    assert "3 of 3 pictures not drawn" in line and "LIBGL_ALWAYS_SOFTWARE=1" in line and "PYOPENGL_PLATFORM" in line
+    document = json.loads((report / "report.json").read_text())
+    assert document["exit_code"] == 4 and document["totals"]["errors"] == 3
+    assert [r["input"] for r in document["records"]] == list(map(str, inputs))
+    assert all(r["status"] == "error" and r["error"] == "RenderEnvironmentError" and r["exit_code"] == 4
+               for r in document["records"])
+    assert all(tuple(r) == render_report.RECORD_KEYS for r in document["records"])
+    suite = ET.parse(junit).getroot().find("testsuite")
+    assert suite.get("errors") == "3" and len(suite.findall("testcase/error")) == 3
+    page = (report / "index.html").read_text()
+    assert page.count('data-status="error"') == 3 and "OpenGL context" in page
+    # the pictures of the earlier run are gone, and the records say so
+    assert not list(out.glob("*.png"))
+    assert [r["removed"] for r in document["records"]] == [[str(out / f"part{i}.png")] for i in range(3)]
+
+
+def test_a_stale_picture_diff_and_triptych_are_removed_when_the_input_now_fails(gl, tmp_path):
+    inputs, out, golden = _golden_setup(tmp_path)
+    _write_bracket(inputs[1], 14.0)
+    assert run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, env=NO_CI).code == 1
+    stale = [out / "part1.png", out / "part1.diff.png", out / "part1.triptych.png"]
+    assert all(path.is_file() for path in stale)
+    inputs[1].write_bytes(b"solid nothing\n")  # now unreadable
+    report = tmp_path / "report"
+    result = run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, "--report", report, env=NO_CI)
+    assert result.code == 3, result.stderr
+    assert not any(path.exists() for path in stale)
+    assert (out / "part0.png").is_file() and (out / "part2.png").is_file()
+    (error,) = [line for line in result.stderr.splitlines() if line.startswith("rotcli: error: ")]
+    assert "removed the earlier run's" in error and str(stale[0]) in error
+    record = json.loads((report / "report.json").read_text())["records"][1]
+    assert record["status"] == "error" and record["removed"] == list(map(str, stale))
+
+
+def test_the_batch_exit_code_does_not_depend_on_the_input_order(gl, tmp_path):
+    import itertools
+
+    inputs, out, golden = _golden_setup(tmp_path)
+    _write_bracket(inputs[0], 14.0)                       # a failed check: 1
+    unreadable = tmp_path / "junk.stl"
+    unreadable.write_bytes(b"junk")                       # an unreadable input: 3
+    (out / "part2.png").unlink()
+    (out / "part2.png").mkdir()                           # a picture that cannot be written: 4
+    for order in itertools.permutations([inputs[0], unreadable, inputs[2]]):
+        assert run("render", *order, *SIZE, "--out-dir", out, "--golden-dir", golden, env=NO_CI).code == 4, order
+    for order in itertools.permutations([inputs[0], unreadable, inputs[1]]):
+        assert run("render", *order, *SIZE, "--out-dir", out, "--golden-dir", golden, env=NO_CI).code == 3, order
 
 
 @pytest.mark.parametrize("signum, jobs", [(signal.SIGINT, "1"), (signal.SIGTERM, "1"), (signal.SIGQUIT, "1"),

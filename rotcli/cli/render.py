@@ -7,6 +7,9 @@ from rotcli.cli.compare import threshold_options, thresholds_from
 UPDATE_SCOPES = ("missing", "failed", "all")
 _UPDATE = "--update-golden"
 _UPDATE_SCOPE = "--update-golden-scope"
+#: The environment variables worth trying when no OpenGL context can be made (see 'rotcli doctor').
+_NO_CONTEXT_VARIABLES = ("environment variables to try: PYOPENGL_PLATFORM=egl or PYOPENGL_PLATFORM=osmesa, "
+                         "EGL_PLATFORM=surfaceless, LIBGL_ALWAYS_SOFTWARE=1; 'rotcli doctor' shows which works")
 
 
 class _RenderCommand(click.Command):
@@ -97,8 +100,14 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
     set, a baseline written by an update is reported as written on CI and
     exits 1 unless --allow-update-in-ci. Exit 0
     when every picture passes (warnings included), 1 on a failure or a
-    missing baseline; an unreadable input is reported and the batch goes on
-    (its exit code is that of the first problem, in input order).
+    missing baseline; an unreadable input is reported and the batch goes on.
+    When problems mix, the batch's code is the same for any input order: 4
+    (no OpenGL context, an output that cannot be written) over 3 (an
+    unreadable input) over 2 over 1 (a failed check, a missing baseline, a
+    baseline written on CI). Without an OpenGL context every input gets an
+    error record, the reports are still written and the exit code is 4.
+    A picture, diff or triptych of an earlier run is removed when its input
+    now fails with an error.
 
     Example:
 
@@ -169,18 +178,36 @@ def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None,
     from rotcli.ops.golden import render_report
     from rotcli.ops.golden.render_batch import run_tasks
 
+    from rotcli.errors import RenderEnvironmentError
+    from rotcli.ops.golden.render_batch import environment_records
+
     records = []
+    no_context = None
+    done = 0
     # a termination signal raises rotcli.interrupt.Interrupted here; rotcli.cli.main reports it (exit 128 + N)
-    for file_records in run_tasks(tasks, settings, jobs, executor=executor):
-        for record in file_records:
-            if record["status"] == "error":
-                record["exit_code"] = exit_code_for(_error_instance(record["error"]))
-            if absent_golden_dir is None or record["status"] != "missing":
-                _print_record(record)
+    try:
+        for file_records in run_tasks(tasks, settings, jobs, executor=executor):
+            done += 1
+            for record in file_records:
+                if record["status"] == "error":
+                    record["exit_code"] = exit_code_for(_error_instance(record["error"]))
+                if absent_golden_dir is None or record["status"] != "missing":
+                    _print_record(record)
+                records.append(record)
+    except RenderEnvironmentError as exc:
+        # no OpenGL context: nothing can be drawn, but every input still gets its record and the reports
+        no_context = exc
+        for record in environment_records(tasks[done:], exc):
+            record["exit_code"] = exit_code_for(exc)
             records.append(record)
     code = render_report.batch_exit_code(records)
     if report_dir is not None or junit_path is not None:
         _write_reports(records, settings, code, report_dir, junit_path)
+    if no_context is not None:
+        failed = sum(1 for r in records if r["status"] == "error")
+        click.echo(f"rotcli: error: {no_context} ({failed} of {len(records)} pictures not drawn; "
+                   f"{_NO_CONTEXT_VARIABLES})", err=True)
+        return code
     missing = sum(1 for r in records if r["status"] == "missing")
     if absent_golden_dir is not None and missing:
         if settings.ci:

@@ -173,8 +173,7 @@ def render_file(task, settings):
         except RenderEnvironmentError:
             raise  # no OpenGL context: no file can be drawn, the batch stops (exit 4)
         except RotcliError as exc:
-            records = [render_report.error_record(task.input, picture, exc)
-                       for picture in task.pictures]
+            records = [_error_record(task.input, picture, exc) for picture in task.pictures]
         else:
             for picture in task.pictures:
                 try:
@@ -182,13 +181,61 @@ def render_file(task, settings):
                 except RenderEnvironmentError:
                     raise
                 except RotcliError as exc:
-                    records.append(render_report.error_record(task.input, picture, exc))
+                    records.append(_error_record(task.input, picture, exc))
     messages = [str(w.message) for w in caught if issubclass(w.category, RotcliWarning)]
     seconds = (time.perf_counter() - started) / max(1, len(records))
     for i, record in enumerate(records):
         record["seconds"] = round(seconds, 4)
         record["warnings"] = messages if i == 0 else []
     return records
+
+
+def environment_records(tasks, exc):
+    """Error records for every picture of ``tasks``, none of which could be drawn because of ``exc``.
+
+    For a batch stopped by a :class:`~rotcli.errors.RenderEnvironmentError`
+    (no OpenGL context): each input still gets its record, and pictures of an
+    earlier run are removed as for any error (:func:`remove_stale_outputs`).
+    """
+    records = []
+    for task in tasks:
+        for picture in task.pictures:
+            record = _error_record(task.input, picture, exc)
+            record["seconds"], record["warnings"] = 0.0, []
+            records.append(record)
+    return records
+
+
+def remove_stale_outputs(picture):
+    """Delete what an earlier run wrote for ``picture`` (picture, columns, diff, triptych); return the paths removed.
+
+    Called when the picture cannot be drawn now, so that nothing in the output
+    folder describes an earlier run.
+    """
+    from rotcli.ops.golden import golden
+
+    removed = []
+    paths = [picture.output, picture.before, picture.after]
+    paths += [golden.diff_path(picture.output), golden.triptych_path(picture.output)]
+    for path in paths:
+        if path is None:
+            continue
+        try:
+            Path(path).unlink()
+        except OSError:
+            continue  # absent, or not ours to remove: the error record still says the picture failed
+        removed.append(str(path))
+    return removed
+
+
+def _error_record(input_path, picture, exc):
+    from rotcli.ops.golden import render_report
+
+    record = render_report.error_record(input_path, picture, exc)
+    record["removed"] = remove_stale_outputs(picture)
+    if record["removed"]:
+        record["message"] += f" (removed the earlier run's {', '.join(record['removed'])})"
+    return record
 
 
 def run_tasks(tasks, settings, jobs=1, executor=None):

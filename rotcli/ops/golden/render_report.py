@@ -137,9 +137,18 @@ def totals(records):
     return counts
 
 
+#: Exit codes of records, the one that decides the batch's code first: an environment or output problem (4)
+#: over an unreadable input (3) over a usage problem of one input (2) over a failed check (1).
+EXIT_PRECEDENCE = (4, 3, 2, 1)
+
+
 def batch_exit_code(records):
-    """The batch's exit code: that of the first record that did not pass, in input order (0 if all passed)."""
-    return next((r["exit_code"] for r in records if r["exit_code"]), 0)
+    """The batch's exit code, the same for any input order: the first of :data:`EXIT_PRECEDENCE` any record has.
+
+    0 when every record passed.
+    """
+    codes = {r["exit_code"] for r in records}
+    return next((code for code in EXIT_PRECEDENCE if code in codes), max(codes - {0}, default=0))
 
 
 def thresholds_dict(limits):
