@@ -214,7 +214,8 @@ def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None,
             done = ("CI is set, so none was created; run the same command with --update-golden=missing outside CI, "
                     "check the new images and commit them")
         else:
-            done = "wrote them from the pictures: check them and keep them (a missing baseline is not a pass)"
+            them = "it" if missing == 1 else "them"
+            done = f"wrote {them} from the pictures: check {them} and keep {them} (a missing baseline is not a pass)"
         click.echo(f"rotcli: error: golden directory {absent_golden_dir} does not exist: {missing} "
                    f"{'baseline' if missing == 1 else 'baselines'} missing; {done}", err=True)
         if missing == len(records):

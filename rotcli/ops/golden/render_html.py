@@ -7,7 +7,10 @@ artifact and opened anywhere. Layout: a summary (counts per status,
 thresholds, GL renderer, rotcli version), then every picture that did not pass,
 worst first (errors, then failures by the share of pixels over the threshold,
 then missing baselines), each as EXPECTED | ACTUAL | DIFF at full size with
-its numbers; then warnings; then the passes, collapsed in a ``<details>``.
+its numbers; then warnings (each asset with its warning lines); then the
+passes, collapsed in a ``<details>`` as a grid of thumbnails at most
+:data:`THUMBNAIL` pixels on a side, each a link to the picture at full size, so
+a page of 1000 assets stays short and light.
 """
 
 import html
@@ -19,6 +22,8 @@ from rotcli.atomic import write_atomic
 from rotcli.ops.golden.render_report import STATUSES
 
 IMAGES = "images"
+#: Longest side of a pass's thumbnail, in pixels.
+THUMBNAIL = 128
 _BROWSER_FORMATS = (".png", ".jpg", ".jpeg")
 
 _STYLE = """
@@ -35,7 +40,9 @@ figure{margin:0}figcaption{font-size:12px;font-weight:600;letter-spacing:.05em;c
 img{display:block;border:1px solid #ccc;image-rendering:pixelated}
 .case{border-top:1px solid #ddd;padding-top:4px}
 code{font-size:12px}details summary{cursor:pointer;font-weight:600}
-"""
+.thumbs{display:flex;flex-wrap:wrap;gap:10px;margin-top:8px}
+.thumb{width:%dpx;font-size:11px;overflow-wrap:anywhere}.thumb img{image-rendering:auto}
+""" % (THUMBNAIL + 2)
 
 
 def write_html_report(report_dir, document):
@@ -83,9 +90,9 @@ def write_html_report(report_dir, document):
         parts.append(f'<h2 id="warnings">Warnings ({len(warned)})</h2>')
         parts += [_case(index, record, image_dir, full=True) for index, record in warned]
     parts.append(f'<h2 id="passes">Passes ({len(passed)})</h2>')
-    parts.append(f"<details><summary>Show {len(passed)} passing pictures</summary>")
-    parts += [_case(index, record, image_dir, full=False) for index, record in passed]
-    parts.append("</details></body></html>\n")
+    parts.append(f'<details><summary>Show {len(passed)} passing pictures</summary><div class="thumbs">')
+    parts += [_thumbnail(index, record, image_dir) for index, record in passed]
+    parts.append("</div></details></body></html>\n")
     page = report_dir / "index.html"
     write_atomic(page, "\n".join(parts).encode("utf-8"))
     return page
@@ -154,6 +161,37 @@ def _case(index, record, image_dir, *, full):
         lines.append("</div>")
     lines.append("</div>")
     return "\n".join(line for line in lines if line)
+
+
+def _thumbnail(index, record, image_dir):
+    """A pass: its picture small, linked to the picture at full size."""
+    status = record["status"]
+    title = f"{record['input']} [{record['view']}]"
+    lines = [f'<div class="case thumb" id="case-{index}" data-status="{status}">']
+    if record.get("image") and Path(record["image"]).is_file():
+        name = _copy_image(record["image"], image_dir, f"{index:04d}-actual")
+        small, width, height = _small_copy(image_dir / name, f"{index:04d}-thumb")
+        lines.append(f'<a href="{IMAGES}/{_e(name)}"><img src="{IMAGES}/{_e(small)}" width="{width}" '
+                     f'height="{height}" alt="actual {_e(title)}"></a>')
+    lines.append(f'<span class="status {status}">{status}</span> {_e(title)}</div>')
+    return "\n".join(lines)
+
+
+def _small_copy(source, stem):
+    """Write a copy of ``source`` (in the image folder) at most :data:`THUMBNAIL` px on a side: (name, w, h)."""
+    import numpy as np
+
+    from rotcli.ops.render import images
+
+    pixels = images.read_rgb(source)
+    height, width = pixels.shape[:2]
+    step = max(1, -(-max(height, width) // THUMBNAIL))
+    if step > 1:  # box filter: the mean of each step x step block (edges cropped to whole blocks)
+        rows, cols = height // step, width // step
+        pixels = pixels[: rows * step, : cols * step].reshape(rows, step, cols, step, 3).mean(axis=(1, 3))
+    name = stem + ".png"
+    images.write_rgb(source.parent / name, np.ascontiguousarray(pixels, dtype=np.float32))
+    return name, pixels.shape[1], pixels.shape[0]
 
 
 def _numbers(record):
