@@ -255,9 +255,9 @@ def test_report_json_and_junit_carry_compare_json_numbers(gl, tmp_path):
     report, junit = tmp_path / "report", tmp_path / "junit.xml"
     result = run("render", *inputs, missing_input, *SIZE, "--out-dir", out, "--golden-dir", golden,
                  "--report", report, "--junit", junit, env=NO_CI)
-    assert result.code == 1
+    assert result.code == 3  # the unreadable input decides over the failed checks
     document = json.loads((report / "report.json").read_text())
-    assert document["schema"] == "rotcli-render-report/1" and document["exit_code"] == 1
+    assert document["schema"] == "rotcli-render-report/1" and document["exit_code"] == 3
     assert tuple(document) == render_report.REPORT_KEYS
     assert all(tuple(record) == render_report.RECORD_KEYS for record in document["records"])
     assert document["gl_renderer"] == offscreen.gl_renderer_name()

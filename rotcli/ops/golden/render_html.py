@@ -83,12 +83,12 @@ def write_html_report(report_dir, document):
     ]
     if failing:
         parts.append(f'<h2 id="failures">Failures ({len(failing)})</h2>')
-        parts += [_case(index, record, image_dir, full=True) for index, record in failing]
+        parts += [_case(index, record, image_dir) for index, record in failing]
     else:
         parts.append('<h2 id="failures">Failures (0)</h2><p>Every picture passed.</p>')
     if warned:
         parts.append(f'<h2 id="warnings">Warnings ({len(warned)})</h2>')
-        parts += [_case(index, record, image_dir, full=True) for index, record in warned]
+        parts += [_case(index, record, image_dir) for index, record in warned]
     parts.append(f'<h2 id="passes">Passes ({len(passed)})</h2>')
     parts.append(f'<details><summary>Show {len(passed)} passing pictures</summary><div class="thumbs">')
     parts += [_thumbnail(index, record, image_dir) for index, record in passed]
@@ -134,7 +134,8 @@ def _summary(document):
     return f'<table class="summary" id="summary">{body}</table>'
 
 
-def _case(index, record, image_dir, *, full):
+def _case(index, record, image_dir):
+    """A picture that did not pass, or passed with warnings: its message, warnings, numbers and images full size."""
     status = record["status"]
     title = f"{record['input']} [{record['view']}]"
     lines = [f'<div class="case" id="case-{index}" data-status="{status}">',
@@ -143,14 +144,13 @@ def _case(index, record, image_dir, *, full):
     if record.get("warnings"):
         items = "".join(f"<li>{_e(message)}</li>" for message in record["warnings"])
         lines.append(f'<ul class="warnings">{items}</ul>')
-    if full:
-        lines.append(_numbers(record))
+    lines.append(_numbers(record))
     figures = []
-    if full and record["status"] != "missing" and record.get("golden") and Path(record["golden"]).is_file():
+    if record["status"] != "missing" and record.get("golden") and Path(record["golden"]).is_file():
         figures.append(("expected", record["golden"]))
     if record.get("image") and Path(record["image"]).is_file():
         figures.append(("actual", record["image"]))
-    if full and record.get("diff") and Path(record["diff"]).is_file():
+    if record.get("diff") and Path(record["diff"]).is_file():
         figures.append(("diff", record["diff"]))
     if figures:
         lines.append('<div class="trio">')
