@@ -445,7 +445,7 @@ def test_obj_with_texture_coordinates_but_no_material_shades_like_without_them(g
     a, b = tmp_path / "plain.png", tmp_path / "textured.png"
     assert run("render", plain, *SIZE, "--no-labels", "-o", a).code == 0
     assert run("render", textured, *SIZE, "--no-labels", "-o", b).code == 0
-    assert a.read_bytes() == b.read_bytes()
+    assert np.array_equal(images.read_rgb(a), images.read_rgb(b))  # not the bytes: the input's name is in them
 
 
 def test_glb_with_a_zero_length_bin_chunk_exits_3_before_anything_is_written(tmp_path):

@@ -76,10 +76,15 @@ class _RenderCommand(click.Command):
               help="Render each file as one task on a Dask cluster (as in 'rotcli apply --scheduler').")
 @click.option("--scheduler-timeout", type=click.FloatRange(min=0, min_open=True), default=5.0, show_default=True,
               metavar="SECONDS", help="Give up reaching the scheduler after this long (exit 4).")
+@click.option("--describe", is_flag=True,
+              help="Print how each INPUT picture was made (its rotcli provenance: version, GL renderer, size, "
+                   "views, camera, lighting, thresholds, input name, geometry hash) instead of rendering.")
+@click.option("--json", "as_json", is_flag=True, help="With --describe: one JSON object per picture, in a list.")
 @threshold_options
 def command(inputs, specs, pivot, output, out_dir, template, size, view, background, labels, before_path,
             after_path, golden_path, golden_dir, update_flag, update_scope, allow_update_in_ci, report_dir,
-            junit_path, jobs, scheduler, scheduler_timeout, metric, fail, failpercent, warn, warnpercent):
+            junit_path, jobs, scheduler, scheduler_timeout, describe, as_json, metric, fail, failpercent, warn,
+            warnpercent):
     """Render INPUT before | after a rotation, side by side, with one shared camera.
 
     Both panels use the same camera, fitted to a sphere holding the original
@@ -116,8 +121,21 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
         rotcli render scene.glb -r y:90 --pivot center --view iso,top --size 256 -o turn.png
         rotcli render part.stl -r zup-to-yup -o out/part.png --golden tests/golden/part.png
         rotcli render assets/*.glb --out-dir out --golden-dir golden --report report --junit junit.xml
+        rotcli render --describe golden/part.png
+
+    Every PNG carries its provenance in text chunks (rotcli version, GL
+    renderer, size, views, the camera, lighting, thresholds, the input's
+    name and a hash of its triangles); --describe prints it. A golden
+    check draws the new picture with the baseline's recorded camera, so a
+    scale, a move or a mirror of the asset fails; a baseline without one is
+    checked with a fitted camera and a warning to refresh it.
     """
     from rotcli.errors import UsageError
+
+    if describe:
+        return _describe(inputs, as_json)
+    if as_json:
+        raise UsageError("--json goes with --describe")
     from rotcli.ops.golden import golden
     from rotcli.ops.golden.render_batch import DEFAULT_TEMPLATE, FileTask, PictureTask, RenderSettings, plan_batch
     from rotcli.ops.render import images, render
@@ -271,6 +289,22 @@ def _write_reports(records, settings, code, report_dir, junit_path):
 
         write_junit(junit_path, records, gl_renderer=document["gl_renderer"],
                     rotcli_version=document["rotcli_version"])
+
+
+def _describe(paths, as_json):
+    """Print the provenance recorded in each picture (``render --describe``); exit 0."""
+    import json
+
+    from rotcli.ops.render import provenance
+
+    described = [(path, provenance.read(path)) for path in paths]
+    if as_json:
+        click.echo(json.dumps([{"file": str(path), "provenance": fields or None} for path, fields in described],
+                              indent=2, sort_keys=True))
+    else:
+        for path, fields in described:
+            click.echo("\n".join(provenance.describe_lines(path, fields)))
+    return 0
 
 
 def _error_instance(name):

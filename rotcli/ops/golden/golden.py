@@ -249,4 +249,4 @@ def _store(image_path, reference_path):
         return
     from rotcli.ops.render import images
 
-    images.write_rgb(reference_path, images.read_rgb(image_path))
+    images.write_rgb(reference_path, images.read_rgb(image_path), images.read_metadata(image_path))

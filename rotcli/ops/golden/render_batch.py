@@ -288,19 +288,89 @@ def _load(path, settings):
 
 
 def _picture(input_path, picture, meshes, matrix, settings):
+    """Draw one picture (with its baseline's camera when there is one) and check it against its baseline."""
     from rotcli.ops.golden import golden, render_report
-    from rotcli.ops.render import render
 
-    drawn = render.render_picture(meshes, matrix, size=settings.size, views=picture.views,
-                                  background=settings.background, labels=settings.labels, source=str(input_path))
-    render.write_picture(drawn, picture.output, before_path=picture.before, after_path=picture.after)
+    baseline = _baseline_fields(picture, settings)
+    framing = None
+    if baseline is not None and settings.scope != "all":
+        framing = _baseline_camera(picture, baseline)
+    _draw(input_path, picture, meshes, matrix, settings, framing)
     if picture.golden is None:
         return render_report.picture_record(input_path, picture, "rendered", "")
     result = golden.judge(picture.output, picture.golden, settings.limits, scope=settings.scope,
                           ci=settings.ci, background=settings.background)
+    if result.status == "updated" and framing is not None:
+        # a rewritten baseline records the camera fitted to the new geometry, not the old baseline's
+        _draw(input_path, picture, meshes, matrix, settings, None)
+        result = golden.judge(picture.output, picture.golden, settings.limits, scope="all", ci=settings.ci,
+                              background=settings.background)
+    change = _renderer_change(baseline)
+    message = result.message
+    if change is not None and not result.passed:
+        message += f"; {change['message']}"
+    elif change is not None:
+        warnings.warn(f"golden image {picture.golden}: {change['message']}", RotcliWarning)
     if settings.ci and result.reference_written:
-        return render_report.ci_write_record(input_path, picture, result, allowed=settings.allow_ci_writes)
-    return render_report.picture_record(input_path, picture, result.status, result.message, result)
+        record = render_report.ci_write_record(input_path, picture, result, allowed=settings.allow_ci_writes)
+    else:
+        record = render_report.picture_record(input_path, picture, result.status, message, result)
+    return {**record, "renderer_change": change}
+
+
+def _draw(input_path, picture, meshes, matrix, settings, framing):
+    """Render and write ``picture`` with its provenance (``framing``: a recorded camera, or ``None`` to fit one)."""
+    from rotcli.ops.golden import render_report
+    from rotcli.ops.render import provenance, render
+
+    drawn = render.render_picture(meshes, matrix, size=settings.size, views=picture.views,
+                                  background=settings.background, labels=settings.labels, source=str(input_path),
+                                  framing=framing)
+    thresholds = render_report.thresholds_dict(settings.limits) if picture.golden is not None else None
+    metadata = provenance.picture_metadata(drawn.camera, input_path=input_path, meshes=meshes, matrix=matrix,
+                                           size=settings.size, views=picture.views, background=settings.background,
+                                           thresholds=thresholds)
+    render.write_picture(drawn, picture.output, before_path=picture.before, after_path=picture.after,
+                         metadata=metadata)
+
+
+def _baseline_fields(picture, settings):
+    """The provenance recorded in the picture's baseline, ``{}`` when it has none, ``None`` without a baseline."""
+    from rotcli.ops.render import provenance
+
+    if picture.golden is None or not Path(picture.golden).is_file():
+        return None
+    try:
+        return provenance.read(picture.golden)
+    except RotcliError:
+        return {}  # the comparison reports the unreadable baseline
+
+
+def _baseline_camera(picture, baseline):
+    """The camera recorded in ``baseline`` for the picture's views, or ``None`` (with a warning) when it has none."""
+    from rotcli.ops.render import provenance
+
+    framing = provenance.recorded_camera(baseline, picture.views)
+    if framing is None:
+        what = "no recorded camera" if "camera" not in baseline else f"no camera for view {','.join(picture.views)}"
+        warnings.warn(f"golden image {picture.golden} has {what} (made by an older rotcli or another view): "
+                      f"the camera was fitted to the new geometry, so a scale or a move of it goes unnoticed; "
+                      f"refresh the baseline with --update-golden=all", RotcliWarning)
+    return framing
+
+
+def _renderer_change(baseline):
+    """``{"baseline", "current", "message"}`` when the baseline was drawn by another GL renderer, else ``None``."""
+    from rotcli.ops.render.offscreen import gl_strings
+
+    if not baseline or "gl_renderer" not in baseline:
+        return None
+    current = gl_strings()["renderer"]
+    if baseline["gl_renderer"] == current:
+        return None
+    message = (f"renderer changed: the baseline was drawn by {baseline['gl_renderer']!r}, this picture by "
+               f"{current!r} (differences may come from the renderer)")
+    return {"baseline": baseline["gl_renderer"], "current": current, "message": message}
 
 
 def plan_apply_pictures(inputs, path_template):

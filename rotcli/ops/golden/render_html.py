@@ -144,6 +144,8 @@ def _case(index, record, image_dir):
     if record.get("warnings"):
         items = "".join(f"<li>{_e(message)}</li>" for message in record["warnings"])
         lines.append(f'<ul class="warnings">{items}</ul>')
+    if record.get("renderer_change") and record["status"] in ("pass", "warn", "updated", "created"):
+        lines.append(f'<p class="renderer-change">{_e(record["renderer_change"]["message"])}</p>')
     lines.append(_numbers(record))
     figures = []
     if record["status"] != "missing" and record.get("golden") and Path(record["golden"]).is_file():

@@ -53,6 +53,10 @@ def junit_tree(records, *, gl_renderer=None, rotcli_version=None):
             output.append(record["message"])
         if output:
             ET.SubElement(case, "system-out").text = "\n".join(output)
+        if record.get("renderer_change"):
+            properties = ET.SubElement(case, "properties")
+            ET.SubElement(properties, "property", {"name": "renderer_change",
+                                                   "value": record["renderer_change"]["message"]})
     ET.indent(root)
     return root
 

@@ -36,6 +36,7 @@ and a RECORD is
       "compare": {...},               # rotcli compare --json of baseline vs picture, or null
       "golden_write": null,           # for ci-write: created | updated
       "removed": [],                  # for error: pictures of an earlier run deleted so none is stale
+      "renderer_change": null,        # {"baseline", "current", "message"}: the baseline's GL renderer differs
       "seconds": 0.21,                # wall time of this picture (the file's time shared out)
       "warnings": []                  # rotcli: warning lines for this input
     }
@@ -53,7 +54,7 @@ from rotcli.atomic import write_atomic
 SCHEMA = "rotcli-render-report/1"
 #: Keys of a record, in order (``seconds`` and ``warnings`` are added by the batch runner).
 RECORD_KEYS = ("input", "view", "image", "golden", "status", "passed", "message", "exit_code", "error", "diff",
-               "triptych", "compare", "golden_write", "removed", "seconds", "warnings")
+               "triptych", "compare", "golden_write", "removed", "renderer_change", "seconds", "warnings")
 #: Keys of the document.
 REPORT_KEYS = ("schema", "rotcli_version", "gl_renderer", "thresholds", "exit_code", "totals", "records")
 #: Record statuses, worst first (the order the HTML page sorts failures in).
@@ -83,6 +84,7 @@ def picture_record(input_path, picture, status, message, result=None):
         "compare": None if report is None else report.to_dict(),
         "golden_write": None,
         "removed": [],
+        "renderer_change": None,
     }
 
 
@@ -125,6 +127,7 @@ def error_record(input_path, picture, exc):
         "compare": None,
         "golden_write": None,
         "removed": [],
+        "renderer_change": None,
     }
 
 

@@ -45,6 +45,8 @@ FRAME_MARGIN = 1.12
 KEY_INTENSITY = 3.2
 FILL_INTENSITY = 1.4
 AMBIENT = 0.28
+#: The lighting preset's name and numbers, as recorded in every picture (:mod:`rotcli.ops.render.provenance`).
+LIGHTING = f"key-fill: key {KEY_INTENSITY}, fill {FILL_INTENSITY}, ambient {AMBIENT}, fixed to the camera"
 
 
 def fit_sphere(points, matrix=None):
@@ -74,6 +76,23 @@ def fit_sphere(points, matrix=None):
     centre = (lo + hi) / 2.0
     radius = max(float(np.sqrt(((s - centre) ** 2).sum(axis=1)).max()) for s in sets)
     return centre, radius
+
+
+def describe(views, centre, distance, znear, zfar):
+    """The camera of a picture as plain data (JSON-ready; floats round-trip exactly).
+
+    Returns
+    -------
+    dict
+        ``projection``, ``yfov_degrees``, ``target`` (3 floats), ``distance``,
+        ``znear``, ``zfar`` and ``views``: view name -> ``{"eye", "up"}`` (3 floats each).
+    """
+    poses = {}
+    for view in views:
+        pose = camera_pose(view, centre, distance)
+        poses[view] = {"eye": [float(v) for v in pose[:3, 3]], "up": [float(v) for v in pose[:3, 1]]}
+    return {"projection": "perspective", "yfov_degrees": YFOV_DEGREES, "target": [float(v) for v in centre],
+            "distance": float(distance), "znear": float(znear), "zfar": float(zfar), "views": poses}
 
 
 def camera_pose(view, centre, distance):

@@ -14,6 +14,9 @@ Colour rules
   they are).
 - Written files carry no time stamp (OpenImageIO adds ``DateTime`` to TIFF and
   EXR unless told otherwise), so the same pixels give the same bytes.
+- PNG and OpenEXR files carry text metadata (PNG ``tEXt`` chunks, EXR string
+  attributes; :func:`write_rgb`'s ``metadata``, read back by :func:`read_metadata`):
+  rotcli's provenance (:mod:`rotcli.ops.render.provenance`). TIFF and JPEG are written without it.
 """
 
 import os
@@ -35,6 +38,8 @@ WRITE_FORMATS = {
     ".jpeg": "jpeg",
 }
 
+#: Extensions whose files carry text metadata (PNG tEXt chunks, OpenEXR string attributes).
+METADATA_EXTENSIONS = (".png", ".exr")
 #: JPEG quality (0-100) and chroma sampling: high, so thin lines and labels stay crisp.
 JPEG_QUALITY = 95
 
@@ -50,7 +55,7 @@ def check_writable_name(path):
         raise UsageError(f"cannot write image {path}: unknown extension {ext or '(none)'!r} (use one of {known})")
 
 
-def write_rgb(path, pixels):
+def write_rgb(path, pixels, metadata=None):
     """Write an opaque RGB picture, the format chosen by the extension, atomically.
 
     Parameters
@@ -59,6 +64,8 @@ def write_rgb(path, pixels):
         Destination; ``.png``, ``.exr``, ``.tif``/``.tiff`` or ``.jpg``/``.jpeg``.
     pixels : ndarray, shape (h, w, 3), uint8 or float
         sRGB pixels (float in [0, 1]).
+    metadata : dict of str -> str, optional
+        Text written as PNG ``tEXt`` chunks or EXR attributes, in sorted name order (ignored for TIFF, JPEG).
 
     Raises
     ------
@@ -83,6 +90,9 @@ def write_rgb(path, pixels):
             buf.specmod().attribute("Compression", f"jpeg:{JPEG_QUALITY}")
             buf.specmod().attribute("jpeg:subsampling", "4:4:4")
         buf.specmod().attribute("oiio:ColorSpace", "sRGB")
+    if ext in METADATA_EXTENSIONS:
+        for name in sorted(metadata or {}):
+            buf.specmod().attribute(name, str(metadata[name]))
     # An empty DateTime keeps OpenImageIO from stamping the current time (TIFF, EXR).
     buf.specmod().attribute("DateTime", "")
     # OpenImageIO writes to a path; write next to nothing shared, then move atomically.
@@ -130,6 +140,32 @@ def read_rgb(path, background=(0.0, 0.0, 0.0)):
     if _is_linear(spec, path):
         rgb = linear_to_srgb(rgb)
     return np.clip(rgb, 0.0, 1.0).astype(np.float32)
+
+
+def read_metadata(path):
+    """The string metadata of an image file (PNG text chunks and the like), ``{name: text}``.
+
+    OpenImageIO's own ``oiio:*`` entries are left out.
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable file.
+    """
+    import OpenImageIO as oiio
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"cannot read image {path}: no such file")
+    image = oiio.ImageInput.open(str(path))
+    if image is None:
+        raise InputError(f"cannot read image {path}: {' '.join((oiio.geterror() or 'unknown error').split())}")
+    try:
+        spec = image.spec()
+        return {p.name: p.value for p in spec.extra_attribs
+                if isinstance(p.value, str) and not p.name.startswith("oiio:")}
+    finally:
+        image.close()
 
 
 def srgb_to_linear(rgb):

@@ -75,10 +75,13 @@ class Picture:
     columns : dict of str -> ndarray, shape (h, w, 3), uint8
         Each column alone (``"before"``, ``"after"``, or ``"input"`` when there
         is no rotation), its views stacked with the same gutter.
+    camera : dict
+        The camera every panel was drawn with (:func:`rotcli.ops.render.camera.describe`).
     """
 
     grid: np.ndarray
     columns: dict
+    camera: dict | None = None
 
 
 def parse_size(text):
@@ -144,7 +147,7 @@ def parse_colour(text):
 
 def render_picture(
     meshes, matrix=None, *, size=DEFAULT_SIZE, views=("iso",), background=DEFAULT_BACKGROUND, labels=True,
-    source="the mesh",
+    source="the mesh", framing=None,
 ):
     """Draw ``meshes`` before and after ``matrix`` with one shared camera per view.
 
@@ -165,6 +168,10 @@ def render_picture(
         Draw small "BEFORE ISO"-style labels in the panels' top-left corners.
     source : str
         What warnings call the meshes (the file's path).
+    framing : dict, optional
+        A recorded camera (:attr:`Picture.camera`, e.g. a golden baseline's)
+        holding every view of ``views``: the panels are drawn with it instead of
+        a camera fitted to ``meshes``.
 
     Returns
     -------
@@ -177,10 +184,13 @@ def render_picture(
     """
     width, height = int(size[0]), int(size[1])
     colour = parse_colour(background)
-    points = world_positions(meshes)
-    centre, radius = camera.fit_sphere(points, matrix)
-    distance = camera.camera_distance(radius, width, height)
-    znear, zfar = camera.clip_planes(distance, radius)
+    if framing is None:
+        centre, radius = camera.fit_sphere(world_positions(meshes), matrix)
+        distance = camera.camera_distance(radius, width, height)
+        znear, zfar = camera.clip_planes(distance, radius)
+    else:
+        centre = np.asarray(framing["target"], dtype=np.float64)
+        distance, znear, zfar = (float(framing[key]) for key in ("distance", "znear", "zfar"))
     if matrix is None:
         poses = {"input": np.eye(4)}
     else:
@@ -227,7 +237,7 @@ def render_picture(
     gutter_colour = _gutter_colour(colour)
     stacked = {name: _stack(panels[name], axis=0, colour=gutter_colour) for name in columns}
     grid = _stack([stacked[name] for name in columns], axis=1, colour=gutter_colour)
-    return Picture(grid=grid, columns=stacked)
+    return Picture(grid=grid, columns=stacked, camera=camera.describe(views, centre, distance, znear, zfar))
 
 
 def render_before_after(
@@ -274,27 +284,32 @@ def render_before_after(
             images.check_writable_name(path)
     if after_path is not None and matrix is None:
         raise UsageError("--after needs a rotation (-r SPEC)")
+    from rotcli.ops.render import provenance
+
+    meshes = load_meshes(input_path)
     picture = render_picture(
-        load_meshes(input_path), matrix, size=size, views=views, background=background, labels=labels,
-        source=str(input_path),
+        meshes, matrix, size=size, views=views, background=background, labels=labels, source=str(input_path),
     )
-    write_picture(picture, image_path, before_path=before_path, after_path=after_path)
+    metadata = provenance.picture_metadata(picture.camera, input_path=input_path, meshes=meshes, matrix=matrix,
+                                           size=size, views=views, background=parse_colour(background))
+    write_picture(picture, image_path, before_path=before_path, after_path=after_path, metadata=metadata)
     return picture
 
 
-def write_picture(picture, image_path, *, before_path=None, after_path=None):
+def write_picture(picture, image_path, *, before_path=None, after_path=None, metadata=None):
     """Write a :class:`Picture` and, if asked, its single columns (format by extension).
 
     ``before_path`` gets the *before* column (the *input* column when there is
-    no rotation); ``after_path`` the *after* column.
+    no rotation); ``after_path`` the *after* column. ``metadata`` (PNG text,
+    :func:`rotcli.ops.render.provenance.picture_metadata`) goes into each.
     """
     from rotcli.ops.render import images
 
-    images.write_rgb(image_path, picture.grid)
+    images.write_rgb(image_path, picture.grid, metadata)
     if before_path is not None:
-        images.write_rgb(before_path, picture.columns.get("before", picture.columns.get("input")))
+        images.write_rgb(before_path, picture.columns.get("before", picture.columns.get("input")), metadata)
     if after_path is not None:
-        images.write_rgb(after_path, picture.columns["after"])
+        images.write_rgb(after_path, picture.columns["after"], metadata)
 
 
 def _pyrender_mesh(pyrender, meshes, name="the mesh"):
