@@ -214,3 +214,32 @@ def test_a_baseline_from_another_renderer_is_named_in_every_report(gl, tmp_path)
     assert _describe(golden_dir / "bracket.png")["camera"] == same["camera"]
     quiet = run("render", mesh, *SIZE, "--out-dir", out, "--golden-dir", golden_dir)
     assert quiet.code == 0 and "renderer changed" not in quiet.stderr
+
+
+def test_renderer_slug_is_a_safe_file_name_part():
+    assert provenance.renderer_slug("llvmpipe (LLVM 15.0.6, 256 bits)") == "llvmpipe-llvm-15-0-6-256-bits"
+    assert provenance.renderer_slug("NVIDIA GeForce RTX 4090/PCIe/SSE2") == "nvidia-geforce-rtx-4090-pcie-sse2"
+    assert provenance.renderer_slug("") == provenance.renderer_slug("///") == "unknown"
+    long = provenance.renderer_slug("Mesa Intel(R) Iris(R) Xe Graphics (TGL GT2) and a very long tail of words")
+    assert len(long) <= 48 and not long.endswith("-") and long.startswith("mesa-intel-r-iris-r-xe-graphics")
+
+
+def test_per_renderer_baseline_is_preferred_when_it_exists(gl, tmp_path):
+    mesh = _bracket(tmp_path / "bracket.stl")
+    golden_dir, out = tmp_path / "golden", tmp_path / "out"
+    common = [mesh, *SIZE, "--out-dir", out, "--golden-dir", golden_dir]
+    other = run("render", *common[:1], "-r", "z:40", *common[1:], "--update-golden=missing")
+    assert other.code == 0  # bracket.png: another picture
+    own = golden_dir / f"bracket.{provenance.renderer_slug(gl)}.png"
+    report = tmp_path / "report"
+    made = run("render", *common, "--golden-per-renderer", "--update-golden=missing", "--report", report)
+    assert made.code == 0 and own.is_file(), made.stderr
+    assert json.loads((report / "report.json").read_text())["records"][0]["golden"] == str(own)
+
+    result = run("render", *common, "--report", report)
+    assert result.code == 0, result.stderr  # this renderer's own baseline, not bracket.png
+    assert json.loads((report / "report.json").read_text())["records"][0]["golden"] == str(own)
+    own.unlink()
+    assert run("render", *common).code == 1  # falls back to bracket.png, the other picture
+    usage = run("render", mesh, *SIZE, "-o", tmp_path / "x.png", "--golden-per-renderer")
+    assert usage.code == 2 and "--golden-per-renderer needs" in usage.stderr

@@ -68,6 +68,9 @@ class _RenderCommand(click.Command):
 @click.option("--allow-update-in-ci", is_flag=True,
               help="With CI set: a baseline written by this run does not fail it (it is still reported as a "
                    "write made on CI, never as a pass).")
+@click.option("--golden-per-renderer", "per_renderer", is_flag=True,
+              help="Check and write each baseline under the GL renderer's own name, {stem}.{renderer}.png "
+                   "(without it, such a file is used when it exists).")
 @click.option("--report", "report_dir", metavar="DIR", help="Write DIR/index.html and DIR/report.json.")
 @click.option("--junit", "junit_path", metavar="FILE", help="Write JUnit XML, one testcase per picture.")
 @click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True,
@@ -82,9 +85,9 @@ class _RenderCommand(click.Command):
 @click.option("--json", "as_json", is_flag=True, help="With --describe: one JSON object per picture, in a list.")
 @threshold_options
 def command(inputs, specs, pivot, output, out_dir, template, size, view, background, labels, before_path,
-            after_path, golden_path, golden_dir, update_flag, update_scope, allow_update_in_ci, report_dir,
-            junit_path, jobs, scheduler, scheduler_timeout, describe, as_json, metric, fail, failpercent, warn,
-            warnpercent):
+            after_path, golden_path, golden_dir, update_flag, update_scope, allow_update_in_ci, per_renderer,
+            report_dir, junit_path, jobs, scheduler, scheduler_timeout, describe, as_json, metric, fail, failpercent,
+            warn, warnpercent):
     """Render INPUT before | after a rotation, side by side, with one shared camera.
 
     Both panels use the same camera, fitted to a sphere holding the original
@@ -128,7 +131,12 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
     name and a hash of its triangles); --describe prints it. A golden
     check draws the new picture with the baseline's recorded camera, so a
     scale, a move or a mirror of the asset fails; a baseline without one is
-    checked with a fitted camera and a warning to refresh it.
+    checked with a fitted camera and a warning to refresh it. A baseline
+    drawn by another GL renderer is named in the result; NAME.RENDERER.png
+    beside NAME.png (RENDERER: the GL renderer string in lower case, runs of
+    other characters as '-', e.g. llvmpipe-llvm-15-0-6-256-bits) is that
+    renderer's own baseline, used when it exists (--golden-per-renderer:
+    always, created if missing).
     """
     from rotcli.errors import UsageError
 
@@ -161,6 +169,8 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
     if after_path is not None and not specs:
         raise UsageError("--after needs a rotation (-r SPEC)")
     update_scope = update_scope or ("failed" if update_flag else None)
+    if per_renderer and golden_path is None and golden_dir is None:
+        raise UsageError("--golden-per-renderer needs --golden REF or --golden-dir DIR")
     if update_scope is not None and golden_path is None and golden_dir is None:
         raise UsageError("--update-golden needs --golden REF or --golden-dir DIR")
     _check_scope_words(inputs, update_flag)
@@ -173,7 +183,8 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
         tasks = [FileTask(inputs[0], (PictureTask(views, output, golden_path, before_path, after_path),))]
     settings = RenderSettings(rotation=rotation, pivot=pivot_value, size=panel, background=colour, labels=labels,
                               limits=limits if checking else None, scope=scope, ci=golden.in_ci(),
-                              allow_ci_writes=allow_update_in_ci)
+                              allow_ci_writes=allow_update_in_ci,
+                              per_renderer=per_renderer)
     executor = None
     if scheduler is not None:
         from rotcli.ops.run.cluster import cluster_executor

@@ -60,6 +60,9 @@ class RenderSettings:
         baseline written by an update is a ``ci-write`` record.
     allow_ci_writes : bool
         ``--allow-update-in-ci``: a ``ci-write`` record does not fail the batch.
+        ``CI`` is set: missing baselines are never created silently.
+    per_renderer : bool
+        Baselines are always the renderer's own (:func:`renderer_baseline`), created if need be.
     """
 
     rotation: object = None
@@ -71,6 +74,7 @@ class RenderSettings:
     scope: str | None = None
     ci: bool = False
     allow_ci_writes: bool = False
+    per_renderer: bool = False
 
 
 @dataclass(frozen=True)
@@ -289,8 +293,12 @@ def _load(path, settings):
 
 def _picture(input_path, picture, meshes, matrix, settings):
     """Draw one picture (with its baseline's camera when there is one) and check it against its baseline."""
+    import dataclasses
+
     from rotcli.ops.golden import golden, render_report
 
+    if picture.golden is not None:
+        picture = dataclasses.replace(picture, golden=str(renderer_baseline(picture.golden, settings.per_renderer)))
     baseline = _baseline_fields(picture, settings)
     framing = None
     if baseline is not None and settings.scope != "all":
@@ -316,6 +324,22 @@ def _picture(input_path, picture, meshes, matrix, settings):
     else:
         record = render_report.picture_record(input_path, picture, result.status, message, result)
     return {**record, "renderer_change": change}
+
+
+def renderer_baseline(path, always=False):
+    """The baseline to use for ``path`` on this process's GL renderer: ``{stem}.{renderer}{ext}`` or ``path``.
+
+    The renderer's own baseline (:func:`rotcli.ops.render.provenance.renderer_slug`
+    of its GL_RENDERER string, as Playwright names per-platform snapshots) is
+    used when it exists, or always with ``always`` (``--golden-per-renderer``),
+    so a team can keep baselines of several renderers side by side.
+    """
+    from rotcli.ops.render.offscreen import gl_strings
+    from rotcli.ops.render.provenance import renderer_slug
+
+    path = Path(path)
+    own = path.with_name(f"{path.stem}.{renderer_slug(gl_strings()['renderer'])}{path.suffix}")
+    return own if always or own.is_file() else path
 
 
 def _draw(input_path, picture, meshes, matrix, settings, framing):
