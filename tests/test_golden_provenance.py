@@ -243,3 +243,14 @@ def test_per_renderer_baseline_is_preferred_when_it_exists(gl, tmp_path):
     assert run("render", *common).code == 1  # falls back to bracket.png, the other picture
     usage = run("render", mesh, *SIZE, "-o", tmp_path / "x.png", "--golden-per-renderer")
     assert usage.code == 2 and "--golden-per-renderer needs" in usage.stderr
+
+
+def test_a_tiff_baseline_cannot_hold_a_camera_and_says_so(gl, tmp_path):
+    mesh = _bracket(tmp_path / "bracket.stl")
+    ref = tmp_path / "bracket.tif"
+    assert run("render", mesh, *SIZE, "-o", tmp_path / "a.png", "--golden", ref, "--update-golden=missing").code == 0
+    result = run("render", mesh, *SIZE, "-o", tmp_path / "a.png", "--golden", ref)
+    assert result.code == 0 and "a TIFF or JPEG baseline cannot hold one" in result.stderr
+    exr = tmp_path / "bracket.exr"
+    assert run("render", mesh, *SIZE, "-o", tmp_path / "b.png", "--golden", exr, "--update-golden=missing").code == 0
+    assert "camera" in _describe(exr)  # EXR keeps the provenance

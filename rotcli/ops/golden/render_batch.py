@@ -372,14 +372,19 @@ def _baseline_fields(picture, settings):
 
 def _baseline_camera(picture, baseline):
     """The camera recorded in ``baseline`` for the picture's views, or ``None`` (with a warning) when it has none."""
-    from rotcli.ops.render import provenance
+    from rotcli.ops.render import images, provenance
 
     framing = provenance.recorded_camera(baseline, picture.views)
     if framing is None:
-        what = "no recorded camera" if "camera" not in baseline else f"no camera for view {','.join(picture.views)}"
-        warnings.warn(f"golden image {picture.golden} has {what} (made by an older rotcli or another view): "
-                      f"the camera was fitted to the new geometry, so a scale or a move of it goes unnoticed; "
-                      f"refresh the baseline with --update-golden=all", RotcliWarning)
+        if Path(picture.golden).suffix.lower() not in images.METADATA_EXTENSIONS:
+            what, why = "no recorded camera", "a TIFF or JPEG baseline cannot hold one: use PNG or EXR"
+        elif "camera" not in baseline:
+            what, why = "no recorded camera", "made by an older rotcli"
+        else:
+            what, why = f"no recorded camera for view {','.join(picture.views)}", "drawn with other views"
+        warnings.warn(f"golden image {picture.golden} has {what} ({why}): the camera was fitted to the new "
+                      f"geometry, so a scale or a move of it goes unnoticed; refresh the baseline with "
+                      f"--update-golden=all", RotcliWarning)
     return framing
 
 
