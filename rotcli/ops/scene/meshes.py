@@ -19,9 +19,11 @@ writer bug cannot hide itself by being read back the same wrong way.
   STL with trailing bytes as empty), ASCII through trimesh's parser. One mesh per ``solid``; the triangle
   soup is welded by exactly coincident positions so that topology (closed,
   genus) can be measured.
-- Draco / meshopt compressed glTF is detected from the JSON and not decoded
-  (trimesh without DracoPy yields zeros): :attr:`LoadedFile.compressed` names
-  the extensions and :attr:`LoadedFile.meshes` is empty.
+- Draco / meshopt compressed and quantized glTF is first rewritten as plain glTF
+  by :mod:`rotcli.formats.gltf_decode` (trimesh alone yields zeros for Draco and
+  reads normalised integers raw). Where a decoder is missing,
+  :attr:`LoadedFile.undecoded` names the primitives, :attr:`LoadedFile.compressed`
+  the extensions, and :attr:`LoadedFile.meshes` is empty.
 
 Positions are float64 (file values, float32 or text, converted exactly, then
 the world transform applied in float64).
@@ -41,6 +43,7 @@ import numpy as np
 
 from rotcli.errors import InputError
 from rotcli.formats import format_from_name, read_source
+from rotcli.formats import gltf_decode
 from rotcli.formats.convert import require_finite, validate
 from rotcli.formats.gltf_skin import skin_points
 from rotcli.ops.scene import plain_obj
@@ -103,6 +106,9 @@ class LoadedFile:
         Compression extensions used by a glTF (geometry then not decoded).
     data : bytes
         The main file's bytes (an OBJ's text in UTF-8, without a byte-order mark).
+    undecoded : list of str
+        glTF primitives whose geometry could not be decoded, each with the reason
+        (a missing decoder); then ``meshes`` is empty and ``compressed`` is set.
     """
 
     name: str
@@ -112,6 +118,7 @@ class LoadedFile:
     gltf: dict | None = None
     compressed: tuple = ()
     data: bytes = b""
+    undecoded: list = field(default_factory=list)
 
 
 def load(path, fmt=None):
@@ -198,8 +205,17 @@ def _load(source):
         encoding = "binary" if data[:4] == _GLB_MAGIC else "json"
         used = {str(e) for key in ("extensionsUsed", "extensionsRequired") for e in _list(document.get(key))}
         compressed = tuple(ext for ext in COMPRESSION_EXTENSIONS if ext in used)
-        meshes = [] if compressed else _load_trimesh(source)
-        return LoadedFile(name, source.format, encoding, meshes, document, compressed, data)
+        undecoded = []
+        if gltf_decode.needs_decoding(document):
+            try:
+                meshes = _load_trimesh(decoded_source(source), from_bytes=True)
+                compressed = ()
+            except gltf_decode.Undecoded as exc:
+                meshes, undecoded = [], exc.primitives
+                compressed = compressed or (gltf_decode.QUANTIZATION,)
+        else:
+            meshes = [] if compressed else _load_trimesh(source)
+        return LoadedFile(name, source.format, encoding, meshes, document, compressed, data, undecoded)
     if source.format == "obj":
         from rotcli.formats.obj_text import text_encoding, utf8_source
 
@@ -697,6 +713,22 @@ def _frame_nodes(scene, source):
         if n is not None:
             out[frame] = n
     return out
+
+
+def decoded_source(source):
+    """A glTF/GLB :class:`~rotcli.formats.Source` as plain GLB bytes (see :mod:`rotcli.formats.gltf_decode`).
+
+    Raises
+    ------
+    rotcli.formats.gltf_decode.Undecoded
+        A primitive needs a decoder that is missing.
+    InputError
+        Malformed input or a compressed stream that does not decode.
+    """
+    from rotcli.formats import Source, gltf_document
+
+    glb = gltf_decode.plain_glb(gltf_document.load(source))
+    return Source(glb, source.path, "glb")
 
 
 def trimesh_file(source, from_bytes=False, resolver=None):

@@ -65,10 +65,9 @@ in the order a failure is reported:
     mirror is in the node).
 
 Volumes and areas are computed in float64 from the files' values
-(:func:`rotcli.ops.inspect.manifold.surface_measures`). Draco/meshopt glTF geometry
-cannot be decoded here: counts come from the accessors and ``positions``
-compares every mesh instance's world matrix with ``M ·`` the input's (within
-``1e-9`` of the largest entry); the other tests are reported ``skipped``.
+(:func:`rotcli.ops.inspect.manifold.surface_measures`). Draco, meshopt and quantized
+glTF is compared after decoding (:mod:`rotcli.formats.gltf_decode`); a primitive
+that could not be decoded (a missing decoder) fails ``positions``, naming it.
 """
 
 from pathlib import Path
@@ -86,8 +85,6 @@ TESTS = ("counts", "positions", "winding", "closed", "volume", "area", "faces", 
 RELATIVE = 1e-6
 #: Position tolerance as a multiple of the largest coordinate magnitude (see module docstring).
 POSITION_FACTOR = 16.0 * 2.0**-24
-#: Tolerance on world matrices of compressed meshes, relative to their largest entry.
-MATRIX_RELATIVE = 1e-9
 #: Faces compared per piece (bounds the (k, 3, 3) float64 corner temporaries).
 PIECE_FACES = 1 << 18
 
@@ -140,8 +137,13 @@ def verify_rotation(input_path, output_path, matrix, *, input_format=None, outpu
     after = mesh_io.load(output_path, output_format)
     report = {"input": before.name, "output": after.name, "passed": True, "failed": []}
     failures, applied = {}, {"counts"}
-    if before.compressed or after.compressed:
-        records = _check_compressed(before, after, matrix, failures, applied)
+    if before.undecoded or after.undecoded:
+        # Counting what could not be decoded is no proof: the check fails, naming the primitive.
+        records = []
+        for loaded in (before, after):
+            if loaded.undecoded:
+                _fail(failures, "positions", f"{loaded.name}: {loaded.undecoded[0]}: its geometry was not "
+                      "decoded, so it was not checked")
     else:
         records = _check_meshes(before, after, matrix, failures, applied)
         if before.gltf is not None and after.gltf is not None and not failures.get("counts"):
@@ -457,37 +459,6 @@ def _check_tangents(before, after, folder_in, folder_out, matrix, failures, appl
             _fail(failures, "tangents", f"nodes[{node}] primitive {p}: TANGENT w (bitangent sign) of vertex "
                   f"{int(wrong[0])} is wrong ({len(wrong)} vertices in all; expected {expected})")
             return
-
-
-def _check_compressed(before, after, matrix, failures, applied):
-    if not (before.compressed and after.compressed):
-        _fail(failures, "counts", "one of input and output has compressed geometry and the other not")
-        return []
-    try:
-        instances_in = mesh_io.gltf_instances(before.gltf)
-        instances_out = mesh_io.gltf_instances(after.gltf)
-        counts_in = [mesh_io.gltf_mesh_counts(before.gltf, mesh) for _, mesh, _ in instances_in]
-        counts_out = [mesh_io.gltf_mesh_counts(after.gltf, mesh) for _, mesh, _ in instances_out]
-    except (KeyError, IndexError, TypeError, ValueError) as exc:
-        _fail(failures, "counts", f"cannot follow the glTF nodes and accessors ({exc!r})")
-        return []
-    if counts_in != counts_out:
-        _fail(failures, "counts", f"mesh instances (vertices, faces) {counts_out}, the input {counts_in}")
-        return []
-    records = []
-    applied.add("positions")
-    for index, ((_, _, world_in), (_, _, world_out), (vertices, faces)) in enumerate(
-        zip(instances_in, instances_out, counts_in)
-    ):
-        want = matrix @ world_in
-        error = float(np.abs(world_out - want).max())
-        tolerance = MATRIX_RELATIVE * max(1.0, float(np.abs(want).max()))
-        records.append({"name": str(index), "vertices": [vertices, vertices], "faces": [faces, faces],
-                        "max_position_error": error, "position_tolerance": tolerance})
-        if not error <= tolerance:
-            _fail(failures, "positions", f"mesh instance {index}'s world matrix is {error:.3g} from M·input "
-                  f"(tolerance {tolerance:.3g}; geometry compressed, not decoded)")
-    return records
 
 
 def _summary(records):
