@@ -12,6 +12,7 @@ trimesh gets wrong.
 
 import logging
 import warnings
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
@@ -73,11 +74,10 @@ def _checked_format(path):
     Raises
     ------
     InputError
-        What rotcli's reader refuses (missing file, folder, malformed data),
-        or compressed glTF geometry, which trimesh would load as zeros here.
+        What rotcli's reader refuses (missing file, folder, malformed data).
     """
     from rotcli.formats import format_from_name, read_source
-    from rotcli.formats.convert import compression, validate
+    from rotcli.formats.convert import validate
 
     try:
         fmt = format_from_name(path.name)
@@ -96,11 +96,7 @@ def _checked_format(path):
     if source.format in ("gltf", "glb"):
         from rotcli.formats import gltf_document
 
-        found = compression(gltf_document.load(source).json)
-        if found:
-            raise InputError(
-                f"cannot render {path}: its geometry is compressed ({found[1]}), which rotcli cannot decode"
-            )
+        gltf_document.load(source)  # compressed geometry is decoded later, by _trimesh_file
     return source.format
 
 
@@ -184,10 +180,22 @@ def _skinned(trimesh, geometry, blend, path):
 
 
 def _trimesh_file(path):
-    """``load_scene`` arguments for ``path``: an OBJ in UTF-16 or with a byte-order mark is read re-encoded."""
+    """``load_scene`` arguments for ``path``.
+
+    An OBJ in UTF-16 or with a byte-order mark is read re-encoded; a compressed or
+    quantized glTF is read decoded (:func:`rotcli.ops.scene.meshes.decoded_source`).
+    """
+    from rotcli.formats import read_source
+
+    if path.suffix.lower() in (".gltf", ".glb"):
+        from rotcli.formats.gltf_decode import needs_decoding
+        from rotcli.ops.scene.meshes import decoded_source, read_gltf_json
+
+        source = read_source(path)
+        if needs_decoding(read_gltf_json(source.data, source.name, source.format)):
+            return {"file_obj": BytesIO(decoded_source(source).data), "file_type": "glb", "resolver": _resolver(path)}
     if path.suffix.lower() != ".obj":
         return {"file_obj": str(path), "resolver": _resolver(path)}
-    from rotcli.formats import read_source
     from rotcli.formats.obj_text import utf8_source
     from rotcli.ops.scene.meshes import trimesh_file
 
