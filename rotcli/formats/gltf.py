@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from rotcli.core.quaternion import matrix_from_quaternion
-from rotcli.formats import RotatedFile
+from rotcli.formats import RotatedFile, Source, gltf_decode
 from rotcli.formats import gltf_container as gc
 from rotcli.formats import gltf_document as gd
 from rotcli.formats.gltf_accessors import check_type, read_accessor, undecodable
@@ -145,9 +145,12 @@ def world_positions(source):
     Raises
     ------
     InputError
-        Malformed input, or Draco/meshopt-compressed positions (not decoded here).
+        Malformed input, a compressed stream that does not decode, or Draco
+        without the ``rotcli[draco]`` extra (:mod:`rotcli.formats.gltf_decode`).
     """
     doc = gd.load(source)
+    if gltf_decode.needs_decoding(doc.json):
+        doc = gd.load(Source(gltf_decode.plain_glb(doc), source.path, "glb"))
     graph = _Graph(doc)
     out = []
     for n in graph.descendants(graph.shown_roots(doc)):
