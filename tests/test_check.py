@@ -332,11 +332,11 @@ def test_glb_flipped_triangle_in_buffer_fails_winding(tmp_path):
     assert "faces" in error.report["failed"]
 
 
-def test_draco_gltf_checked_through_node_matrices(tmp_path):
+def test_draco_gltf_checked_after_decoding(tmp_path):
     source, output = rotate_into(tmp_path, "gltf/Box-Draco-gltf/Box.gltf", M)
     report = verify_rotation(source, output, M)
-    assert report["tests"]["positions"] == "pass" and report["tests"]["volume"] == "skipped"
-    assert report["meshes"][0]["vertices"] == [24, 24]
+    assert report["tests"]["positions"] == "pass" and report["tests"]["volume"] == "pass"
+    assert report["volume_before"] == pytest.approx(1.0)
     document = json.loads(output.read_text())
     document["nodes"][-1]["matrix"] = rigid(degrees=36.0).T.reshape(-1).tolist()
     output.write_text(json.dumps(document))

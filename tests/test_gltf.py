@@ -750,9 +750,10 @@ def test_container_conversion(tmp_path):
 
 
 @pytest.mark.parametrize("rel", sorted(COMPRESSED))
-def test_world_positions_of_compressed_files_is_input_error(rel):
-    with pytest.raises(InputError, match="compressed.*cannot decode"):
-        gltf.world_positions(read_source(corpus_path(rel)))
+def test_world_positions_of_compressed_files_are_decoded(rel):
+    plain = gltf.world_positions(read_source(corpus_path("gltf/Box-glb/Box.glb")))
+    found = gltf.world_positions(read_source(corpus_path(rel)))
+    assert np.allclose(np.sort(found, axis=0), np.sort(plain, axis=0), atol=1e-6)
 
 
 def test_huge_accessor_without_data_is_refused_before_allocating():

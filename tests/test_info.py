@@ -65,13 +65,13 @@ def test_gltf_counts_come_from_the_json():
     ("gltf/Box-Draco-gltf/Box.gltf", "KHR_draco_mesh_compression"),
     ("gltf/BoxMeshopt-glb/BoxMeshopt.glb", "EXT_meshopt_compression"),
 ])
-def test_compressed_gltf_is_counted_not_decoded(relative, extension):
+def test_compressed_gltf_is_decoded(relative, extension):
     info = file_info(corpus_path(relative))
-    assert info["geometry"] == f"compressed (not decoded): {extension}"
+    assert info["geometry"] == "decoded"
     assert info["counts"]["vertices"] == 24 and info["counts"]["faces"] == 12
-    assert info["bounds"] is None
+    assert info["bounds"]["min"] == pytest.approx([-0.5] * 3) and info["bounds"]["max"] == pytest.approx([0.5] * 3)
     (mesh,) = info["meshes"]
-    assert mesh["status"] == "compressed (not decoded)" and mesh["closed"] is None
+    assert mesh["closed"] and mesh["volume"] == pytest.approx(1.0) and mesh["area"] == pytest.approx(6.0)
 
 
 def test_binary_stl_with_solid_header_and_trailing_byte(tmp_path):

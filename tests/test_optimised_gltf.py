@@ -201,6 +201,9 @@ def test_check_fails_naming_the_primitive_when_the_draco_extra_is_missing(tmp_pa
     assert proc.returncode == 0 and "not decoded" in proc.stdout
     proc = rotcli("apply", source, "-r", "x:30", "--pivot", "centroid", "-o", tmp_path / "p.glb", env=env)
     assert proc.returncode == 3 and "rotcli[draco]" in proc.stderr and len(proc.stderr.splitlines()) == 1
+    proc = rotcli("render", source, "-o", tmp_path / "x.png", env=env)
+    assert proc.returncode == 3 and "rotcli[draco]" in proc.stderr and len(proc.stderr.splitlines()) == 1
+    assert not (tmp_path / "x.png").exists()
 
 
 def _stream_of(path, view_index):

@@ -196,7 +196,6 @@ def test_no_opengl_exits_4_with_one_hint_line(tmp_path):
     "relative, needle",
     [
         ("broken/glb-empty_nodes/empty_nodes.glb", "no triangles"),
-        ("gltf/Box-Draco-gltf/Box.gltf", "KHR_draco_mesh_compression"),
         ("broken/glb-WrongJsonLength/WrongJsonLength.glb", "malformed GLB"),
     ],
 )
