@@ -252,3 +252,64 @@ def test_render_of_every_variant_equals_the_plain_picture(gl, tmp_path, base):
     for variant in VARIANTS:
         proc = rotcli("compare", pictures["plain"], pictures[variant])
         assert proc.returncode == 0, (variant, proc.stdout, proc.stderr)
+
+
+def _split_glb(path):
+    data = Path(path).read_bytes()
+    length = struct.unpack_from("<I", data, 12)[0]
+    return json.loads(data[20 : 20 + length]), bytearray(data[20 + length + 8 :])
+
+
+def _glb(doc, blob):
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    blob = bytes(blob) + b"\0" * (-len(blob) % 4)
+    return (struct.pack("<4sII", b"glTF", 2, 28 + len(text) + len(blob)) + struct.pack("<II", len(text), 0x4E4F534A)
+            + text + struct.pack("<II", len(blob), 0x004E4942) + blob)
+
+
+def _lying_meshopt_count(doc, blob):
+    view = next(v for v in doc["bufferViews"] if "extensions" in v)
+    ext = view["extensions"]["EXT_meshopt_compression"]
+    ext["count"] = 2**31
+    view["byteLength"], view["byteOffset"] = 2**31 * ext["byteStride"], 0
+    doc["buffers"][view["buffer"]]["byteLength"] = view["byteLength"]  # the fallback buffer lies too
+
+
+def _truncated_meshopt(doc, blob):
+    next(v for v in doc["bufferViews"] if "extensions" in v)["extensions"]["EXT_meshopt_compression"]["byteLength"] -= 9
+
+
+def _flipped_meshopt_header(doc, blob):
+    ext = next(v for v in doc["bufferViews"] if "extensions" in v)["extensions"]["EXT_meshopt_compression"]
+    blob[ext.get("byteOffset", 0)] ^= 0x01
+
+
+def _truncated_draco(doc, blob):
+    doc["bufferViews"][doc["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]
+                       ["bufferView"]]["byteLength"] //= 2
+
+
+@pytest.mark.parametrize("base, damage, needle", [
+    ("bracket_meshopt.glb", _lying_meshopt_count, "more than"),
+    ("bracket_meshopt.glb", _truncated_meshopt, "truncated"),
+    ("bracket_meshopt.glb", _flipped_meshopt_header, "not an attribute stream"),
+    ("bracket_draco.glb", _truncated_draco, "Draco stream does not decode"),
+])
+def test_hostile_compressed_data_is_an_input_error(tmp_path, base, damage, needle):
+    import resource
+
+    doc, blob = _split_glb(FIXTURES / base)
+    damage(doc, blob)
+    path = tmp_path / "hostile.glb"
+    path.write_bytes(_glb(doc, blob))
+
+    def limit():  # a decoder that believed 2**31 elements would need far more than this
+        resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+
+    for args in (("info", path), ("apply", path, "-r", "x:30", "-o", tmp_path / "o.glb", "--check")):
+        proc = subprocess.run([sys.executable, "-m", "rotcli", *map(str, args)], capture_output=True, text=True,
+                              timeout=300, preexec_fn=limit)
+        lines = proc.stderr.strip().splitlines()
+        assert proc.returncode == 3 and len(lines) == 1 and lines[0].startswith("rotcli: error: "), proc.stderr
+        assert needle in lines[0]
