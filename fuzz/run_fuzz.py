@@ -18,6 +18,10 @@ Targets
     goes through the native reader (``world_positions``, ``rotate`` in every
     mode) and the independent reader used by ``info``/``--check``
     (:func:`rotcli.formats.convert.validate`).
+``draco``, ``meshopt``
+    The Draco and meshopt GLB fixtures of ``tests/fixtures/optimised/`` mutated
+    as ``glb``, decoded by ``world_positions`` (``--pivot``) and the trimesh
+    reader behind ``info``/``--check`` (:mod:`rotcli.formats.gltf_decode`).
 ``spec``
     Random strings mixing spec keywords, numbers, units, separators and any
     character, through :func:`rotcli.core.spec.parse_specs`.
@@ -58,7 +62,7 @@ CORPUS = REPO.parent / "shared" / "corpus"
 CRASHES = REPO / "fuzz" / "crashes"
 #: Seeds larger than this are skipped: mutation throughput matters more than size.
 MAX_SEED_BYTES = 256 * 1024
-TARGETS = ("stl", "obj", "glb", "spec")
+TARGETS = ("stl", "obj", "glb", "draco", "meshopt", "spec")
 INTERESTING = [0, 1, 2, 3, 0x7F, 0x80, 0xFF, 0x7FFF, 0x8000, 0xFFFF, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFF]
 INTERESTING_TEXT = [b"0", b"-1", b"1e999", b"-1e999", b"nan", b"inf", b"4294967295", b"1099511627776",
                     b"1e308", b"", b" ", b"[", b"{", b"\"", b"null", b"true", b"-0", b"1.5", b"999999999999"]
@@ -100,6 +104,8 @@ def _generated_seeds(fmt):
 
 def seeds(fmt):
     """Seed inputs for a format: generated files, sample meshes and small corpus files."""
+    if fmt in COMPRESSED:
+        return [p.read_bytes() for p in sorted((REPO / "tests" / "fixtures" / "optimised").glob(f"*_{fmt}.glb"))]
     found = list(_generated_seeds(fmt))
     patterns = {"stl": ("*.stl", "*.STL"), "obj": ("*.obj",), "glb": ("*.glb",)}[fmt]
     for folder in (REPO / "sample_meshes", CORPUS):
@@ -216,6 +222,27 @@ def _mutate_bytes(rng, data, pool):
 
 
 # --------------------------------------------------------------------------- executors
+
+
+#: Targets that are GLB files of tests/fixtures/optimised/ in one compression, mutated like ``glb``:
+#: each input is decoded (rotcli.formats.gltf_decode) by world_positions and by the trimesh reader.
+COMPRESSED = ("draco", "meshopt")
+
+
+def exercise_compressed(data, folder):
+    """Decode one mutated compressed GLB the ways info, --pivot and --check do; RotcliError is fine."""
+    from rotcli.formats import gltf
+    from rotcli.ops.scene import meshes
+
+    path = Path(folder) / "fuzz.glb"
+    path.write_bytes(data)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for step in (lambda: gltf.world_positions(Source(data, path, "glb")), lambda: meshes.load(path)):
+            try:
+                step()
+            except RotcliError:
+                pass
 
 
 def exercise_mesh(fmt, data, folder):
@@ -355,8 +382,11 @@ def fuzz_target(target, seconds, *, seed=0, slow=10.0, save=True, folder=None, m
             data = payload.encode("utf-8", "surrogatepass")
             call = lambda: exercise_spec(payload)  # noqa: E731
         else:
-            data = mutate(rng, rng.choice(pool), pool, target)
-            call = lambda: exercise_mesh(target, data, folder)  # noqa: E731
+            data = mutate(rng, rng.choice(pool), pool, "glb" if target in COMPRESSED else target)
+            if target in COMPRESSED:
+                call = lambda: exercise_compressed(data, folder)  # noqa: E731
+            else:
+                call = lambda: exercise_mesh(target, data, folder)  # noqa: E731
         tried += 1
         start = time.monotonic()
         try:

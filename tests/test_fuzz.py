@@ -90,7 +90,7 @@ def test_apply_dry_run_accepts_or_refuses_any_spec(text):
 # --------------------------------------------------------------------------- mesh readers
 
 
-@pytest.mark.parametrize("target", ["stl", "obj", "glb"])
+@pytest.mark.parametrize("target", ["stl", "obj", "glb", "draco", "meshopt"])
 def test_mutated_files_raise_only_input_errors(tmp_path, target):
     tried, failures = fuzz.fuzz_target(target, SECONDS, seed=SEED, save=False, folder=tmp_path)
     assert tried > 50, f"only {tried} inputs in {SECONDS} s"

@@ -181,7 +181,14 @@ def _drop_extension(item, names):
 def _decode_draco(doc, out, prim, where, append):
     DracoPy = draco_module()
     ext = prim["extensions"][DRACO]
-    view = doc.items("bufferViews")[ext["bufferView"]]
+    views = doc.items("bufferViews")
+    here = f"{where}.extensions.{DRACO}"
+    if not isinstance(ext, dict) or not _index(ext.get("bufferView"), len(views)):
+        raise doc.error(here, "needs a bufferView index of this file")
+    ids = ext.get("attributes", {})
+    if not isinstance(ids, dict) or not all(_index(i, 1 << 31) for i in ids.values()):
+        raise doc.error(here, "attributes must map semantics to Draco attribute ids")
+    view = views[ext["bufferView"]]
     start = view.get("byteOffset", 0)
     stream = bytes(memoryview(doc.buffer(view["buffer"]))[start : start + view["byteLength"]])
     try:
@@ -189,8 +196,10 @@ def _decode_draco(doc, out, prim, where, append):
     except Exception as exc:  # DracoPy raises its own types and ValueError for bad streams
         raise doc.error(where, f"the Draco stream does not decode ({type(exc).__name__}: {exc})") from None
     accessors = out["accessors"]
+    if getattr(mesh, "points", None) is None:
+        raise doc.error(where, "the Draco stream decodes no vertices")
     points = len(mesh.points)
-    for semantic, unique_id in (ext.get("attributes") or {}).items():
+    for semantic, unique_id in ids.items():
         if semantic not in prim.get("attributes", {}):
             continue
         attribute = mesh.get_attribute_by_unique_id(unique_id)
@@ -198,7 +207,7 @@ def _decode_draco(doc, out, prim, where, append):
             raise doc.error(where, f"the Draco stream has no attribute {unique_id} ({semantic})")
         index = prim["attributes"][semantic]
         acc = accessors[index]
-        values = np.asarray(attribute["data"]).reshape(points, -1)
+        values = np.asarray(attribute["data"]).reshape(points, int(attribute["num_components"]))
         if len(values) != acc["count"]:
             raise doc.error(f"{where}.attributes.{semantic}", f"the Draco stream decodes {len(values)} values, "
                             f"accessors[{index}] declares {acc['count']}")
@@ -211,6 +220,8 @@ def _decode_draco(doc, out, prim, where, append):
         acc.pop("normalized", None)
         acc.pop("sparse", None)
     if "indices" in prim:
+        if getattr(mesh, "faces", None) is None:
+            raise doc.error(f"{where}.indices", "the Draco stream decodes a point cloud, not triangles")
         faces = np.ascontiguousarray(mesh.faces, dtype=np.uint32).reshape(-1)
         index = prim["indices"]
         if len(faces) != accessors[index]["count"] or (len(faces) and faces.max() >= points):
@@ -221,6 +232,10 @@ def _decode_draco(doc, out, prim, where, append):
         accessors[index].update(bufferView=len(out["bufferViews"]) - 1, byteOffset=0, componentType=_UINT32)
         accessors[index].pop("sparse", None)
     _drop_extension(prim, (DRACO,))
+
+
+def _index(value, size):
+    return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < size
 
 
 def _component_dtype(component_type):
