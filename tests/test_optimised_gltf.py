@@ -198,7 +198,7 @@ def test_check_fails_naming_the_primitive_when_the_draco_extra_is_missing(tmp_pa
     assert len(lines) == 1 and "meshes[0].primitives[0]" in lines[0] and "rotcli[draco]" in lines[0], lines
     assert "not checked" in lines[0]
     proc = rotcli("info", source, env=env)
-    assert proc.returncode == 0 and "not decoded" in proc.stdout
+    assert proc.returncode == 0 and "not decoded" in proc.stdout and "rotcli[draco]" in proc.stdout
     proc = rotcli("apply", source, "-r", "x:30", "--pivot", "centroid", "-o", tmp_path / "p.glb", env=env)
     assert proc.returncode == 3 and "rotcli[draco]" in proc.stderr and len(proc.stderr.splitlines()) == 1
     proc = rotcli("render", source, "-o", tmp_path / "x.png", env=env)

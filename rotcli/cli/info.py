@@ -29,8 +29,8 @@ def command(inputs, fmt, as_json, jobs, scheduler, scheduler_timeout):
     oriented 2-manifold, its volume, area and genus, and which judged it
     (topology: manifold3d, or past ROTCLI_MANIFOLD_MAX_FACES faces, default
     4194304, a sorted edge list that needs a twelfth of the memory). STL
-    triangles are welded at coincident corners first. Draco/meshopt glTF is
-    counted but not decoded.
+    triangles are welded at coincident corners first. Draco, meshopt and
+    quantized glTF is decoded (Draco needs: pip install 'rotcli[draco]').
 
     With several inputs the text report has one block per file under a
     "==> FILE <==" line, and --json prints one object per line, in input

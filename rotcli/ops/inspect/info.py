@@ -4,7 +4,7 @@ Schema (every key always present; numbers are float64, non-finite ones become
 ``None``)::
 
     {"file": str, "format": "stl"|"obj"|"gltf"|"glb"|..., "encoding": str|None,
-     "geometry": "decoded" | "compressed (not decoded): EXT[, EXT]",
+     "geometry": "decoded" | "compressed (not decoded): EXT[, EXT] (why)",
      "counts": {"vertices", "faces", "meshes", "instances", "nodes",
                 "materials", "textures", "animations", "skins"},
      "bounds": {"min", "max", "center", "centroid"} | None,
@@ -27,9 +27,11 @@ Schema (every key always present; numbers are float64, non-finite ones become
   :func:`rotcli.ops.inspect.manifold.manifold_face_limit` faces (a sorted half-edge
   list, :mod:`rotcli.ops.inspect.topology`; volume and area then from numpy in
   float64); ``None`` for compressed geometry.
-- Compressed glTF (Draco, meshopt) is not decoded: counts come from the
-  accessors, the rows carry ``status`` ``"compressed (not decoded)"`` and
-  ``None`` measures, and ``bounds`` is ``None``.
+- Draco, meshopt and quantized glTF is decoded (:mod:`rotcli.formats.gltf_decode`).
+  Where a decoder is missing (Draco without ``rotcli[draco]``), ``geometry``
+  names the primitive and the extra, counts come from the accessors, the rows
+  carry ``status`` ``"compressed (not decoded)"`` and ``None`` measures, and
+  ``bounds`` is ``None``.
 """
 
 import math
@@ -89,6 +91,8 @@ def file_info(path, fmt=None):
     if loaded.compressed:
         rows = _compressed_rows(loaded)
         geometry = "compressed (not decoded): " + ", ".join(loaded.compressed)
+        if loaded.undecoded:
+            geometry += f" ({loaded.undecoded[0]})"
     else:
         rows = [_mesh_row(mesh) for mesh in loaded.meshes]
         geometry = "decoded"
