@@ -29,7 +29,17 @@ from typing import TYPE_CHECKING, Any
 from rotcli.errors import UsageError
 
 if TYPE_CHECKING:  # the record types cost start-up time to create; rotcli.<name> loads them on use
+    from collections.abc import Sequence
+
+    import numpy as np
+    from numpy.typing import NDArray
+
     from rotcli.records import ApplyRecord, CompareReport, RenderRecord
+
+    #: A path as the functions take it.
+    PathArg = str | os.PathLike[str]
+    #: ``--pivot``: a word (``origin``, ``center``, ``centroid``), ``"X,Y,Z"`` or three numbers.
+    PivotArg = str | Sequence[float]
 
 __all__ = [
     "apply_file",
@@ -43,7 +53,7 @@ __all__ = [
 ]
 
 
-def matrix(*specs: str, pivot: Any = None):
+def matrix(*specs: str, pivot: PivotArg | None = None) -> NDArray[np.float64]:
     """The 4x4 matrix of one or more rotation specs (``rotcli matrix``).
 
     Parameters
@@ -85,7 +95,7 @@ def matrix(*specs: str, pivot: Any = None):
     return m
 
 
-def explain(*specs: str) -> dict:
+def explain(*specs: str) -> dict[str, Any]:
     """One rotation every way (``rotcli explain --json``).
 
     Parameters
@@ -118,7 +128,7 @@ def explain(*specs: str) -> dict:
     return {"specs": list(specs), **describe_transform(_parse(specs))}
 
 
-def info(path: str | os.PathLike, *, fmt: str | None = None) -> dict:
+def info(path: PathArg, *, fmt: str | None = None) -> dict[str, Any]:
     """Format, counts, bounds and manifold properties of a mesh file (``rotcli info --json``).
 
     Parameters
@@ -148,15 +158,15 @@ def info(path: str | os.PathLike, *, fmt: str | None = None) -> dict:
 
 
 def compare_images(
-    reference: str | os.PathLike,
-    actual: str | os.PathLike,
+    reference: PathArg,
+    actual: PathArg,
     *,
     metric: str = "abs",
     fail: float | None = None,
     failpercent: float | None = None,
     warn: float | None = None,
     warnpercent: float | None = None,
-    diff: str | os.PathLike | None = None,
+    diff: PathArg | None = None,
 ) -> CompareReport:
     """Compare an image with a golden reference, like ``idiff`` (``rotcli compare --json``).
 
@@ -203,17 +213,17 @@ def compare_images(
 
 
 def render_file(
-    src: str | os.PathLike,
-    image: str | os.PathLike,
+    src: PathArg,
+    image: PathArg,
     *specs: str,
-    pivot: Any = "origin",
-    size: Any = 512,
-    views: Any = "iso",
-    background: Any = "white",
+    pivot: PivotArg = "origin",
+    size: int | tuple[int, int] | list[int] | str = 512,
+    views: str | Sequence[str] = "iso",
+    background: str | Sequence[float] = "white",
     labels: bool = True,
-    before: str | os.PathLike | None = None,
-    after: str | os.PathLike | None = None,
-    golden: str | os.PathLike | None = None,
+    before: PathArg | None = None,
+    after: PathArg | None = None,
+    golden: PathArg | None = None,
     update_golden: bool | str = False,
     metric: str = "abs",
     fail: float | None = None,
@@ -283,8 +293,8 @@ def render_file(
     view_names = render.parse_views(views if isinstance(views, str) else ",".join(views))
     colour = render.parse_colour(background)
     limits = compare.thresholds(metric, fail=fail, failpercent=failpercent, warn=warn, warnpercent=warnpercent)
-    paths = [None if p is None else os.fspath(p) for p in (src, image, before, after, golden)]
-    src, image, before, after, golden = paths
+    src, image = os.fspath(src), os.fspath(image)
+    before, after, golden = (None if p is None else os.fspath(p) for p in (before, after, golden))
     for path in (image, before, after, golden):
         if path is not None:
             images.check_writable_name(path)
@@ -302,7 +312,7 @@ def render_file(
     task = FileTask(src, (PictureTask(view_names, image, golden, before, after),))
     (record,) = render_planned(task, settings)
     for message in record["warnings"]:
-        warnings.warn(message, errors.RotcliWarning)
+        warnings.warn(message, errors.RotcliWarning, stacklevel=2)
     if record["status"] == "error":  # the per-file step records errors; a Python caller gets the exception
         cls = getattr(errors, str(record["error"]), None)
         cls = cls if isinstance(cls, type) and issubclass(cls, errors.RotcliError) else errors.RotcliError
@@ -314,16 +324,16 @@ def render_file(
         failure.record = record
         raise failure
     if record["status"] == "warn":
-        warnings.warn(f"golden check: {record['message']}", errors.RotcliWarning)
+        warnings.warn(f"golden check: {record['message']}", errors.RotcliWarning, stacklevel=2)
     return record
 
 
 def apply_file(
-    src: str | os.PathLike,
-    dst: str | os.PathLike | None,
+    src: PathArg,
+    dst: PathArg | None,
     *specs: str,
     mode: str | None = None,
-    pivot: Any = "origin",
+    pivot: PivotArg = "origin",
     check: bool = False,
     strict: bool = False,
     dry_run: bool = False,
@@ -400,7 +410,7 @@ def apply_file(
     return record
 
 
-def versions() -> dict:
+def versions() -> dict[str, Any]:
     """rotcli's, Python's and its dependencies' versions (``rotcli --version --json``).
 
     Read from the installed distributions' metadata; nothing is imported.
@@ -424,7 +434,7 @@ def versions() -> dict:
     return stack_versions()
 
 
-def doctor(*, timeout: float = 30.0) -> dict:
+def doctor(*, timeout: float = 30.0) -> dict[str, Any]:
     """What this machine gives rotcli, for a bug report (``rotcli doctor --json``).
 
     Everything :func:`versions` says, plus the renderer, vendor and version
@@ -452,7 +462,7 @@ def doctor(*, timeout: float = 30.0) -> dict:
     return report(timeout=timeout)
 
 
-def _parse(specs):
+def _parse(specs: Sequence[str]) -> NDArray[np.float64]:
     """Compose spec strings (at least one) into a 4x4 matrix."""
     from rotcli.core.spec import parse_specs
 
@@ -465,7 +475,7 @@ def _parse(specs):
     return parse_specs(specs)
 
 
-def _pivot_value(pivot):
+def _pivot_value(pivot: PivotArg) -> str | NDArray[np.float64]:
     """A pivot word or point from a string (``--pivot`` syntax) or a sequence of three numbers."""
     from rotcli.ops.scene.pivot import parse_pivot
 
@@ -480,7 +490,7 @@ def _pivot_value(pivot):
     return parse_pivot(",".join(repr(v) for v in values))
 
 
-def _size_text(size):
+def _size_text(size: int | tuple[int, int] | list[int] | str) -> str:
     if isinstance(size, (tuple, list)):
         return "x".join(str(v) for v in size)
     return str(size)

@@ -12,6 +12,13 @@ class                       exit code  meaning
 ==========================  =========  =====================================================
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rotcli.records import ApplyRecord, RenderRecord
+
 
 class RotcliError(Exception):
     """Base class of every error rotcli reports as one ``rotcli: error: …`` line."""
@@ -19,6 +26,9 @@ class RotcliError(Exception):
 
 class CheckFailed(RotcliError):
     """A verification did not pass (image mismatch, ``--check``, ``--golden``)."""
+
+    #: Only on failures that made a record (``apply --check``'s, a golden picture's); absent otherwise.
+    record: ApplyRecord | RenderRecord
 
 
 class UsageError(RotcliError):
@@ -38,7 +48,7 @@ class SpecError(UsageError):
         The expected form, e.g. ``"axis:X,Y,Z:ANGLE"``.
     """
 
-    def __init__(self, spec, problem, expected=None):
+    def __init__(self, spec: str, problem: str, expected: str | None = None) -> None:
         self.spec = spec
         self.problem = problem
         self.expected = expected

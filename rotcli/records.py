@@ -4,7 +4,7 @@ At run time each is a plain ``dict`` (JSON-ready, picklable): the objects the
 commands print with ``--json``. Reachable as ``rotcli.ApplyRecord`` and so on.
 """
 
-from typing import TypedDict
+from typing import Any, TypedDict
 
 __all__ = ["ApplyRecord", "CompareReport", "RenderRecord"]
 
@@ -42,12 +42,12 @@ class ApplyRecord(TypedDict, total=False):
     output_format: str
     mode: str
     path: str
-    matrix: list
-    counts: dict
-    losses: list
-    written: list
+    matrix: list[list[float]]
+    counts: dict[str, int]
+    losses: list[str]
+    written: list[str]
     seconds: float
-    check: dict
+    check: dict[str, Any]
 
 
 class CompareReport(TypedDict):
@@ -64,14 +64,14 @@ class CompareReport(TypedDict):
     message: str
     reference: str
     actual: str
-    reference_size: list
-    actual_size: list
+    reference_size: list[int]
+    actual_size: list[int]
     metric: str
     mean_error: float | None
     rms_error: float | None
     psnr: float | None
     max_error: float | None
-    max_error_at: list | None
+    max_error_at: list[int] | None
     pixels: int
     fail_threshold: float
     fail_percent_allowed: float
@@ -124,6 +124,6 @@ class RenderRecord(TypedDict):
     error: str | None
     diff: str | None
     triptych: str | None
-    compare: dict | None
+    compare: CompareReport | None
     seconds: float
-    warnings: list
+    warnings: list[str]

@@ -4,16 +4,18 @@
 first (``math.fmod`` is exact) lets right angles give exact 0 and ±1.
 """
 
+from __future__ import annotations
+
 import math
 
 #: Degrees per unit of each angle suffix of the spec language.
-DEGREES_PER_UNIT = {"deg": 1.0, "rad": 180.0 / math.pi, "turn": 360.0}
+DEGREES_PER_UNIT: dict[str, float] = {"deg": 1.0, "rad": 180.0 / math.pi, "turn": 360.0}
 
 #: cos, sin of 0°, 90°, 180°, 270°.
-_QUARTER_TURNS = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
+_QUARTER_TURNS: tuple[tuple[float, float], ...] = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
 
 
-def cos_sin_degrees(degrees):
+def cos_sin_degrees(degrees: float) -> tuple[float, float]:
     """Cosine and sine of an angle in degrees, exact at multiples of 90°.
 
     Parameters
@@ -43,7 +45,7 @@ def cos_sin_degrees(degrees):
     return math.cos(radians), math.sin(radians)
 
 
-def wrap_degrees(degrees):
+def wrap_degrees(degrees: float) -> float:
     """Wrap an angle into ``(-180, 180]``."""
     wrapped = math.fmod(degrees, 360.0)
     if wrapped > 180.0:

@@ -14,15 +14,21 @@ last two undo the alignment. When the axis is along ±z, α is undefined
 parameterisation, not gimbal lock.
 """
 
+from __future__ import annotations
+
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rotcli.core.angles import cos_sin_degrees
 from rotcli.core.elementary import rx, rz
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
 
-def unit_axis(axis):
+
+def unit_axis(axis: ArrayLike) -> NDArray[np.float64]:
     """Normalise a 3-vector axis.
 
     Parameters
@@ -51,7 +57,7 @@ def unit_axis(axis):
     return u if largest == 1.0 and norm == 1.0 else scaled / norm
 
 
-def matrix_from_cos_sin(u, c, s):
+def matrix_from_cos_sin(u: NDArray[np.float64], c: float, s: float) -> NDArray[np.float64]:
     """Rodrigues' rotation about a unit axis from the angle's cosine and sine.
 
     Parameters
@@ -71,7 +77,7 @@ def matrix_from_cos_sin(u, c, s):
     return m
 
 
-def matrix_from_axis_angle(axis, degrees):
+def matrix_from_axis_angle(axis: ArrayLike, degrees: float) -> NDArray[np.float64]:
     """Rotation by ``degrees`` about ``axis`` (Rodrigues).
 
     Parameters
@@ -93,7 +99,7 @@ def matrix_from_axis_angle(axis, degrees):
     return matrix_from_cos_sin(unit_axis(axis), c, s)
 
 
-def axis_alignment_angles(axis):
+def axis_alignment_angles(axis: ArrayLike) -> tuple[float, float, bool]:
     """The angles α, β that align ``axis`` with +z, and whether α is undefined.
 
     Parameters
@@ -114,7 +120,7 @@ def axis_alignment_angles(axis):
     return alpha, beta, degenerate
 
 
-def matrix_from_axis_alignment(axis, degrees):
+def matrix_from_axis_alignment(axis: ArrayLike, degrees: float) -> NDArray[np.float64]:
     """Rotation about ``axis`` by the composition ``Rz(−α) Rx(−β) Rz(θ) Rx(β) Rz(α)``.
 
     Equal to :func:`matrix_from_axis_angle` (to ~1e-15); kept as an
@@ -128,7 +134,7 @@ def matrix_from_axis_alignment(axis, degrees):
     return rz(-alpha) @ rx(-beta) @ rz(degrees) @ rx(beta) @ rz(alpha)
 
 
-def axis_angle_from_matrix(matrix):
+def axis_angle_from_matrix(matrix: ArrayLike) -> tuple[NDArray[np.float64], float]:
     """Axis and angle of a rotation matrix.
 
     Parameters
@@ -153,7 +159,7 @@ def axis_angle_from_matrix(matrix):
     return v / sin_half, math.degrees(2.0 * math.atan2(sin_half, q[0]))
 
 
-def matrix_from_rotation_vector(vector, degrees_per_unit=180.0 / math.pi):
+def matrix_from_rotation_vector(vector: ArrayLike, degrees_per_unit: float = 180.0 / math.pi) -> NDArray[np.float64]:
     """Rotation whose axis is ``vector``'s direction and angle its length.
 
     Parameters
@@ -176,7 +182,7 @@ def matrix_from_rotation_vector(vector, degrees_per_unit=180.0 / math.pi):
     return matrix_from_axis_angle(v / length, length * degrees_per_unit)
 
 
-def rotation_vector_from_matrix(matrix):
+def rotation_vector_from_matrix(matrix: ArrayLike) -> NDArray[np.float64]:
     """Rotation vector (axis × angle in **radians**) of a rotation, shape (3,)."""
     axis, degrees = axis_angle_from_matrix(matrix)
     return axis * math.radians(degrees)

@@ -1,9 +1,16 @@
 """Per-axis bounds of point arrays (bounding boxes, glTF accessor ``min``/``max``)."""
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
 
-def column_bounds(points):
+
+def column_bounds(points: ArrayLike) -> tuple[NDArray[Any], NDArray[Any]]:
     """The minimum and the maximum of each column.
 
     Parameters

@@ -1,6 +1,9 @@
 """One transform every way: the data behind ``rotcli explain``."""
 
+from __future__ import annotations
+
 import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -13,8 +16,13 @@ from rotcli.core.euler import SEQUENCES, euler_from_matrix
 from rotcli.core.matrix import decompose_similarity, rotation_errors
 from rotcli.core.quaternion import quaternion_from_matrix, xyzw
 
+if TYPE_CHECKING:
+    from collections.abc import Iterable
 
-def describe_transform(matrix):
+    from numpy.typing import ArrayLike, NDArray
+
+
+def describe_transform(matrix: ArrayLike) -> dict[str, Any]:
     """A similarity transform decomposed, and its rotation part every way.
 
     ``M = T(t) · s · R · F^k`` (see :func:`rotcli.core.matrix.decompose_similarity`:
@@ -50,7 +58,7 @@ def describe_transform(matrix):
     }
 
 
-def describe_rotation(matrix):
+def describe_rotation(matrix: ArrayLike) -> dict[str, Any]:
     """Every representation of a rotation, as JSON-ready plain data.
 
     Parameters
@@ -73,7 +81,7 @@ def describe_rotation(matrix):
     orthonormality, determinant = rotation_errors(m)
     q = quaternion_from_matrix(m)
     axis, degrees = axis_angle_from_matrix(m)
-    euler = {}
+    euler: dict[str, dict[str, Any]] = {}
     for seq in SEQUENCES:
         angles, locked = euler_from_matrix(m, seq)
         euler[seq] = {"angles_deg": _floats(angles), "gimbal_lock": bool(locked)}
@@ -92,7 +100,7 @@ def describe_rotation(matrix):
     }
 
 
-def _axis_alignment(m, axis, degrees):
+def _axis_alignment(m: NDArray[np.float64], axis: NDArray[np.float64], degrees: float) -> dict[str, Any]:
     alpha, beta, degenerate = axis_alignment_angles(axis)
     recomposed = matrix_from_axis_alignment(axis, degrees)
     note = None
@@ -110,5 +118,5 @@ def _axis_alignment(m, axis, degrees):
     }
 
 
-def _floats(values):
+def _floats(values: Iterable[float]) -> list[float]:
     return [float(v) + 0.0 for v in values]

@@ -9,15 +9,22 @@ All follow the core conventions (active rotation, column vectors, degrees)::
              [0, 0,  0, 1]]              [ 0, 0, 0, 1]]              [0,  0, 0, 1]]
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from rotcli.core.angles import cos_sin_degrees
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
+
 #: Axis letter -> index.
-AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
+AXIS_INDEX: dict[str, int] = {"x": 0, "y": 1, "z": 2}
 
 
-def elementary(axis, degrees):
+def elementary(axis: int | str, degrees: float) -> NDArray[np.float64]:
     """Rotation by ``degrees`` about coordinate axis ``axis``.
 
     Parameters
@@ -42,36 +49,36 @@ def elementary(axis, degrees):
     return m
 
 
-def rx(degrees):
+def rx(degrees: float) -> NDArray[np.float64]:
     """``Rx(degrees)``, shape (4, 4)."""
     return elementary(0, degrees)
 
 
-def ry(degrees):
+def ry(degrees: float) -> NDArray[np.float64]:
     """``Ry(degrees)``, shape (4, 4)."""
     return elementary(1, degrees)
 
 
-def rz(degrees):
+def rz(degrees: float) -> NDArray[np.float64]:
     """``Rz(degrees)``, shape (4, 4)."""
     return elementary(2, degrees)
 
 
-def translation(offset):
+def translation(offset: ArrayLike) -> NDArray[np.float64]:
     """Translation ``T(offset)``, shape (4, 4), for an ``offset`` of shape (3,)."""
     m = np.eye(4)
     m[:3, 3] = np.asarray(offset, dtype=np.float64)
     return m
 
 
-def uniform_scale(factor):
+def uniform_scale(factor: float) -> NDArray[np.float64]:
     """Uniform scale ``S(factor) = diag(factor, factor, factor, 1)``, shape (4, 4)."""
     m = np.eye(4)
     m[0, 0] = m[1, 1] = m[2, 2] = float(factor)
     return m
 
 
-def reflection(normal):
+def reflection(normal: ArrayLike) -> NDArray[np.float64]:
     """Reflection in the plane through the origin normal to ``normal``.
 
     ``F = I − 2 v vᵀ / (vᵀv)`` (determinant −1), computed from the vector as

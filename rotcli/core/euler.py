@@ -19,12 +19,20 @@ method" (PLOS ONE 17(11)), the method scipy uses. The middle angle is in
 angles is determined, and the third angle is set to 0.
 """
 
+from __future__ import annotations
+
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rotcli.core.elementary import AXIS_INDEX, elementary
 from rotcli.core.quaternion import quaternion_from_matrix
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from numpy.typing import ArrayLike, NDArray
 
 #: Middle-angle distance from its singularity (radians) below which a matrix is gimbal-locked.
 #: The middle angle is accurate to ~1e-16 here; setting the third angle to 0 at distance δ
@@ -37,7 +45,7 @@ _PROPER = ("xyx", "xzx", "yxy", "yzy", "zxz", "zyz")
 SEQUENCES = tuple(s.upper() for s in _TAIT_BRYAN + _PROPER) + _TAIT_BRYAN + _PROPER
 
 
-def check_sequence(seq):
+def check_sequence(seq: str) -> str:
     """Validate an Euler sequence.
 
     Parameters
@@ -63,12 +71,12 @@ def check_sequence(seq):
     return seq
 
 
-def is_intrinsic(seq):
+def is_intrinsic(seq: str) -> bool:
     """Whether ``seq`` is intrinsic (upper case)."""
     return seq.isupper()
 
 
-def matrix_from_euler(seq, angles):
+def matrix_from_euler(seq: str, angles: Iterable[float]) -> NDArray[np.float64]:
     """Rotation matrix of Euler angles.
 
     Parameters
@@ -92,7 +100,7 @@ def matrix_from_euler(seq, angles):
     return r1 @ r2 @ r3 if is_intrinsic(seq) else r3 @ r2 @ r1
 
 
-def euler_from_matrix(matrix, seq):
+def euler_from_matrix(matrix: ArrayLike, seq: str) -> tuple[NDArray[np.float64], bool]:
     """Euler angles of a rotation matrix in a sequence.
 
     Parameters
@@ -145,6 +153,6 @@ def euler_from_matrix(matrix, seq):
     return np.array([_wrap_radians_to_degrees(x) for x in angles]), locked
 
 
-def _wrap_radians_to_degrees(radians):
+def _wrap_radians_to_degrees(radians: float) -> float:
     degrees = math.degrees(math.remainder(radians, 2.0 * math.pi))
     return 180.0 if degrees == -180.0 else degrees + 0.0

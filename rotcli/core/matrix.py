@@ -1,11 +1,17 @@
 """4x4 similarity transforms: validation, decomposition, composition, pivots, inversion, alignment."""
 
+from __future__ import annotations
+
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rotcli.core.axis_angle import matrix_from_cos_sin, unit_axis
 from rotcli.core.elementary import translation
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
 
 #: How far a user-given matrix may be from a similarity transform (max absolute deviation of
 #: ``LᵀL / s² − I``, and of the last row from ``0 0 0 1``).
@@ -16,7 +22,7 @@ SIMILARITY_TOLERANCE = 1e-6
 CANONICAL_MIRROR = np.diag([1.0, 1.0, -1.0])
 
 
-def check_similarity_matrix(values):
+def check_similarity_matrix(values: ArrayLike) -> NDArray[np.float64]:
     """Validate a row-major 3x3 or 4x4 matrix as a similarity transform.
 
     A similarity is an orthogonal matrix times a uniform scale ``s > 0``
@@ -76,7 +82,7 @@ def check_similarity_matrix(values):
     return result
 
 
-def decompose_similarity(matrix):
+def decompose_similarity(matrix: ArrayLike) -> tuple[NDArray[np.float64], float, bool, NDArray[np.float64]]:
     """Factor a similarity transform as ``M = T(t) · s · R · F^k``.
 
     ``R`` is a proper rotation, ``s > 0`` the uniform scale, and ``F`` is
@@ -117,7 +123,7 @@ def decompose_similarity(matrix):
 RIGID_SCALE_TOLERANCE = 1e-12
 
 
-def linear_scale(matrix):
+def linear_scale(matrix: ArrayLike) -> float:
     """The uniform scale ``s`` of a similarity transform's 3x3 part (mean column length).
 
     Exactly ``1.0`` within :data:`RIGID_SCALE_TOLERANCE` of it.
@@ -127,12 +133,12 @@ def linear_scale(matrix):
     return 1.0 if abs(s - 1.0) <= RIGID_SCALE_TOLERANCE else s
 
 
-def is_mirror(matrix):
+def is_mirror(matrix: ArrayLike) -> bool:
     """``True`` when the transform reverses orientation (``det`` of the 3x3 part ``< 0``)."""
     return bool(np.linalg.det(np.asarray(matrix, dtype=np.float64)[:3, :3]) < 0.0)
 
 
-def normal_matrix(matrix):
+def normal_matrix(matrix: ArrayLike) -> NDArray[np.float64]:
     """The 3x3 matrix that maps normals: ``(L⁻¹)ᵀ``, scaled to unit length per axis.
 
     For a similarity ``L = s Q`` this is ``Q`` itself (``(L⁻¹)ᵀ = Q / s``), so
@@ -151,19 +157,19 @@ def normal_matrix(matrix):
     return linear / scale if scale != 1.0 else linear.copy()
 
 
-def _nearest_orthogonal(unit):
+def _nearest_orthogonal(unit: NDArray[np.float64]) -> NDArray[np.float64]:
     """The orthogonal matrix nearest to ``unit`` (polar factor), with its determinant sign."""
     u, _, vt = np.linalg.svd(unit)
-    nearest = u @ vt
+    nearest: NDArray[np.float64] = u @ vt
     # One Newton-Schulz step: the SVD's product leaves up to ~13 ulp off orthonormal, this ~3.
     return 1.5 * nearest - 0.5 * nearest @ nearest.T @ nearest
 
 
-def _short(value):
+def _short(value: float) -> str:
     return repr(float(value) + 0.0)
 
 
-def compose(*matrices):
+def compose(*matrices: ArrayLike) -> NDArray[np.float64]:
     """Compose transforms, the **first applied first**: ``compose(A, B) = B @ A``.
 
     Parameters
@@ -181,7 +187,7 @@ def compose(*matrices):
     return result
 
 
-def about_pivot(matrix, point):
+def about_pivot(matrix: ArrayLike, point: ArrayLike) -> NDArray[np.float64]:
     """``T(c) · M · T(−c)``: the transform ``matrix`` performed about the point ``c``.
 
     Parameters
@@ -196,10 +202,10 @@ def about_pivot(matrix, point):
     c = np.asarray(point, dtype=np.float64).reshape(3)
     if not c.any():
         return np.array(matrix, dtype=np.float64)
-    return translation(c) @ matrix @ translation(-c)
+    return translation(c) @ np.asarray(matrix, dtype=np.float64) @ translation(-c)
 
 
-def invert(matrix):
+def invert(matrix: ArrayLike) -> NDArray[np.float64]:
     """Inverse of a similarity transform ``[L, t]``: ``[L⁻¹, −L⁻¹ t]`` with ``L⁻¹ = Lᵀ / s²``.
 
     Exact for exact entries: a rigid transform (``s = 1``) inverts by its
@@ -215,7 +221,7 @@ def invert(matrix):
     return result + 0.0
 
 
-def matrix_from_align(source, target):
+def matrix_from_align(source: ArrayLike, target: ArrayLike) -> NDArray[np.float64]:
     """The shortest rotation taking direction ``source`` to direction ``target``.
 
     Parameters
@@ -247,7 +253,7 @@ def matrix_from_align(source, target):
     return matrix_from_cos_sin(axis / s, c / norm, s / norm)
 
 
-def rotation_errors(matrix):
+def rotation_errors(matrix: ArrayLike) -> tuple[float, float]:
     """How far a 4x4 is from a proper rigid transform.
 
     Returns
@@ -261,7 +267,7 @@ def rotation_errors(matrix):
     return float(np.abs(r @ r.T - np.eye(3)).max()), float(np.linalg.det(r))
 
 
-def signed_permutation(linear):
+def signed_permutation(linear: ArrayLike) -> tuple[NDArray[np.intp], NDArray[np.float32]] | None:
     """``(columns, signs)`` when a 3x3 matrix is an exact right-angle turn, else ``None``.
 
     Such a matrix has one entry ``±1`` per row and column and zeros elsewhere,

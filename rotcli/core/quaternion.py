@@ -11,12 +11,18 @@ pure quaternion ``(0, p)``) to ``q p q⁻¹`` — an active rotation by θ about
 which assumes ``|q| = 1``: :func:`normalize` first.
 """
 
+from __future__ import annotations
+
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
 
-def normalize(q):
+
+def normalize(q: ArrayLike) -> tuple[NDArray[np.float64], float]:
     """Unit quaternion in the direction of ``q``.
 
     Parameters
@@ -46,7 +52,7 @@ def normalize(q):
     return (q if largest == 1.0 and norm == 1.0 else scaled / norm), norm * largest
 
 
-def product(a, b):
+def product(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     """Hamilton product ``a b``, shape (4,)."""
     aw, ax, ay, az = np.asarray(a, dtype=np.float64)
     bw, bx, by, bz = np.asarray(b, dtype=np.float64)
@@ -58,19 +64,19 @@ def product(a, b):
     ])
 
 
-def conjugate(q):
+def conjugate(q: ArrayLike) -> NDArray[np.float64]:
     """``q*`` = ``(w, −x, −y, −z)``, shape (4,)."""
     q = np.asarray(q, dtype=np.float64)
     return np.array([q[0], -q[1], -q[2], -q[3]])
 
 
-def inverse(q):
+def inverse(q: ArrayLike) -> NDArray[np.float64]:
     """``q⁻¹ = q* / |q|²``, shape (4,)."""
     q = np.asarray(q, dtype=np.float64)
     return conjugate(q) / float(q @ q)
 
 
-def rotate_point(q, point):
+def rotate_point(q: ArrayLike, point: ArrayLike) -> NDArray[np.float64]:
     """Rotate a 3-D point by the quaternion: the vector part of ``q p q⁻¹``.
 
     Parameters
@@ -87,16 +93,16 @@ def rotate_point(q, point):
     return product(product(q, p), inverse(q))[1:]
 
 
-def canonical(q):
+def canonical(q: ArrayLike) -> NDArray[np.float64]:
     """The one of ``q``, ``−q`` with ``w > 0`` (or, when ``w = 0``, first non-zero part positive)."""
-    q = np.asarray(q, dtype=np.float64)
-    nonzero = np.flatnonzero(q)
-    if len(nonzero) and q[nonzero[0]] < 0.0:
-        q = -q
-    return q + 0.0
+    v = np.asarray(q, dtype=np.float64)
+    nonzero = np.flatnonzero(v)
+    if len(nonzero) and v[nonzero[0]] < 0.0:
+        v = -v
+    return v + 0.0
 
 
-def matrix_from_quaternion(q):
+def matrix_from_quaternion(q: ArrayLike) -> NDArray[np.float64]:
     """Rotation matrix of a quaternion of any non-zero length.
 
     Uses ``s = 2 / |q|²`` with the unnormalised components, which equals the
@@ -130,7 +136,7 @@ def matrix_from_quaternion(q):
     return m
 
 
-def quaternion_from_matrix(matrix):
+def quaternion_from_matrix(matrix: ArrayLike) -> NDArray[np.float64]:
     """Canonical unit quaternion of a rotation matrix (Shepperd's method).
 
     Picks the largest of ``w², x², y², z²`` to divide by, so it is accurate for
@@ -165,7 +171,7 @@ def quaternion_from_matrix(matrix):
     return canonical(normalize(q)[0])
 
 
-def xyzw(q):
+def xyzw(q: ArrayLike) -> NDArray[np.float64]:
     """Scalar-last ``(x, y, z, w)`` order (glTF, ROS, Unity, scipy's default) of ``(w, x, y, z)``."""
     q = np.asarray(q, dtype=np.float64)
     return np.array([q[1], q[2], q[3], q[0]])

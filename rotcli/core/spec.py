@@ -26,9 +26,12 @@ Angles are degrees unless suffixed ``deg``, ``rad`` or ``turn`` (``90``,
 suffix on the last one applies to all; otherwise every angle carries its own.
 """
 
+from __future__ import annotations
+
 import math
 import re
 import warnings
+from typing import TYPE_CHECKING, NoReturn
 
 from rotcli.core.angles import DEGREES_PER_UNIT
 from rotcli.core.axis_angle import matrix_from_axis_angle, matrix_from_rotation_vector
@@ -38,8 +41,14 @@ from rotcli.core.matrix import check_similarity_matrix, compose, is_mirror, matr
 from rotcli.core.quaternion import matrix_from_quaternion, normalize
 from rotcli.errors import RotcliWarning, SpecError
 
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable
+
+    import numpy as np
+    from numpy.typing import NDArray
+
 #: Expected form of each spec kind, quoted in error messages and help.
-FORMS = {
+FORMS: dict[str, str] = {
     "x": "x:ANGLE",
     "y": "y:ANGLE",
     "z": "z:ANGLE",
@@ -56,7 +65,7 @@ FORMS = {
 }
 
 #: Named conversions between the usual up-axis conventions.
-PRESETS = {"zup-to-yup": ("x", -90.0), "yup-to-zup": ("x", 90.0)}
+PRESETS: dict[str, tuple[str, float]] = {"zup-to-yup": ("x", -90.0), "yup-to-zup": ("x", 90.0)}
 
 #: How far a quaternion's norm may be from 1 before normalising it is worth a warning.
 QUATERNION_NORM_TOLERANCE = 1e-6
@@ -65,7 +74,7 @@ _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _ALL_KINDS = ", ".join([*FORMS.values(), *PRESETS])
 
 
-def parse_specs(specs):
+def parse_specs(specs: Iterable[str]) -> NDArray[np.float64]:
     """Parse several specs and compose them, the first applied first.
 
     Parameters
@@ -85,7 +94,7 @@ def parse_specs(specs):
     return compose(*(parse_spec(s) for s in specs))
 
 
-def parse_spec(spec):
+def parse_spec(spec: str) -> NDArray[np.float64]:
     """Parse one spec into its 4x4 matrix.
 
     Parameters
@@ -124,31 +133,31 @@ def parse_spec(spec):
 class _Parts:
     """The text after ``kind:`` of one spec, with helpers that raise :class:`SpecError`."""
 
-    def __init__(self, spec, kind, rest):
+    def __init__(self, spec: str, kind: str, rest: str) -> None:
         self.spec, self.kind, self.rest = spec, kind, rest
 
-    def fail(self, problem):
+    def fail(self, problem: str) -> NoReturn:
         raise SpecError(self.spec, problem, FORMS[self.kind])
 
-    def fields(self, count):
+    def fields(self, count: int) -> list[str]:
         parts = self.rest.split(":")
         if len(parts) != count:
             self.fail(f"needs {count} ':'-separated field{'s' if count > 1 else ''} after '{self.kind}:', got {len(parts)}")
         return [p.strip() for p in parts]
 
-    def numbers(self, text, count, what):
+    def numbers(self, text: str, count: int, what: str) -> list[float]:
         items = [t.strip() for t in text.split(",")]
         if len(items) != count:
             self.fail(f"{what} needs {count} numbers, got {len(items)} in {text!r}")
         return [self.number(item, what) for item in items]
 
-    def number(self, text, what):
+    def number(self, text: str, what: str) -> float:
         value, unit = self._split_unit(text, what)
         if unit:
             self.fail(f"{what}: unexpected suffix {unit!r} in {text!r}")
         return value
 
-    def angles(self, text, count, what, default_unit="deg"):
+    def angles(self, text: str, count: int, what: str, default_unit: str = "deg") -> list[float]:
         """Numbers in degrees; a unit suffix on the last applies to all unsuffixed ones."""
         items = [t.strip() for t in text.split(",")]
         if len(items) != count:
@@ -169,7 +178,7 @@ class _Parts:
             result.append(degrees)
         return result
 
-    def _split_unit(self, text, what):
+    def _split_unit(self, text: str, what: str) -> tuple[float, str]:
         match = _NUMBER.match(text)
         if match is None:
             self.fail(f"{what}: {text!r} is not a number")
@@ -179,12 +188,12 @@ class _Parts:
         return value, text[match.end():].strip()
 
 
-def _axis_rotation(parts):
+def _axis_rotation(parts: _Parts) -> NDArray[np.float64]:
     (angle,) = parts.fields(1)
     return elementary(parts.kind, parts.angles(angle, 1, "angle")[0])
 
 
-def _axis_angle(parts):
+def _axis_angle(parts: _Parts) -> NDArray[np.float64]:
     axis_text, angle = parts.fields(2)
     axis = parts.numbers(axis_text, 3, "axis")
     if not any(axis):
@@ -196,7 +205,7 @@ def _axis_angle(parts):
         parts.fail(f"axis {axis_text!r}: {exc}")
 
 
-def _euler(parts):
+def _euler(parts: _Parts) -> NDArray[np.float64]:
     seq, angle_text = parts.fields(2)
     try:
         check_sequence(seq)
@@ -205,7 +214,7 @@ def _euler(parts):
     return matrix_from_euler(seq, parts.angles(angle_text, 3, "angles"))
 
 
-def _quaternion(parts):
+def _quaternion(parts: _Parts) -> NDArray[np.float64]:
     (text,) = parts.fields(1)
     values = parts.numbers(text, 4, "quaternion")
     wxyz = values if parts.kind == "quat" else values[3:] + values[:3]
@@ -218,7 +227,7 @@ def _quaternion(parts):
     return matrix_from_quaternion(wxyz)
 
 
-def _rotation_vector(parts):
+def _rotation_vector(parts: _Parts) -> NDArray[np.float64]:
     (text,) = parts.fields(1)
     degrees = parts.angles(text, 3, "rotation vector", default_unit="rad")
     try:
@@ -227,7 +236,7 @@ def _rotation_vector(parts):
         parts.fail(str(exc))
 
 
-def _matrix(parts):
+def _matrix(parts: _Parts) -> NDArray[np.float64]:
     items = [t.strip() for t in parts.rest.split(",")]
     if len(items) not in (9, 16):
         parts.fail(f"needs 9 or 16 numbers, got {len(items)}")
@@ -242,7 +251,7 @@ def _matrix(parts):
     return m
 
 
-def _scale(parts):
+def _scale(parts: _Parts) -> NDArray[np.float64]:
     (text,) = parts.fields(1)
     factor = parts.number(text, "scale")
     if not factor > 0.0:
@@ -250,12 +259,12 @@ def _scale(parts):
     return uniform_scale(factor)
 
 
-def _translate(parts):
+def _translate(parts: _Parts) -> NDArray[np.float64]:
     (text,) = parts.fields(1)
     return translation(parts.numbers(text, 3, "offset"))
 
 
-def _mirror(parts):
+def _mirror(parts: _Parts) -> NDArray[np.float64]:
     (text,) = parts.fields(1)
     letter = text.lower()
     if letter in AXIS_INDEX:
@@ -272,7 +281,7 @@ def _mirror(parts):
     return reflection([v / largest for v in normal])
 
 
-def _align(parts):
+def _align(parts: _Parts) -> NDArray[np.float64]:
     first, second = parts.fields(2)
     source = parts.numbers(first, 3, "first direction")
     target = parts.numbers(second, 3, "second direction")
@@ -285,7 +294,7 @@ def _align(parts):
         parts.fail(str(exc))
 
 
-_PARSERS = {
+_PARSERS: dict[str, Callable[[_Parts], NDArray[np.float64]]] = {
     "x": _axis_rotation,
     "y": _axis_rotation,
     "z": _axis_rotation,
