@@ -6,6 +6,7 @@
 #   make test-lowest   Python 3.10, uv --resolution lowest-direct (the same subset)
 #   make test-wheel    build the wheel, install it into a fresh venv, run it outside the checkout
 #   make lock          regenerate requirements/lock.txt (newest versions the ranges allow)
+#   make lint          ruff (lint and format) and mypy, as configured in pyproject.toml (tools from the lock)
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
@@ -19,7 +20,7 @@ LOCK   := requirements/lock.txt
 # `make lock LOCK_FLAGS=` keeps the current pins where they still fit the ranges
 LOCK_FLAGS ?= --upgrade
 
-.PHONY: demo test test-newest test-lowest test-wheel lock bench fuzz clean
+.PHONY: demo test lint test-newest test-lowest test-wheel lock bench fuzz clean
 
 FUZZ_SECONDS ?= 600
 
@@ -60,6 +61,13 @@ lock: $(VENV)/.installed
 	$(UV) pip compile --quiet --universal --python-version 3.10 --generate-hashes --extra test --extra lint \
 	    --override requirements/overrides.txt --custom-compile-command 'make lock' $(LOCK_FLAGS) \
 	    pyproject.toml -o $(LOCK)
+
+# mypy --strict on the public API and the core; the project's own mypy settings on the rest (pyproject.toml)
+lint: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
+	$(VENV)/bin/mypy --strict rotcli/api.py rotcli/core rotcli/errors.py rotcli/records.py
 
 bench: $(VENV)/.test-installed
 	$(PY) benchmarks/bench_startup.py
