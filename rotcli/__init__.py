@@ -15,6 +15,11 @@ The public functions are attributes of this package, loaded on first use
 See :mod:`rotcli.api` for every function and :mod:`rotcli.errors` for what they raise.
 """
 
+TYPE_CHECKING = False  # typing.TYPE_CHECKING without importing typing (12 ms); type checkers read it as True
+if TYPE_CHECKING:  # what type checkers and editors see; at run time __getattr__ imports each on first use
+    from rotcli.api import apply_file, compare_images, doctor, explain, info, matrix, render_file, versions
+    from rotcli.records import ApplyRecord, CompareReport, RenderRecord
+
 __version__ = "0.1.0"
 
 #: Public names -> the module that defines them (imported by :func:`__getattr__` when first read).
@@ -32,10 +37,23 @@ _LAZY = {
     "RenderRecord": "rotcli.records",
 }
 
-__all__ = ["__version__", *_LAZY]
+__all__ = [  # the keys of _LAZY (tests/test_api.py checks), spelled out for static tools
+    "ApplyRecord",
+    "CompareReport",
+    "RenderRecord",
+    "__version__",
+    "apply_file",
+    "compare_images",
+    "doctor",
+    "explain",
+    "info",
+    "matrix",
+    "render_file",
+    "versions",
+]
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> object:
     module_name = _LAZY.get(name)
     if module_name is None:
         raise AttributeError(f"module 'rotcli' has no attribute {name!r}")
@@ -46,5 +64,5 @@ def __getattr__(name):
     return value
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted({*globals(), *_LAZY})

@@ -18,7 +18,7 @@ from rotcli.errors import OutputError
 from rotcli.interrupt import deferred
 
 #: Temporary files this process has created and not yet renamed or removed.
-_LIVE = set()
+_LIVE: set[str] = set()
 
 
 def write_atomic(path, data, *, durable=False):
@@ -70,7 +70,7 @@ def open_atomic(path, *, durable=False):
 def copy_atomic(source, path, *, durable=False):
     """Copy the file ``source`` to ``path`` atomically (same guarantees and options as :func:`write_atomic`)."""
     try:
-        src = open(source, "rb")
+        src = open(source, "rb")  # noqa: SIM115 - closed by the with below; opened first so its OSError is a read error
     except OSError as exc:
         raise OutputError(f"cannot read {source}: {exc.strerror or exc}") from exc
     import shutil
@@ -232,7 +232,7 @@ def copy_range(handle, source, offset, count):
                     break
                 done += got
         except OSError as exc:
-            if errno.errorcode.get(exc.errno) not in _NO_FAST_COPY or method is buffered:
+            if errno.errorcode.get(exc.errno or 0) not in _NO_FAST_COPY or method is buffered:
                 raise
         if done >= count:
             break
@@ -289,7 +289,7 @@ class Staged:
     def copy(self, source, path):
         """Copy the file ``source`` to a temporary for ``path``; return the temporary."""
         try:
-            src = open(source, "rb")
+            src = open(source, "rb")  # noqa: SIM115 - closed by the with below, as in copy_atomic
         except OSError as exc:
             raise OutputError(f"cannot read {source}: {exc.strerror or exc}") from exc
         import shutil

@@ -13,7 +13,8 @@ MODES = ("node", "bake")
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
 @click.option("-r", "--rotate", "-t", "--transform", "specs", multiple=True, required=True, metavar="SPEC",
-              help="A transform spec: rotation, scale, mirror, translate (see 'rotcli matrix --help'; -t/--transform is the same option); repeat to compose, first applied first.")
+              help="A transform spec: rotation, scale, mirror, translate (see 'rotcli matrix --help'; "
+                   "-t/--transform is the same option); repeat to compose, first applied first.")
 @click.option("-o", "--output", metavar="OUTPUT", help="Output file ('-' for standard output); its extension picks the format.")
 @click.option("--out-dir", metavar="DIR", help="Write each output into DIR under its input's file name (created if missing).")
 @click.option("--in-place", is_flag=True, help="Replace each input (atomically).")

@@ -85,7 +85,7 @@ def command(reference, actual, metric, fail, failpercent, warn, warnpercent, dif
         for line in summary_lines(report):
             click.echo(line)
     if report["verdict"] == "warn":
-        warnings.warn(report["message"], RotcliWarning)
+        warnings.warn(report["message"], RotcliWarning, stacklevel=2)
     if report["verdict"] == "fail":
         raise CheckFailed(report["message"])
     return 0
@@ -102,9 +102,13 @@ def summary_lines(report):
         f"{report['actual']} vs {report['reference']} ({width}x{height}, metric {report['metric']})",
         f"  mean error {report['mean_error']:.6g}, RMS {report['rms_error']:.6g}, PSNR {psnr}",
         f"  max error {report['max_error']:.6g} at ({x}, {y})",
-        f"  {report['pixels_over_fail']} pixels ({report['percent_over_fail']:.3g}%) over {report['fail_threshold']:g}"
-        f" (fail above {report['fail_percent_allowed']:g}%)",
-        f"  {report['pixels_over_warn']} pixels ({report['percent_over_warn']:.3g}%) over {report['warn_threshold']:g}"
-        f" (warn above {report['warn_percent_allowed']:g}%)",
+        (
+            f"  {report['pixels_over_fail']} pixels ({report['percent_over_fail']:.3g}%)"
+            f" over {report['fail_threshold']:g} (fail above {report['fail_percent_allowed']:g}%)"
+        ),
+        (
+            f"  {report['pixels_over_warn']} pixels ({report['percent_over_warn']:.3g}%)"
+            f" over {report['warn_threshold']:g} (warn above {report['warn_percent_allowed']:g}%)"
+        ),
         report["verdict"].upper(),
     ]

@@ -125,7 +125,7 @@ def format_text(info):
     if bounds is None:
         pairs.append(("bounds", "none (no vertices)"))
     else:
-        size = [hi - lo if hi is not None and lo is not None else None for lo, hi in zip(bounds["min"], bounds["max"])]
+        size = [hi - lo if hi is not None and lo is not None else None for lo, hi in zip(bounds["min"], bounds["max"], strict=True)]
         pairs += [
             ("bbox min", _vector(bounds["min"])),
             ("bbox max", _vector(bounds["max"])),
@@ -163,7 +163,7 @@ def _table(rows):
     widths = [max(len(r[i]) for r in table) for i in range(len(header))]
     right = {0, 2, 3, 5, 6, 7}
     return [
-        "  ".join(cell.rjust(w) if i in right else cell.ljust(w) for i, (cell, w) in enumerate(zip(r, widths))).rstrip()
+        "  ".join(cell.rjust(w) if i in right else cell.ljust(w) for i, (cell, w) in enumerate(zip(r, widths, strict=True))).rstrip()
         for r in table
     ]
 

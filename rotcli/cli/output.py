@@ -96,7 +96,7 @@ def checked_stdout():
         return
     raw = CheckedWriter(fd)
     stream = io.TextIOWrapper(io.BufferedWriter(raw), encoding=original.encoding, errors=original.errors,
-                              line_buffering=original.line_buffering)
+                              line_buffering=bool(original.line_buffering))
     sys.stdout = stream
     try:
         yield

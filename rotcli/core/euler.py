@@ -96,7 +96,7 @@ def matrix_from_euler(seq: str, angles: Iterable[float]) -> NDArray[np.float64]:
     """
     check_sequence(seq)
     a1, a2, a3 = (float(a) for a in angles)
-    r1, r2, r3 = (elementary(axis, a) for axis, a in zip(seq, (a1, a2, a3)))
+    r1, r2, r3 = (elementary(axis, a) for axis, a in zip(seq, (a1, a2, a3), strict=True))
     return r1 @ r2 @ r3 if is_intrinsic(seq) else r3 @ r2 @ r1
 
 

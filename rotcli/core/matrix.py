@@ -162,7 +162,8 @@ def _nearest_orthogonal(unit: NDArray[np.float64]) -> NDArray[np.float64]:
     u, _, vt = np.linalg.svd(unit)
     nearest: NDArray[np.float64] = u @ vt
     # One Newton-Schulz step: the SVD's product leaves up to ~13 ulp off orthonormal, this ~3.
-    return 1.5 * nearest - 0.5 * nearest @ nearest.T @ nearest
+    half_cube: NDArray[np.float64] = 0.5 * nearest @ nearest.T @ nearest
+    return 1.5 * nearest - half_cube
 
 
 def _short(value: float) -> str:

@@ -168,8 +168,8 @@ class _Parts:
             self.fail(f"{what}: give a unit on the last value only, or on every value ({text!r})")
         shared = units[-1] or default_unit
         result = []
-        for (value, unit), item in zip(split, items):
-            unit = unit or shared
+        for (value, given), item in zip(split, items, strict=True):
+            unit = given or shared
             if unit not in DEGREES_PER_UNIT:
                 self.fail(f"unknown unit {unit!r} in {item!r} (use deg, rad or turn)")
             degrees = value * DEGREES_PER_UNIT[unit]
