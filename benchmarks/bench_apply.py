@@ -137,7 +137,8 @@ with open(src, 'rb') as f:
     data = f.read()
 size = struct.unpack_from('<I', data, 12)[0]
 doc = json.loads(data[20:20 + size])
-doc['nodes'].append({'matrix': [1, 0, 0, 0, 0, 0, 1, 0, 0, -1, 0, 0, 0, 0, 0, 1], 'children': doc['scenes'][0]['nodes']})
+x90 = [1, 0, 0, 0, 0, 0, 1, 0, 0, -1, 0, 0, 0, 0, 0, 1]
+doc['nodes'].append({'matrix': x90, 'children': doc['scenes'][0]['nodes']})
 doc['scenes'][0]['nodes'] = [len(doc['nodes']) - 1]
 text = json.dumps(doc, separators=(',', ':')).encode()
 text += b' ' * (-len(text) % 4)
@@ -150,11 +151,11 @@ with open(dst, 'wb') as out:
 """
 
 #: Plain trimesh script: load without processing, bake the rotation into every geometry, export.
-TRIMESH = """
+TRIMESH = f"""
 import sys, numpy as np, trimesh
 src, dst, kind = sys.argv[1:4]
 m = np.eye(4)
-m[:3, :3] = %s
+m[:3, :3] = {_MATRIX}
 loaded = trimesh.load(src, process=False)
 geometries = loaded.geometry.values() if isinstance(loaded, trimesh.Scene) else [loaded]
 for geometry in geometries:
@@ -165,7 +166,7 @@ elif kind == 'obj':
     loaded.export(dst, include_normals=True)
 else:
     loaded.export(dst)
-""" % _MATRIX
+"""
 
 
 @dataclass
@@ -487,7 +488,8 @@ def print_report(cases, header, big_triangles):
         "big": "binary STL (RSS check)", "bigobj": "OBJ x18", "small": "start-up", "batch": "batch",
     }
     width = max(len(c.label) for c in cases) + 2
-    print(f"{'file':<38}{'command':<{width}}{'median s':>9}{'min s':>8}{'max s':>8}{'peak MiB':>10}{'out MB':>9}{'x ref':>7}")
+    print(f"{'file':<38}{'command':<{width}}{'median s':>9}{'min s':>8}{'max s':>8}"
+          f"{'peak MiB':>10}{'out MB':>9}{'x ref':>7}")
     for group in GROUPS:
         members = [c for c in cases if c.group == group]
         if not members:
@@ -508,7 +510,8 @@ def print_report(cases, header, big_triangles):
     rows = goal_rows({c.key: c for c in cases}, big_triangles)
     if rows:
         wide = max(len(r[0]) for r in rows) + 2
-        print(f"{'goal (issues 7, 14)':<{wide}}{'rotcli':>11}{'reference':>11}{'ratio':>7}{'of min':>8}  verdict (of medians)")
+        print(f"{'goal (issues 7, 14)':<{wide}}{'rotcli':>11}{'reference':>11}{'ratio':>7}{'of min':>8}"
+              "  verdict (of medians)")
         for text, a, b, ratio, best, verdict in rows:
             print(f"{text:<{wide}}{a:>11}{b:>11}{ratio:>7}{best:>8}  {verdict}")
         print("\n'ratio' = rotcli median / reference median; 'of min' = the same with the fastest runs"
@@ -556,18 +559,24 @@ def header_lines(args, level, big_level, env):
     versions = []
     for tool, cmd in (("admesh", ["admesh", "--version"]), ("assimp", ["assimp", "version"])):
         if shutil.which(tool):
-            text = subprocess.run(cmd, capture_output=True, text=True).stdout
-            line = next((l for l in text.splitlines() if any(ch.isdigit() for ch in l)), "").strip()
+            text = subprocess.run(cmd, capture_output=True, text=True, check=False).stdout
+            line = next((row for row in text.splitlines() if any(ch.isdigit() for ch in row)), "").strip()
             versions.append(f"{tool}: {line[:60]}")
         else:
             versions.append(f"{tool}: not installed")
     return [
-        f"rotcli apply benchmark: icosphere(subdivisions={level}) = {gen_meshes.triangle_count(level):,} triangles"
-        f" (RSS check: subdivisions={big_level}, {gen_meshes.triangle_count(big_level):,})",
-        f"repeats: {args.repeats} (start-up rows: {max(args.repeats, 7)}), interleaved; medians of wall time;"
-        f" peak RSS from os.wait4 ru_maxrss",
-        f"machine: {platform.machine()}, {os.cpu_count()} CPUs, load average at start {load[0]:.2f};"
-        f" Python {platform.python_version()}; OpenBLAS env: {blas}",
+        (
+            f"rotcli apply benchmark: icosphere(subdivisions={level}) = {gen_meshes.triangle_count(level):,} triangles"
+            f" (RSS check: subdivisions={big_level}, {gen_meshes.triangle_count(big_level):,})"
+        ),
+        (
+            f"repeats: {args.repeats} (start-up rows: {max(args.repeats, 7)}), interleaved; medians of wall time;"
+            " peak RSS from os.wait4 ru_maxrss"
+        ),
+        (
+            f"machine: {platform.machine()}, {os.cpu_count()} CPUs, load average at start {load[0]:.2f};"
+            f" Python {platform.python_version()}; OpenBLAS env: {blas}"
+        ),
         "; ".join(versions),
     ]
 

@@ -52,7 +52,8 @@ def measure(argv, limit_bytes, timeout):
 
     with open(os.devnull, "wb") as devnull, open(_stderr_path(), "w+b") as stderr:
         start = time.perf_counter()
-        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=devnull, stderr=stderr, preexec_fn=limit)
+        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=devnull, stderr=stderr,
+                                preexec_fn=limit)  # noqa: PLW1509 - no threads here; the limit must precede exec
         deadline = start + timeout
         while True:
             pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
@@ -131,7 +132,7 @@ def main(argv=None):
     sizes = {kind: path.stat().st_size if path.exists() else None for kind, path in inputs.items()}
     print(f"| command | input | seconds median (min-max) | peak RSS MiB (max) |")
     print("| --- | --- | --- | --- |")
-    for (name, _, _), kind in zip(cases, [k for k in inputs for _ in (0, 1)]):
+    for (name, _, _), kind in zip(cases, [k for k in inputs for _ in (0, 1)], strict=True):
         row = results[name]
         size = f"{sizes[kind] / 1e6:,.0f} MB" if sizes[kind] else "-"
         if row["seconds"]:

@@ -64,7 +64,7 @@ def batch_files(count):
 
 def timed(cmd):
     start = time.perf_counter()
-    done = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    done = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, check=False)
     elapsed = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(cmd[:3])} ... failed ({done.returncode}): {done.stderr.strip()}")
@@ -105,7 +105,7 @@ def main(argv=None):
         times = {name: [] for name in commands}
         # one untimed round: the pool's workers fork from a parent that has imported rotcli, and a
         # running cluster's workers keep their imports between batches; neither is the first ever
-        for name, cmd in commands.items():
+        for cmd in commands.values():
             timed([*cmd, "--out-dir", str(work / "warm-up")])
         for round_index in range(args.rounds):
             for name, cmd in commands.items():

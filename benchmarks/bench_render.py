@@ -25,6 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -84,8 +85,8 @@ def speed(runs):
         renderer = offscreen.shared_renderer(size, size)
         flags = pyrender.RenderFlags.NONE  # as rotcli draws a closed mesh (back faces culled)
         renderer.render(scene, flags=flags)  # upload and framebuffer allocation at this size
-        frame = timed(lambda: renderer.render(scene, flags=flags), runs)
-        pair = timed(lambda: render.render_picture(sphere, turn, size=(size, size)), runs)
+        frame = timed(partial(renderer.render, scene, flags=flags), runs)
+        pair = timed(partial(render.render_picture, sphere, turn, size=(size, size)), runs)
         print(f"{'frame 20k tris ' + str(size) + '²':32s} {frame * 1000:8.0f} ms   (whole before/after picture "
               f"{pair * 1000:.0f} ms: scene build, upload, 2 frames, layout)")
 
@@ -96,8 +97,8 @@ def speed(runs):
         out = Path(tmp) / "out.png"
         command = [sys.executable, "-m", "rotcli", "render", str(mesh_path), "-r", "x:90", "--size", "512", "-o", str(out)]
         cold = timed(lambda: subprocess.run(command, check=True, cwd=REPO), max(1, min(runs, 3)))
-        print(f"{'cold rotcli render 100k tris':32s} {cold * 1000:8.0f} ms   ({len(torus.faces)} triangles, 512² before/after,"
-              " binary STL)")
+        print(f"{'cold rotcli render 100k tris':32s} {cold * 1000:8.0f} ms   "
+              f"({len(torus.faces)} triangles, 512² before/after, binary STL)")
 
 
 def thresholds_table():

@@ -83,8 +83,8 @@ def main():
     parser.add_argument("--cold-only", action="store_true", help="only the cold single-file rows")
     args = parser.parse_args()
 
-    with tempfile.TemporaryDirectory(prefix="rotcli-bench-batch-") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="rotcli-bench-batch-") as folder:
+        tmp = Path(folder)
         if not args.cold_only:
             batch_rows(tmp, args)
         cold_rows(tmp, args)
@@ -113,7 +113,7 @@ def batch_rows(tmp, args):
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(1.0)
     try:
-        for repeat in range(args.repeats):
+        for _ in range(args.repeats):
             times["jobs1"].append(timed([*batch, str(tmp / "b1"), "--jobs", "1"]))
             times["jobs2"].append(timed([*batch, str(tmp / "b2"), "--jobs", "2"]))
             # the floor of any 2-way split on this machine now: two independent batches of half the files at once

@@ -32,7 +32,7 @@ def main(runs=15):
     # bytecode as an installed rotcli has it (PYTHONDONTWRITEBYTECODE may be set; see bench_apply.compile_rotcli)
     package = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "rotcli")
     subprocess.run([sys.executable, "-m", "compileall", "-q", package], check=True, stdout=subprocess.DEVNULL)
-    for name, cmd in commands.items():
+    for cmd in commands.values():
         wall_time(cmd)  # warm the file cache
     for _ in range(runs):
         for name, cmd in commands.items():

@@ -312,7 +312,7 @@ def torus_obj(path, faces, rows_per_piece=256):
     path = Path(path)
     if path.is_file() and path.stat().st_size > 0:
         return path
-    side = max(3, int(round((faces / 2) ** 0.5)))
+    side = max(3, round((faces / 2) ** 0.5))
     theta = np.arange(side) * (2 * np.pi / side)
     partial = path.with_name(path.name + ".part")
     with open(partial, "w", encoding="ascii", newline="\n") as out:

@@ -47,6 +47,7 @@ import sys
 import time
 import traceback
 import warnings
+from functools import partial
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -380,13 +381,13 @@ def fuzz_target(target, seconds, *, seed=0, slow=10.0, save=True, folder=None, m
         if target == "spec":
             payload = random_spec(rng)
             data = payload.encode("utf-8", "surrogatepass")
-            call = lambda: exercise_spec(payload)  # noqa: E731
+            call = partial(exercise_spec, payload)
         else:
             data = mutate(rng, rng.choice(pool), pool, "glb" if target in COMPRESSED else target)
             if target in COMPRESSED:
-                call = lambda: exercise_compressed(data, folder)  # noqa: E731
+                call = partial(exercise_compressed, data, folder)
             else:
-                call = lambda: exercise_mesh(target, data, folder)  # noqa: E731
+                call = partial(exercise_mesh, target, data, folder)
         tried += 1
         start = time.monotonic()
         try:

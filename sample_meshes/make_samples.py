@@ -58,7 +58,7 @@ def write_stl(tris, n):
     header = b"rotcli sample: L bracket 3x2x1".ljust(80, b" ")
     (HERE / "bracket.stl").write_bytes(header + struct.pack("<I", len(tris)) + records.tobytes())
     lines = ["solid bracket"]
-    for t, m in zip(tris, n):
+    for t, m in zip(tris, n, strict=True):
         lines.append(f"  facet normal {' '.join(number(v) for v in m)}")
         lines.append("    outer loop")
         lines.extend(f"      vertex {' '.join(number(v) for v in p)}" for p in t)

@@ -55,8 +55,9 @@ def test_public_names_are_listed_and_unknown_ones_raise_attribute_error():
         assert getattr(rotcli, name) is getattr(importlib.import_module("rotcli.api"), name)
     for name in ("ApplyRecord", "CompareReport", "RenderRecord"):
         assert getattr(rotcli, name) is getattr(importlib.import_module("rotcli.records"), name)
+    assert sorted(rotcli.__all__) == sorted(["__version__", *rotcli._LAZY])
     with pytest.raises(AttributeError, match="no attribute 'rotate_everything'"):
-        rotcli.rotate_everything
+        _ = rotcli.rotate_everything
 
 
 def test_package_is_typed():
@@ -128,7 +129,7 @@ def test_info_is_the_cli_json(relative):
 def test_info_of_a_malformed_file_raises_input_error(tmp_path):
     bad = tmp_path / "bad.glb"
     bad.write_bytes(b"glTF\x02\x00\x00\x00garbage")
-    with pytest.raises(InputError, match="bad.glb"):
+    with pytest.raises(InputError, match=re.escape("bad.glb")):
         rotcli.info(bad)
 
 
@@ -155,7 +156,7 @@ def test_compare_images_returns_the_cli_report_and_a_mismatch_is_a_verdict(tmp_p
 
 def test_compare_images_errors(tmp_path):
     ref = _picture(tmp_path / "ref.png")
-    with pytest.raises(InputError, match="missing.png"):
+    with pytest.raises(InputError, match=re.escape("missing.png")):
         rotcli.compare_images(ref, tmp_path / "missing.png")
     with pytest.raises(UsageError, match="metric"):
         rotcli.compare_images(ref, ref, metric="ssim")
@@ -212,7 +213,7 @@ def test_apply_file_onto_its_source_replaces_it(tmp_path):
 
 def test_apply_file_errors_are_rotcli_errors(tmp_path):
     source = SAMPLES / "bracket.stl"
-    with pytest.raises(InputError, match="missing.stl: no such file"):
+    with pytest.raises(InputError, match=re.escape("missing.stl: no such file")):
         rotcli.apply_file(tmp_path / "missing.stl", tmp_path / "out.stl", "y:90")
     with pytest.raises(SpecError):
         rotcli.apply_file(source, tmp_path / "out.stl", "y:ninety")
@@ -287,7 +288,7 @@ def test_render_file_golden_check(tmp_path, gl, monkeypatch):
 @pytest.mark.render
 def test_render_file_errors_are_the_rotcli_error_classes(tmp_path, gl):
     broken = corpus_path("broken/glb-WrongJsonLength/WrongJsonLength.glb")
-    with pytest.raises(InputError, match="WrongJsonLength.glb"):
+    with pytest.raises(InputError, match=re.escape("WrongJsonLength.glb")):
         rotcli.render_file(broken, tmp_path / "a.png", "x:90", size=64)
     assert not (tmp_path / "a.png").exists()
 

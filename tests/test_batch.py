@@ -57,7 +57,7 @@ def _late_failure(task):
 
 def _fails_on_odd(task):
     if task % 2:
-        warnings.warn(f"task {task} is odd", RotcliWarning)
+        warnings.warn(f"task {task} is odd", RotcliWarning, stacklevel=2)
         raise InputError(f"task {task}: odd")
     return task
 

@@ -348,7 +348,7 @@ def test_unreadable_output_is_an_input_error(tmp_path):
 
     output = tmp_path / "rotated.glb"
     shutil.copy(CORPUS / "broken/glb-WrongJsonLength/WrongJsonLength.glb", output)
-    with pytest.raises(InputError, match="rotated.glb"):
+    with pytest.raises(InputError, match=re.escape("rotated.glb")):
         verify_rotation(corpus_path("gltf/Box-glb/Box.glb"), output, M)
 
 

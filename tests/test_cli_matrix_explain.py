@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from conftest import REPO, assert_one_error_line, run
 from rotcli.cli import cli
 
 COMMANDS = cli.list_commands(None)
-from conftest import REPO, assert_one_error_line, run
 
 
 def matrix_of(*args):
@@ -153,10 +153,12 @@ def test_installed_console_script_runs_in_a_subprocess():
     assert json.loads(done.stdout)[8] == 1.0
     bad = subprocess.run([sys.executable, "-m", "rotcli", "matrix", "euler:XYW:1,2,3"], capture_output=True, text=True, timeout=60, cwd=REPO)
     assert bad.returncode == 2
-    assert bad.stderr == "rotcli: error: bad spec 'euler:XYW:1,2,3': sequence must be 3 letters of x,y,z, got 'XYW' (expected euler:SEQ:A1,A2,A3)\n"
+    assert bad.stderr == ("rotcli: error: bad spec 'euler:XYW:1,2,3': sequence must be 3 letters of x,y,z, "
+                          "got 'XYW' (expected euler:SEQ:A1,A2,A3)\n")
 
 
 def test_matrix_does_not_import_heavy_libraries():
-    code = "import sys; from rotcli.cli import main; main(['matrix', 'x:90']); print(sorted(m for m in ('trimesh', 'pyrender', 'OpenImageIO', 'scipy', 'manifold3d') if m in sys.modules))"
+    code = ("import sys; from rotcli.cli import main; main(['matrix', 'x:90']); "
+            "print(sorted(m for m in ('trimesh', 'pyrender', 'OpenImageIO', 'scipy', 'manifold3d') if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.stdout.strip().splitlines()[-1] == "[]"

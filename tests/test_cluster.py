@@ -30,10 +30,13 @@ ROTCLI = str(Path(sys.executable).with_name("rotcli"))
 
 @pytest.fixture(scope="module")
 def cluster():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as local:
-        with distributed.Client(local, set_as_default=False) as client:
-            yield local, client
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as local,
+        distributed.Client(local, set_as_default=False) as client,
+    ):
+        yield local, client
 
 
 def rotcli(*args, cwd, env=None, timeout=120):

@@ -137,7 +137,7 @@ def test_junk_is_one_clean_input_error(data, fmt):
 
 def test_broken_glb_and_no_mesh():
     broken = read_source(corpus_path("broken/glb-WrongJsonLength/WrongJsonLength.glb"))
-    with pytest.raises(InputError, match="WrongJsonLength.glb: (cannot load as GLB|malformed GLB: chunk)"):
+    with pytest.raises(InputError, match=r"WrongJsonLength\.glb: (cannot load as GLB|malformed GLB: chunk)"):
         convert.convert(broken, X90, to_format="stl", output_name="o.stl")
     wire = read_source(corpus_path("broken/obj/obj_wireframe.obj"))
     with pytest.raises(InputError, match="no triangle mesh"):

@@ -169,9 +169,9 @@ def test_invert_stays_exact_for_exact_similarities():
 def test_check_similarity_cleans_noise_and_keeps_the_sign():
     r = Rotation.random(random_state=RNG).as_matrix() @ np.diag([1.0, 1.0, -1.0])
     cleaned = check_similarity_matrix((3.0 * r + 1e-8).reshape(-1))
-    l = cleaned[:3, :3] / 3.0
-    np.testing.assert_allclose(l @ l.T, np.eye(3), atol=1e-14)
-    assert np.linalg.det(l) < 0
+    linear = cleaned[:3, :3] / 3.0
+    np.testing.assert_allclose(linear @ linear.T, np.eye(3), atol=1e-14)
+    assert np.linalg.det(linear) < 0
     # a rotation with noise stays a rotation (scale snapped to exactly 1)
     noisy = check_similarity_matrix((Rotation.random(random_state=RNG).as_matrix() + 1e-9).reshape(-1))
     assert linear_scale(noisy) == pytest.approx(1.0, abs=1e-15)

@@ -7,6 +7,7 @@ with the Khronos glTF-Validator (no new errors).
 
 import base64
 import json
+import re
 import shutil
 import struct
 import urllib.parse
@@ -49,7 +50,7 @@ def _random_matrix(seed=0):
 
 
 MATRICES = {"x90": X90, "random": _random_matrix()}
-GLTF_FILES = [f for f in corpus_files("gltf/**/*.gl*")]
+GLTF_FILES = corpus_files("gltf/**/*.gl*")
 UNBAKEABLE = {
     "gltf/Fox-glb/Fox.glb": "skinned",
     "gltf/SimpleSkin-gltf/SimpleSkin.gltf": "skinned",
@@ -252,13 +253,15 @@ def test_node_mode_world_positions_and_fidelity(rel, mname):
         rot = {k: v @ matrix[:3, :3].T for k, v in nrm.items()}
         _assert_world_equal(after.world("NORMAL"), rot, 1e-6)
     # everything but nodes/scenes is identical; old nodes are unchanged, new ones appended
-    strip = lambda j: {k: v for k, v in j.items() if k not in ("nodes", "scenes")}
+    def strip(j):
+        return {k: v for k, v in j.items() if k not in ("nodes", "scenes")}
+
     assert strip(after.json) == strip(before.json)
     assert list(after.json) == list(before.json)
     assert after.json["nodes"][:n_nodes] == before.json["nodes"]
     new = after.json["nodes"][n_nodes:]
     assert len(new) == len(before.json.get("scenes", [])) >= 1
-    for scene_in, scene, node in zip(before.json["scenes"], after.json["scenes"], new):
+    for scene_in, scene, node in zip(before.json["scenes"], after.json["scenes"], new, strict=True):
         # Skinned mesh roots stay roots (their joints carry the rotation); the new node replaces the others.
         kept = [n for n in scene_in["nodes"] if "skin" in before.json["nodes"][n]]
         assert sorted(scene["nodes"]) == sorted([*kept, after.json["nodes"].index(node)])
@@ -314,7 +317,7 @@ def test_bake_mode_matches_node_mode(rel, mname):
     _assert_world_equal(baked.world("POSITION"), noded.world("POSITION", max_nodes=n_nodes), tol)
     _assert_world_equal(baked.world("NORMAL"), noded.world("NORMAL", max_nodes=n_nodes), 2e-6)
     # node transforms unchanged (only the mesh index may move to a duplicate)
-    for a, b in zip(baked.json.get("nodes", []), before.json.get("nodes", [])):
+    for a, b in zip(baked.json.get("nodes", []), before.json.get("nodes", []), strict=True):
         assert {k: v for k, v in a.items() if k != "mesh"} == {k: v for k, v in b.items() if k != "mesh"}
     assert len(baked.json.get("nodes", [])) == n_nodes
     # non-baked accessors keep their exact values; baked ones stay float32
@@ -487,15 +490,15 @@ def test_bake_two_instances_same_transform_share_mesh_and_different_duplicate():
 
 
 def test_bake_refuses_quantized_and_singular():
-    with pytest.raises(InputError, match="quantised.*--mode node"):
+    with pytest.raises(InputError, match=r"quantised.*--mode node"):
         gltf.rotate(_tri_doc([{"mesh": 0}], component=5122), X90, mode="bake")
-    with pytest.raises(InputError, match="singular.*--mode node"):
+    with pytest.raises(InputError, match=r"singular.*--mode node"):
         gltf.rotate(_tri_doc([{"mesh": 0, "scale": [1, 0, 1]}]), X90, mode="bake")
 
 
 def test_cycle_and_two_parents_are_input_errors():
     src = _tri_doc([{"mesh": 0, "children": [1]}, {"children": [0], "_child": True}])
-    with pytest.raises(InputError, match="more than one parent|cycle"):
+    with pytest.raises(InputError, match=r"more than one parent|cycle"):
         gltf.rotate(src, X90, mode="node")
     cyc = _tri_doc([{"mesh": 0}, {"children": [2], "_child": True}, {"children": [1], "_child": True}])
     with pytest.raises(InputError, match="cycle"):
@@ -589,7 +592,7 @@ def test_bad_base64_and_gltf1(tmp_path):
     with pytest.raises(InputError, match="base64"):
         gltf.rotate(read_source(path), X90, mode="node")
     path.write_text(json.dumps({"asset": {"version": "1.0"}}))
-    with pytest.raises(InputError, match="not glTF 2.0"):
+    with pytest.raises(InputError, match=re.escape("not glTF 2.0")):
         gltf.rotate(read_source(path), X90, mode="node")
     path.write_text("{not json")
     with pytest.raises(InputError, match="malformed glTF JSON"):
@@ -670,11 +673,11 @@ def test_validator_reports_no_new_errors(tmp_path):
             result = _rotate(rel, MATRICES["random"], mode, output_name="out" + Path(rel).suffix)
             jobs.append((rel, mode, _write(result, tmp_path / f"{i}-{mode}", "out" + Path(rel).suffix)))
     inputs = validate_many([CORPUS / rel for rel in GLTF_FILES])
-    before = dict(zip(GLTF_FILES, (error_codes(r) for r in inputs)))
+    before = dict(zip(GLTF_FILES, (error_codes(r) for r in inputs), strict=True))
     assert before["gltf/TestScene-gltf/TestScene.gltf"] == {"ACCESSOR_TOTAL_OFFSET_ALIGNMENT": 3}
     outputs = validate_many([path for _, _, path in jobs])
     problems = []
-    for (rel, mode, _), report in zip(jobs, outputs):
+    for (rel, mode, _), report in zip(jobs, outputs, strict=True):
         new = error_codes(report) - before[rel]
         if new:
             problems.append((rel, mode, dict(new), [m for m in report["issues"]["messages"] if m["severity"] == 0][:3]))

@@ -130,7 +130,10 @@ def test_bake_refuses_float32_overflow(tmp_path):
 
 
 def test_node_mode_carries_non_finite_data_through(tmp_path):
-    """Node mode does not interpret buffers: the NaN file is rotated, its BIN chunk byte-identical, no new validator errors."""
+    """Node mode does not interpret buffers: the NaN file is rotated, its BIN chunk byte-identical.
+
+    No new validator errors.
+    """
     path, _ = _box_with(tmp_path, "POSITION", [np.nan, 0.5, 0.5])
     out = tmp_path / "out.glb"
     proc = rotcli("apply", path, "-r", "x:90", "-o", out)
@@ -276,7 +279,10 @@ TO_GLB = ["gltf/BoxTextured-gltf/BoxTextured.gltf", "gltf/SimpleSkin-gltf/Simple
 @pytest.mark.parametrize("rel, mode", [(rel, mode) for rel in TO_GLB for mode in ("node", "bake")
                                        if not (mode == "bake" and "Skin" in rel)])  # skins cannot be baked
 def test_gltf_to_glb_embeds_every_buffer_and_image(tmp_path, rel, mode):
-    """.gltf -> .glb in another folder writes one self-contained file: no uri left, bytes kept, no new validator errors."""
+    """.gltf -> .glb in another folder writes one self-contained file.
+
+    No uri left, bytes kept, no new validator errors.
+    """
     source = corpus_path(rel)
     out = tmp_path / "out" / "asset.glb"
     proc = rotcli("apply", source, "-r", "x:90", "--mode", mode, "-o", out)
@@ -304,7 +310,10 @@ def test_gltf_to_glb_with_spaced_names(tmp_path):
 
 
 def test_glb_to_gltf_writes_bin_and_images_beside(tmp_path):
-    """Fox.glb (embedded PNG) -> .gltf: the BIN chunk and the image become files beside it, round trip to GLB keeps the bytes."""
+    """Fox.glb (embedded PNG) -> .gltf: the BIN chunk and the image become files beside it.
+
+    The round trip to GLB keeps the bytes.
+    """
     source = corpus_path("gltf/Fox-glb/Fox.glb")
     out = tmp_path / "out" / "fox rotated.gltf"
     proc = rotcli("apply", source, "-r", "y:90", "-o", out)
@@ -532,7 +541,7 @@ def test_every_command_words_a_malformed_glb_alike(tmp_path, case):
 # ---------------------------------------------------------------- issue 12 item 6: a zero-length BIN chunk
 
 def _zero_bin(variant):
-    doc, chunk = split_glb(corpus_path("gltf/Box-glb/Box.glb").read_bytes())
+    doc, _chunk = split_glb(corpus_path("gltf/Box-glb/Box.glb").read_bytes())
     if variant == "buffer-needs-bin":
         pass  # buffers[0] (648 bytes) is the BIN chunk, which holds nothing
     elif variant == "accessors-without-data":
@@ -549,7 +558,10 @@ def _zero_bin(variant):
 
 @pytest.mark.parametrize("variant", ["buffer-needs-bin", "accessors-without-data"])
 def test_zero_length_bin_chunk_is_exit_3_before_any_write(tmp_path, variant):
-    """render and info refuse a GLB whose empty BIN chunk leaves its geometry without bytes: exit 3, one line, no picture."""
+    """render and info refuse a GLB whose empty BIN chunk leaves its geometry without bytes.
+
+    Exit 3, one line, no picture.
+    """
     path = tmp_path / "zero.glb"
     path.write_bytes(_zero_bin(variant))
     for argv in (["render", path, "--size", "32", "-o", tmp_path / "out.png"], ["info", path],

@@ -53,7 +53,7 @@ def test_bake_reverses_winding_and_tangent_handedness(rel, matrix):
         # unit-length data stays as stored under an orthogonal L; a scaled L renormalises
         orthogonal = np.allclose(lin @ lin.T, np.eye(3), atol=1e-12)
 
-        def unit(v):
+        def unit(v, orthogonal=orthogonal):
             return v if orthogonal else v / np.linalg.norm(v, axis=1, keepdims=True)
 
         if "NORMAL" in attrs:
@@ -84,7 +84,7 @@ def test_bake_mirror_validator_clean_and_checked(tmp_path):
             assert result.code == 0, result.stderr
             outs.append((src, out))
     reports = validate_many([p for pair in outs for p in pair])
-    for (src, out), before, after in zip(outs, reports[::2], reports[1::2]):
+    for (_, out), before, after in zip(outs, reports[::2], reports[1::2], strict=True):
         assert not error_codes(after) - error_codes(before), (out, error_codes(after))
 
 

@@ -166,12 +166,12 @@ HOSTILE = {
     "stl-header-only": ("h.stl", lambda: b"x" * 83),
     "stl-nan-binary": ("n.stl", lambda: stl_binary(np.where(tetra_facets() == 1, np.nan, tetra_facets()))),
     "stl-inf-binary": ("i.stl", lambda: stl_binary(np.where(tetra_facets() == 1, np.inf, tetra_facets()))),
-    "stl-signalling-nan-binary": ("s.stl", lambda: _signalling_nan_stl()),
+    "stl-signalling-nan-binary": ("s.stl", _signalling_nan_stl),
     "stl-ascii-not-numbers": ("a.stl", lambda: ascii_stl(GOOD_FACET.replace("vertex 1 0 0", "vertex one 0 0"))),
     "stl-ascii-nan": ("a.stl", lambda: ascii_stl(GOOD_FACET.replace("vertex 1 0 0", "vertex nan 0 inf"))),
     "stl-ascii-overflow": ("a.stl", lambda: ascii_stl(GOOD_FACET.replace("vertex 1 0 0", "vertex 1e999 0 0"))),
-    "stl-ascii-unterminated-facet": ("a.stl", lambda: ("solid x\n" + GOOD_FACET[:-10]).encode()),
-    "stl-ascii-no-endsolid": ("a.stl", lambda: ("solid x\n" + GOOD_FACET).encode()),
+    "stl-ascii-unterminated-facet": ("a.stl", ("solid x\n" + GOOD_FACET[:-10]).encode),
+    "stl-ascii-no-endsolid": ("a.stl", ("solid x\n" + GOOD_FACET).encode),
     "stl-ascii-two-vertices": ("a.stl", lambda: ascii_stl(GOOD_FACET.replace("   vertex 0 1 0\n", ""))),
     "stl-ascii-binary-junk": ("a.stl", lambda: b"solid " + bytes(range(256)) * 40),
     # --- OBJ
@@ -308,7 +308,7 @@ def test_hostile_file_is_refused_by_every_command(tmp_path, case):
     original = path.read_bytes()
     for label, build in _commands(path.name):
         argv = build(path, out)
-        dests = [p for p in map(type(out), outputs_of(argv))]
+        dests = list(map(type(out), outputs_of(argv)))
         for dest in dests:
             dest.write_bytes(OLD)
         result = run(*argv)

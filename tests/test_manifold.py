@@ -208,7 +208,7 @@ MESHES = {
     "box": box, "torus": torus, "open box": _open_box, "two boxes": _two_boxes, "flipped face": _flipped_face,
     "inside out": _inside_out, "soup": _soup, "degenerate face": _with_degenerate_face,
     "duplicated face": _duplicated_face, "pinched": _pinched_tetrahedra, "non-finite": _non_finite,
-    "edge of four faces": lambda: _two_boxes_on_an_edge(),
+    "edge of four faces": _two_boxes_on_an_edge,
 }
 
 

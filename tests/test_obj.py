@@ -54,7 +54,7 @@ def test_corpus_rotation(rel, name):
     assert result.data.endswith(b"\n") == source.data.endswith(b"\n")
     assert result.data.count(b"\r") == source.data.count(b"\r")
     rewritten = {i for i, *_ in entries0}
-    for i, (a, b) in enumerate(zip(lines0, lines1)):
+    for i, (a, b) in enumerate(zip(lines0, lines1, strict=True)):
         if i not in rewritten:
             assert a == b, f"line {i + 1} changed"
     assert [(i, k, kept) for i, k, kept, _ in entries1] == [(i, k, kept) for i, k, kept, _ in entries0]

@@ -1,4 +1,7 @@
-"""OBJ in UTF-8 with a byte-order mark and in UTF-16 LE/BE: rotated losslessly in their encoding, read by every command."""
+"""OBJ in UTF-8 with a byte-order mark and in UTF-16 LE/BE.
+
+Rotated losslessly in their encoding, read by every command.
+"""
 
 import json
 import os

@@ -38,7 +38,7 @@ def test_closed_obj_stays_outward_and_other_lines_stay(tmp_path, spec, volume):
     before_lines = src.read_bytes().split(b"\n")
     after_lines = out.read_bytes().split(b"\n")
     assert len(after_lines) == len(before_lines)
-    for a, b in zip(before_lines, after_lines):
+    for a, b in zip(before_lines, after_lines, strict=True):
         if a.startswith(b"f "):
             assert b == reversed_faces(a) if "mirror" in spec else b == a
         elif not a.startswith((b"v ", b"vn ")):

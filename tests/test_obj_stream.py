@@ -1,6 +1,7 @@
 """Streamed OBJ (file or standard input in, file out): the bytes and errors of the in-memory path, in bounded memory."""
 
 import os
+import re
 import subprocess
 import sys
 import tracemalloc
@@ -256,7 +257,7 @@ def test_file_that_changes_while_read_is_an_input_error(tmp_path):
         else:
             (tmp_path / "new.obj").write_bytes(data)
             os.replace(tmp_path / "new.obj", src)
-        with pytest.raises(InputError, match="in.obj: the file changed while it was read"):
+        with pytest.raises(InputError, match=re.escape("in.obj: the file changed while it was read")):
             stream.write_rotated(None, np.eye(4))
 
 

@@ -60,8 +60,8 @@ COMMANDS = dict(_stdout_commands())
 
 def _argv(label, tmp_path):
     argv = []
-    for arg in COMMANDS[label]:
-        arg = str(arg)
+    for item in COMMANDS[label]:
+        arg = str(item)
         if arg == "COPIES":
             for index in range(8):
                 copy = tmp_path / f"in{index}.stl"

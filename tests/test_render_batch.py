@@ -433,11 +433,12 @@ def test_obj_with_texture_coordinates_but_no_material_shades_like_without_them(g
     with_uv = ["vt 0.5 0.5"] * vertices
     faces = []
     for line in lines:
+        face = line
         if line.startswith("f "):
             corners = [c.split("/") for c in line.split()[1:]]
             # the vertex index doubles as the texture-coordinate index; normals stay as they were
-            line = "f " + " ".join("/".join([c[0], c[0], *c[2:]]) for c in corners)
-        faces.append(line)
+            face = "f " + " ".join("/".join([c[0], c[0], *c[2:]]) for c in corners)
+        faces.append(face)
     textured = tmp_path / "textured.obj"
     textured.write_text("\n".join(with_uv + faces) + "\n")
     assert textured.read_text().count("\nvt ") == vertices - 1

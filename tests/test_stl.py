@@ -75,7 +75,7 @@ def test_corpus_rotation(rel, name):
         assert len(lines1) == len(lines0)
         changed = {i for i, _, _ in nums0}
         assert [i for i, _, _ in nums1] == sorted(changed)
-        for i, (a, b) in enumerate(zip(lines0, lines1)):
+        for i, (a, b) in enumerate(zip(lines0, lines1, strict=True)):
             if i not in changed:
                 assert a == b, f"line {i + 1} changed"
             else:
@@ -121,7 +121,10 @@ def test_world_positions_match_trimesh(rel):
 
 # --- exact values and layout ------------------------------------------------------
 
-def _binary(vertices, normal=(0, 0, 1), header=b"test".ljust(80, b" "), attribute=0xBEEF, tail=b""):
+TEST_HEADER = b"test".ljust(80, b" ")
+
+
+def _binary(vertices, normal=(0, 0, 1), header=TEST_HEADER, attribute=0xBEEF, tail=b""):
     record = struct.pack("<12fH", *normal, *np.ravel(vertices), attribute)
     return header + struct.pack("<I", 1) + record + tail
 
@@ -198,7 +201,7 @@ def test_huge_count_fails_fast_without_allocating():
 def test_truncated_binary():
     source = read_source(corpus_path("stl/teapot.stl"))
     cut = Source(source.data[:-60], source.path, "stl")
-    with pytest.raises(InputError, match="teapot.stl: not a binary STL"):
+    with pytest.raises(InputError, match=re.escape("teapot.stl: not a binary STL")):
         stl.rotate(cut, X90, mode="bake", output_name="-")
     with pytest.raises(InputError):
         stl.world_positions(cut)
@@ -218,8 +221,8 @@ def test_one_record_too_many_bytes_is_not_binary():
         (b"solid a\nfacet normal 0 0 1\nouter loop\nvertex 1 2 3\nvertex 1 2 3\nendloop\n",
          "line 6: expected 'vertex'"),
         (b"solid a\nfacet normal 0 0 1\nouter loop\nvertex 1 2 3 4\n", "line 4: expected 3 numbers"),
-        (b"solid a\nfacet normal 0 0 1\nouter loop\nvertex 1 2 3\nvertex 1 2 3\nvertex 1 2 3\n"
-         b"endloop\nendfacet\n", "the file ends inside the solid opened on line 1"),
+        ((b"solid a\nfacet normal 0 0 1\nouter loop\nvertex 1 2 3\nvertex 1 2 3\nvertex 1 2 3\n"
+          b"endloop\nendfacet\n"), "the file ends inside the solid opened on line 1"),
         (b"solid a\nfacet normal 0 0 1\nouter loop\n", "the file ends inside the facet opened on line 2"),
         (b"solid a\n\nhello world\nendsolid\n", "line 3: expected 'facet' or 'endsolid'"),
         (b"solid a\nfacet normal nan 0 1\n", "line 2: expected 3 numbers"),
@@ -234,7 +237,7 @@ def test_malformed_ascii_names_the_line(text, where):
 
 @pytest.mark.parametrize("data", [b"", b"hello", b"PK\x03\x04" + b"\x00" * 200])
 def test_neither_binary_nor_ascii(data):
-    with pytest.raises(InputError, match="junk.stl: .*not ASCII STL|junk.stl: empty"):
+    with pytest.raises(InputError, match=r"junk\.stl: .*not ASCII STL|junk\.stl: empty"):
         stl.rotate(Source(data, Path("junk.stl"), "stl"), X90, mode="bake", output_name="-")
 
 

@@ -107,5 +107,5 @@ def test_streamed_binary_equals_in_memory_under_a_mirror(tmp_path):
         assert piped.returncode == 0
         memory.write_bytes(piped.stdout)
         assert streamed.read_bytes() == memory.read_bytes(), spec
-        _, _, f1, a1, _ = read_binary(streamed.read_bytes())
+        _, _, _, a1, _ = read_binary(streamed.read_bytes())
         assert np.array_equal(a1, raw["a"])

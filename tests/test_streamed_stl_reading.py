@@ -16,7 +16,7 @@ def assert_same_as_general(path):
     general = meshes._load(read_source(path))
     assert (streamed.format, streamed.encoding, streamed.name) == (general.format, general.encoding, general.name)
     assert len(streamed.meshes) == len(general.meshes)
-    for a, b in zip(streamed.meshes, general.meshes):
+    for a, b in zip(streamed.meshes, general.meshes, strict=True):
         assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces) and a.welded
     return streamed
 

@@ -210,7 +210,10 @@ def test_apply_streams_without_reading_the_file_whole(tmp_path, monkeypatch):
 
 
 def _ascii_stl(path, facets, seed=0, eol=b"\n", bom=b"", middle=None):
-    """A regular ASCII STL of random facets (exponents, zeros, 17-digit numbers); ``middle`` replaces facet facets//2."""
+    """A regular ASCII STL of random facets (exponents, zeros, 17-digit numbers).
+
+    ``middle`` replaces facet facets//2.
+    """
     rng = np.random.default_rng(seed)
     numbers = rng.standard_normal((facets, 4, 3)) * 10.0 ** rng.integers(-7, 7, (facets, 4, 3))
     numbers[rng.random(numbers.shape) < 0.1] = 0.0
@@ -281,7 +284,7 @@ def test_ascii_file_that_shrinks_while_read_takes_the_general_path(tmp_path):
     data = _ascii_stl(src, 100)
     stream = stl.open_stream(src)
     src.write_bytes(data[:len(data) // 2])
-    with pytest.raises(InputError, match="ends inside the facet|expected"):
+    with pytest.raises(InputError, match=r"ends inside the facet|expected"):
         stream.write_rotated(None, np.eye(4))
 
 

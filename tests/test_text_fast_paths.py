@@ -103,7 +103,7 @@ def _obj_text(rows=50, seed=0, eol=b"\n", interleave=False):
     vl = [b"v " + b" ".join(repr(float(x)).encode() for x in row) for row in v]
     nl = [b"vn " + b" ".join(repr(float(x)).encode() for x in row) for row in n]
     if interleave:
-        for a, b in zip(vl, nl):
+        for a, b in zip(vl, nl, strict=True):
             out += [a, b]
     else:
         out += vl + [b"g group"] + nl

@@ -160,7 +160,7 @@ def test_render_refuses_uri_outside_the_folder(layout, gl):
 
 def test_inside_the_folder_is_fine(layout):
     """The same document with an in-folder URI works: the refusals above are about the location."""
-    root, asset, out = layout
+    _, asset, out = layout
     path = asset / "scene.gltf"
     path.write_text(json.dumps(gltf_doc("good.bin")))
     result = run("apply", path, "-r", "y:90", "-o", out / "a.gltf")
