@@ -65,13 +65,13 @@ def shared_ids(spans, classes):
     -------
     set of int
     """
-    shared = set()
-    by_buffer = {}
+    shared: set[int] = set()
+    by_buffer: dict[int, list[Span]] = {}
     for span in spans:
         by_buffer.setdefault(span.buffer, []).append(span)
     for group in by_buffer.values():
         group.sort(key=lambda span: span.start)
-        active = []
+        active: list[Span] = []
         for span in group:
             active = [other for other in active if other.end > span.start]
             for other in active:

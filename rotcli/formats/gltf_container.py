@@ -63,7 +63,8 @@ def embed(doc, contents):
         An image whose format cannot be told (no ``mimeType``, unknown signature).
     """
     buffers = doc.items("buffers")
-    pieces, size, moved = [], 0, {}
+    pieces: list[bytes | memoryview] = []
+    size, moved = 0, {}
     for b, (buf, content) in enumerate(zip(buffers, contents)):
         if content is None:
             continue
