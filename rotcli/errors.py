@@ -17,6 +17,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from pathlib import Path
+    from typing import Any
+
     from rotcli.records import ApplyRecord, RenderRecord
 
 
@@ -27,8 +30,13 @@ class RotcliError(Exception):
 class CheckFailed(RotcliError):
     """A verification did not pass (image mismatch, ``--check``, ``--golden``)."""
 
-    #: Only on failures that made a record (``apply --check``'s, a golden picture's); absent otherwise.
+    # Attributes set only on the failures that have them (absent otherwise):
+    #: the run's record: ``apply --check``'s, or a golden picture's
     record: ApplyRecord | RenderRecord
+    #: the check's report: ``--check``'s dict, or a golden check's comparison (``None`` without a baseline)
+    report: Any
+    #: a golden check's diff image beside the picture, or ``None``
+    diff: Path | None
 
 
 class UsageError(RotcliError):
@@ -60,6 +68,9 @@ class SpecError(UsageError):
 
 class InputError(RotcliError):
     """An input file is missing, unreadable, malformed or unsupported."""
+
+    #: Set only on the OBJ readers' problems: where a whole-file reading meets it (the earliest is reported).
+    rank: int
 
 
 class OutputError(RotcliError):
