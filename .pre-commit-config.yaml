@@ -22,7 +22,7 @@ repos:
         pass_filenames: false
       - id: mypy-strict
         name: mypy --strict (api, core, errors, records)
-        entry: .venv/bin/mypy --strict rotcli/api.py rotcli/core rotcli/errors.py rotcli/records.py
+        entry: .venv/bin/mypy --strict --follow-imports=silent --no-warn-unused-configs rotcli/api.py rotcli/core rotcli/errors.py rotcli/records.py
         language: system
         files: ^rotcli/(api|errors|records)\.py$|^rotcli/core/
         pass_filenames: false

@@ -62,12 +62,13 @@ lock: $(VENV)/.installed
 	    --override requirements/overrides.txt --custom-compile-command 'make lock' $(LOCK_FLAGS) \
 	    pyproject.toml -o $(LOCK)
 
-# mypy --strict on the public API and the core; the project's own mypy settings on the rest (pyproject.toml)
+# mypy --strict on the public API and the core (the modules they import are checked by the plain mypy run,
+# under the project's own settings: pyproject.toml)
 lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
-	$(VENV)/bin/mypy --strict rotcli/api.py rotcli/core rotcli/errors.py rotcli/records.py
+	$(VENV)/bin/mypy --strict --follow-imports=silent --no-warn-unused-configs rotcli/api.py rotcli/core rotcli/errors.py rotcli/records.py
 
 bench: $(VENV)/.test-installed
 	$(PY) benchmarks/bench_startup.py
