@@ -9,6 +9,7 @@ from conftest import assert_one_error_line, run
 from rotcli.cli.compare import summary_lines
 from rotcli.ops.golden import compare
 from rotcli.ops.render import images
+from rotcli.records import CompareReport
 
 H, W = 50, 80  # 4000 pixels: 1 pixel = 0.025 %
 
@@ -51,7 +52,7 @@ def test_identical_images_pass_with_a_full_report(tmp_path):
     result = run("compare", ref, act, "--json")
     assert result.code == 0, result.stderr
     report = _json(result)
-    assert tuple(report) == compare.REPORT_KEYS
+    assert tuple(report) == compare.REPORT_KEYS == tuple(CompareReport.__annotations__)
     assert report["verdict"] == "pass"
     assert report["mean_error"] == 0.0 and report["max_error"] == 0.0 and report["psnr"] is None
     assert report["pixels"] == H * W and report["reference_size"] == [W, H]

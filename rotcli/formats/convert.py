@@ -23,6 +23,7 @@ import struct
 import warnings
 from contextlib import contextmanager
 from pathlib import PurePosixPath
+from typing import Any
 
 import numpy as np
 
@@ -294,7 +295,8 @@ def _stl_scene(source):
         metadata={"stl_attributes": bool(attributes.any() and (attributes != 0x2020).any()), "stl_solids": solids},
     )
     name = source.path.stem if source.path is not None else "stl"
-    return trimesh.Scene({name: mesh})
+    named: dict[str, Any] = {name: mesh}
+    return trimesh.Scene(named)
 
 
 def _flat_meshes(scene):
@@ -325,7 +327,7 @@ def _present(scene, source):
     triangles = [g for g in meshes if isinstance(g, trimesh.Trimesh)]
     if any("vertex_normals" in g._cache for g in triangles):
         found.append("vertex normals")
-    visuals = [g.visual for g in triangles]
+    visuals = [g.visual for g in triangles if g.visual is not None]
     if any(v.kind == "texture" and getattr(v, "uv", None) is not None for v in visuals):
         found.append("texture coordinates (UVs)")
     materials = [getattr(v, "material", None) for v in visuals if v.kind == "texture"]
@@ -378,7 +380,7 @@ def _has_textures(source, materials):
     if source.format == "ply":
         header = source.data[:source.data.find(b"end_header")]
         named = re.search(rb"(?m)^comment\s+TextureFile\s+(.+?)\s*$", header)
-        return bool(named) and (source.base_dir / named[1].decode("utf-8", "replace")).is_file()
+        return named is not None and (source.base_dir / named[1].decode("utf-8", "replace")).is_file()
     if source.format == "obj":
         return any(not name.lower().endswith(".mtl") for name in _obj_companions(source))
     if source.format in ("gltf", "glb"):

@@ -63,18 +63,19 @@ class _Graph:
 
     def __init__(self, doc):
         nodes = doc.items("nodes")
-        self.parent = [None] * len(nodes)
+        self.parent: list[int | None] = [None] * len(nodes)
         for n, node in enumerate(nodes):
             for c in node.get("children", []):
                 if self.parent[c] is not None or c == n:
                     raise doc.error(f"nodes[{n}].children", f"nodes[{c}] has more than one parent or is its own child")
                 self.parent[c] = n
-        self.world = [None] * len(nodes)
+        self.world: list[np.ndarray | None] = [None] * len(nodes)
         stack = [(n, np.eye(4)) for n in range(len(nodes)) if self.parent[n] is None]
         while stack:
             n, parent_world = stack.pop()
-            self.world[n] = parent_world @ _local_matrix(nodes[n])
-            stack.extend((c, self.world[n]) for c in nodes[n].get("children", []))
+            world = parent_world @ _local_matrix(nodes[n])
+            self.world[n] = world
+            stack.extend((c, world) for c in nodes[n].get("children", []))
         for n, w in enumerate(self.world):
             if w is None:
                 raise doc.error(f"nodes[{n}]", "the node hierarchy has a cycle through this node")
@@ -265,7 +266,9 @@ def _wrap(doc, graph, matrix):
     """Append the rotation root node(s) to ``doc.json``; return how many were added."""
     nodes = doc.items("nodes")
     roots_by_scene = graph.wrapped_roots(doc)
-    made, owner, scene_roots = {}, {}, {}
+    made: dict[tuple[int, ...], int] = {}
+    owner: dict[int, tuple[int, ...]] = {}
+    scene_roots = {}
     for roots in roots_by_scene:
         key = tuple(roots)
         if key in made:

@@ -7,12 +7,14 @@ buffers without running past their ends; :func:`read_accessor` gives the
 elements as float64 with sparse substitution and normalisation applied.
 """
 
+from typing import Any
+
 import numpy as np
 
 from rotcli.formats.gltf_checks import checked_index, checked_int
 
 #: componentType -> numpy little-endian dtype.
-COMPONENT_DTYPES = {
+COMPONENT_DTYPES: dict[int, np.dtype[Any]] = {
     5120: np.dtype("i1"),
     5121: np.dtype("u1"),
     5122: np.dtype("<i2"),

@@ -22,6 +22,7 @@ data cannot be baked and raise :class:`rotcli.errors.InputError` suggesting
 import copy
 import re
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -247,7 +248,8 @@ class _EditedBuffer:
         """
         if self.in_place:
             return self.original, start
-        keep, merged = [], []
+        keep: list[list[Any]] = []  # [start, bytearray] regions
+        merged: list[list[Any]] = []
         for region in self.regions:
             (merged if region[0] < stop and start < region[0] + len(region[1]) else keep).append(region)
         first = min([start] + [r[0] for r in merged])
@@ -414,7 +416,8 @@ class _Baker:
         byte by byte, so the bookkeeping costs nothing per byte.
         """
         doc = self.doc
-        classes, members = {}, {}
+        classes: dict[tuple[Any, ...], int] = {}
+        members: dict[int, list[int]] = {}
         for acc, req in self.requests.items():
             values, _ = self._footprints(acc)
             key = tuple((f["buffer"], f["start"], f["stride"], f["elem"], f["count"]) for f in values)
@@ -492,7 +495,8 @@ def bake(doc, graph, matrix):
     _check_bakeable(doc, graph, instances)
     determinant = float(np.linalg.det(np.asarray(matrix, dtype=np.float64)[:3, :3]))
     mirrored = determinant < 0
-    groups, instanced = {}, {}
+    groups: dict[int, dict[Any, tuple[Any, list[int]]]] = {}  # mesh -> local transform key -> (local, nodes)
+    instanced = {}
     for n, node in enumerate(nodes):
         if "mesh" not in node:
             continue

@@ -7,6 +7,9 @@ naming the JSON path (``nodes[3].children[0]: …``). The checks use only the
 document's ``json``, ``items`` and ``error``.
 """
 
+from typing import Any
+
+
 def checked_index(doc, value, key, where):
     """Check that ``value`` is a valid index into the top-level array ``key``."""
     count = len(doc.items(key))
@@ -16,7 +19,7 @@ def checked_index(doc, value, key, where):
 
 
 #: The JSON types rotcli relies on, per object kind: field -> expected type.
-_SCHEMA = {
+_SCHEMA: dict[str, dict[str, Any]] = {
     "scenes": {"nodes": "intlist", "extensions": "dict"},
     "nodes": {"children": "intlist", "mesh": "int", "skin": "int", "camera": "int", "extensions": "dict"},
     "meshes": {"primitives": ("list", "primitive")},
@@ -128,7 +131,7 @@ def check_references(doc):
     for s, scene in enumerate(doc.items("scenes")):
         for k, n in enumerate(scene.get("nodes", [])):
             checked_index(doc, n, "nodes", f"scenes[{s}].nodes[{k}]")
-    parents = {}
+    parents: dict[int, int] = {}
     for n, node in enumerate(doc.items("nodes")):
         _check_node_transform(doc, n, node)
         for k, c in enumerate(node.get("children", [])):

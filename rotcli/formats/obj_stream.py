@@ -91,8 +91,9 @@ class ObjStream:
         self.path = path
         self.name = str(path) if path is not None else "<stdin>"
         self._head, self._stat = head, stat
+        self._unreadable: InputError | None = None
         try:
-            self.prefix, self.codec, self._unreadable = *text_encoding(head, self.name), None
+            self.prefix, self.codec = text_encoding(head, self.name)
         except InputError as exc:  # reported by the first pass, as the whole-file reading does
             self.prefix, self.codec, self._unreadable = b"", None, exc
         self._spool = None
@@ -108,7 +109,7 @@ class ObjStream:
         """Per-axis minima and maxima of the ``v`` points of each piece, shape (2 * pieces, 3), float64."""
         from rotcli.core.bounds import column_bounds
 
-        rows = []
+        rows: list[np.ndarray] = []
         for layout, _text in self._layouts(spool=True):
             points = layout.positions()
             if len(points):

@@ -14,7 +14,7 @@ from rotcli.errors import InputError
 DECODING, NUL, MALFORMED, RANGE, NO_VERTICES = range(5)
 
 
-def ranked_error(rank, message):
+def ranked_error(rank: int, message: str) -> InputError:
     """An :class:`~rotcli.errors.InputError` with its ``rank``, which orders it against the problems of other pieces.
 
     A plain ``InputError`` (not a subclass), so that every command, the batch
@@ -42,7 +42,7 @@ _UTF16 = ((b"\xff\xfe", "utf-16-le"), (b"\xfe\xff", "utf-16-be"))
 _UTF32 = (b"\xff\xfe\x00\x00", b"\x00\x00\xfe\xff")
 
 
-def text_encoding(head, name):
+def text_encoding(head: bytes, name: str) -> tuple[bytes, str | None]:
     """The byte-order mark an OBJ starts with and the codec of the text after it.
 
     Parameters

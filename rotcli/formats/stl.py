@@ -270,7 +270,7 @@ class BinaryStream:
             vertices (NaN and infinities carry over, so the pivot's checks see
             them).
         """
-        rows = []
+        rows: list[np.ndarray] = []
         with open(self.path, "rb") as handle:
             handle.seek(HEADER_BYTES + 4)
             for records, _ in self._chunks(handle):

@@ -141,6 +141,10 @@ class _RegularAscii:
     #: in page faults than in parsing).
     PIECE = 1 << 20
 
+    #: Set by :meth:`parse` (a whole file in memory): the numbers of every piece, and each piece's facet count.
+    values: np.ndarray
+    _piece_facets: list[int]
+
     def __init__(self, prefix, head, seps, tail):
         self.prefix, self.head, self.seps, self.tail = prefix, head, seps, tail
         s1, s2, s2b, s3 = seps
@@ -323,7 +327,7 @@ class _RegularAscii:
 
     def extremes(self, handle, length):
         """Per-axis minima and maxima of the vertices of each piece, shape (2 * pieces, 3)."""
-        rows = []
+        rows: list[np.ndarray] = []
         for body in self.pieces(handle, length):
             vertices = self._parse(body).reshape(-1, 4, 3)[:, 1:, :].reshape(-1, 3)
             rows += column_bounds(vertices)

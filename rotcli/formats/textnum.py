@@ -10,8 +10,11 @@ shortest digits are the same as ``repr``'s, and the one way its text differs
 for those values only, so the bytes are the same with or without it.
 """
 
+import types
+
 import numpy as np
 
+_orjson: types.ModuleType | None
 try:
     import orjson as _orjson
 except ImportError:  # optional: the repr path writes the same bytes, only slower
@@ -186,7 +189,7 @@ def _bracketed(flat):
         if len(pieces) != small.size + 1:
             flat[small] = originals  # callers fall back to repr on these values
             return None  # this orjson spells the sentinel otherwise (3.10.0-3.11.6 write e300, not e+300)
-        merged = [None] * (2 * len(pieces) - 1)
+        merged = [b""] * (2 * len(pieces) - 1)
         merged[0::2] = pieces
         merged[1::2] = respelled
         text = b"".join(merged)

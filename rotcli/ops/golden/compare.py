@@ -21,13 +21,21 @@ below 0.25 shows as a warning only; pass ``--fail 0.05 --failpercent 1`` to
 make such changes fail.
 """
 
+from __future__ import annotations
+
 import math
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from rotcli.errors import UsageError
+
+if TYPE_CHECKING:
+    import os
+
+    from rotcli.records import CompareReport
 
 METRICS = ("abs", "flip")
 
@@ -65,7 +73,8 @@ DEFAULTS = {
 }
 
 
-def thresholds(metric="abs", fail=None, failpercent=None, warn=None, warnpercent=None):
+def thresholds(metric: str = "abs", fail: float | None = None, failpercent: float | None = None,
+               warn: float | None = None, warnpercent: float | None = None) -> Thresholds:
     """The defaults for ``metric`` with the given values replacing them.
 
     Raises
@@ -76,7 +85,8 @@ def thresholds(metric="abs", fail=None, failpercent=None, warn=None, warnpercent
     if metric not in DEFAULTS:
         raise UsageError(f"bad metric {metric!r}: expected one of {', '.join(METRICS)}")
     given = {"fail": fail, "failpercent": failpercent, "warn": warn, "warnpercent": warnpercent}
-    chosen = replace(DEFAULTS[metric], **{k: float(v) for k, v in given.items() if v is not None})
+    changes: dict[str, Any] = {k: float(v) for k, v in given.items() if v is not None}
+    chosen = replace(DEFAULTS[metric], **changes)
     for name in ("fail", "warn"):
         value = getattr(chosen, name)
         if not (math.isfinite(value) and value >= 0.0):
@@ -138,7 +148,7 @@ class Report:
         """True unless the verdict is ``fail``."""
         return self.verdict != "fail"
 
-    def to_dict(self):
+    def to_dict(self) -> CompareReport:
         """The JSON report: stable keys, documented in ``rotcli compare --help``."""
         data = asdict(self)
         limits = data.pop("thresholds")
@@ -150,7 +160,8 @@ class Report:
         for key in ("reference_size", "actual_size", "max_error_at"):
             if data[key] is not None:
                 data[key] = list(data[key])
-        return {key: data[key] for key in REPORT_KEYS}
+        # REPORT_KEYS are CompareReport's keys in its order (tests/test_compare.py)
+        return cast("CompareReport", {key: data[key] for key in REPORT_KEYS})
 
 
 #: Keys of :meth:`Report.to_dict`, in output order.
@@ -214,7 +225,8 @@ def compare_arrays(reference, actual, limits, *, names=("reference", "actual")):
     return report
 
 
-def compare_files(reference_path, actual_path, limits, *, background=(0.0, 0.0, 0.0)):
+def compare_files(reference_path: str | os.PathLike[str], actual_path: str | os.PathLike[str], limits: Thresholds, *,
+                  background: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Report:
     """Read two image files (:func:`rotcli.ops.render.images.read_rgb`) and :func:`compare_arrays` them.
 
     Raises
@@ -268,7 +280,9 @@ def diff_image(reference, actual, limits):
     return np.clip(difference * scale, 0.0, 1.0)
 
 
-def write_diff(path, reference_path, actual_path, limits, *, background=(0.0, 0.0, 0.0)):
+def write_diff(path: str | os.PathLike[str], reference_path: str | os.PathLike[str],
+               actual_path: str | os.PathLike[str], limits: Thresholds, *,
+               background: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> bool:
     """Write :func:`diff_image` of two image files to ``path`` (format by extension).
 
     Returns ``False`` (and writes nothing) when the sizes differ.

@@ -22,6 +22,8 @@ images left beside it by an earlier failed run are removed, so what lies in
 the output folder always describes the last run.
 """
 
+from __future__ import annotations
+
 import os
 import warnings
 from dataclasses import dataclass
@@ -71,7 +73,7 @@ class GoldenResult:
         return self.status in PASSING
 
 
-def update_scope(flag=None):
+def update_scope(flag: bool | str | None = None) -> str | None:
     """The update scope asked for: ``flag`` if given, else ``ROTCLI_UPDATE_GOLDEN``, else ``None``.
 
     Parameters
@@ -101,7 +103,7 @@ def update_requested(flag=False):
     return update_scope(flag or None) is not None
 
 
-def in_ci():
+def in_ci() -> bool:
     """Whether ``CI`` is set to something true (GitHub Actions, GitLab CI, Jenkins and others set ``CI=true``)."""
     return os.environ.get("CI", "").strip().lower() not in _FALSE
 

@@ -17,14 +17,20 @@ is a picture of its own; without it the views make one grid per file, as a
 single-file render does.
 """
 
+from __future__ import annotations
+
 import os
 import string
 import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rotcli.errors import RenderEnvironmentError, RotcliError, RotcliWarning, UsageError
+
+if TYPE_CHECKING:
+    from rotcli.records import RenderRecord
 
 DEFAULT_TEMPLATE = "{stem}.png"
 #: ``--name`` fields: what each one is for the input ``models/chair.v2.glb``.
@@ -122,7 +128,7 @@ def plan_batch(inputs, *, out_dir, template=DEFAULT_TEMPLATE, views=("iso",), go
 
     fields = _template_fields(template, option)
     per_view = "view" in fields
-    seen = {}
+    seen: dict[str, object] = {}
     tasks = []
     for index, path in enumerate(inputs, start=1):
         if str(path) == "-":
@@ -149,7 +155,7 @@ def plan_batch(inputs, *, out_dir, template=DEFAULT_TEMPLATE, views=("iso",), go
     return tasks
 
 
-def render_file(task, settings):
+def render_file(task: FileTask, settings: RenderSettings) -> list[RenderRecord]:
     """Render (and check) every picture of one input; never raises for a problem with this file.
 
     Only a missing OpenGL context (:class:`~rotcli.errors.RenderEnvironmentError`)

@@ -34,9 +34,12 @@ Schema (every key always present; numbers are float64, non-finite ones become
   ``bounds`` is ``None``.
 """
 
+from __future__ import annotations
+
 import math
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -67,7 +70,7 @@ def info_task(task):
     return capture(file_info, path, fmt)
 
 
-def file_info(path, fmt=None):
+def file_info(path: str, fmt: str | None = None) -> dict[str, Any]:
     """Describe a mesh file.
 
     Parameters

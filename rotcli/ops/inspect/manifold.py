@@ -213,7 +213,8 @@ def count_components(faces):
     edges = None  # the edges still joining two trees, once few enough to hold
     while True:
         hooked = parent.copy()
-        kept, kept_size, joined = [], 0, False
+        kept: list[tuple[np.ndarray, np.ndarray]] | None = []
+        kept_size, joined = 0, False
         for a, b in face_edges() if edges is None else [edges]:
             ra, rb = parent[a], parent[b]
             differ = ra != rb

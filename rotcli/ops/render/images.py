@@ -19,6 +19,8 @@ Colour rules
   rotcli's provenance (:mod:`rotcli.ops.render.provenance`). TIFF and JPEG are written without it.
 """
 
+from __future__ import annotations
+
 import os
 import tempfile
 from pathlib import Path
@@ -44,7 +46,7 @@ METADATA_EXTENSIONS = (".png", ".exr")
 JPEG_QUALITY = 95
 
 
-def check_writable_name(path):
+def check_writable_name(path: str | os.PathLike[str]) -> None:
     """Raise :class:`UsageError` unless ``path`` ends in an extension rotcli can write.
 
     Called before any expensive work so a typo fails fast.
@@ -101,8 +103,8 @@ def write_rgb(path, pixels, metadata=None):
         if not buf.write(scratch, WRITE_FORMATS[ext]):
             raise OutputError(f"cannot write {path}: {_oiio_error(buf)}")
         with open(scratch, "rb") as handle:
-            data = handle.read()
-    write_atomic(path, data)
+            encoded = handle.read()
+    write_atomic(path, encoded)
 
 
 def read_rgb(path, background=(0.0, 0.0, 0.0)):

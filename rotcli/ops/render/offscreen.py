@@ -65,9 +65,9 @@ def _skip_unused_pyrender_modules():
         raise RenderEnvironmentError("pyrender's viewer and text drawing are not loaded by rotcli")
 
     viewer = types.ModuleType("pyrender.viewer", "rotcli's stand-in: rotcli never opens a window")
-    viewer.Viewer = unavailable
+    vars(viewer)["Viewer"] = unavailable
     font = types.ModuleType("pyrender.font", "rotcli's stand-in: rotcli draws no text with pyrender")
-    font.FontCache = _NoFonts
+    vars(font)["FontCache"] = _NoFonts
     sys.modules.setdefault("pyrender.viewer", viewer)
     sys.modules.setdefault("pyrender.font", font)
 

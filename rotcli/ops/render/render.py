@@ -23,8 +23,11 @@ llvmpipe build) differs by anti-aliasing-level noise, which is why golden
 checks use tolerances.
 """
 
+from __future__ import annotations
+
 import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,7 +87,7 @@ class Picture:
     camera: dict | None = None
 
 
-def parse_size(text):
+def parse_size(text: str | int) -> tuple[int, int]:
     """Parse ``--size N`` or ``WxH`` into ``(width, height)`` of one panel.
 
     Raises
@@ -104,7 +107,7 @@ def parse_size(text):
     return values[0], values[1]
 
 
-def parse_views(text):
+def parse_views(text: str) -> tuple[str, ...]:
     """Parse ``--view iso,top,...`` into a tuple of view names (order kept).
 
     Raises
@@ -119,7 +122,7 @@ def parse_views(text):
     return names
 
 
-def parse_colour(text):
+def parse_colour(text: str | Sequence[float]) -> tuple[float, ...]:
     """Parse a background colour: a name of :data:`COLOURS`, ``#rgb`` or ``#rrggbb``.
 
     Returns
@@ -215,7 +218,7 @@ def render_picture(
             scene.add(pyrender.DirectionalLight(color=np.ones(3), intensity=camera.KEY_INTENSITY)),
             scene.add(pyrender.DirectionalLight(color=np.ones(3), intensity=camera.FILL_INTENSITY)),
         ]
-        panels = {name: [] for name in columns}
+        panels: dict[str, list[np.ndarray]] = {name: [] for name in columns}
         try:
             for view in views:
                 pose = camera.camera_pose(view, centre, distance)

@@ -4,17 +4,23 @@ A pivot ``c`` turns the rotation ``M`` into ``T(c) · M · T(−c)``
 (:func:`rotcli.core.matrix.about_pivot`).
 """
 
+from __future__ import annotations
+
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rotcli.core.bounds import column_bounds
 from rotcli.errors import InputError, UsageError
 
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
 PIVOT_WORDS = ("origin", "center", "centroid")
 
 
-def parse_pivot(text):
+def parse_pivot(text: str) -> str | NDArray[np.float64]:
     """Parse a ``--pivot`` value.
 
     Parameters

@@ -198,7 +198,8 @@ class _Reader:
         if self.vertex_at != len(self.vertices) or self.face_at != len(self.faces):
             raise _NotPlain
         vertices, faces = self.vertices, self.faces
-        self.vertices = self.faces = self.pairs = None
+        del self.vertices, self.faces  # so that vertices[used] below frees the full array
+        self.pairs = None
         vertices += 0.0  # -0.0 becomes 0.0, as the general path's world transform makes it
         used = np.zeros(len(vertices), dtype=bool)
         used[faces.ravel()] = True

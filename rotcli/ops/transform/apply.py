@@ -7,6 +7,8 @@ disk``; :func:`plan_outputs` decides the destinations for a batch and
 :class:`~rotcli.errors.RotcliError` subclasses.
 """
 
+from __future__ import annotations
+
 import hashlib
 import io
 import os
@@ -14,12 +16,21 @@ import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rotcli.atomic import Staged
 from rotcli.core.matrix import about_pivot
 from rotcli.errors import CheckFailed, InputError, OutputError, RotcliWarning, UsageError
 from rotcli.formats import format_from_name, native_module, read_source
 from rotcli.ops.scene.pivot import needs_positions, pivot_point
+
+if TYPE_CHECKING:
+    from typing import BinaryIO
+
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from rotcli.records import ApplyRecord
 
 #: Formats that carry a scene graph, where ``--mode node`` is the default.
 SCENE_FORMATS = ("gltf", "glb")
@@ -54,8 +65,9 @@ class Job:
     options: dict = field(default_factory=dict)
 
 
-def plan_outputs(inputs, *, output=None, out_dir=None, in_place=False, input_format=None,
-                 output_format=None, mode=None):
+def plan_outputs(inputs: list[str], *, output: str | None = None, out_dir: str | None = None, in_place: bool = False,
+                 input_format: str | None = None, output_format: str | None = None,
+                 mode: str | None = None) -> list[Job]:
     """Turn the command line's inputs and destination into one :class:`Job` per input.
 
     Parameters
@@ -92,12 +104,13 @@ def plan_outputs(inputs, *, output=None, out_dir=None, in_place=False, input_for
         raise UsageError("--in-place needs a file input, not '-'")
     if out_dir is not None and "-" in inputs:
         raise UsageError("--out-dir needs file inputs (standard input has no file name); use -o")
-    seen = {}
+    seen: dict[str, str] = {}
     jobs = []
     for name in inputs:
         if name == "-" and not input_format:
             raise UsageError("the format of standard input must be given: --from FORMAT")
         fmt_in = _named_format(input_format, "--from") if input_format else format_from_name(name)
+        dest: str | None
         if in_place:
             dest = name
         elif out_dir is not None:
@@ -157,7 +170,9 @@ def apply_task(task):
     return outcome
 
 
-def apply_file(job, matrix, *, pivot="origin", strict=False, write=True, durable=False, check=False, stdout=None):
+def apply_file(job: Job, matrix: NDArray[np.float64], *, pivot: str | NDArray[np.float64] = "origin", strict: bool = False,
+               write: bool = True, durable: bool = False, check: bool = False,
+               stdout: BinaryIO | None = None) -> tuple[ApplyRecord, bytes | None]:
     """Rotate one file as planned.
 
     Parameters

@@ -71,6 +71,7 @@ that could not be decoded (a missing decoder) fails ``positions``, naming it.
 """
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -136,7 +137,8 @@ def verify_rotation(input_path, output_path, matrix, *, input_format=None, outpu
     before = mesh_io.load(input_path, input_format)
     after = mesh_io.load(output_path, output_format)
     report = {"input": before.name, "output": after.name, "passed": True, "failed": []}
-    failures, applied = {}, {"counts"}
+    failures: dict[str, str] = {}
+    applied = {"counts"}
     if before.undecoded or after.undecoded:
         # Counting what could not be decoded is no proof: the check fails, naming the primitive.
         records = []
@@ -301,10 +303,10 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
     if indexed:
         applied.add("faces")
     if indexed and not same_faces:
-        face = int(np.flatnonzero((faces_in != faces_out).any(axis=1))[0])
+        first = int(np.flatnonzero((faces_in != faces_out).any(axis=1))[0])
         reversed_note = " reversed (the transform mirrors)" if mirrored else ""
-        _fail(failures, "faces", f"{label} face {face} indexes vertices {faces_out[face].tolist()}, "
-              f"the input{reversed_note} {faces_in[face].tolist()}")
+        _fail(failures, "faces", f"{label} face {first} indexes vertices {faces_out[first].tolist()}, "
+              f"the input{reversed_note} {faces_in[first].tolist()}")
     return record
 
 
@@ -466,7 +468,7 @@ def _summary(records):
         return [r[key] for r in records if r.get(key) is not None]
 
     measured = [r for r in records if "max_position_error" in r]
-    worst = max(measured, key=lambda r: r["max_position_error"], default={})
+    worst: dict[str, Any] = max(measured, key=lambda r: r["max_position_error"], default={})
     return {
         "max_position_error": worst.get("max_position_error", 0.0),
         "position_tolerance": worst.get("position_tolerance", 0.0),
