@@ -160,7 +160,8 @@ def test_info_on_a_plain_obj_never_imports_trimesh(tmp_path):
     vertices, faces = torus()
     path = write_obj(tmp_path / "t.obj", vertices, faces, "{v}//{n}")
     code = (
-        "import sys, json; from rotcli.ops.inspect.info import file_info; from rotcli.ops.transform.check import verify_rotation;"
+        "import sys, json; from rotcli.ops.inspect.info import file_info; "
+        "from rotcli.ops.transform.check import verify_rotation;"
         f"info = file_info({str(path)!r}); verify_rotation({str(path)!r}, {str(path)!r}, __import__('numpy').eye(4));"
         "print(json.dumps([info['meshes'][0]['genus'], 'trimesh' in sys.modules]))"
     )

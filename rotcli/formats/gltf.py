@@ -291,7 +291,8 @@ def _wrap(doc, graph, matrix):
             scene_roots[key].append(made[key])
     if made:
         doc.json["nodes"] = nodes
-    for scene, roots in zip(doc.items("scenes"), roots_by_scene):
+    # without scenes there is one root list and no scene to point at it
+    for scene, roots in zip(doc.items("scenes"), roots_by_scene, strict=False):
         scene["nodes"] = scene_roots[tuple(roots)]
     return len(made)
 
@@ -345,7 +346,7 @@ def _finish(doc, changed, output_name, output_format, counts):
             return memoryview(doc.buffer(view["buffer"])).cast("B")[start:start + view["byteLength"]]
 
         files.update(gc.extract_images(doc, view_bytes, lambda i, ext: _companion_name(
-            output_name, taken, None, "{stem}_image%d%s" % (i, ext)), to_stdout))
+            output_name, taken, None, f"{{stem}}_image{i}{ext}"), to_stdout))
     for b, buf in enumerate(buffers):
         embedded_bin = doc.container == "glb" and b == 0 and "uri" not in buf
         if embedded_bin and not glb_out and b not in changed:
@@ -358,7 +359,7 @@ def _finish(doc, changed, output_name, output_format, counts):
             if to_stdout or not (b in doc.external or embedded_bin):
                 buf["uri"] = data_uri(data)
             else:
-                name = _companion_name(output_name, taken, "{stem}.bin", "{stem}_%d.bin" % b)
+                name = _companion_name(output_name, taken, "{stem}.bin", f"{{stem}}_{b}.bin")
                 files[name] = data
                 buf["uri"] = gc.file_uri(name)
         elif b in doc.external:
@@ -503,7 +504,7 @@ def open_node_stream(path, fmt):
         return None
     path = Path(path)
     try:
-        file = open(path, "rb")
+        file = open(path, "rb")  # noqa: SIM115 - the NodeStream returned owns it; closed below on failure
     except OSError:
         return None
     try:

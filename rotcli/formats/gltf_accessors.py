@@ -50,7 +50,8 @@ def check_sizes(doc):
         if "byteStride" in view:
             checked_int(doc, view["byteStride"], f"{where}.byteStride", 4)
         if offset + length > doc.items("buffers")[b]["byteLength"]:
-            raise doc.error(where, f"bytes {offset}..{offset + length} run past buffers[{b}] ({doc.items('buffers')[b]['byteLength']} bytes)")
+            size = doc.items("buffers")[b]["byteLength"]
+            raise doc.error(where, f"bytes {offset}..{offset + length} run past buffers[{b}] ({size} bytes)")
     for a, acc in enumerate(doc.items("accessors")):
         accessor_layout(doc, a)
         sparse = acc.get("sparse")
@@ -110,7 +111,8 @@ def accessor_layout(doc, index):
         raise doc.error(where, f"bufferViews[{v}].byteStride {stride} is smaller than one element ({elem} bytes)")
     end = offset + stride * (count - 1) + elem
     if end > view["byteLength"]:
-        raise doc.error(where, f"{count} elements of {elem} bytes (stride {stride}) need {end} bytes, bufferViews[{v}] has {view['byteLength']}")
+        raise doc.error(where, f"{count} elements of {elem} bytes (stride {stride}) need {end} bytes, "
+                               f"bufferViews[{v}] has {view['byteLength']}")
     layout.update(buffer=view["buffer"], view=v, start=view.get("byteOffset", 0) + offset, stride=stride)
     return layout
 

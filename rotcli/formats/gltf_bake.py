@@ -61,9 +61,10 @@ def _check_bakeable(doc, graph, instances):
                             f"baking cannot rotate skinned geometry; {_NODE_HINT}")
     above = set()
     for n in instances:
-        while n is not None and n not in above:
-            above.add(n)
-            n = graph.parent[n]
+        node = n
+        while node is not None and node not in above:
+            above.add(node)
+            node = graph.parent[node]
     for a, anim in enumerate(doc.items("animations")):
         for c, chan in enumerate(anim.get("channels", [])):
             target = chan.get("target") or {}
@@ -523,7 +524,7 @@ def bake(doc, graph, matrix):
     turned_instances = {n: _turned_instances(doc, n, local) for n, local in instanced.items()}
     identity_key = np.eye(4).tobytes()
     for m in sorted(groups):
-        for key, (local, _) in groups[m].items():
+        for key in groups[m]:
             if key != identity_key:
                 for p, prim in enumerate(meshes[m]["primitives"]):
                     if mirrored and prim.get("mode", 4) in (5, 6):

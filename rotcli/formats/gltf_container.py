@@ -65,7 +65,7 @@ def embed(doc, contents):
     buffers = doc.items("buffers")
     pieces: list[bytes | memoryview] = []
     size, moved = 0, {}
-    for b, (buf, content) in enumerate(zip(buffers, contents)):
+    for b, (buf, content) in enumerate(zip(buffers, contents, strict=True)):
         if content is None:
             continue
         size = _pad(pieces, size)

@@ -46,7 +46,7 @@ def build_glb(json_bytes, bin_chunk, extra_chunks=()):
     lengths = [sum(len(piece) for piece in pieces) for _, pieces, _ in chunks]
     sizes = [length + -length % 4 for length in lengths]
     out = [struct.pack("<4sII", GLB_MAGIC, 2, 12 + sum(8 + size for size in sizes))]
-    for (kind, pieces, fill), length, size in zip(chunks, lengths, sizes):
+    for (kind, pieces, fill), length, size in zip(chunks, lengths, sizes, strict=True):
         out += [struct.pack("<II", size, kind), *pieces, fill * (size - length)]
     return out
 

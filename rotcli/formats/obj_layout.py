@@ -97,7 +97,7 @@ def _runs(index, is_vn):
     breaks = np.flatnonzero((np.diff(index) != 1) | (is_vn[1:] != is_vn[:-1])) + 1
     firsts = np.concatenate(([0], breaks))
     lasts = np.concatenate((breaks - 1, [len(index) - 1]))
-    return list(zip(firsts.tolist(), lasts.tolist()))
+    return list(zip(firsts.tolist(), lasts.tolist(), strict=True))
 
 
 def _json_values(block, count):
@@ -353,7 +353,7 @@ class Layout:
             self.weights = _weights(self.parts[_GROUPS + 1::_GROUPS + 1], self.is_vn)
 
     def _raise_bad_line(self, name, selected):
-        for i, line in zip(self.index.tolist(), selected):
+        for i, line in zip(self.index.tolist(), selected, strict=True):
             if not _VERTEX_LINE.match(line):
                 keyword = line.split(None, 1)[0].decode("latin-1")
                 shown = line.rstrip(b"\r").decode("latin-1")

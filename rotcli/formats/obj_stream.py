@@ -54,7 +54,7 @@ def open_stream(path):
 
 
 class ObjStream:
-    """An OBJ rotated one piece of whole lines at a time, with the bytes and errors of :func:`rotcli.formats.obj.rotate`.
+    """An OBJ rotated a piece of whole lines at a time, with the bytes and errors of :func:`rotcli.formats.obj.rotate`.
 
     Each piece (about :data:`PIECE` bytes, cut after a ``\\n``; longer lines
     make longer pieces) is read as :func:`rotcli.formats.obj.rotate` reads a whole file: the
@@ -230,7 +230,7 @@ class ObjStream:
                 raise RuntimeError("standard input was already read")  # pragma: no cover - apply reads it once
             self._stdin_used = True
             if spool:
-                self._spool = tempfile.TemporaryFile()
+                self._spool = tempfile.TemporaryFile()  # noqa: SIM115 - kept for a second pass, closed with the stream
             while block := sys.stdin.buffer.read(self.PIECE):
                 if self._spool is not None:
                     self._spool.write(block)
@@ -243,7 +243,7 @@ class ObjStream:
             return
         changed = InputError(f"{self.name}: the file changed while it was read")
         try:
-            handle = open(self.path, "rb")
+            handle = open(self.path, "rb")  # noqa: SIM115 - closed by the with below; opened first for this error
         except OSError:
             raise changed from None
         with handle:

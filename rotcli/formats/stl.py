@@ -343,7 +343,7 @@ class AsciiStream:
     REWINDS = True
 
     def _open(self):
-        handle = open(self.path, "rb")
+        handle = open(self.path, "rb")  # noqa: SIM115 - the caller closes it (with self._open() as handle)
         handle.seek(self._start + len(self._layout.head))
         return handle
 

@@ -15,6 +15,7 @@ share (facet transform, header constants) are in :mod:`rotcli.formats.stl_record
 """
 
 import io
+import itertools
 import re
 
 import numpy as np
@@ -174,12 +175,11 @@ class _RegularAscii:
             if len(matches) == 5:
                 break
         tail_from = last.find(b"\n") + 1 if last_from else 0
-        final = None
-        for final in _NUMBER_LINE.finditer(last, tail_from):
-            pass
+        finals = list(_NUMBER_LINE.finditer(last, tail_from))
+        final = finals[-1] if finals else None
         if len(matches) < 5 or final is None or any(m[3] != b" " or m[5] != b" " for m in matches + [final]):
             return None
-        seps = tuple(first[a.end(6):b.start(2)] for a, b in zip(matches, matches[1:]))
+        seps = tuple(first[a.end(6):b.start(2)] for a, b in itertools.pairwise(matches))
         self = cls(prefix, first[:matches[0].start(2)], seps, last[final.end(6):])
         if len(self._marks) != 4 - (seps[2] == seps[1]) or any(m in s for s in seps for m in _MARKS):
             return None

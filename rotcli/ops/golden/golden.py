@@ -212,7 +212,7 @@ def check_golden(image_path, reference_path, limits, *, update=False, background
         error.report, error.diff = result.report, result.diff
         raise error
     if result.status == "warn":
-        warnings.warn(f"golden check: {result.message}", RotcliWarning)
+        warnings.warn(f"golden check: {result.message}", RotcliWarning, stacklevel=2)
     return result
 
 

@@ -202,8 +202,8 @@ def _numbers(record):
         return ""
     psnr = "inf" if data["psnr"] is None else f"{data['psnr']:.2f} dB"
     rows = [
-        ("Pixels over fail threshold", f"{data['pixels_over_fail']} ({data['percent_over_fail']:.4g}%; "
-                                       f"{data['fail_percent_allowed']:g}% allowed above {data['fail_threshold']:g})"),
+        ("Pixels over fail threshold", (f"{data['pixels_over_fail']} ({data['percent_over_fail']:.4g}%; "
+                                        f"{data['fail_percent_allowed']:g}% allowed above {data['fail_threshold']:g})")),
         ("Pixels over warn threshold", f"{data['pixels_over_warn']} ({data['percent_over_warn']:.4g}%)"),
         ("Max error", f"{data['max_error']:.6g} at x={data['max_error_at'][0]}, y={data['max_error_at'][1]}"),
         ("Mean / RMS error", f"{data['mean_error']:.6g} / {data['rms_error']:.6g}"),

@@ -68,8 +68,8 @@ def details(record):
     if data and data.get("mean_error") is not None:
         psnr = "inf" if data["psnr"] is None else f"{data['psnr']:.2f} dB"
         lines += [
-            f"pixels over {data['fail_threshold']:g}: {data['pixels_over_fail']} "
-            f"({data['percent_over_fail']:.4g}%, {data['fail_percent_allowed']:g}% allowed)",
+            (f"pixels over {data['fail_threshold']:g}: {data['pixels_over_fail']} "
+             f"({data['percent_over_fail']:.4g}%, {data['fail_percent_allowed']:g}% allowed)"),
             f"max error: {data['max_error']:.6g} at ({data['max_error_at'][0]}, {data['max_error_at'][1]})",
             f"mean error: {data['mean_error']:.6g}, RMS {data['rms_error']:.6g}, PSNR {psnr}",
         ]

@@ -54,7 +54,8 @@ def load_meshes(path):
         only = " (only lines or points)" if skipped else ""
         raise InputError(f"cannot render {path}: it contains no triangles{only}")
     if skipped:
-        warnings.warn(f"{path}: {skipped} geometries that are not triangle meshes are not drawn", RotcliWarning)
+        warnings.warn(f"{path}: {skipped} geometries that are not triangle meshes are not drawn", RotcliWarning,
+                      stacklevel=2)
     points = world_positions(meshes)
     if not np.isfinite(points).all():
         raise InputError(f"cannot render {path}: it has non-finite vertex coordinates")

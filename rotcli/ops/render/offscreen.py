@@ -87,7 +87,7 @@ class _NoFonts:
 
 def shared_renderer(width, height):
     """The process's OffscreenRenderer, sized ``width x height`` (call with :data:`GL_LOCK` held)."""
-    global _RENDERER
+    global _RENDERER  # noqa: PLW0603 - one renderer per process, its EGL context paid for once
     if _RENDERER is None:
         pyrender = import_pyrender()
         try:

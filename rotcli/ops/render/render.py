@@ -223,7 +223,7 @@ def render_picture(
             for view in views:
                 pose = camera.camera_pose(view, centre, distance)
                 scene.set_pose(camera_node, pose)
-                for node, light_pose in zip(light_nodes, camera.light_poses(pose)):
+                for node, light_pose in zip(light_nodes, camera.light_poses(pose), strict=True):
                     scene.set_pose(node, light_pose)
                 for name in columns:
                     node, node_pose = drawn[name]
@@ -318,8 +318,8 @@ def write_picture(picture, image_path, *, before_path=None, after_path=None, met
 def _pyrender_mesh(pyrender, meshes, name="the mesh"):
     """One pyrender Mesh with a primitive per input mesh, in order (fixed draw order)."""
     primitives = []
-    for index, mesh in enumerate(meshes):
-        material = None
+    for index, given in enumerate(meshes):
+        mesh, material = given, None
         visual = mesh.visual
         if visual.kind == "texture" and getattr(visual, "uv", None) is None:
             mesh = mesh.copy(include_cache=True)

@@ -239,12 +239,14 @@ def apply_file(job: Job, matrix: NDArray[np.float64], *, pivot: str | NDArray[np
         lost = ", ".join(rotated.losses)
         if strict:
             raise InputError(f"{source.name}: --strict: the {job.output_format} output cannot carry {lost}")
-        warnings.warn(f"{source.name} -> {job.output or '-'}: not carried over to {job.output_format}: {lost}", RotcliWarning)
+        warnings.warn(f"{source.name} -> {job.output or '-'}: not carried over to {job.output_format}: {lost}",
+                      RotcliWarning, stacklevel=2)
     record = _record(job, path_kind, m, rotated.counts, rotated.losses)
     data = None
     if write and job.output == "-":
         if rotated.files:
-            raise OutputError(f"{source.name}: the {job.output_format} output needs companion files ({', '.join(rotated.files)}), which standard output cannot carry; write to a file")
+            raise OutputError(f"{source.name}: the {job.output_format} output needs companion files "
+                              f"({', '.join(rotated.files)}), which standard output cannot carry; write to a file")
         _warn_stdout_copies(source.name, rotated.copies)
         if stdout is None:
             data = rotated.data
@@ -523,7 +525,8 @@ def _stage_outputs(job, source, rotated, stage):
     new_files = [(folder / relative, data) for relative, data in sorted(rotated.files.items())]
     for target, _ in new_files:
         if not job.in_place and os.path.realpath(target) in protected:
-            raise UsageError(f"{target}: writing it would overwrite a file the input uses; choose another output name or use --in-place")
+            raise UsageError(f"{target}: writing it would overwrite a file the input uses; "
+                             "choose another output name or use --in-place")
     companions = []
     for target, data in new_files:
         stage.write(target, data)

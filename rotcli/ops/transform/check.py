@@ -184,7 +184,7 @@ def _check_meshes(before, after, matrix, failures, applied):
     mode = "corner" if soup else "index"
     return [
         _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied)
-        for index, (mesh_in, mesh_out) in enumerate(zip(before.meshes, after.meshes))
+        for index, (mesh_in, mesh_out) in enumerate(zip(before.meshes, after.meshes, strict=True))
     ]
 
 
@@ -454,7 +454,7 @@ def _check_tangents(before, after, folder_in, folder_out, matrix, failures, appl
         _fail(failures, "tangents", "the TANGENT attributes of the mesh instances differ in number or length")
         return
     flip = float(np.sign(np.linalg.det(matrix[:3, :3])))
-    for (node, p, hand_in, w_in), (_, _, hand_out, w_out) in zip(signs_in, signs_out):
+    for (node, p, hand_in, w_in), (_, _, hand_out, w_out) in zip(signs_in, signs_out, strict=True):
         wrong = np.flatnonzero(w_out * hand_out != w_in * hand_in * flip)
         if len(wrong):
             expected = "negated, the transform mirrors" if flip < 0 else "kept"
