@@ -507,12 +507,16 @@ def _stable_3mf(data):
         entries = [(info, archive.read(info)) for info in archive.infolist()]
     out = io.BytesIO()
     with zipfile.ZipFile(out, "w") as archive:
-        for info, content in entries:
+        for info, original in entries:
+            content = original
             if info.filename.endswith(".model"):
                 digest = hashlib.sha256(_UUID.sub(rb"\g<1>\g<2>", content)).hexdigest()
                 numbers = iter(range(1, len(content)))
-                content = _UUID.sub(lambda m: m[1] + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rotcli:3mf:{digest}:"
-                                                                    f"{next(numbers)}")).encode() + m[2], content)
+
+                def stable_uuid(m, digest=digest, numbers=numbers):
+                    return m[1] + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rotcli:3mf:{digest}:{next(numbers)}")).encode() + m[2]
+
+                content = _UUID.sub(stable_uuid, content)
             stable = zipfile.ZipInfo(info.filename, date_time=(1980, 1, 1, 0, 0, 0))
             stable.compress_type, stable.external_attr = info.compress_type, info.external_attr
             archive.writestr(stable, content)

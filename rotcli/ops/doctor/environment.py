@@ -16,7 +16,9 @@ tools are reported, not required.
 import os
 import re
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 # json, shutil and subprocess are imported by the doctor's functions only: --version stays as light as before
 
@@ -46,7 +48,7 @@ sys.stdout.write("\\n" + json.dumps(found))
 """
 
 
-def stack_versions():
+def stack_versions() -> dict[str, Any]:
     """rotcli's, Python's and the stack's versions, from metadata only.
 
     Returns
@@ -89,8 +91,8 @@ def installed_version(name):
 def version_lines(versions):
     """The text of ``rotcli --version``: ``rotcli X`` first (what scripts parse), then one line each."""
     python = versions["python"]
-    lines = [f"rotcli {versions['rotcli']}", f"Python {python['version']} ({python['implementation']}) on "
-             f"{versions['platform']}"]
+    lines = [f"rotcli {versions['rotcli']}",
+             f"Python {python['version']} ({python['implementation']}) on {versions['platform']}"]
     lines += [f"{name} {found or '(not installed)'}" for name, found in versions["packages"].items()]
     return lines
 
@@ -125,7 +127,7 @@ def probe_platform(platform, *, timeout=PROBE_TIMEOUT):
     env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
     try:
         child = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=timeout,
-                               env=env, stdin=subprocess.DEVNULL)
+                               env=env, stdin=subprocess.DEVNULL, check=False)
     except subprocess.TimeoutExpired:
         result["error"] = f"no answer within {timeout:g} s (the probe was stopped)"
         return result
@@ -161,8 +163,9 @@ def validator_status(start=None):
     import shutil
     import subprocess
 
-    status = {"available": False, "node": shutil.which("node"), "node_version": None, "package": None,
-              "package_version": None, "reason": None}
+    node = shutil.which("node")
+    status: dict[str, Any] = {"available": False, "node": node, "node_version": None, "package": None,
+                              "package_version": None, "reason": None}
     for folder in _validator_folders(start):
         manifest = folder / "package.json"
         if manifest.is_file():
@@ -172,10 +175,10 @@ def validator_status(start=None):
             except (OSError, ValueError, AttributeError):
                 status["package_version"] = None
             break
-    if status["node"] is not None:
+    if node is not None:
         try:
-            done = subprocess.run([status["node"], "--version"], capture_output=True, text=True, timeout=10,
-                                  stdin=subprocess.DEVNULL)
+            done = subprocess.run([node, "--version"], capture_output=True, text=True, timeout=10,
+                                  stdin=subprocess.DEVNULL, check=False)
             status["node_version"] = done.stdout.strip() or None
         except (OSError, subprocess.TimeoutExpired) as exc:
             status["reason"] = f"node does not run: {_one_line(exc)}"
@@ -202,7 +205,7 @@ def draco_status():
     return status
 
 
-def report(*, platforms=None, timeout=PROBE_TIMEOUT):
+def report(*, platforms: Sequence[str] | None = None, timeout: float = PROBE_TIMEOUT) -> dict[str, Any]:
     """Everything ``rotcli doctor`` says: :func:`stack_versions` plus rendering, validator and Draco.
 
     Parameters
@@ -250,8 +253,8 @@ def report_lines(found):
     """The text of ``rotcli doctor`` for a :func:`report` dict."""
     lines = version_lines(found)
     rendering = found["rendering"]
-    lines += ["", f"rendering: {'ok' if rendering['usable'] else 'NOT AVAILABLE'} "
-                  f"(rotcli render uses PYOPENGL_PLATFORM={rendering['platform']})"]
+    usable = "ok" if rendering["usable"] else "NOT AVAILABLE"
+    lines += ["", f"rendering: {usable} (rotcli render uses PYOPENGL_PLATFORM={rendering['platform']})"]
     for probe in rendering["platforms"]:
         if probe["ok"]:
             lines.append(f"  {probe['platform']}: {probe['renderer']} | {probe['vendor']} | OpenGL {probe['version']}")
@@ -283,8 +286,8 @@ def _validator_folders(start):
 def _last_json_line(text):
     import json
 
-    for line in reversed((text or "").splitlines()):
-        line = line.strip()
+    for raw in reversed((text or "").splitlines()):
+        line = raw.strip()
         if line.startswith("{"):
             try:
                 found = json.loads(line)

@@ -336,7 +336,8 @@ def _pyrender_mesh(pyrender, meshes, name="the mesh"):
             converted = pyrender.Mesh.from_trimesh(mesh, material=material, smooth=smooth).primitives
         except Exception as exc:  # pyrender refuses texture coordinates and colours trimesh accepts
             warnings.warn(f"{name}: mesh {index}: pyrender cannot draw its colours or texture "
-                          f"({one_line(exc) or type(exc).__name__}); drawn in the default colour", RotcliWarning)
+                          f"({one_line(exc) or type(exc).__name__}); drawn in the default colour", RotcliWarning,
+                          stacklevel=2)
             converted = _plain_primitives(pyrender, mesh, name)
         if not _closed_outward(mesh):
             # Open or inconsistently wound surfaces show their back faces; closed ones are

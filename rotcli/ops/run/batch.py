@@ -158,8 +158,8 @@ def run_batch(fn, tasks, *, executor=None):
     next_index = 0
     results = executor.run(fn, tasks)
     try:
-        for index, result in results:
-            waiting[index] = result
+        for index, finished in results:
+            waiting[index] = finished
             while next_index in waiting:
                 result = waiting.pop(next_index)
                 if isinstance(result, TaskError):
@@ -278,7 +278,7 @@ def _worker_signal(signum, frame):
 
 def _in_worker(fn, task):
     """Run one task in a worker; after a termination signal, clean up and end the process."""
-    global _running
+    global _running  # noqa: PLW0603 - one flag per worker process, read by its signal handler
     from rotcli.atomic import remove_temporaries
     from rotcli.interrupt import Interrupted
 
