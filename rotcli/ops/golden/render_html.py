@@ -18,7 +18,7 @@ import os
 import shutil
 from pathlib import Path
 
-from rotcli.atomic import write_atomic
+from rotcli.atomic import copy_atomic, write_atomic
 from rotcli.ops.golden.render_report import STATUSES
 
 IMAGES = "images"
@@ -219,7 +219,7 @@ def _copy_image(source, image_dir, stem):
     ext = source.suffix.lower()
     if ext in _BROWSER_FORMATS:
         name = stem + ext
-        shutil.copyfile(source, image_dir / name)
+        copy_atomic(source, image_dir / name)
         return name
     from rotcli.ops.render import images
 
