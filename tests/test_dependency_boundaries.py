@@ -301,7 +301,7 @@ def test_a_texture_image_that_cannot_be_decoded_is_left_out_with_a_warning(tmp_p
     source = tmp_path / "textured.gltf"
     source.write_bytes(gltf_triangle({"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}, uv=True,
                                      image=broken))
-    code, err, pixels = render(tmp_path, source)
+    code, err, _ = render(tmp_path, source)
     assert code == 0, err
     (line,) = err.splitlines()
     assert line.startswith(f"rotcli: warning: {source}: a texture image cannot be decoded (")
