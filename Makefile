@@ -1,6 +1,6 @@
 # rotcli: two commands do all the set-up (README "Development"):
 #   make demo   create .venv from the lock, install rotcli, show it working on a sample mesh
-#   make test   the same .venv and the glTF-Validator, run the whole suite
+#   make test   the same .venv and the glTF-Validator, run make lint and the whole suite
 # and the rest of CI (.ci/run), each alone:
 #   make test-newest   Python 3.13, the newest versions pyproject.toml's ranges allow (a subset)
 #   make test-lowest   Python 3.10, uv --resolution lowest-direct (the same subset)
@@ -51,7 +51,7 @@ demo: $(VENV)/.installed
 	$(ROTCLI) render sample_meshes/bracket_zup.stl -r zup-to-yup -o $(OUT)/bracket-before-after.png
 	@echo "wrote $(OUT)/bracket-yup.obj (with its .mtl and texture) and $(OUT)/bracket-before-after.png"
 
-test: $(VENV)/.test-installed node_modules/.installed
+test: $(VENV)/.test-installed node_modules/.installed lint
 	$(PY) -m pytest -q -n 2 --dist loadgroup
 
 test-newest test-lowest test-wheel: $(VENV)/.installed node_modules/.installed
