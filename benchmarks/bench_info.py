@@ -44,7 +44,7 @@ def main(argv=None):
         rows = {"one process, --jobs 1": [], "one process, --jobs 2": [], f"{args.files} processes": []}
         for _ in range(args.repeats):
             for jobs in (1, 2):
-                seconds, rss, code, last = measure(rotcli + ["info", *files, "--json", "--jobs", str(jobs)], 0, 600)
+                seconds, _rss, code, last = measure(rotcli + ["info", *files, "--json", "--jobs", str(jobs)], 0, 600)
                 assert code == 0, last
                 rows[f"one process, --jobs {jobs}"].append(seconds)
             start = time.perf_counter()

@@ -38,7 +38,7 @@ def test_several_inputs_as_text_are_one_block_per_file_under_a_header():
     assert done.returncode == 0, done.stderr
     blocks = done.stdout.decode().split("\n\n==> ")
     assert len(blocks) == len(GOOD)
-    for path, block in zip(GOOD, blocks):
+    for path, block in zip(GOOD, blocks, strict=True):
         header, _, body = block.removeprefix("==> ").partition("\n")
         assert header == f"{path} <=="
         assert body.rstrip("\n") == single(path).decode().rstrip("\n")
@@ -49,7 +49,7 @@ def test_several_inputs_as_json_lines_in_input_order():
     assert done.returncode == 0, done.stderr
     lines = done.stdout.decode().splitlines()
     assert len(lines) == len(GOOD)
-    for path, line in zip(GOOD, lines):
+    for path, line in zip(GOOD, lines, strict=True):
         assert ", " not in line and ": " not in line.replace('": "', "")  # compact
         record = json.loads(line)
         assert record["file"] == str(path)

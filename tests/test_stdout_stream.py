@@ -6,6 +6,7 @@ the handle that stands for standard output, is also tested on its own.
 
 import io
 import os
+import re
 import subprocess
 import sys
 
@@ -97,7 +98,7 @@ def test_forward_passes_writes_on_and_answers_where_it_is():
     forward.write(b"abc")
     forward.write(memoryview(b"de"))
     assert forward.tell() == forward.seek(0, io.SEEK_END) == 5
-    with pytest.raises(OutputError, match="in.stl"):
+    with pytest.raises(OutputError, match=re.escape("in.stl")):
         forward.seek(0)  # not a stream that may start over
     forward.finish()
     assert target.getvalue() == b"abcde"

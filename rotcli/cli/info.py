@@ -85,7 +85,7 @@ def _batch(inputs, fmt, as_json, jobs, scheduler, scheduler_timeout):
     first = True
     several = len(inputs) > 1
     shown = _progress(outcomes, len(tasks), show=several and sys.stderr.isatty(), label="reading")
-    for path, outcome in zip(inputs, shown):
+    for path, outcome in zip(inputs, shown, strict=True):
         for message in outcome.warnings:
             click.echo(f"rotcli: warning: {message}", err=True)
         if outcome.error is not None:

@@ -178,7 +178,7 @@ class DaskExecutor:
             task_fn = functools.partial(run_pickled, os.getcwd(), fn)
             futures = client.map(task_fn, [pickle.dumps(tasks[first:first + size], protocol=5) for first in firsts],
                                  pure=False)
-            index_of = {future.key: first for first, future in zip(firsts, futures)}
+            index_of = {future.key: first for first, future in zip(firsts, futures, strict=True)}
             # with_results: results are gathered in batches in the background, not one round trip each
             finished = distributed.as_completed(futures, loop=client.loop, with_results=True, raise_errors=False)
             for future, result in finished:

@@ -266,7 +266,7 @@ def apply_file(job: Job, matrix: NDArray[np.float64], *, pivot: str | NDArray[np
 def _warn_stdout_copies(name, copies):
     if copies:
         warnings.warn(f"{name}: the output on standard output refers to {', '.join(sorted(copies))}; "
-                      "keep those files beside wherever it is saved", RotcliWarning)
+                      "keep those files beside wherever it is saved", RotcliWarning, stacklevel=3)
 
 
 def _stream_for(job, pivot, to_handle=False):
