@@ -1,5 +1,5 @@
 # The same checks as `make lint`, before each commit: `make lint` installs the tools into .venv (at the
-# versions the lint extra and the lock pin), then `.venv/bin/pre-commit install` puts the hook in place.
+# versions requirements/lock.txt pins), then `.venv/bin/pre-commit install` puts the hook in place.
 # Every hook is local and runs the venv's own ruff and mypy, so no hook downloads anything.
 repos:
   - repo: local
