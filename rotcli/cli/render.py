@@ -240,13 +240,13 @@ def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None,
     missing = sum(1 for r in records if r["status"] == "missing")
     if absent_golden_dir is not None and missing:
         if settings.ci:
-            done = ("CI is set, so none was created; run the same command with --update-golden=missing outside CI, "
+            advice = ("CI is set, so none was created; run the same command with --update-golden=missing outside CI, "
                     "check the new images and commit them")
         else:
             them = "it" if missing == 1 else "them"
-            done = f"wrote {them} from the pictures: check {them} and keep {them} (a missing baseline is not a pass)"
+            advice = f"wrote {them} from the pictures: check {them} and keep {them} (a missing baseline is not a pass)"
         click.echo(f"rotcli: error: golden directory {absent_golden_dir} does not exist: {missing} "
-                   f"{'baseline' if missing == 1 else 'baselines'} missing; {done}", err=True)
+                   f"{'baseline' if missing == 1 else 'baselines'} missing; {advice}", err=True)
         if missing == len(records):
             return code
     if batch:

@@ -223,7 +223,7 @@ def skinned_primitives(source):
     if not doc.items("skins"):
         return {}
     graph = _Graph(doc)
-    out = {}
+    out: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
     for n in graph.descendants(graph.shown_roots(doc)):
         node = doc.items("nodes")[n]
         if "skin" not in node or "mesh" not in node:

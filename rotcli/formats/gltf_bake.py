@@ -566,7 +566,7 @@ def bake(doc, graph, matrix):
     for n, trs in turned_instances.items():
         attributes = instance_attributes(nodes[n])
         hint = _instance_buffer(doc, attributes)
-        for name, values in zip(("TRANSLATION", "ROTATION", "SCALE"), trs):
+        for name, values in zip(("TRANSLATION", "ROTATION", "SCALE"), trs, strict=True):
             view = baker._append(hint, values.astype("<f4").tobytes())
             doc.json["accessors"].append({"bufferView": view, "componentType": FLOAT, "count": len(values),
                                           "type": "VEC3" if values.shape[1] == 3 else "VEC4"})

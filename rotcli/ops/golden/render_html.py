@@ -41,8 +41,8 @@ img{display:block;border:1px solid #ccc;image-rendering:pixelated}
 .case{border-top:1px solid #ddd;padding-top:4px}
 code{font-size:12px}details summary{cursor:pointer;font-weight:600}
 .thumbs{display:flex;flex-wrap:wrap;gap:10px;margin-top:8px}
-.thumb{width:%dpx;font-size:11px;overflow-wrap:anywhere}.thumb img{image-rendering:auto}
-""" % (THUMBNAIL + 2)
+.thumb{width:""" + f"{THUMBNAIL + 2}" + """px;font-size:11px;overflow-wrap:anywhere}.thumb img{image-rendering:auto}
+"""
 
 
 def write_html_report(report_dir, document):

@@ -703,7 +703,8 @@ def _frame_nodes(scene, source):
 
     # trimesh names a node's frame as below (its glTF loader); a node with several primitives gets
     # one child frame per primitive.
-    index, counts = {}, {}
+    index: dict[str, int] = {}
+    counts: dict[str | None, int] = {}
     for i, node in enumerate(read_gltf_json(source.data, source.name, source.format).get("nodes", [])):
         index[unique_name(node.get("name", str(i)), index, counts=counts)] = i
     parents = scene.graph.transforms.parents
