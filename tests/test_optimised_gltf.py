@@ -54,7 +54,7 @@ def quantization_step(path):
             draco = (prim.get("extensions") or {}).get("KHR_draco_mesh_compression")
             if draco is not None:
                 # glTF-Transform's default: 14 position bits over the bounding box's largest side
-                side = max(h - lo for h, lo in zip(acc["max"], acc["min"]))
+                side = max(h - lo for h, lo in zip(acc["max"], acc["min"], strict=True))
                 step = max(step, side / (2**14 - 1))
             elif acc["componentType"] != 5126:
                 bits = {5120: 7, 5121: 8, 5122: 15, 5123: 16}[acc["componentType"]]

@@ -324,7 +324,7 @@ def _picture(input_path, picture, meshes, matrix, settings):
     if change is not None and not result.passed:
         message += f"; {change['message']}"
     elif change is not None:
-        warnings.warn(f"golden image {picture.golden}: {change['message']}", RotcliWarning)
+        warnings.warn(f"golden image {picture.golden}: {change['message']}", RotcliWarning, stacklevel=2)
     if settings.ci and result.reference_written:
         record = render_report.ci_write_record(input_path, picture, result, allowed=settings.allow_ci_writes)
     else:
@@ -390,7 +390,7 @@ def _baseline_camera(picture, baseline):
             what, why = f"no recorded camera for view {','.join(picture.views)}", "drawn with other views"
         warnings.warn(f"golden image {picture.golden} has {what} ({why}): the camera was fitted to the new "
                       f"geometry, so a scale or a move of it goes unnoticed; refresh the baseline with "
-                      f"--update-golden=all", RotcliWarning)
+                      f"--update-golden=all", RotcliWarning, stacklevel=2)
     return framing
 
 

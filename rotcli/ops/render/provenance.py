@@ -98,7 +98,7 @@ def picture_metadata(camera, *, input_path, meshes, matrix, size, views, backgro
         "views": ",".join(views),
         "camera": camera,
         "lighting": camera_module.LIGHTING,
-        "background": "#" + "".join(f"{int(round(float(c) * 255)):02x}" for c in background),
+        "background": "#" + "".join(f"{round(float(c) * 255):02x}" for c in background),
         "thresholds": thresholds,
     }
     return encode(fields)
