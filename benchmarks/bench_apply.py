@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import gen_meshes  # noqa: E402
+import gen_meshes
 
 GROUPS = ("stl", "stla", "obj", "glb", "glbbig", "big", "bigobj", "small", "batch")
 #: Copies of the OBJ in the ``bigobj`` file: about 2 GB at the default size (issue 14).
@@ -70,7 +70,9 @@ _MATRIX = "[[1, 0, 0], [0, 0, -1], [0, 1, 0]]"
 _ONE_THREAD = "import os\nos.environ['OPENBLAS_NUM_THREADS'] = '1'\n"
 
 #: Binary STL bound: read, view records, one contiguous (4n,3) @ R.T, write.
-NUMPY_STL = _ONE_THREAD + f"""
+NUMPY_STL = (
+    _ONE_THREAD
+    + f"""
 import sys, numpy as np
 src, dst = sys.argv[1:3]
 r = np.array({_MATRIX}, dtype=np.float32)
@@ -81,9 +83,12 @@ xyz = np.ascontiguousarray(records[:, :48]).view('<f4').reshape(4 * n, 3)
 records[:, :48] = (xyz @ r.T).view(np.uint8).reshape(n, 48)
 data.tofile(dst)
 """
+)
 
 #: GLB bake bound: rotate every POSITION/NORMAL byte range once, update POSITION min/max, write.
-NUMPY_GLB = _ONE_THREAD + f"""
+NUMPY_GLB = (
+    _ONE_THREAD
+    + f"""
 import sys, json, struct, numpy as np
 src, dst = sys.argv[1:3]
 r = np.array({_MATRIX}, dtype=np.float32)
@@ -126,6 +131,7 @@ with open(dst, 'wb') as out:
     out.write(text)
     rest.tofile(out)
 """
+)
 
 #: The least any Python CLI built on click can do for ``--mode node``: start,
 #: import click, read the GLB, add a root node to its JSON, write the file (no
@@ -257,15 +263,35 @@ def build_cases(groups, level, big_level, work):
             add(kind, "stl:numpy", "raw numpy bound", [py, "-c", NUMPY_STL, str(src), str(dst)], dst)
         if kind == "glb":
             add(kind, "glb:numpy", "raw numpy bake bound", [py, "-c", NUMPY_GLB, str(src), str(dst)], dst)
-            add(kind, "glb:floor", "floor: python + click + JSON edit + copy", [py, "-c", CLICK_NODE_FLOOR, str(src), str(dst)], dst)
+            add(
+                kind,
+                "glb:floor",
+                "floor: python + click + JSON edit + copy",
+                [py, "-c", CLICK_NODE_FLOOR, str(src), str(dst)],
+                dst,
+            )
             add(kind, "glb:cp-floor", "rotcli matrix x:90 + cp (one shell)", _matrix_and_cp(rotcli, src, dst), dst)
         if kind in ("stl", "stla"):
             flag = "-b" if kind == "stl" else "-a"
             argv = [admesh, "-c", "--x-rotate=90", flag, str(dst), str(src)] if admesh else None
-            add(kind, f"{kind}:admesh", f"admesh -c --x-rotate=90 {flag}", argv, dst, "" if admesh else missing("admesh"))
+            add(
+                kind,
+                f"{kind}:admesh",
+                f"admesh -c --x-rotate=90 {flag}",
+                argv,
+                dst,
+                "" if admesh else missing("admesh"),
+            )
         fmt = {"stl": "stlb", "stla": "stl", "obj": "obj", "glb": "glb2"}[kind]
         argv = [assimp, "export", str(src), str(dst), f"-f{fmt}"] if assimp else None
-        add(kind, f"{kind}:assimp", f"assimp export -f{fmt} (no rotation)", argv, dst, "" if assimp else missing("assimp"))
+        add(
+            kind,
+            f"{kind}:assimp",
+            f"assimp export -f{fmt} (no rotation)",
+            argv,
+            dst,
+            "" if assimp else missing("assimp"),
+        )
         add(kind, f"{kind}:trimesh", "trimesh load-rotate-export", [py, "-c", TRIMESH, str(src), str(dst), kind], dst)
 
     if "glbbig" in groups:
@@ -291,7 +317,13 @@ def build_cases(groups, level, big_level, work):
     if "small" in groups:
         src = work / "small-10k.stl"
         dst = out / "small-out.stl"
-        add("small", "small:rotcli", "rotcli apply (10 KB STL)", [rotcli, "apply", str(src), "-r", "x:90", "-o", str(dst)], dst)
+        add(
+            "small",
+            "small:rotcli",
+            "rotcli apply (10 KB STL)",
+            [rotcli, "apply", str(src), "-r", "x:90", "-o", str(dst)],
+            dst,
+        )
         add("small", "small:numpy", "python -c 'import numpy'", [py, "-c", "import numpy"])
 
     if "batch" in groups:
@@ -434,8 +466,13 @@ def goals(big_triangles):
         ("GLB node: rotcli <= 0.6x raw numpy bake", "glb:rotcli-node", "glb:numpy", 0.6, "le"),
         ("GLB node: rotcli <= 1.3x rotcli matrix + cp (issue 14)", "glb:rotcli-node", "glb:cp-floor", 1.3, "le"),
         ("GLB node: rotcli peak RSS <= 40 MiB (issue 14)", "glb:rotcli-node", "rss", 40, "le"),
-        ("GLB 315 MB node: rotcli <= 1.3x rotcli matrix + cp (issue 14)", "glbbig:rotcli-node", "glbbig:cp-floor",
-         1.3, "le"),
+        (
+            "GLB 315 MB node: rotcli <= 1.3x rotcli matrix + cp (issue 14)",
+            "glbbig:rotcli-node",
+            "glbbig:cp-floor",
+            1.3,
+            "le",
+        ),
         ("GLB 315 MB node: rotcli peak RSS <= 40 MiB", "glbbig:rotcli-node", "rss", 40, "le"),
         ("GLB bake: rotcli <= 1.2x raw numpy bake", "glb:rotcli-bake", "glb:numpy", 1.2, "le"),
         ("10 KB STL: rotcli <= 2x python -c 'import numpy'", "small:rotcli", "small:numpy", 2.0, "le"),
@@ -461,12 +498,28 @@ def goal_rows(by_key, big_triangles):
         elif how == "linear":  # against the reference's time scaled by the input sizes
             scale = _input_bytes(a) / _input_bytes(b)
             ratio, best = a.median / (b.median * scale), min(a.times) / (min(b.times) * scale)
-            rows.append((text, f"{a.median:.3f} s", f"{b.median * scale:.3f} s", f"{ratio:.2f}", f"{best:.2f}",
-                         _verdict(ratio, target, "le")))
+            rows.append(
+                (
+                    text,
+                    f"{a.median:.3f} s",
+                    f"{b.median * scale:.3f} s",
+                    f"{ratio:.2f}",
+                    f"{best:.2f}",
+                    _verdict(ratio, target, "le"),
+                )
+            )
         else:
             ratio, best = a.median / b.median, min(a.times) / min(b.times)
-            rows.append((text, f"{a.median:.3f} s", f"{b.median:.3f} s", f"{ratio:.2f}", f"{best:.2f}",
-                         _verdict(ratio, target, how)))
+            rows.append(
+                (
+                    text,
+                    f"{a.median:.3f} s",
+                    f"{b.median:.3f} s",
+                    f"{ratio:.2f}",
+                    f"{best:.2f}",
+                    _verdict(ratio, target, how),
+                )
+            )
     return rows
 
 
@@ -484,18 +537,28 @@ def print_report(cases, header, big_triangles):
     print("\n".join(header))
     print()
     groups_title = {
-        "stl": "binary STL", "stla": "ASCII STL", "obj": "OBJ v+vn", "glb": "GLB", "glbbig": "GLB x10",
-        "big": "binary STL (RSS check)", "bigobj": "OBJ x18", "small": "start-up", "batch": "batch",
+        "stl": "binary STL",
+        "stla": "ASCII STL",
+        "obj": "OBJ v+vn",
+        "glb": "GLB",
+        "glbbig": "GLB x10",
+        "big": "binary STL (RSS check)",
+        "bigobj": "OBJ x18",
+        "small": "start-up",
+        "batch": "batch",
     }
     width = max(len(c.label) for c in cases) + 2
-    print(f"{'file':<38}{'command':<{width}}{'median s':>9}{'min s':>8}{'max s':>8}"
-          f"{'peak MiB':>10}{'out MB':>9}{'x ref':>7}")
+    print(
+        f"{'file':<38}{'command':<{width}}{'median s':>9}{'min s':>8}{'max s':>8}"
+        f"{'peak MiB':>10}{'out MB':>9}{'x ref':>7}"
+    )
     for group in GROUPS:
         members = [c for c in cases if c.group == group]
         if not members:
             continue
         ref = next((c for c in members if c.ok and ("numpy" in c.key)), None) or next(
-            (c for c in members if c.ok), None)
+            (c for c in members if c.ok), None
+        )
         src = _source_of(members)
         title = f"{groups_title[group]} {src}"
         for index, case in enumerate(members):
@@ -504,18 +567,24 @@ def print_report(cases, header, big_triangles):
                 print(f"{first:<38}{case.label:<{width}}  -- {case.note or case.error or 'not run'}")
                 continue
             rel = case.median / ref.median if ref else float("nan")
-            print(f"{first:<38}{case.label:<{width}}{case.median:>9.3f}{min(case.times):>8.3f}{max(case.times):>8.3f}"
-                  f"{max(case.rss_kib) / 1024:>10.0f}{case.out_bytes / 1e6:>9.1f}{rel:>7.2f}")
+            print(
+                f"{first:<38}{case.label:<{width}}{case.median:>9.3f}{min(case.times):>8.3f}{max(case.times):>8.3f}"
+                f"{max(case.rss_kib) / 1024:>10.0f}{case.out_bytes / 1e6:>9.1f}{rel:>7.2f}"
+            )
     print("\n'x ref' = median / the group's raw numpy row (or its first row); 'out MB' = bytes written.\n")
     rows = goal_rows({c.key: c for c in cases}, big_triangles)
     if rows:
         wide = max(len(r[0]) for r in rows) + 2
-        print(f"{'goal (issues 7, 14)':<{wide}}{'rotcli':>11}{'reference':>11}{'ratio':>7}{'of min':>8}"
-              "  verdict (of medians)")
+        print(
+            f"{'goal (issues 7, 14)':<{wide}}{'rotcli':>11}{'reference':>11}{'ratio':>7}{'of min':>8}"
+            "  verdict (of medians)"
+        )
         for text, a, b, ratio, best, verdict in rows:
             print(f"{text:<{wide}}{a:>11}{b:>11}{ratio:>7}{best:>8}  {verdict}")
-        print("\n'ratio' = rotcli median / reference median; 'of min' = the same with the fastest runs"
-              " (steadier on a busy machine).")
+        print(
+            "\n'ratio' = rotcli median / reference median; 'of min' = the same with the fastest runs"
+            " (steadier on a busy machine)."
+        )
     for line in limit_lines({c.key: c for c in cases}):
         print(line)
 
@@ -525,14 +594,18 @@ def limit_lines(by_key):
     lines = []
     floor, bound = by_key.get("glb:floor"), by_key.get("glb:numpy")
     if floor and bound and floor.ok and bound.ok:
-        lines.append(f"GLB node floor (python + import click + JSON edit + copy, no numpy): {floor.median:.3f} s"
-                     f" = {floor.median / bound.median:.2f}x the raw numpy bake bound (goal for rotcli: 0.6x)")
+        lines.append(
+            f"GLB node floor (python + import click + JSON edit + copy, no numpy): {floor.median:.3f} s"
+            f" = {floor.median / bound.median:.2f}x the raw numpy bake bound (goal for rotcli: 0.6x)"
+        )
     start, one, two = by_key.get("small:rotcli"), by_key.get("batch:j1"), by_key.get("batch:j2")
     if start and one and two and start.ok and one.ok and two.ok:
         serial = start.median  # one process start, imports and a tiny file: what no worker can share
         best = one.median / (serial + (one.median - serial) / 2)
-        lines.append(f"--jobs 2 ceiling (Amdahl, with the serial start-up of one rotcli process, {serial:.3f} s):"
-                     f" {best:.2f}x; measured {one.median / two.median:.2f}x (goal 1.7x)")
+        lines.append(
+            f"--jobs 2 ceiling (Amdahl, with the serial start-up of one rotcli process, {serial:.3f} s):"
+            f" {best:.2f}x; measured {one.median / two.median:.2f}x (goal 1.7x)"
+        )
     return ["", *lines] if lines else []
 
 
@@ -540,8 +613,14 @@ def _source_of(members):
     """The size of the group's input(s), e.g. ``65.5 MB`` or ``200 files, 46.1 MB``."""
     for case in members:
         if case.argv and case.output is not None:
-            files = [Path(a) for a in case.argv if a.startswith("/") and Path(a).suffix in (".stl", ".obj", ".glb")
-                     and Path(a).is_file() and Path(a) != case.output]
+            files = [
+                Path(a)
+                for a in case.argv
+                if a.startswith("/")
+                and Path(a).suffix in (".stl", ".obj", ".glb")
+                and Path(a).is_file()
+                and Path(a) != case.output
+            ]
             if not files:
                 continue
             total = sum(p.stat().st_size for p in files)
@@ -554,8 +633,13 @@ def header_lines(args, level, big_level, env):
     load = os.getloadavg()
     dropped = [name for name in OPENBLAS_VARS if name in os.environ and name not in env]
     kept = [name for name in OPENBLAS_VARS if name in env]
-    blas = (f"dropped {', '.join(dropped)} for all children" if dropped else
-            f"kept {', '.join(kept)}" if kept else "no OPENBLAS_CORETYPE/L2_SIZE set")
+    blas = (
+        f"dropped {', '.join(dropped)} for all children"
+        if dropped
+        else f"kept {', '.join(kept)}"
+        if kept
+        else "no OPENBLAS_CORETYPE/L2_SIZE set"
+    )
     versions = []
     for tool, cmd in (("admesh", ["admesh", "--version"]), ("assimp", ["assimp", "version"])):
         if shutil.which(tool):
@@ -583,14 +667,21 @@ def header_lines(args, level, big_level, env):
 
 def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="subdivisions=6 (81,920 triangles), RSS check at 7, 1 repeat")
+    parser.add_argument(
+        "--quick", action="store_true", help="subdivisions=6 (81,920 triangles), RSS check at 7, 1 repeat"
+    )
     parser.add_argument("--repeats", type=int, help="timed runs per command (default 3; 1 with --quick)")
     parser.add_argument("--only", help="comma-separated groups: " + ",".join(GROUPS))
-    parser.add_argument("--subdivisions", type=int, help="icosphere level of the main files (default 8; 6 with --quick)")
+    parser.add_argument(
+        "--subdivisions", type=int, help="icosphere level of the main files (default 8; 6 with --quick)"
+    )
     parser.add_argument("--json", dest="json_path", help="also write the raw results as JSON here")
     parser.add_argument("--timeout", type=float, default=600.0, help="kill a run after this many seconds (default 600)")
-    parser.add_argument("--keep-openblas-env", action="store_true",
-                        help="leave OPENBLAS_CORETYPE/OPENBLAS_L2_SIZE set in the children (default: drop both)")
+    parser.add_argument(
+        "--keep-openblas-env",
+        action="store_true",
+        help="leave OPENBLAS_CORETYPE/OPENBLAS_L2_SIZE set in the children (default: drop both)",
+    )
     args = parser.parse_args(argv)
     args.repeats = args.repeats or (1 if args.quick else 3)
     groups = args.only.split(",") if args.only else list(GROUPS)
@@ -610,21 +701,38 @@ def main(argv=None):
     env = child_env(args.keep_openblas_env)
     header = header_lines(args, level, big_level, env)
     cases = build_cases(args.groups, level, big_level, work)
-    inputs = {Path(a) for c in cases if c.argv for a in c.argv
-              if a.startswith(str(work)) and Path(a).is_file() and Path(a) != c.output}
+    inputs = {
+        Path(a)
+        for c in cases
+        if c.argv
+        for a in c.argv
+        if a.startswith(str(work)) and Path(a).is_file() and Path(a) != c.output
+    }
     warm_inputs(sorted(inputs))
     compile_rotcli()
     measure(cases, args.repeats, small_repeats, env, args.timeout)
     floor = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    header.append(f"load average at end {os.getloadavg()[0]:.2f}; harness peak RSS {floor:.0f} MiB"
-                  " (the floor of every child's peak RSS: fork keeps the parent's high-water mark)")
+    header.append(
+        f"load average at end {os.getloadavg()[0]:.2f}; harness peak RSS {floor:.0f} MiB"
+        " (the floor of every child's peak RSS: fork keeps the parent's high-water mark)"
+    )
     print_report(cases, header, gen_meshes.triangle_count(big_level))
     if "bigobj" in args.groups:
         big_obj_path(work, level).unlink(missing_ok=True)  # 2 GB: not kept in the cache
     if args.json_path:
-        record = [{"group": c.group, "key": c.key, "label": c.label, "times_s": c.times,
-                   "peak_rss_mib": [k / 1024 for k in c.rss_kib], "out_bytes": c.out_bytes,
-                   "note": c.note, "error": c.error} for c in cases]
+        record = [
+            {
+                "group": c.group,
+                "key": c.key,
+                "label": c.label,
+                "times_s": c.times,
+                "peak_rss_mib": [k / 1024 for k in c.rss_kib],
+                "out_bytes": c.out_bytes,
+                "note": c.note,
+                "error": c.error,
+            }
+            for c in cases
+        ]
         Path(args.json_path).write_text(json.dumps({"header": header, "cases": record}, indent=1))
 
 

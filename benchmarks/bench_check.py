@@ -33,7 +33,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import gen_meshes  # noqa: E402
+import gen_meshes
 
 SUFFIX = {"stl": ".stl", "stla": ".stl", "obj": ".obj", "glb": ".glb", "big": ".obj"}
 
@@ -46,14 +46,14 @@ def rotcli_argv():
 
 def measure(argv, limit_bytes, timeout):
     """Run one command with ``os.wait4``: (seconds, peak RSS MiB, exit code, last stderr line)."""
+
     def limit():
         if limit_bytes:
             resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
 
     with open(os.devnull, "wb") as devnull, open(_stderr_path(), "w+b") as stderr:
         start = time.perf_counter()
-        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=devnull, stderr=stderr,
-                                preexec_fn=limit)  # noqa: PLW1509 - no threads here; the limit must precede exec
+        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=devnull, stderr=stderr, preexec_fn=limit)  # noqa: PLW1509 - no threads here; the limit must precede exec
         deadline = start + timeout
         while True:
             pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
@@ -91,22 +91,29 @@ def main(argv=None):
     kinds = [k for k in args.only.split(",") if k]
     inputs = {}
     if kinds:
-        subprocess.run([sys.executable, gen_meshes.__file__, "--folder", str(folder), "--kinds", ",".join(kinds),
-                        str(args.level)], check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(
+            [sys.executable, gen_meshes.__file__, "--folder", str(folder), "--kinds", ",".join(kinds), str(args.level)],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
         inputs = {k: gen_meshes.mesh_path(k, args.level, folder) for k in kinds}
     big = folder / f"torus-{args.big_faces}.obj"
     if args.big:
         print(f"[bench] writing {big}", file=sys.stderr, flush=True)
-        subprocess.run([sys.executable, gen_meshes.__file__, "--torus-obj", str(big), "--faces", str(args.big_faces)],
-                       check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(
+            [sys.executable, gen_meshes.__file__, "--torus-obj", str(big), "--faces", str(args.big_faces)],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
         inputs["big"] = big
     rotcli = rotcli_argv()
     cases = []
     for kind, path in inputs.items():
         out = folder / f"check-out-{kind}{SUFFIX[kind]}"
         cases.append((f"info {kind}", rotcli + ["info", str(path), "--json"], None))
-        cases.append((f"apply --check {kind}", rotcli + ["apply", str(path), "-r", "x:90", "-o", str(out), "--check"],
-                      out))
+        cases.append(
+            (f"apply --check {kind}", rotcli + ["apply", str(path), "-r", "x:90", "-o", str(out), "--check"], out)
+        )
     limit_bytes = int(args.limit_gib * 2**30)
     results = {name: {"seconds": [], "rss_mib": [], "error": None} for name, _, _ in cases}
     try:
@@ -130,7 +137,7 @@ def main(argv=None):
             big.unlink()
         _stderr_path().unlink(missing_ok=True)
     sizes = {kind: path.stat().st_size if path.exists() else None for kind, path in inputs.items()}
-    print(f"| command | input | seconds median (min-max) | peak RSS MiB (max) |")
+    print("| command | input | seconds median (min-max) | peak RSS MiB (max) |")
     print("| --- | --- | --- | --- |")
     for (name, _, _), kind in zip(cases, [k for k in inputs for _ in (0, 1)], strict=True):
         row = results[name]
@@ -144,8 +151,9 @@ def main(argv=None):
         note = f" ({row['error']})" if row["error"] else ""
         print(f"| {name}{note} | {size} | {timing} | {rss} |")
     if args.json:
-        Path(args.json).write_text(json.dumps({"inputs": {k: str(v) for k, v in inputs.items()}, "sizes": sizes,
-                                               "results": results}, indent=1))
+        Path(args.json).write_text(
+            json.dumps({"inputs": {k: str(v) for k, v in inputs.items()}, "sizes": sizes, "results": results}, indent=1)
+        )
 
 
 if __name__ == "__main__":

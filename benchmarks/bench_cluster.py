@@ -38,7 +38,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import gen_meshes  # noqa: E402
+import gen_meshes
 
 LEVEL = 5
 KINDS = ("stl", "obj", "glb")
@@ -88,15 +88,15 @@ def main(argv=None):
     import dask
     import distributed
 
-
     from rotcli.ops.run.cluster import DaskExecutor, connect
 
     rotcli = shutil.which("rotcli", path=os.path.dirname(sys.executable)) or "rotcli"
     files = batch_files(args.files)
     megabytes = sum(os.path.getsize(p) for p in files) / 1e6
     work = gen_meshes.cache_dir() / "cluster-out"
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
         address = cluster.scheduler_address
         commands = {
             "--jobs 2": [rotcli, "apply", *files, "-r", "axis:1,2,3:33", "--jobs", "2"],
@@ -134,24 +134,30 @@ def main(argv=None):
             assert len(results) == args.files
 
     shutil.rmtree(work, ignore_errors=True)
-    print(f"{args.files} files, {megabytes:.0f} MB (STL 1.0 MB, OBJ 1.7 MB, GLB 0.5 MB in turn), "
-          f"{args.rounds} interleaved rounds, {os.cpu_count()} CPUs, Python {sys.version.split()[0]}, "
-          f"distributed {distributed.__version__}, worker environment "
-          f"{dict(dask.config.get('distributed.nanny.pre-spawn-environ', {}))}")
+    print(
+        f"{args.files} files, {megabytes:.0f} MB (STL 1.0 MB, OBJ 1.7 MB, GLB 0.5 MB in turn), "
+        f"{args.rounds} interleaved rounds, {os.cpu_count()} CPUs, Python {sys.version.split()[0]}, "
+        f"distributed {distributed.__version__}, worker environment "
+        f"{dict(dask.config.get('distributed.nanny.pre-spawn-environ', {}))}"
+    )
     pool = statistics.median(times["--jobs 2"])
     for name, values in times.items():
         print(f"  {name:<32} wall s {stats(values)}   {args.files / statistics.median(values):6.1f} files/s")
     ratio = pool / statistics.median(times["--scheduler (LocalCluster 2x1)"])
     print(f"cluster throughput / pool throughput: {ratio:.2f} (goal >= 0.8: {'met' if ratio >= 0.8 else 'NOT met'})")
     extra_import = statistics.median(imports["distributed"]) - statistics.median(imports["pass"])
-    print(f"connect cost: import distributed +{extra_import:.3f} s (python -c pass "
-          f"{statistics.median(imports['pass']):.3f} s); reaching the scheduler {stats(reach)} s")
+    print(
+        f"connect cost: import distributed +{extra_import:.3f} s (python -c pass "
+        f"{statistics.median(imports['pass']):.3f} s); reaching the scheduler {stats(reach)} s"
+    )
     print(f"per-task overhead (no-op tasks through the Dask executor, 2 workers): {stats(noop)} ms")
     # with every core busy, the cluster's own work (scheduler, worker event loops: the no-op batch)
     # cannot overlap the rotations, so the pool's time plus it bounds the cluster's time from below
     overhead = statistics.median(noop) * args.files / 1000
-    print(f"ceiling on this machine: --jobs 2 time / (that + {args.files} no-op tasks' {overhead:.2f} s) = "
-          f"{pool / (pool + overhead):.2f} of the pool's throughput")
+    print(
+        f"ceiling on this machine: --jobs 2 time / (that + {args.files} no-op tasks' {overhead:.2f} s) = "
+        f"{pool / (pool + overhead):.2f} of the pool's throughput"
+    )
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_check import measure, rotcli_argv  # noqa: E402
+from bench_check import measure, rotcli_argv
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_meshes"
 KINDS = ("bracket.stl", "bracket_ascii.stl", "bracket.obj", "bracket.glb")
@@ -59,8 +59,10 @@ def main(argv=None):
             best = min(times)
             print(f"{name:28} {best:8.2f} {1000 * best / args.files:8.1f} {loop / best:8.1f}x")
         goal = loop / min(rows["one process, --jobs 1"])
-        print(f"goal: one process >= 10x faster than {args.files} processes: {goal:.1f}x "
-              f"{'PASS' if goal >= 10 else 'FAIL'}")
+        print(
+            f"goal: one process >= 10x faster than {args.files} processes: {goal:.1f}x "
+            f"{'PASS' if goal >= 10 else 'FAIL'}"
+        )
 
 
 if __name__ == "__main__":

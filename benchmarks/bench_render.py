@@ -37,6 +37,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 def fresh_import(module_code, runs):
     """Median seconds of ``python -c CODE`` minus an empty interpreter's start."""
+
     def once(code):
         start = time.perf_counter()
         subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO)
@@ -87,25 +88,41 @@ def speed(runs):
         renderer.render(scene, flags=flags)  # upload and framebuffer allocation at this size
         frame = timed(partial(renderer.render, scene, flags=flags), runs)
         pair = timed(partial(render.render_picture, sphere, turn, size=(size, size)), runs)
-        print(f"{'frame 20k tris ' + str(size) + '²':32s} {frame * 1000:8.0f} ms   (whole before/after picture "
-              f"{pair * 1000:.0f} ms: scene build, upload, 2 frames, layout)")
+        print(
+            f"{'frame 20k tris ' + str(size) + '²':32s} {frame * 1000:8.0f} ms   (whole before/after picture "
+            f"{pair * 1000:.0f} ms: scene build, upload, 2 frames, layout)"
+        )
 
     with tempfile.TemporaryDirectory(prefix="rotcli-bench-") as tmp:
         mesh_path = Path(tmp) / "torus100k.stl"
         torus = trimesh.creation.torus(major_radius=1.0, minor_radius=0.3, major_sections=250, minor_sections=200)
         mesh_path.write_bytes(torus.export(file_type="stl"))
         out = Path(tmp) / "out.png"
-        command = [sys.executable, "-m", "rotcli", "render", str(mesh_path), "-r", "x:90", "--size", "512", "-o", str(out)]
+        command = [
+            sys.executable,
+            "-m",
+            "rotcli",
+            "render",
+            str(mesh_path),
+            "-r",
+            "x:90",
+            "--size",
+            "512",
+            "-o",
+            str(out),
+        ]
         cold = timed(lambda: subprocess.run(command, check=True, cwd=REPO), max(1, min(runs, 3)))
-        print(f"{'cold rotcli render 100k tris':32s} {cold * 1000:8.0f} ms   "
-              f"({len(torus.faces)} triangles, 512² before/after, binary STL)")
+        print(
+            f"{'cold rotcli render 100k tris':32s} {cold * 1000:8.0f} ms   "
+            f"({len(torus.faces)} triangles, 512² before/after, binary STL)"
+        )
 
 
 def thresholds_table():
+    import OpenImageIO as oiio
     import trimesh
     from scipy.spatial.transform import Rotation
 
-    import OpenImageIO as oiio
     from rotcli.ops.golden import compare
     from rotcli.ops.render import render
 
@@ -113,7 +130,11 @@ def thresholds_table():
 
     def bracket():
         parts = []
-        for extents, offset in (((2.0, 0.5, 0.5), (0.75, 0, 0)), ((0.5, 1.5, 0.5), (0, 0.5, 0)), ((0.5, 0.5, 1.0), (0, 0, 0.75))):
+        for extents, offset in (
+            ((2.0, 0.5, 0.5), (0.75, 0, 0)),
+            ((0.5, 1.5, 0.5), (0, 0.5, 0)),
+            ((0.5, 0.5, 1.0), (0, 0, 0.75)),
+        ):
             box = trimesh.creation.box(extents=extents)
             box.apply_translation(offset)
             parts.append(box)
@@ -121,8 +142,11 @@ def thresholds_table():
 
     corpus = REPO.parent / "shared" / "corpus"
     meshes = {"bracket": bracket()}
-    for name, rel in (("cylinder.stl", "stl/cylinder.stl"), ("BoxTextured", "gltf/BoxTextured-gltf/BoxTextured.gltf"),
-                      ("Suzanne", "gltf/Suzanne-gltf/Suzanne.gltf")):
+    for name, rel in (
+        ("cylinder.stl", "stl/cylinder.stl"),
+        ("BoxTextured", "gltf/BoxTextured-gltf/BoxTextured.gltf"),
+        ("Suzanne", "gltf/Suzanne-gltf/Suzanne.gltf"),
+    ):
         if (corpus / rel).exists():
             meshes[name] = render.load_meshes(corpus / rel)
 
@@ -155,21 +179,30 @@ def thresholds_table():
             noisy = ref.copy()
             mask = rng.random(ref.shape[:2]) < 0.005
             noisy[mask] = np.clip(noisy[mask] + rng.choice([-2, -1, 1, 2], size=(mask.sum(), 3)) / 255, 0, 1)
-            cases = {"identical": picture(parts, about(base.as_rotvec(), centre), size), "noise ±2/255 on 0.5%": noisy,
-                     "AA: MSAA 4x vs SSAA 2x2": picture(parts, about(base.as_rotvec(), centre), 2 * size, down),
-                     "shift ½ px": picture(parts, about(base.as_rotvec(), centre), 2 * size, lambda x: down(x, 1))}
+            cases = {
+                "identical": picture(parts, about(base.as_rotvec(), centre), size),
+                "noise ±2/255 on 0.5%": noisy,
+                "AA: MSAA 4x vs SSAA 2x2": picture(parts, about(base.as_rotvec(), centre), 2 * size, down),
+                "shift ½ px": picture(parts, about(base.as_rotvec(), centre), 2 * size, lambda x: down(x, 1)),
+            }
             for degrees in (1, 2):
                 for axis in ("x", "y"):
                     off = Rotation.from_euler(axis, degrees, degrees=True) * base
                     cases[f"{degrees}° off about {axis}"] = picture(parts, about(off.as_rotvec(), centre), size)
             for label, actual in cases.items():
                 err = np.abs(ref - actual).max(axis=2)
-                flip = compare.flip_map(oiio.ImageBuf(np.ascontiguousarray(ref)), oiio.ImageBuf(np.ascontiguousarray(actual)))
+                flip = compare.flip_map(
+                    oiio.ImageBuf(np.ascontiguousarray(ref)), oiio.ImageBuf(np.ascontiguousarray(actual))
+                )
                 cells = [100 * (err > t).mean() for t in abs_levels] + [100 * (flip > t).mean() for t in flip_levels]
-                print(f"| {name} | {size} | {label} | {err.max():.3f} | " + " | ".join(f"{c:.3f}" for c in cells) + " |")
+                print(
+                    f"| {name} | {size} | {label} | {err.max():.3f} | " + " | ".join(f"{c:.3f}" for c in cells) + " |"
+                )
     defaults = compare.DEFAULTS
-    print(f"\ndefaults: abs fail {defaults['abs'].fail} on > {defaults['abs'].failpercent}% of pixels; "
-          f"flip fail {defaults['flip'].fail} on > {defaults['flip'].failpercent}%")
+    print(
+        f"\ndefaults: abs fail {defaults['abs'].fail} on > {defaults['abs'].failpercent}% of pixels; "
+        f"flip fail {defaults['flip'].fail} on > {defaults['flip'].failpercent}%"
+    )
 
 
 def main():

@@ -41,8 +41,9 @@ def make_meshes(folder, count):
     paths = []
     for i in range(count):
         major, minor = 48 + (i % 5) * 13, 100 - (i % 5) * 10  # 48x100=9600 ... 100x100 max below 20k
-        torus = trimesh.creation.torus(major_radius=1.0, minor_radius=0.25 + 0.01 * (i % 7),
-                                       major_sections=major, minor_sections=minor)
+        torus = trimesh.creation.torus(
+            major_radius=1.0, minor_radius=0.25 + 0.01 * (i % 7), major_sections=major, minor_sections=minor
+        )
         assert len(torus.faces) <= 20000
         angle = np.radians(7.0 * i)
         torus.apply_transform(trimesh.transformations.rotation_matrix(angle, (1, 0.3, 0.2)))
@@ -59,8 +60,14 @@ def timed(command, **kwargs):
 
 
 def peak_rss_mb(command):
-    proc = subprocess.run(["/usr/bin/time", "-f", "%M", *command], cwd=REPO, check=True,
-                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.run(
+        ["/usr/bin/time", "-f", "%M", *command],
+        cwd=REPO,
+        check=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     return int(proc.stderr.strip().splitlines()[-1]) / 1024.0
 
 
@@ -97,10 +104,13 @@ def batch_rows(tmp, args):
     files = [str(p) for p in paths]
     golden = tmp / "golden"
     batch = [*ROTCLI, "render", *files, "--size", SIZE, "--golden-dir", str(golden), "--out-dir"]
-    subprocess.run([*batch, str(tmp / "warm"), "--update-golden", "all"], check=True, cwd=REPO,
-                   stderr=subprocess.DEVNULL)
-    print(f"{args.files} binary STL tori (9,600-20,000 triangles), one view, {SIZE} px, --golden-dir; "
-          f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs")
+    subprocess.run(
+        [*batch, str(tmp / "warm"), "--update-golden", "all"], check=True, cwd=REPO, stderr=subprocess.DEVNULL
+    )
+    print(
+        f"{args.files} binary STL tori (9,600-20,000 triangles), one view, {SIZE} px, --golden-dir; "
+        f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs"
+    )
 
     times = {"jobs1": [], "jobs2": [], "halves": [], "separate": [], "xvfb-run f3d": [], "f3d shared Xvfb": []}
     half = len(files) // 2
@@ -109,8 +119,11 @@ def batch_rows(tmp, args):
     xvfb = shutil.which("Xvfb")
     server = None
     if f3d and xvfb:
-        server = subprocess.Popen([xvfb, ":97", "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        server = subprocess.Popen(
+            [xvfb, ":97", "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         time.sleep(1.0)
     try:
         for _ in range(args.repeats):
@@ -118,22 +131,66 @@ def batch_rows(tmp, args):
             times["jobs2"].append(timed([*batch, str(tmp / "b2"), "--jobs", "2"]))
             # the floor of any 2-way split on this machine now: two independent batches of half the files at once
             start = time.perf_counter()
-            halves = [subprocess.Popen([*ROTCLI, "render", *part, "--size", SIZE, "--golden-dir", str(golden),
-                                        "--out-dir", str(tmp / "h")], cwd=REPO, stdout=subprocess.DEVNULL,
-                                       stderr=subprocess.DEVNULL) for part in (files[:half], files[half:])]
+            halves = [
+                subprocess.Popen(
+                    [
+                        *ROTCLI,
+                        "render",
+                        *part,
+                        "--size",
+                        SIZE,
+                        "--golden-dir",
+                        str(golden),
+                        "--out-dir",
+                        str(tmp / "h"),
+                    ],
+                    cwd=REPO,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+                for part in (files[:half], files[half:])
+            ]
             assert all(proc.wait() == 0 for proc in halves)
             times["halves"].append(time.perf_counter() - start)
             for path in files[: args.separate]:
                 name = Path(path).stem + ".png"
-                times["separate"].append(timed([*ROTCLI, "render", path, "--size", SIZE, "-o",
-                                                str(tmp / "s" / name), "--golden", str(golden / name)]))
+                times["separate"].append(
+                    timed(
+                        [
+                            *ROTCLI,
+                            "render",
+                            path,
+                            "--size",
+                            SIZE,
+                            "-o",
+                            str(tmp / "s" / name),
+                            "--golden",
+                            str(golden / name),
+                        ]
+                    )
+                )
                 if f3d and xvfb_run:
-                    times["xvfb-run f3d"].append(timed([xvfb_run, "-a", f3d, "--output", str(tmp / "f.png"),
-                                                        "--resolution", f"{SIZE},{SIZE}", path]))
+                    times["xvfb-run f3d"].append(
+                        timed(
+                            [
+                                xvfb_run,
+                                "-a",
+                                f3d,
+                                "--output",
+                                str(tmp / "f.png"),
+                                "--resolution",
+                                f"{SIZE},{SIZE}",
+                                path,
+                            ]
+                        )
+                    )
                 if server is not None:
-                    times["f3d shared Xvfb"].append(timed([f3d, "--output", str(tmp / "g.png"), "--resolution",
-                                                           f"{SIZE},{SIZE}", path],
-                                                          env=dict(os.environ, DISPLAY=":97")))
+                    times["f3d shared Xvfb"].append(
+                        timed(
+                            [f3d, "--output", str(tmp / "g.png"), "--resolution", f"{SIZE},{SIZE}", path],
+                            env=dict(os.environ, DISPLAY=":97"),
+                        )
+                    )
     finally:
         if server is not None:
             server.terminate()
@@ -164,15 +221,16 @@ def batch_rows(tmp, args):
     print(f"{'  ratio':48s} {b / a:9.3f}x  (goal <= 1.3x)")
 
 
-
 def cold_rows(tmp, args):
     """Cold single-file render of a 12-triangle cube against its floors."""
     cube = tmp / "cube.stl"
     import trimesh
 
     cube.write_bytes(trimesh.creation.box().export(file_type="stl"))
-    floor_code = ("from rotcli.ops.render.offscreen import gl_renderer_name, import_pyrender; import_pyrender(); "
-                  "import trimesh, OpenImageIO; gl_renderer_name()")
+    floor_code = (
+        "from rotcli.ops.render.offscreen import gl_renderer_name, import_pyrender; import_pyrender(); "
+        "import trimesh, OpenImageIO; gl_renderer_name()"
+    )
     python_only, floor, cold = [], [], []
     for _ in range(args.cold):  # interleaved, so load changes hit all three alike
         python_only.append(timed([sys.executable, "-c", "import numpy"]))

@@ -19,8 +19,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import gen_meshes  # noqa: E402
-from bench_check import SUFFIX, measure, rotcli_argv  # noqa: E402
+import gen_meshes
+from bench_check import SUFFIX, measure, rotcli_argv
 
 
 def main(argv=None):
@@ -33,8 +33,11 @@ def main(argv=None):
     folder = gen_meshes.cache_dir()
     cases = [k for k in args.only.split(",") if k]
     kinds = sorted({"glb" if k == "glbbake" else k for k in cases})
-    subprocess.run([sys.executable, gen_meshes.__file__, "--folder", str(folder), "--kinds", ",".join(kinds),
-                    str(args.level)], check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(
+        [sys.executable, gen_meshes.__file__, "--folder", str(folder), "--kinds", ",".join(kinds), str(args.level)],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
     rotcli = rotcli_argv()
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}  ({os.cpu_count()} CPUs)")
     results = {}
@@ -45,8 +48,9 @@ def main(argv=None):
             extra = ["--mode", "bake"] if case == "glbbake" else []
             out = folder / f"stdout-bench-{case}{SUFFIX[kind]}"
             for where, dest in (("file", str(out)), ("stdout", "-")):
-                seconds, rss, code, last = measure(rotcli + ["apply", str(source), "-r", "x:90", *extra, "-o", dest],
-                                                   0, args.timeout)
+                seconds, rss, code, last = measure(
+                    rotcli + ["apply", str(source), "-r", "x:90", *extra, "-o", dest], 0, args.timeout
+                )
                 if out.exists():
                     out.unlink()
                 if code != 0:
@@ -60,8 +64,10 @@ def main(argv=None):
     for case in cases:
         f, s = results[(case, "file")], results[(case, "stdout")]
         ratio = max(s["rss"]) / max(f["rss"])
-        print(f"{case:10} {min(f['seconds']):8.2f} {max(f['rss']):9.0f} {min(s['seconds']):9.2f} "
-              f"{max(s['rss']):11.0f} {ratio:6.2f} {'PASS' if ratio <= 1.25 else 'FAIL'}")
+        print(
+            f"{case:10} {min(f['seconds']):8.2f} {max(f['rss']):9.0f} {min(s['seconds']):9.2f} "
+            f"{max(s['rss']):11.0f} {ratio:6.2f} {'PASS' if ratio <= 1.25 else 'FAIL'}"
+        )
 
 
 if __name__ == "__main__":

@@ -54,7 +54,7 @@ def cache_dir():
 
 def triangle_count(subdivisions):
     """Triangles of ``trimesh.creation.icosphere(subdivisions)``."""
-    return 20 * 4 ** subdivisions
+    return 20 * 4**subdivisions
 
 
 def icosphere(subdivisions):
@@ -74,8 +74,10 @@ def icosphere(subdivisions):
     faces = np.asarray(mesh.faces)
     corners = positions[faces]
     weighted = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    sums = np.stack([np.bincount(faces.ravel(), np.repeat(weighted[:, axis], 3), minlength=len(positions))
-                     for axis in range(3)], axis=1)
+    sums = np.stack(
+        [np.bincount(faces.ravel(), np.repeat(weighted[:, axis], 3), minlength=len(positions)) for axis in range(3)],
+        axis=1,
+    )
     mesh.vertex_normals = sums / np.linalg.norm(sums, axis=1, keepdims=True)
     return mesh
 
@@ -189,9 +191,9 @@ def glb_copies(subdivisions, copies=GLB_COPIES, folder=None, log=None):
     source = ensure(["glb"], subdivisions, folder=folder, log=log)["glb"]
     data = source.read_bytes()
     json_len = struct.unpack_from("<I", data, 12)[0]
-    doc = json.loads(data[20:20 + json_len])
+    doc = json.loads(data[20 : 20 + json_len])
     bin_len = struct.unpack_from("<I", data, 20 + json_len)[0]
-    chunk = memoryview(data)[28 + json_len:28 + json_len + bin_len]
+    chunk = memoryview(data)[28 + json_len : 28 + json_len + bin_len]
     expected = 12 + 8 + 8 + copies * bin_len  # plus the JSON chunk, checked below
     if path.is_file() and path.stat().st_size > expected:
         return path
@@ -204,13 +206,26 @@ def glb_copies(subdivisions, copies=GLB_COPIES, folder=None, log=None):
         for acc in doc["accessors"]:
             accessors.append({**acc, "bufferView": acc["bufferView"] + k * len(doc["bufferViews"])})
         for mesh in doc["meshes"]:
-            prims = [{**prim, "attributes": {a: i + k * len(doc["accessors"]) for a, i in prim["attributes"].items()},
-                      **({"indices": prim["indices"] + k * len(doc["accessors"])} if "indices" in prim else {})}
-                     for prim in mesh["primitives"]]
+            prims = [
+                {
+                    **prim,
+                    "attributes": {a: i + k * len(doc["accessors"]) for a, i in prim["attributes"].items()},
+                    **({"indices": prim["indices"] + k * len(doc["accessors"])} if "indices" in prim else {}),
+                }
+                for prim in mesh["primitives"]
+            ]
             meshes.append({**mesh, "primitives": prims})
             nodes.append({"mesh": len(meshes) - 1, "translation": [3.0 * k, 0.0, 0.0]})
-    big = {**doc, "scene": 0, "scenes": [{"nodes": list(range(len(nodes)))}], "nodes": nodes, "meshes": meshes,
-           "accessors": accessors, "bufferViews": views, "buffers": [{"byteLength": copies * bin_len}]}
+    big = {
+        **doc,
+        "scene": 0,
+        "scenes": [{"nodes": list(range(len(nodes)))}],
+        "nodes": nodes,
+        "meshes": meshes,
+        "accessors": accessors,
+        "bufferViews": views,
+        "buffers": [{"byteLength": copies * bin_len}],
+    }
     text = json.dumps(big, separators=(",", ":")).encode()
     text += b" " * (-len(text) % 4)
     partial = path.with_name(path.name + ".part")
@@ -273,7 +288,7 @@ def repeated_obj(src, dst, copies):
     data = Path(src).read_bytes()
     first_face = data.index(b"\nf ") + 1
     head, faces_text = data[:first_face], data[first_face:]
-    vertex_lines = head[head.index(b"\nv ") + 1:] if not head.startswith(b"v ") else head
+    vertex_lines = head[head.index(b"\nv ") + 1 :] if not head.startswith(b"v ") else head
     vertices = vertex_lines.count(b"\nv ") + vertex_lines.startswith(b"v ")
     ints = np.array(faces_text.replace(b"f", b" ").replace(b"/", b" ").split(), dtype=np.int64).reshape(-1, 6)
     del data, faces_text
@@ -353,9 +368,15 @@ def main(argv):
     parser.add_argument("--batch", metavar="DIR", help="also write the 200 small files here")
     parser.add_argument("--torus-obj", metavar="PATH", help="also write the big torus OBJ here")
     parser.add_argument("--faces", type=int, default=20_971_520, help="faces of --torus-obj (default 20,971,520)")
-    parser.add_argument("--glb-copies", type=int, metavar="N", help="also write the GLB of N copies of each level's mesh.glb")
-    parser.add_argument("--repeat-obj", nargs=3, metavar=("SRC", "DST", "COPIES"),
-                        help="also write COPIES copies of the OBJ SRC into DST (see repeated_obj)")
+    parser.add_argument(
+        "--glb-copies", type=int, metavar="N", help="also write the GLB of N copies of each level's mesh.glb"
+    )
+    parser.add_argument(
+        "--repeat-obj",
+        nargs=3,
+        metavar=("SRC", "DST", "COPIES"),
+        help="also write COPIES copies of the OBJ SRC into DST (see repeated_obj)",
+    )
     args = parser.parse_args(argv)
     folder = args.folder or cache_dir()
     kinds = [k for k in args.kinds.split(",") if k]

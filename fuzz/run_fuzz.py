@@ -65,8 +65,27 @@ CRASHES = REPO / "fuzz" / "crashes"
 MAX_SEED_BYTES = 256 * 1024
 TARGETS = ("stl", "obj", "glb", "draco", "meshopt", "spec")
 INTERESTING = [0, 1, 2, 3, 0x7F, 0x80, 0xFF, 0x7FFF, 0x8000, 0xFFFF, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFF]
-INTERESTING_TEXT = [b"0", b"-1", b"1e999", b"-1e999", b"nan", b"inf", b"4294967295", b"1099511627776",
-                    b"1e308", b"", b" ", b"[", b"{", b"\"", b"null", b"true", b"-0", b"1.5", b"999999999999"]
+INTERESTING_TEXT = [
+    b"0",
+    b"-1",
+    b"1e999",
+    b"-1e999",
+    b"nan",
+    b"inf",
+    b"4294967295",
+    b"1099511627776",
+    b"1e308",
+    b"",
+    b" ",
+    b"[",
+    b"{",
+    b'"',
+    b"null",
+    b"true",
+    b"-0",
+    b"1.5",
+    b"999999999999",
+]
 MATRIX = np.array([[0.0, -1.0, 0.0, 1.5], [1.0, 0.0, 0.0, -2.0], [0.0, 0.0, 1.0, 0.25], [0.0, 0.0, 0.0, 1.0]])
 
 
@@ -80,25 +99,45 @@ def _generated_seeds(fmt):
         records = np.zeros(3, dtype=[("f", "<f4", (12,)), ("a", "<u2")])
         records["f"] = tri
         binary = b"solid but binary".ljust(80) + struct.pack("<I", 3) + records.tobytes()
-        ascii_ = (b"solid s\n" + b" facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 0 0\n"
-                  b"   vertex 0 1 0\n  endloop\n endfacet\nendsolid s\n")
+        ascii_ = (
+            b"solid s\n" + b" facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 0 0\n"
+            b"   vertex 0 1 0\n  endloop\n endfacet\nendsolid s\n"
+        )
         return [binary, ascii_, ascii_.replace(b"\n", b"\r\n")]
     if fmt == "obj":
-        text = ("# c é\nmtllib m.mtl\no a\nv 0 0 0\nv 1 0 0 1\nv 0 1 0 0.5 0.5 0.5\nvt 0 0\nvn 0 0 1\n"
-                "usemtl x\nf 1/1/1 2/1/1 3/1/1\nf -1 -2 -3\n")
-        return [text.encode(), b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode(),
-                b"\xff\xfe" + text.encode("utf-16-le"), b"\xfe\xff" + text.encode("utf-16-be")]
+        text = (
+            "# c é\nmtllib m.mtl\no a\nv 0 0 0\nv 1 0 0 1\nv 0 1 0 0.5 0.5 0.5\nvt 0 0\nvn 0 0 1\n"
+            "usemtl x\nf 1/1/1 2/1/1 3/1/1\nf -1 -2 -3\n"
+        )
+        return [
+            text.encode(),
+            b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode(),
+            b"\xff\xfe" + text.encode("utf-16-le"),
+            b"\xfe\xff" + text.encode("utf-16-be"),
+        ]
     if fmt == "glb":
         pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype="<f4").tobytes()
         idx = np.array([0, 1, 2, 0], dtype="<u2").tobytes()
-        doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
-               "nodes": [{"children": [1], "rotation": [0, 0, 0.7071068, 0.7071068]}, {"mesh": 0}],
-               "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 0}, "indices": 1}]}],
-               "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
-                              "min": [0, 0, 0], "max": [1, 1, 0]},
-                             {"bufferView": 1, "componentType": 5123, "count": 3, "type": "SCALAR"}],
-               "bufferViews": [{"buffer": 0, "byteLength": 36}, {"buffer": 0, "byteOffset": 36, "byteLength": 6}],
-               "buffers": [{"byteLength": 44}]}
+        doc = {
+            "asset": {"version": "2.0"},
+            "scene": 0,
+            "scenes": [{"nodes": [0]}],
+            "nodes": [{"children": [1], "rotation": [0, 0, 0.7071068, 0.7071068]}, {"mesh": 0}],
+            "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 0}, "indices": 1}]}],
+            "accessors": [
+                {
+                    "bufferView": 0,
+                    "componentType": 5126,
+                    "count": 3,
+                    "type": "VEC3",
+                    "min": [0, 0, 0],
+                    "max": [1, 1, 0],
+                },
+                {"bufferView": 1, "componentType": 5123, "count": 3, "type": "SCALAR"},
+            ],
+            "bufferViews": [{"buffer": 0, "byteLength": 36}, {"buffer": 0, "byteOffset": 36, "byteLength": 6}],
+            "buffers": [{"byteLength": 44}],
+        }
         return [build_glb(json.dumps(doc).encode(), pos + idx)]
     return []
 
@@ -138,12 +177,12 @@ def split_glb(data):
     length = struct.unpack_from("<I", data, 12)[0]
     if 20 + length > len(data):
         return None
-    json_bytes = data[20:20 + length]
-    rest = data[20 + length:]
+    json_bytes = data[20 : 20 + length]
+    rest = data[20 + length :]
     bin_chunk = b""
     if len(rest) >= 8:
         size = struct.unpack_from("<I", rest, 0)[0]
-        bin_chunk = rest[8:8 + size]
+        bin_chunk = rest[8 : 8 + size]
     return json_bytes, bin_chunk
 
 
@@ -178,13 +217,13 @@ def _mutate_text(rng, text):
         choice = rng.random()
         if numbers and choice < 0.7:
             m = rng.choice(numbers)
-            out[m.start():m.end()] = rng.choice(INTERESTING_TEXT)
+            out[m.start() : m.end()] = rng.choice(INTERESTING_TEXT)
         elif out and choice < 0.85:
             k = rng.randrange(len(out))
             out[k:k] = rng.choice(INTERESTING_TEXT)
         elif out:
             k = rng.randrange(len(out))
-            del out[k:k + rng.randint(1, 16)]
+            del out[k : k + rng.randint(1, 16)]
     return bytes(out)
 
 
@@ -201,16 +240,16 @@ def _mutate_bytes(rng, data, pool):
     elif kind == 1:  # interesting little-endian integer
         width = rng.choice((1, 2, 4))
         value = rng.choice(INTERESTING) & ((1 << (8 * width)) - 1)
-        out[k:k + width] = value.to_bytes(width, "little")
+        out[k : k + width] = value.to_bytes(width, "little")
     elif kind == 2:  # truncation
         del out[k:]
     elif kind == 3:  # delete a chunk
-        del out[k:k + rng.randint(1, 64)]
+        del out[k : k + rng.randint(1, 64)]
     elif kind == 4:  # insert random bytes
         out[k:k] = bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 32)))
     elif kind == 5:  # duplicate a chunk
         n = rng.randint(1, 256)
-        out[k:k] = out[k:k + n]
+        out[k:k] = out[k : k + n]
     elif kind == 6:  # splice with another seed
         other = rng.choice(pool)
         j = rng.randrange(len(other) + 1)
@@ -218,7 +257,7 @@ def _mutate_bytes(rng, data, pool):
     else:  # the count / length fields at fixed offsets (STL count, GLB lengths)
         offset = rng.choice((8, 12, 16, 80))
         if offset + 4 <= len(out):
-            out[offset:offset + 4] = rng.choice(INTERESTING).to_bytes(4, "little")
+            out[offset : offset + 4] = rng.choice(INTERESTING).to_bytes(4, "little")
     return bytes(out)
 
 
@@ -269,16 +308,24 @@ def _steps(fmt, module, source, convert):
         yield lambda: module.rotate(source, MATRIX, mode="bake", output_name="o.gltf", output_format="gltf")
         yield lambda: _same_outcome(  # a GLB file is baked in place; standard input in copies
             lambda: module.rotate(source, MATRIX, mode="bake", output_name="o.glb").data,
-            lambda: module.rotate(Source(bytearray(source.data), source.path, "glb"), MATRIX, mode="bake",
-                                  output_name="o.glb").data)
+            lambda: (
+                module.rotate(
+                    Source(bytearray(source.data), source.path, "glb"), MATRIX, mode="bake", output_name="o.glb"
+                ).data
+            ),
+        )
     else:
         yield lambda: module.rotate(source, MATRIX, mode="bake", output_name="o." + fmt)
     if fmt in ("stl", "obj"):
-        yield lambda: _same_outcome(lambda: module.rotate(source, MATRIX, mode="bake", output_name="o." + fmt).data,
-                                    lambda: _streamed(module, source))
+        yield lambda: _same_outcome(
+            lambda: module.rotate(source, MATRIX, mode="bake", output_name="o." + fmt).data,
+            lambda: _streamed(module, source),
+        )
     if fmt == "obj":
-        yield lambda: _same_outcome(lambda: _bounds(module.world_positions(source)),
-                                    lambda: _bounds(_stream(module, source).extreme_positions()))
+        yield lambda: _same_outcome(
+            lambda: _bounds(module.world_positions(source)),
+            lambda: _bounds(_stream(module, source).extreme_positions()),
+        )
     yield lambda: convert.validate(source)
 
 
@@ -330,9 +377,46 @@ def _same_outcome(first, second):
         raise RotcliError(results[0][1])
 
 
-_SPEC_WORDS = ["x", "y", "z", "axis", "euler", "quat", "quat-xyzw", "rotvec", "matrix", "align", "zup-to-yup",
-               "yup-to-zup", "XYZ", "zxz", "ZXZ", "xyw", "deg", "rad", "turn", "°", ":", ",", "-", "+", "e",
-               "1e999", "nan", "inf", "0", "90", "-45.5", "1e-320", ".", "0x10", " ", "\n", "\0", "1_000"]
+_SPEC_WORDS = [
+    "x",
+    "y",
+    "z",
+    "axis",
+    "euler",
+    "quat",
+    "quat-xyzw",
+    "rotvec",
+    "matrix",
+    "align",
+    "zup-to-yup",
+    "yup-to-zup",
+    "XYZ",
+    "zxz",
+    "ZXZ",
+    "xyw",
+    "deg",
+    "rad",
+    "turn",
+    "°",
+    ":",
+    ",",
+    "-",
+    "+",
+    "e",
+    "1e999",
+    "nan",
+    "inf",
+    "0",
+    "90",
+    "-45.5",
+    "1e-320",
+    ".",
+    "0x10",
+    " ",
+    "\n",
+    "\0",
+    "1_000",
+]
 
 
 def random_spec(rng):

@@ -307,8 +307,16 @@ def render_file(
     if rotation is None and not (isinstance(pivot_value, str) and pivot_value == "origin"):
         raise UsageError("--pivot needs a rotation (-r SPEC)")
     scope = golden_check.update_scope(update_golden or None) if golden is not None else None
-    settings = RenderSettings(rotation=rotation, pivot=pivot_value, size=panel, background=colour, labels=labels,
-                              limits=limits if golden is not None else None, scope=scope, ci=golden_check.in_ci())
+    settings = RenderSettings(
+        rotation=rotation,
+        pivot=pivot_value,
+        size=panel,
+        background=colour,
+        labels=labels,
+        limits=limits if golden is not None else None,
+        scope=scope,
+        ci=golden_check.in_ci(),
+    )
     task = FileTask(src, (PictureTask(view_names, image, golden, before, after),))
     (record,) = render_planned(task, settings)
     for message in record["warnings"]:
@@ -403,10 +411,23 @@ def apply_file(
     if "-" in (src, dst):
         raise UsageError("apply_file reads and writes files; '-' (standard input/output) is for the command line")
     in_place = dst is not None and os.path.exists(dst) and os.path.exists(src) and os.path.samefile(src, dst)
-    job = plan_outputs([src], output=None if in_place else dst, in_place=in_place,
-                       input_format=input_format, output_format=output_format, mode=mode)[0]
-    record, _ = apply_planned(job, m, pivot=_pivot_value(pivot), strict=strict, write=not dry_run,
-                              durable=durable, check=check and not dry_run)
+    job = plan_outputs(
+        [src],
+        output=None if in_place else dst,
+        in_place=in_place,
+        input_format=input_format,
+        output_format=output_format,
+        mode=mode,
+    )[0]
+    record, _ = apply_planned(
+        job,
+        m,
+        pivot=_pivot_value(pivot),
+        strict=strict,
+        write=not dry_run,
+        durable=durable,
+        check=check and not dry_run,
+    )
     return record
 
 
@@ -470,8 +491,10 @@ def _parse(specs: Sequence[str]) -> NDArray[np.float64]:
         raise UsageError("give at least one rotation spec, e.g. 'y:90'")
     for spec in specs:
         if not isinstance(spec, str):
-            raise UsageError(f"a spec is a string such as 'y:90', got {type(spec).__name__} {spec!r}; "
-                             "pass several specs as separate arguments (*specs)")
+            raise UsageError(
+                f"a spec is a string such as 'y:90', got {type(spec).__name__} {spec!r}; "
+                "pass several specs as separate arguments (*specs)"
+            )
     return parse_specs(specs)
 
 
@@ -494,6 +517,3 @@ def _size_text(size: int | tuple[int, int] | list[int] | str) -> str:
     if isinstance(size, (tuple, list)):
         return "x".join(str(v) for v in size)
     return str(size)
-
-
-

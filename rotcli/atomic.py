@@ -221,8 +221,15 @@ def copy_range(handle, source, offset, count):
         handle.flush()
         return len(part)
 
-    methods = [m for m, ok in ((kernel_copy, out is not None and hasattr(os, "copy_file_range")),
-                               (kernel_send, out is not None and hasattr(os, "sendfile")), (buffered, True)) if ok]
+    methods = [
+        m
+        for m, ok in (
+            (kernel_copy, out is not None and hasattr(os, "copy_file_range")),
+            (kernel_send, out is not None and hasattr(os, "sendfile")),
+            (buffered, True),
+        )
+        if ok
+    ]
     done = 0
     for method in methods:
         try:

@@ -79,7 +79,9 @@ def write_obj(tris, n, uv):
     for f, vi in enumerate(index):
         lines.append("f " + " ".join(f"{vi[k]}/{3 * f + k + 1}/{f + 1}" for k in range(3)))
     (HERE / "bracket.obj").write_bytes(("\n".join(lines) + "\n").encode())
-    (HERE / "bracket.mtl").write_bytes(b"# rotcli sample material\nnewmtl checker\nKd 1 1 1\nmap_Kd textures/checker.png\n")
+    (HERE / "bracket.mtl").write_bytes(
+        b"# rotcli sample material\nnewmtl checker\nKd 1 1 1\nmap_Kd textures/checker.png\n"
+    )
 
 
 def checker_png():
@@ -91,8 +93,12 @@ def checker_png():
     def chunk(kind, data):
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 16, 16, 8, 2, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b""))
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", 16, 16, 8, 2, 0, 0, 0))
+        + chunk(b"IDAT", zlib.compress(raw, 9))
+        + chunk(b"IEND", b"")
+    )
 
 
 def gltf_document(tris, n, uv, textured):
@@ -110,11 +116,31 @@ def gltf_document(tris, n, uv, textured):
         "scene": 0,
         "scenes": [{"name": "bracket", "nodes": [0]}],
         "nodes": [{"name": "stand", "translation": [0, 0, 0.5], "children": [1]}, {"name": "bracket", "mesh": 0}],
-        "meshes": [{"name": "bracket", "primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2}, "material": 0}]}],
-        "materials": [{"name": "checker", "pbrMetallicRoughness": {"baseColorFactor": [0.9, 0.5, 0.2, 1], "metallicFactor": 0, "roughnessFactor": 0.8}}],
+        "meshes": [
+            {
+                "name": "bracket",
+                "primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2}, "material": 0}],
+            }
+        ],
+        "materials": [
+            {
+                "name": "checker",
+                "pbrMetallicRoughness": {
+                    "baseColorFactor": [0.9, 0.5, 0.2, 1],
+                    "metallicFactor": 0,
+                    "roughnessFactor": 0.8,
+                },
+            }
+        ],
         "accessors": [
-            {"bufferView": 0, "componentType": 5126, "count": count, "type": "VEC3",
-             "min": positions.min(axis=0).tolist(), "max": positions.max(axis=0).tolist()},
+            {
+                "bufferView": 0,
+                "componentType": 5126,
+                "count": count,
+                "type": "VEC3",
+                "min": positions.min(axis=0).tolist(),
+                "max": positions.max(axis=0).tolist(),
+            },
             {"bufferView": 1, "componentType": 5126, "count": count, "type": "VEC3"},
             {"bufferView": 2, "componentType": 5126, "count": count, "type": "VEC2"},
         ],
@@ -122,7 +148,11 @@ def gltf_document(tris, n, uv, textured):
         "buffers": [{"byteLength": offset}],
     }
     if textured:
-        doc["materials"][0]["pbrMetallicRoughness"] = {"baseColorTexture": {"index": 0}, "metallicFactor": 0, "roughnessFactor": 0.8}
+        doc["materials"][0]["pbrMetallicRoughness"] = {
+            "baseColorTexture": {"index": 0},
+            "metallicFactor": 0,
+            "roughnessFactor": 0.8,
+        }
         doc["textures"] = [{"source": 0}]
         doc["images"] = [{"uri": "textures/checker.png"}]
     return doc, b"".join(blobs)
@@ -147,6 +177,7 @@ def write_zup_stl(tris, n):
     The README's headline picture turns it with ``zup-to-yup``; it is ``x:90``
     applied to the Y-up bracket, (x, y, z) -> (x, -z, y), exact in float32.
     """
+
     def turn(a):
         return np.stack([a[..., 0], -a[..., 2], a[..., 1]], axis=-1) + 0.0
 

@@ -34,8 +34,10 @@ def _without_seconds(record):
 
 
 def _modules_after(code):
-    probe = (code + "; import sys; print(sorted(m for m in ('numpy', 'trimesh', 'pyrender', 'OpenImageIO', "
-             "'manifold3d', 'scipy', 'distributed', 'rotcli.api') if m in sys.modules))")
+    probe = (
+        code + "; import sys; print(sorted(m for m in ('numpy', 'trimesh', 'pyrender', 'OpenImageIO', "
+        "'manifold3d', 'scipy', 'distributed', 'rotcli.api') if m in sys.modules))"
+    )
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     return done.stdout.strip().splitlines()[-1]
@@ -137,7 +139,7 @@ def _picture(path, shift=0):
     from rotcli.ops.render import images
 
     pixels = np.full((40, 40, 3), 255, np.uint8)
-    pixels[10:30, 10 + shift:30 + shift] = 0
+    pixels[10:30, 10 + shift : 30 + shift] = 0
     images.write_rgb(path, pixels)
     return path
 
@@ -181,11 +183,27 @@ def test_apply_file_writes_the_cli_bytes_and_returns_the_cli_record(tmp_path, ca
     source = corpus_path(relative)
     (tmp_path / "cli").mkdir()
     (tmp_path / "api").mkdir()
-    cli = _json_records(run("apply", source, "-r", "zup-to-yup", "-r", "z:30", "--pivot", "center",
-                            "-o", tmp_path / "cli" / name, "--json", "--check", *extra))[0]
+    cli = _json_records(
+        run(
+            "apply",
+            source,
+            "-r",
+            "zup-to-yup",
+            "-r",
+            "z:30",
+            "--pivot",
+            "center",
+            "-o",
+            tmp_path / "cli" / name,
+            "--json",
+            "--check",
+            *extra,
+        )
+    )[0]
     mode = extra[1] if extra else None
-    record = rotcli.apply_file(source, tmp_path / "api" / name, "zup-to-yup", "z:30", pivot="center", check=True,
-                               mode=mode)
+    record = rotcli.apply_file(
+        source, tmp_path / "api" / name, "zup-to-yup", "z:30", pivot="center", check=True, mode=mode
+    )
     assert record["check"]["passed"]
     cli = json.loads(json.dumps(cli).replace(str(tmp_path / "cli"), str(tmp_path / "api")))
     assert _without_seconds(json.loads(json.dumps(record))) == _without_seconds(cli)
@@ -256,11 +274,32 @@ def test_cross_format_losses_warn_through_python_warnings(tmp_path):
 @pytest.mark.render
 def test_render_file_writes_the_cli_picture(tmp_path, gl):
     source = SAMPLES / "bracket.obj"
-    cli = run("render", source, "-r", "zup-to-yup", "--pivot", "center", "--size", "64x48", "--view", "iso,top",
-              "-o", tmp_path / "cli.png", "--after", tmp_path / "cli-after.png")
+    cli = run(
+        "render",
+        source,
+        "-r",
+        "zup-to-yup",
+        "--pivot",
+        "center",
+        "--size",
+        "64x48",
+        "--view",
+        "iso,top",
+        "-o",
+        tmp_path / "cli.png",
+        "--after",
+        tmp_path / "cli-after.png",
+    )
     assert cli.code == 0, cli.stderr
-    record = rotcli.render_file(source, tmp_path / "api.png", "zup-to-yup", pivot="center", size=(64, 48),
-                                views=["iso", "top"], after=tmp_path / "api-after.png")
+    record = rotcli.render_file(
+        source,
+        tmp_path / "api.png",
+        "zup-to-yup",
+        pivot="center",
+        size=(64, 48),
+        views=["iso", "top"],
+        after=tmp_path / "api-after.png",
+    )
     assert record["image"] == str(tmp_path / "api.png") and record["view"] == "iso,top"
     assert record["status"] == "rendered" and record["golden"] is None
     assert (tmp_path / "api.png").read_bytes() == (tmp_path / "cli.png").read_bytes()

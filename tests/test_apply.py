@@ -37,7 +37,12 @@ def test_binary_stl_is_rotated_exactly(tmp_path):
 
 
 def test_pipe_equals_file_mode_and_runs_are_identical(tmp_path):
-    for name, fmt in (("bracket.stl", "stl"), ("bracket_ascii.stl", "stl"), ("bracket.obj", "obj"), ("bracket.glb", "glb")):
+    for name, fmt in (
+        ("bracket.stl", "stl"),
+        ("bracket_ascii.stl", "stl"),
+        ("bracket.obj", "obj"),
+        ("bracket.glb", "glb"),
+    ):
         (src,) = sample(tmp_path, name)
         out1, out2 = tmp_path / f"1_{name}", tmp_path / f"2_{name}"
         assert run("apply", src, "-r", "axis:1,2,3:33", "-o", out1).code == 0
@@ -68,13 +73,16 @@ def test_bad_spec_and_missing_input(tmp_path):
     assert not (tmp_path / "o.stl").exists()
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["-r", "x:90"], "-o OUTPUT"),
-    (["-r", "x:90", "-o", "a.stl", "--in-place"], "only one"),
-    (["-r", "x:90", "--out-dir", "d", "-o", "a.stl"], "only one"),
-    (["-r", "x:90", "-o", "{src}"], "--in-place"),
-    (["-r", "x:90", "-o", "out.xyz"], "unsupported format"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["-r", "x:90"], "-o OUTPUT"),
+        (["-r", "x:90", "-o", "a.stl", "--in-place"], "only one"),
+        (["-r", "x:90", "--out-dir", "d", "-o", "a.stl"], "only one"),
+        (["-r", "x:90", "-o", "{src}"], "--in-place"),
+        (["-r", "x:90", "-o", "out.xyz"], "unsupported format"),
+    ],
+)
 def test_usage_errors(tmp_path, args, needle):
     (src,) = sample(tmp_path, "bracket.stl")
     args = [a.replace("{src}", str(src)) for a in args]
@@ -165,7 +173,19 @@ def test_check_passes_on_good_output(tmp_path):
     for name in ("bracket.stl", "bracket_ascii.stl", "bracket.obj", "bracket.glb", "bracket.gltf"):
         (src,) = sample(tmp_path, name)
         for extra in ([["--mode", "bake"]] if name.endswith(("glb", "gltf")) else []) + [[]]:
-            result = run("apply", src, "-r", "euler:zyx:10,20,30", "--pivot", "centroid", "-o", tmp_path / "out" / name, "--check", "--json", *extra)
+            result = run(
+                "apply",
+                src,
+                "-r",
+                "euler:zyx:10,20,30",
+                "--pivot",
+                "centroid",
+                "-o",
+                tmp_path / "out" / name,
+                "--check",
+                "--json",
+                *extra,
+            )
             assert result.code == 0, (name, result.stderr)
             assert json.loads(result.stdout)["check"]["passed"] is True
 
@@ -183,8 +203,18 @@ def test_apply_render_writes_the_same_picture_as_render(tmp_path, gl):
 
 def test_apply_render_over_many_inputs_names_each_picture(tmp_path, gl):
     sources = [sample(tmp_path, name)[0] for name in ("bracket.stl", "bracket.obj", "bracket_zup.stl")]
-    result = run("apply", *sources, "-r", "y:90", "--pivot", "center", "--out-dir", tmp_path / "o",
-                 "--render", tmp_path / "pics" / "{stem}-{ext}.png")
+    result = run(
+        "apply",
+        *sources,
+        "-r",
+        "y:90",
+        "--pivot",
+        "center",
+        "--out-dir",
+        tmp_path / "o",
+        "--render",
+        tmp_path / "pics" / "{stem}-{ext}.png",
+    )
     assert result.code == 0, result.stderr
     for src in sources:
         direct = tmp_path / f"direct-{src.name}.png"

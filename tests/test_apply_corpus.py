@@ -29,13 +29,20 @@ BROKEN = {
     "obj/number_formats.obj",  # 'v 1e+2 2.e+1 3.1+e2': a number that does not parse is refused, not guessed
 }
 #: Nothing that trimesh can turn into triangles: same-format runs work, conversions cannot.
-NO_TRIANGLES = {"broken/glb-empty_nodes/empty_nodes.glb", "broken/obj/obj_wireframe.obj", "broken/stl/stl_empty_bin.stl"}
+NO_TRIANGLES = {
+    "broken/glb-empty_nodes/empty_nodes.glb",
+    "broken/obj/obj_wireframe.obj",
+    "broken/stl/stl_empty_bin.stl",
+}
 #: Rotated fine, but the independent reader of --check refuses the input (a 2-vertex face).
 NOT_CHECKABLE = NO_TRIANGLES | {"broken/obj/notenoughindices.obj"}
 #: Bake mode refuses these (skins, animated nodes above geometry, compressed data).
 UNBAKEABLE = {
-    "gltf/Fox-glb/Fox.glb", "gltf/SimpleSkin-gltf/SimpleSkin.gltf", "gltf/AnimatedCube-gltf/AnimatedCube.gltf",
-    "gltf/Box-Draco-gltf/Box.gltf", "gltf/BoxMeshopt-glb/BoxMeshopt.glb",
+    "gltf/Fox-glb/Fox.glb",
+    "gltf/SimpleSkin-gltf/SimpleSkin.gltf",
+    "gltf/AnimatedCube-gltf/AnimatedCube.gltf",
+    "gltf/Box-Draco-gltf/Box.gltf",
+    "gltf/BoxMeshopt-glb/BoxMeshopt.glb",
 }
 COMPRESSED = {"gltf/Box-Draco-gltf/Box.gltf", "gltf/BoxMeshopt-glb/BoxMeshopt.glb"}
 
@@ -46,7 +53,12 @@ def cases():
         if suffix not in MESH_SUFFIXES:
             continue
         if suffix in (".gltf", ".glb"):
-            targets = [(suffix, "node"), (suffix, "bake"), (".obj", None), (".glb" if suffix == ".gltf" else ".gltf", "node")]
+            targets = [
+                (suffix, "node"),
+                (suffix, "bake"),
+                (".obj", None),
+                (".glb" if suffix == ".gltf" else ".gltf", "node"),
+            ]
         elif suffix == ".ply":
             targets = [(".stl", None), (".glb", None)]
         else:

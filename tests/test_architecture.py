@@ -87,8 +87,10 @@ def test_the_layers_import_downward_only():
         rank = LAYERS.index(_layer(module))
         for target, line in _imported(module, tree):
             if LAYERS.index(_layer(target)) > rank:
-                upward.append(f"{MODULES[module].relative_to(REPO)}:{line}: {module} ({_layer(module)}) imports "
-                              f"{target} ({_layer(target)})")
+                upward.append(
+                    f"{MODULES[module].relative_to(REPO)}:{line}: {module} ({_layer(module)}) imports "
+                    f"{target} ({_layer(target)})"
+                )
     assert not upward, "\n".join(upward)
 
 
@@ -133,10 +135,16 @@ def test_core_does_no_io_and_imports_nothing_of_rotcli_but_errors():
             continue
         where = MODULES[module].relative_to(REPO)
         found += [f"{where}:{line}: imports {name}" for name, line in _third_party(tree) if name in io_modules]
-        found += [f"{where}:{line}: imports {name}" for name, line in _imported(module, tree)
-                  if _layer(name) != "core" and name != "rotcli.errors"]
-        found += [f"{where}:{call.lineno}: calls {name}()" for name, call in _calls(tree)
-                  if name in ("open", "print", "input")]
+        found += [
+            f"{where}:{line}: imports {name}"
+            for name, line in _imported(module, tree)
+            if _layer(name) != "core" and name != "rotcli.errors"
+        ]
+        found += [
+            f"{where}:{call.lineno}: calls {name}()"
+            for name, call in _calls(tree)
+            if name in ("open", "print", "input")
+        ]
     assert not found, "\n".join(found)
 
 
@@ -149,8 +157,10 @@ def _mode(call):
     return "r"
 
 
-WRITERS = re.compile(r"(^|\.)(write_bytes|write_text|replace|rename|renames|link|symlink|copy|copy2|copyfile|"
-                     r"copyfileobj|copytree|move)$")
+WRITERS = re.compile(
+    r"(^|\.)(write_bytes|write_text|replace|rename|renames|link|symlink|copy|copy2|copyfile|"
+    r"copyfileobj|copytree|move)$"
+)
 
 
 def test_nothing_but_atomic_writes_a_destination():
@@ -162,8 +172,9 @@ def test_nothing_but_atomic_writes_a_destination():
             where = f"{MODULES[module].relative_to(REPO)}:{call.lineno}"
             if name in ("open", "io.open") and set(_mode(call)) & set("wax+"):
                 found.append(f"{where}: open(..., {_mode(call)!r})")
-            elif (name.startswith(("os.", "shutil.")) or name.endswith((".write_bytes", ".write_text"))) \
-                    and WRITERS.search(name):
+            elif (
+                name.startswith(("os.", "shutil.")) or name.endswith((".write_bytes", ".write_text"))
+            ) and WRITERS.search(name):
                 found.append(f"{where}: {name}()")
     assert not found, "\n".join(found)
 
@@ -247,8 +258,10 @@ def test_the_code_map_names_every_package():
 
 def test_the_checks_see_a_violation():
     """The parsers above find what they look for (a check that finds nothing in any code proves nothing)."""
-    tree = ast.parse("import os\nfrom rotcli.ops import x\ndef f():\n    open(p, 'wb')\n    shutil.copyfile(a, b)\n"
-                     "    print(1)\n    raise SystemExit(2)\n")
+    tree = ast.parse(
+        "import os\nfrom rotcli.ops import x\ndef f():\n    open(p, 'wb')\n    shutil.copyfile(a, b)\n"
+        "    print(1)\n    raise SystemExit(2)\n"
+    )
     assert ("rotcli.ops", 2) in _imported("rotcli.core.spec", tree)
     assert [name for name, _ in _calls(tree)] == ["open", "shutil.copyfile", "print", "SystemExit"]
     assert _mode(next(call for name, call in _calls(tree) if name == "open")) == "wb"

@@ -126,23 +126,22 @@ def test_staged_commit_places_everything_and_drops_the_backups(tmp_path):
 def test_staged_rollback_restores_old_bytes_and_removes_new_files_and_folders(tmp_path):
     (tmp_path / "old.bin").write_bytes(b"old bin")
     (tmp_path / "old.bin").chmod(0o640)
-    with pytest.raises(RuntimeError):
-        with atomic.Staged() as stage:
-            stage.write(tmp_path / "old.bin", b"new bin")
-            stage.copy(tmp_path / "old.bin", tmp_path / "a" / "b" / "copy.bin")
-            stage.write(tmp_path / "a" / "main.obj", b"main")
-            stage.place(tmp_path / "old.bin")
-            stage.place(tmp_path / "a" / "b" / "copy.bin")
-            raise RuntimeError("the check failed")
+    with pytest.raises(RuntimeError), atomic.Staged() as stage:
+        stage.write(tmp_path / "old.bin", b"new bin")
+        stage.copy(tmp_path / "old.bin", tmp_path / "a" / "b" / "copy.bin")
+        stage.write(tmp_path / "a" / "main.obj", b"main")
+        stage.place(tmp_path / "old.bin")
+        stage.place(tmp_path / "a" / "b" / "copy.bin")
+        raise RuntimeError("the check failed")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old.bin"]
     assert (tmp_path / "old.bin").read_bytes() == b"old bin"
     assert (tmp_path / "old.bin").stat().st_mode & 0o777 == 0o640  # the old file itself, not a copy
-    assert atomic._LIVE == set()
+    assert set() == atomic._LIVE
 
 
 def test_remove_temporaries_clears_what_an_interrupted_write_left(tmp_path):
     handle = atomic.open_atomic(tmp_path / "out.bin").__enter__()
     handle.write(b"partial")
     assert leftovers(tmp_path) and atomic.remove_temporaries()
-    assert leftovers(tmp_path) == [] and atomic._LIVE == set()
+    assert leftovers(tmp_path) == [] and set() == atomic._LIVE
     handle.close()

@@ -70,8 +70,11 @@ class ReversedExecutor:
         yield from reversed(results)
 
 
-@pytest.mark.parametrize("executor", [batch.SerialExecutor(), ReversedExecutor(), batch.ProcessExecutor(jobs=3)],
-                         ids=["serial", "reversed", "processes"])
+@pytest.mark.parametrize(
+    "executor",
+    [batch.SerialExecutor(), ReversedExecutor(), batch.ProcessExecutor(jobs=3)],
+    ids=["serial", "reversed", "processes"],
+)
 def test_results_come_in_input_order(executor):
     tasks = [(i, 6) for i in range(6)]
     assert list(batch.run_batch(_slow_square, tasks, executor=executor)) == [i * i for i in range(6)]

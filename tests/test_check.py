@@ -99,11 +99,13 @@ def add_root_node(document, matrix):
     """Node-mode rotation: a new root node with ``matrix`` above every scene's roots."""
     document = json.loads(json.dumps(document))
     nodes = document.setdefault("nodes", [])
-    scenes = document.get("scenes") or [{"nodes": [i for i in range(len(nodes))
-                                                     if i not in {c for n in nodes for c in n.get("children", [])}]}]
+    scenes = document.get("scenes") or [
+        {"nodes": [i for i in range(len(nodes)) if i not in {c for n in nodes for c in n.get("children", [])}]}
+    ]
     for scene in scenes:
-        nodes.append({"name": "rotcli-test-root", "matrix": matrix.T.reshape(-1).tolist(),
-                      "children": scene.get("nodes", [])})
+        nodes.append(
+            {"name": "rotcli-test-root", "matrix": matrix.T.reshape(-1).tolist(), "children": scene.get("nodes", [])}
+        )
         scene["nodes"] = [len(nodes) - 1]
     document["scenes"] = scenes
     return document
@@ -396,8 +398,18 @@ def test_apply_check_through_the_cli(tmp_path):
     from conftest import run
 
     output = tmp_path / "turned.stl"
-    result = run("apply", corpus_path("stl/cylinder.stl"), "-r", "axis:1,2,3:37", "--pivot", "centroid",
-                 "-o", output, "--check", "--json")
+    result = run(
+        "apply",
+        corpus_path("stl/cylinder.stl"),
+        "-r",
+        "axis:1,2,3:37",
+        "--pivot",
+        "centroid",
+        "-o",
+        output,
+        "--check",
+        "--json",
+    )
     assert result.code == 0, result.stderr
     record = json.loads(result.stdout.splitlines()[0])
     assert record["check"]["passed"] is True and record["check"]["tests"]["volume"] == "pass"

@@ -28,7 +28,7 @@ from test_destinations import OLD
 
 ROTCLI = os.path.join(os.path.dirname(sys.executable), "rotcli")
 
-SITECUSTOMIZE = '''
+SITECUSTOMIZE = """
 import os
 import re
 
@@ -86,7 +86,7 @@ elif _damage == "stl-stream":
         return _write(self, _FlipOneFloat(out) if out is not None else None, matrix)
 
     _stl.BinaryStream.write_rotated = write_rotated
-'''
+"""
 
 
 @pytest.fixture
@@ -106,16 +106,19 @@ def _tree(folder):
 
 
 def _make(tmp_path, env):
-    return subprocess.run(["make", "--no-print-directory", "-C", str(tmp_path)], env=env, capture_output=True,
-                          text=True)
+    return subprocess.run(
+        ["make", "--no-print-directory", "-C", str(tmp_path)], env=env, capture_output=True, text=True
+    )
 
 
 def _makefile(tmp_path):
     """The README's rule shape: the target is rotcli's output, checked."""
-    (tmp_path / "Makefile").write_text(textwrap.dedent(f"""\
+    (tmp_path / "Makefile").write_text(
+        textwrap.dedent(f"""\
         build/bracket-yup.obj: assets/bracket.obj
         \t{ROTCLI} apply $< -r zup-to-yup -o $@ --check
-        """))
+        """)
+    )
     assets = tmp_path / "assets"
     shutil.copytree(SAMPLES, assets, ignore=shutil.ignore_patterns("*.py", "*.md"))
 
@@ -156,8 +159,12 @@ def test_failed_check_of_a_streamed_stl_keeps_the_old_bytes(tmp_path, damaged_en
     dest = out / "o.stl"
     dest.write_bytes(OLD)
     env = dict(damaged_env, ROTCLI_TEST_DAMAGE="stl-stream")
-    result = subprocess.run([ROTCLI, "apply", str(src), "-r", "x:90", "-o", str(dest), "--check", "--json"],
-                            env=env, capture_output=True, text=True)
+    result = subprocess.run(
+        [ROTCLI, "apply", str(src), "-r", "x:90", "-o", str(dest), "--check", "--json"],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode == 1, result.stderr
     assert result.stderr.startswith(f"rotcli: error: {dest}: check failed: positions")
     assert len(result.stderr.splitlines()) == 1
@@ -165,8 +172,9 @@ def test_failed_check_of_a_streamed_stl_keeps_the_old_bytes(tmp_path, damaged_en
     assert _tree(out) == {"o.stl": OLD}
 
 
-@pytest.mark.parametrize("name, limit", [("bracket.obj", 100), ("bracket.gltf", 2000)],
-                         ids=["streamed-obj", "gltf-after-its-companions"])
+@pytest.mark.parametrize(
+    "name, limit", [("bracket.obj", 100), ("bracket.gltf", 2000)], ids=["streamed-obj", "gltf-after-its-companions"]
+)
 def test_full_disk_while_writing_companions_leaves_the_folder_as_it_was(tmp_path, name, limit):
     """RLIMIT_FSIZE stops the 2.3 KB OBJ, or the 2.2 KB glTF after its 1.9 KB .bin and its texture were written."""
     out = tmp_path / "out"
@@ -176,9 +184,13 @@ def test_full_disk_while_writing_companions_leaves_the_folder_as_it_was(tmp_path
     def set_limit():
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
-    result = subprocess.run([ROTCLI, "apply", str(SAMPLES / name), "-r", "x:90", "-o", str(out / "sub" / name)],
-                            capture_output=True, text=True, env=dict(os.environ, PYTHONPATH=str(REPO)),
-                            preexec_fn=set_limit)
+    result = subprocess.run(
+        [ROTCLI, "apply", str(SAMPLES / name), "-r", "x:90", "-o", str(out / "sub" / name)],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, PYTHONPATH=str(REPO)),
+        preexec_fn=set_limit,
+    )
     assert result.returncode == 4, result.stderr
     assert result.stderr.startswith("rotcli: error: cannot write ") and "File too large" in result.stderr
     assert _tree(out) == {"keep.txt": OLD}

@@ -13,7 +13,7 @@ import pytest
 from conftest import SAMPLES
 from rotcli.errors import CheckFailed
 from rotcli.ops.transform.check import verify_rotation
-from test_check import STL_RECORD, rigid, stl_bytes, stl_records
+from test_check import STL_RECORD, rigid, stl_bytes
 
 MIRROR = rigid() @ np.diag([1.0, -1.0, 1.0, 1.0])
 SCALE = rigid() @ np.diag([0.01, 0.01, 0.01, 1.0])
@@ -73,7 +73,9 @@ def test_unscaled_output_of_a_scale_fails_volume(tmp_path):
     source, output = transform_box(rigid())
     with pytest.raises(CheckFailed) as caught:
         check(tmp_path, source, output, SCALE)
-    assert caught.value.report["failed"][:2] == ["positions", "winding"] or caught.value.report["failed"][0] == "positions"
+    assert (
+        caught.value.report["failed"][:2] == ["positions", "winding"] or caught.value.report["failed"][0] == "positions"
+    )
     assert "volume" in caught.value.report["failed"]
     assert caught.value.report["meshes"][0]["volume_rel_error"] == pytest.approx(1e6 - 1, rel=1e-3)
 
@@ -82,8 +84,27 @@ def test_unscaled_output_of_a_scale_fails_volume(tmp_path):
 @pytest.mark.parametrize("spec", ["mirror:z", "mirror:-1,2,0.5", "scale:0.01", "scale:254"])
 def test_apply_check_passes_on_rotcli_output(tmp_path, sample, spec):
     out = tmp_path / sample
-    proc = subprocess.run([sys.executable, "-m", "rotcli", "apply", str(SAMPLES / sample), "-t", spec, "-r", "y:30",
-                           "--pivot", "center", "-o", str(out), "--check", "--json"],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rotcli",
+            "apply",
+            str(SAMPLES / sample),
+            "-t",
+            spec,
+            "-r",
+            "y:30",
+            "--pivot",
+            "center",
+            "-o",
+            str(out),
+            "--check",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     assert '"passed": true' in proc.stdout

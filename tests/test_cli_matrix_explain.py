@@ -73,7 +73,9 @@ def test_explain_json_is_complete_and_full_precision():
     assert q[0] >= 0
     np.testing.assert_allclose(Rotation.from_quat(data["quaternion_xyzw"]).as_matrix(), m[:3, :3], atol=1e-15)
     for seq, entry in data["euler"].items():
-        np.testing.assert_allclose(Rotation.from_euler(seq, entry["angles_deg"], degrees=True).as_matrix(), m[:3, :3], atol=1e-12)
+        np.testing.assert_allclose(
+            Rotation.from_euler(seq, entry["angles_deg"], degrees=True).as_matrix(), m[:3, :3], atol=1e-12
+        )
     align = data["axis_alignment"]
     assert align["max_error"] < 1e-15
     assert data["determinant"] == pytest.approx(1.0, abs=1e-15)
@@ -95,13 +97,44 @@ def test_explain_text_flags_gimbal_lock():
 
 
 BAD_SPECS = [
-    "axis:0,0,0:90", "quat:0,0,0,0", "quat:nan,0,0,1", "quat:inf,0,0,0", "quat-xyzw:0,0,0,0", "quat:1,0,0",
-    "quat:1,0,0,0,0", "euler:XYW:1,2,3", "euler:XyZ:1,2,3", "euler:XXY:1,2,3", "euler:xyz:1,2", "euler:xy:1,2,3",
-    "euler:xyz:1,2,3,4", "matrix:1,0,0,0,1,0,0,0,2", "matrix:1,1,0,0,1,0,0,0,1", "matrix:1,0,0,0,1,0,0,0",
-    "matrix:1,0,0,0,0,1,0,0,0,0,1,0,1,0,0,1", "matrix:1,2,3,4,5,6,7,8,9", "x:90grad", "x:1e400", "x:", "x:abc",
-    "w:90", "spin:1,2,3", "", "axis:1,0:90", "axis:1,0,0", "rotvec:1,2", "rotvec:1e308,1e308,1e308",
-    "align:0,0,0:1,0,0", "align:1,0,0:0,0,0", "align:1,0,0", "x:90rad,1", "euler:xyz:1deg,2,3rad", "x:nan",
-    "axis:1,0,0:90:3", "quat:1,0,0,x", "zup-to-xup",
+    "axis:0,0,0:90",
+    "quat:0,0,0,0",
+    "quat:nan,0,0,1",
+    "quat:inf,0,0,0",
+    "quat-xyzw:0,0,0,0",
+    "quat:1,0,0",
+    "quat:1,0,0,0,0",
+    "euler:XYW:1,2,3",
+    "euler:XyZ:1,2,3",
+    "euler:XXY:1,2,3",
+    "euler:xyz:1,2",
+    "euler:xy:1,2,3",
+    "euler:xyz:1,2,3,4",
+    "matrix:1,0,0,0,1,0,0,0,2",
+    "matrix:1,1,0,0,1,0,0,0,1",
+    "matrix:1,0,0,0,1,0,0,0",
+    "matrix:1,0,0,0,0,1,0,0,0,0,1,0,1,0,0,1",
+    "matrix:1,2,3,4,5,6,7,8,9",
+    "x:90grad",
+    "x:1e400",
+    "x:",
+    "x:abc",
+    "w:90",
+    "spin:1,2,3",
+    "",
+    "axis:1,0:90",
+    "axis:1,0,0",
+    "rotvec:1,2",
+    "rotvec:1e308,1e308,1e308",
+    "align:0,0,0:1,0,0",
+    "align:1,0,0:0,0,0",
+    "align:1,0,0",
+    "x:90rad,1",
+    "euler:xyz:1deg,2,3rad",
+    "x:nan",
+    "axis:1,0,0:90:3",
+    "quat:1,0,0,x",
+    "zup-to-xup",
 ]
 
 
@@ -151,14 +184,24 @@ def test_installed_console_script_runs_in_a_subprocess():
     done = subprocess.run([exe, "matrix", "y:90", "--format", "gltf"], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)[8] == 1.0
-    bad = subprocess.run([sys.executable, "-m", "rotcli", "matrix", "euler:XYW:1,2,3"], capture_output=True, text=True, timeout=60, cwd=REPO)
+    bad = subprocess.run(
+        [sys.executable, "-m", "rotcli", "matrix", "euler:XYW:1,2,3"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=REPO,
+    )
     assert bad.returncode == 2
-    assert bad.stderr == ("rotcli: error: bad spec 'euler:XYW:1,2,3': sequence must be 3 letters of x,y,z, "
-                          "got 'XYW' (expected euler:SEQ:A1,A2,A3)\n")
+    assert bad.stderr == (
+        "rotcli: error: bad spec 'euler:XYW:1,2,3': sequence must be 3 letters of x,y,z, "
+        "got 'XYW' (expected euler:SEQ:A1,A2,A3)\n"
+    )
 
 
 def test_matrix_does_not_import_heavy_libraries():
-    code = ("import sys; from rotcli.cli import main; main(['matrix', 'x:90']); "
-            "print(sorted(m for m in ('trimesh', 'pyrender', 'OpenImageIO', 'scipy', 'manifold3d') if m in sys.modules))")
+    code = (
+        "import sys; from rotcli.cli import main; main(['matrix', 'x:90']); "
+        "print(sorted(m for m in ('trimesh', 'pyrender', 'OpenImageIO', 'scipy', 'manifold3d') if m in sys.modules))"
+    )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.stdout.strip().splitlines()[-1] == "[]"

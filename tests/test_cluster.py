@@ -40,14 +40,23 @@ def cluster():
 
 
 def rotcli(*args, cwd, env=None, timeout=120):
-    return subprocess.run([ROTCLI, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout,
-                          env=None if env is None else {**os.environ, **env})
+    return subprocess.run(
+        [ROTCLI, *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=None if env is None else {**os.environ, **env},
+    )
 
 
 def tree(folder):
     """Every file under ``folder`` (relative name -> bytes), temporaries left by a SIGKILL aside."""
-    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(Path(folder).rglob("*"))
-            if p.is_file() and not p.name.startswith(".rotcli-")}
+    return {
+        p.relative_to(folder).as_posix(): p.read_bytes()
+        for p in sorted(Path(folder).rglob("*"))
+        if p.is_file() and not p.name.startswith(".rotcli-")
+    }
 
 
 def records(stdout, folder):
@@ -71,8 +80,13 @@ def mixed_inputs(tmp_path):
     shutil.copyfile(sources["stl"], inputs / "tray.stl")
     shutil.copyfile(sources["glb"], inputs / "mirror.glb")
     shutil.copyfile(SAMPLES / "bracket_ascii.stl", inputs / "bracket_ascii.stl")
-    return ["in/tray.stl", "in/bracket_ascii.stl", "in/capsule/capsule.obj", "in/boxtextured/BoxTextured.gltf",
-            "in/mirror.glb"]
+    return [
+        "in/tray.stl",
+        "in/bracket_ascii.stl",
+        "in/capsule/capsule.obj",
+        "in/boxtextured/BoxTextured.gltf",
+        "in/mirror.glb",
+    ]
 
 
 def test_cluster_writes_the_bytes_records_and_messages_of_a_local_run(tmp_path, cluster):
@@ -80,11 +94,23 @@ def test_cluster_writes_the_bytes_records_and_messages_of_a_local_run(tmp_path, 
     names = mixed_inputs(tmp_path)
     scene_files = [name for name in names if name.endswith((".gltf", ".glb"))]
     for mode, inputs, extra in (("default", names, ()), ("bake", scene_files, ("--mode", "bake"))):
-        args = ["apply", *inputs, "-r", "zup-to-yup", "-r", "axis:1,2,3:17", "--pivot", "center", *extra,
-                "--check", "--json"]
+        args = [
+            "apply",
+            *inputs,
+            "-r",
+            "zup-to-yup",
+            "-r",
+            "axis:1,2,3:17",
+            "--pivot",
+            "center",
+            *extra,
+            "--check",
+            "--json",
+        ]
         local = rotcli(*args, "--out-dir", f"local-{mode}", cwd=tmp_path)
-        remote = rotcli(*args, "--out-dir", f"cluster-{mode}", "--scheduler", local_cluster.scheduler_address,
-                        cwd=tmp_path)
+        remote = rotcli(
+            *args, "--out-dir", f"cluster-{mode}", "--scheduler", local_cluster.scheduler_address, cwd=tmp_path
+        )
         assert local.returncode == 0, local.stderr
         assert (remote.returncode, remote.stderr) == (0, local.stderr)
         assert records(remote.stdout, f"cluster-{mode}") == records(local.stdout, f"local-{mode}")
@@ -138,8 +164,13 @@ def test_a_worker_killed_mid_batch_has_its_tasks_rerun_and_every_output_is_compl
     assert local.returncode == 0, local.stderr
 
     pids_before = client.run(os.getpid)
-    batch = subprocess.Popen([ROTCLI, *args, "--out-dir", "cluster", "--scheduler", local_cluster.scheduler_address],
-                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    batch = subprocess.Popen(
+        [ROTCLI, *args, "--out-dir", "cluster", "--scheduler", local_cluster.scheduler_address],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     out = tmp_path / "cluster"
     deadline = time.monotonic() + 60
     busy = {}
@@ -183,8 +214,18 @@ def test_python_client_map_of_apply_file_from_the_readme(tmp_path, cluster, monk
 def test_scheduler_auto_reads_dasks_own_setting(tmp_path, cluster):
     local_cluster, _ = cluster
     shutil.copyfile(SAMPLES / "bracket.stl", tmp_path / "part.stl")
-    done = rotcli("apply", "part.stl", "-r", "x:90", "-o", "out.stl", "--scheduler", "auto", cwd=tmp_path,
-                  env={"DASK_SCHEDULER_ADDRESS": local_cluster.scheduler_address})
+    done = rotcli(
+        "apply",
+        "part.stl",
+        "-r",
+        "x:90",
+        "-o",
+        "out.stl",
+        "--scheduler",
+        "auto",
+        cwd=tmp_path,
+        env={"DASK_SCHEDULER_ADDRESS": local_cluster.scheduler_address},
+    )
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "out.stl").is_file()
 
@@ -194,8 +235,14 @@ def test_scheduler_auto_reads_dasks_own_setting(tmp_path, cluster):
 
 def test_scheduler_auto_without_an_address_is_a_usage_error(tmp_path):
     env = {key: value for key, value in os.environ.items() if not key.startswith("DASK_")}
-    done = subprocess.run([ROTCLI, "apply", str(SAMPLES / "bracket.stl"), "-r", "x:90", "-o", "out.stl",
-                           "--scheduler", "auto"], cwd=tmp_path, capture_output=True, text=True, timeout=60, env=env)
+    done = subprocess.run(
+        [ROTCLI, "apply", str(SAMPLES / "bracket.stl"), "-r", "x:90", "-o", "out.stl", "--scheduler", "auto"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and "DASK_SCHEDULER_ADDRESS" in done.stderr
     assert not list(tmp_path.iterdir())
@@ -211,8 +258,20 @@ def test_an_unreachable_scheduler_is_exit_4_in_bounded_time(tmp_path, listening)
         else:
             server.close()
         start = time.monotonic()
-        done = rotcli("apply", SAMPLES / "bracket.stl", "-r", "x:90", "-o", "out.stl",
-                      "--scheduler", f"tcp://127.0.0.1:{port}", "--scheduler-timeout", "1", cwd=tmp_path, timeout=60)
+        done = rotcli(
+            "apply",
+            SAMPLES / "bracket.stl",
+            "-r",
+            "x:90",
+            "-o",
+            "out.stl",
+            "--scheduler",
+            f"tcp://127.0.0.1:{port}",
+            "--scheduler-timeout",
+            "1",
+            cwd=tmp_path,
+            timeout=60,
+        )
         elapsed = time.monotonic() - start
     assert done.returncode == 4, done.stderr
     assert done.stderr.count("\n") == 1 and done.stderr.startswith("rotcli: error: cannot reach the Dask scheduler")
@@ -222,9 +281,11 @@ def test_an_unreachable_scheduler_is_exit_4_in_bounded_time(tmp_path, listening)
 
 def test_scheduler_without_the_dask_extra_is_a_usage_error_naming_it(tmp_path):
     # what a machine without distributed sees: the import fails
-    code = ("import sys; sys.modules['distributed'] = None; from rotcli.cli import main; "
-            f"sys.exit(main(['apply', {str(SAMPLES / 'bracket.stl')!r}, '-r', 'x:90', '-o', 'out.stl', "
-            "'--scheduler', 'tcp://127.0.0.1:8786']))")
+    code = (
+        "import sys; sys.modules['distributed'] = None; from rotcli.cli import main; "
+        f"sys.exit(main(['apply', {str(SAMPLES / 'bracket.stl')!r}, '-r', 'x:90', '-o', 'out.stl', "
+        "'--scheduler', 'tcp://127.0.0.1:8786']))"
+    )
     done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and "pip install '.[dask]' in a rotcli checkout" in done.stderr
@@ -234,11 +295,27 @@ def test_scheduler_without_the_dask_extra_is_a_usage_error_naming_it(tmp_path):
 
 def test_scheduler_refuses_jobs_and_standard_streams(tmp_path):
     stl = SAMPLES / "bracket.stl"
-    assert_one_error_line(run("apply", stl, "-r", "x:90", "-o", tmp_path / "o.stl", "--jobs", "2",
-                              "--scheduler", "tcp://127.0.0.1:8786"), 2)
+    assert_one_error_line(
+        run("apply", stl, "-r", "x:90", "-o", tmp_path / "o.stl", "--jobs", "2", "--scheduler", "tcp://127.0.0.1:8786"),
+        2,
+    )
     assert_one_error_line(run("apply", stl, "-r", "x:90", "-o", "-", "--scheduler", "tcp://127.0.0.1:8786"), 2)
-    assert_one_error_line(run("apply", "-", "--from", "stl", "-r", "x:90", "-o", tmp_path / "o.stl",
-                              "--scheduler", "tcp://127.0.0.1:8786", input=stl.read_bytes()), 2)
+    assert_one_error_line(
+        run(
+            "apply",
+            "-",
+            "--from",
+            "stl",
+            "-r",
+            "x:90",
+            "-o",
+            tmp_path / "o.stl",
+            "--scheduler",
+            "tcp://127.0.0.1:8786",
+            input=stl.read_bytes(),
+        ),
+        2,
+    )
     assert not list(tmp_path.iterdir())
 
 
@@ -249,9 +326,13 @@ def test_the_progress_bar_counts_cluster_tasks_on_a_terminal(tmp_path, cluster):
     names = mixed_inputs(tmp_path)
     main, secondary = pty.openpty()
     try:
-        done = subprocess.run([ROTCLI, "apply", *names, "-r", "x:90", "--out-dir", "out",
-                               "--scheduler", local_cluster.scheduler_address], cwd=tmp_path, stderr=secondary,
-                              stdout=subprocess.DEVNULL, timeout=120)
+        done = subprocess.run(
+            [ROTCLI, "apply", *names, "-r", "x:90", "--out-dir", "out", "--scheduler", local_cluster.scheduler_address],
+            cwd=tmp_path,
+            stderr=secondary,
+            stdout=subprocess.DEVNULL,
+            timeout=120,
+        )
         os.close(secondary)
         screen = b""
         while True:
@@ -279,9 +360,24 @@ def test_sigterm_mid_batch_cancels_the_tasks_not_started_and_leaves_no_partial_o
         shutil.copyfile(source, tmp_path / "in" / f"part{index:02}.obj")
         names.append(f"in/part{index:02}.obj")
     out = tmp_path / "out"
-    batch = subprocess.Popen([ROTCLI, "apply", *names, "-r", "x:33", "--check", "--out-dir", "out",
-                              "--scheduler", local_cluster.scheduler_address],
-                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    batch = subprocess.Popen(
+        [
+            ROTCLI,
+            "apply",
+            *names,
+            "-r",
+            "x:33",
+            "--check",
+            "--out-dir",
+            "out",
+            "--scheduler",
+            local_cluster.scheduler_address,
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and batch.poll() is None and not (out.is_dir() and any(out.glob("*.obj"))):
         time.sleep(0.02)
@@ -309,11 +405,31 @@ def test_render_batch_on_the_cluster_draws_the_local_pictures(tmp_path, cluster,
     names = mixed_inputs(tmp_path)
     shutil.copyfile(corpus_path("broken/glb-WrongJsonLength/WrongJsonLength.glb"), tmp_path / "in" / "broken.glb")
     names.insert(1, "in/broken.glb")
-    args = ["render", *names, "-r", "zup-to-yup", "--pivot", "center", "--size", "48", "--view", "iso,top",
-            "--name", "{index}-{stem}.png"]
+    args = [
+        "render",
+        *names,
+        "-r",
+        "zup-to-yup",
+        "--pivot",
+        "center",
+        "--size",
+        "48",
+        "--view",
+        "iso,top",
+        "--name",
+        "{index}-{stem}.png",
+    ]
     local = rotcli(*args, "--out-dir", "local", "--report", "report-local", cwd=tmp_path)
-    remote = rotcli(*args, "--out-dir", "cluster", "--report", "report-cluster",
-                    "--scheduler", local_cluster.scheduler_address, cwd=tmp_path)
+    remote = rotcli(
+        *args,
+        "--out-dir",
+        "cluster",
+        "--report",
+        "report-cluster",
+        "--scheduler",
+        local_cluster.scheduler_address,
+        cwd=tmp_path,
+    )
     assert local.returncode == 3, local.stderr
     assert (remote.returncode, remote.stderr.replace("cluster", "OUT")) == (3, local.stderr.replace("local", "OUT"))
     assert tree(tmp_path / "cluster") == tree(tmp_path / "local")
@@ -321,6 +437,17 @@ def test_render_batch_on_the_cluster_draws_the_local_pictures(tmp_path, cluster,
 
 
 def test_render_scheduler_refuses_jobs(tmp_path):
-    assert_one_error_line(run("render", SAMPLES / "bracket.stl", "-o", tmp_path / "a.png", "--jobs", "2",
-                              "--scheduler", "tcp://127.0.0.1:8786"), 2)
+    assert_one_error_line(
+        run(
+            "render",
+            SAMPLES / "bracket.stl",
+            "-o",
+            tmp_path / "a.png",
+            "--jobs",
+            "2",
+            "--scheduler",
+            "tcp://127.0.0.1:8786",
+        ),
+        2,
+    )
     assert not list(tmp_path.iterdir())

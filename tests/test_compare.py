@@ -178,8 +178,13 @@ def test_input_and_usage_errors(tmp_path):
     assert_one_error_line(run("compare", ref, tmp_path / "missing.png"), 3)
     (tmp_path / "junk.png").write_bytes(b"not an image")
     assert_one_error_line(run("compare", ref, tmp_path / "junk.png"), 3)
-    for args in (["--fail", "-0.1"], ["--failpercent", "101"], ["--warnpercent", "-1"], ["--metric", "ssim"],
-                 ["--diff", tmp_path / "d.gif"]):
+    for args in (
+        ["--fail", "-0.1"],
+        ["--failpercent", "101"],
+        ["--warnpercent", "-1"],
+        ["--metric", "ssim"],
+        ["--diff", tmp_path / "d.gif"],
+    ):
         assert_one_error_line(run("compare", ref, ref, *args), 2)
 
 

@@ -124,14 +124,16 @@ def test_compressed_gltf_is_refused(rel, kind):
 
 @pytest.mark.parametrize(
     "data, fmt",
-    [(b"ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n", "ply"), (b"\x00\x01junk" * 10, "off"),
-     (b"{not json", "gltf")],
+    [
+        (b"ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n", "ply"),
+        (b"\x00\x01junk" * 10, "off"),
+        (b"{not json", "gltf"),
+    ],
 )
 def test_junk_is_one_clean_input_error(data, fmt):
-    with pytest.raises(InputError, match=f"^junk.{fmt}: ") as info:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RotcliWarning)
-            convert.convert(Source(data, Path(f"junk.{fmt}"), fmt), X90, to_format="stl", output_name="o.stl")
+    with pytest.raises(InputError, match=f"^junk.{fmt}: ") as info, warnings.catch_warnings():
+        warnings.simplefilter("ignore", RotcliWarning)
+        convert.convert(Source(data, Path(f"junk.{fmt}"), fmt), X90, to_format="stl", output_name="o.stl")
     assert "\n" not in str(info.value)
 
 

@@ -45,7 +45,9 @@ def test_rodrigues_matches_scipy():
         axis = RNG.normal(size=3)
         deg = RNG.uniform(-360, 360)
         rv = axis / np.linalg.norm(axis) * np.radians(deg)
-        np.testing.assert_allclose(matrix_from_axis_angle(axis, deg)[:3, :3], Rotation.from_rotvec(rv).as_matrix(), atol=1e-12)
+        np.testing.assert_allclose(
+            matrix_from_axis_angle(axis, deg)[:3, :3], Rotation.from_rotvec(rv).as_matrix(), atol=1e-12
+        )
 
 
 def test_axis_angle_round_trip_by_matrix():

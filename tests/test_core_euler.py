@@ -74,7 +74,9 @@ def test_near_but_not_at_gimbal_lock_is_not_flagged(seq):
 
 
 def test_intrinsic_xyz_is_extrinsic_zyx_reversed():
-    np.testing.assert_allclose(matrix_from_euler("XYZ", [10, 20, 30]), matrix_from_euler("zyx", [30, 20, 10]), atol=1e-15)
+    np.testing.assert_allclose(
+        matrix_from_euler("XYZ", [10, 20, 30]), matrix_from_euler("zyx", [30, 20, 10]), atol=1e-15
+    )
 
 
 @pytest.mark.parametrize("bad", ["XYW", "XyZ", "XXY", "xyy", "XY", "XYZX", ""])

@@ -9,7 +9,9 @@ from rotcli.core.elementary import rx, ry, rz
 from rotcli.core.matrix import about_pivot, check_similarity_matrix, compose, invert, matrix_from_align
 
 RNG = np.random.default_rng(0)
-vectors = st.lists(st.floats(-10, 10, allow_nan=False), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 1e-3)
+vectors = st.lists(st.floats(-10, 10, allow_nan=False), min_size=3, max_size=3).filter(
+    lambda v: np.linalg.norm(v) > 1e-3
+)
 
 
 def homogeneous(r):
@@ -36,14 +38,17 @@ def test_invert_is_exact_inverse():
         np.testing.assert_allclose(invert(m) @ m, np.eye(4), atol=1e-14)
 
 
-@pytest.mark.parametrize("values, message", [
-    ([2, 0, 0, 0, 1, 0, 0, 0, 1], "non-uniform scale"),
-    ([1, 0.1, 0, 0, 1, 0, 0, 0, 1], "shear"),
-    ([0, 0, 0, 0, 1, 0, 0, 0, 1], "singular"),
-    ([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 1, 1], "last row"),
-    ([1, 0, 0, 0, 1, 0, 0, 0], r"9 \(3x3\) or 16"),
-    ([np.nan, 0, 0, 0, 1, 0, 0, 0, 1], "finite"),
-])
+@pytest.mark.parametrize(
+    "values, message",
+    [
+        ([2, 0, 0, 0, 1, 0, 0, 0, 1], "non-uniform scale"),
+        ([1, 0.1, 0, 0, 1, 0, 0, 0, 1], "shear"),
+        ([0, 0, 0, 0, 1, 0, 0, 0, 1], "singular"),
+        ([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 1, 1], "last row"),
+        ([1, 0, 0, 0, 1, 0, 0, 0], r"9 \(3x3\) or 16"),
+        ([np.nan, 0, 0, 0, 1, 0, 0, 0, 1], "finite"),
+    ],
+)
 def test_check_similarity_matrix_names_the_failed_test(values, message):
     with pytest.raises(ValueError, match=message):
         check_similarity_matrix(values)
@@ -60,10 +65,21 @@ def test_check_similarity_matrix_accepts_and_cleans():
     assert with_translation[:3, 3].tolist() == [5, 6, 7]
 
 
-@pytest.mark.parametrize("a, b", [([1, 0, 0], [0, 1, 0]), ([0, 0, 1], [0, 0, -1]), ([1, 2, 3], [1, 2, 3]), ([1, 2, 3], [-1, -2, -3]), ([0, 1, 0], [0, -1, 0])])
+@pytest.mark.parametrize(
+    "a, b",
+    [
+        ([1, 0, 0], [0, 1, 0]),
+        ([0, 0, 1], [0, 0, -1]),
+        ([1, 2, 3], [1, 2, 3]),
+        ([1, 2, 3], [-1, -2, -3]),
+        ([0, 1, 0], [0, -1, 0]),
+    ],
+)
 def test_align_edge_cases(a, b):
     m = matrix_from_align(a, b)
-    np.testing.assert_allclose(m[:3, :3] @ (np.array(a) / np.linalg.norm(a)), np.array(b) / np.linalg.norm(b), atol=1e-15)
+    np.testing.assert_allclose(
+        m[:3, :3] @ (np.array(a) / np.linalg.norm(a)), np.array(b) / np.linalg.norm(b), atol=1e-15
+    )
     np.testing.assert_allclose(m[:3, :3] @ m[:3, :3].T, np.eye(3), atol=1e-15)
     assert np.linalg.det(m[:3, :3]) == pytest.approx(1)
 
@@ -98,8 +114,11 @@ def test_column_bounds_equal_numpy_axis_reductions():
     from rotcli.core.bounds import column_bounds
 
     rng = np.random.default_rng(5)
-    for points in (rng.standard_normal((1000, 3)).astype(np.float32), rng.standard_normal((7, 4)),
-                   rng.standard_normal((50, 12))[:, 3:6]):
+    for points in (
+        rng.standard_normal((1000, 3)).astype(np.float32),
+        rng.standard_normal((7, 4)),
+        rng.standard_normal((50, 12))[:, 3:6],
+    ):
         lo, hi = column_bounds(points)
         assert lo.dtype == points.dtype and lo.tobytes() == points.min(axis=0).tobytes()
         assert hi.tobytes() == points.max(axis=0).tobytes()

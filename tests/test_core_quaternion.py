@@ -48,7 +48,9 @@ def test_inverse_and_conjugate():
 def test_matrix_matches_scipy():
     for _ in range(200):
         q = random_unit()
-        np.testing.assert_allclose(quat.matrix_from_quaternion(q)[:3, :3], Rotation.from_quat(q, scalar_first=True).as_matrix(), atol=1e-12)
+        np.testing.assert_allclose(
+            quat.matrix_from_quaternion(q)[:3, :3], Rotation.from_quat(q, scalar_first=True).as_matrix(), atol=1e-12
+        )
 
 
 def test_from_matrix_is_canonical_and_robust_at_180():

@@ -102,12 +102,15 @@ def test_similarity_matrix_spec_is_accepted_and_a_mirror_warns():
         parse_spec("mirror:x")  # the named form does not warn: it says what it does
 
 
-@pytest.mark.parametrize("values, test", [
-    ([2, 0, 0, 0, 1, 0, 0, 0, 1], "non-uniform scale"),
-    ([1, 0, 0, 0, 1, 0, 0, 0, 3], "non-uniform scale"),
-    ([1, 0.5, 0, 0, 1, 0, 0, 0, 1], "shear"),
-    ([0, 0, 0, 0, 0, 0, 0, 0, 0], "singular"),
-])
+@pytest.mark.parametrize(
+    "values, test",
+    [
+        ([2, 0, 0, 0, 1, 0, 0, 0, 1], "non-uniform scale"),
+        ([1, 0, 0, 0, 1, 0, 0, 0, 3], "non-uniform scale"),
+        ([1, 0.5, 0, 0, 1, 0, 0, 0, 1], "shear"),
+        ([0, 0, 0, 0, 0, 0, 0, 0, 0], "singular"),
+    ],
+)
 def test_shear_and_non_uniform_scale_are_refused_naming_the_test(values, test):
     with pytest.raises(SpecError, match=test):
         parse_spec("matrix:" + ",".join(map(str, values)))
@@ -115,23 +118,39 @@ def test_shear_and_non_uniform_scale_are_refused_naming_the_test(values, test):
     assert result.code == 2 and test in result.stderr
 
 
-@pytest.mark.parametrize("spec, problem", [
-    ("scale:0", "> 0"), ("scale:-2", "> 0"), ("scale:inf", "not a number"), ("scale:1,2", "unexpected suffix"),
-    ("mirror:0,0,0", "zero length"), ("mirror:w", "give x, y, z"), ("mirror:1,2", "3 numbers"),
-    ("translate:1,2", "3 numbers"), ("translate:1,2,x", "not a number"),
-])
+@pytest.mark.parametrize(
+    "spec, problem",
+    [
+        ("scale:0", "> 0"),
+        ("scale:-2", "> 0"),
+        ("scale:inf", "not a number"),
+        ("scale:1,2", "unexpected suffix"),
+        ("mirror:0,0,0", "zero length"),
+        ("mirror:w", "give x, y, z"),
+        ("mirror:1,2", "3 numbers"),
+        ("translate:1,2", "3 numbers"),
+        ("translate:1,2,x", "not a number"),
+    ],
+)
 def test_bad_new_specs_are_usage_errors(spec, problem):
     with pytest.raises(SpecError, match=problem):
         parse_spec(spec)
 
 
-vectors = st.lists(st.floats(-10, 10, allow_nan=False), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 1e-2)
+vectors = st.lists(st.floats(-10, 10, allow_nan=False), min_size=3, max_size=3).filter(
+    lambda v: np.linalg.norm(v) > 1e-2
+)
 scales = st.floats(1e-3, 1e3)
 
 
 @settings(max_examples=200, deadline=None)
-@given(normal=vectors, s=scales, q=st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 1e-2),
-       mirror=st.booleans(), t=vectors)
+@given(
+    normal=vectors,
+    s=scales,
+    q=st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 1e-2),
+    mirror=st.booleans(),
+    t=vectors,
+)
 def test_decomposition_properties(normal, s, q, mirror, t):
     specs = [f"quat:{fmt(q)}", f"scale:{s!r}", f"translate:{fmt(t)}"]
     if mirror:
@@ -141,7 +160,7 @@ def test_decomposition_properties(normal, s, q, mirror, t):
         m = parse_specs(specs)
     linear = m[:3, :3]
     assert np.sign(np.linalg.det(linear)) == (-1 if mirror else 1)
-    np.testing.assert_allclose(abs(np.linalg.det(linear)), s ** 3, rtol=1e-12)
+    np.testing.assert_allclose(abs(np.linalg.det(linear)), s**3, rtol=1e-12)
     assert is_mirror(m) == mirror
     np.testing.assert_allclose(linear_scale(m), s, rtol=1e-12)
     # normals: the normalised normal matrix is orthogonal and equals (L^-1)^T up to the scale

@@ -73,7 +73,15 @@ def test_composition_order_and_pivot_match_scipy():
 def test_presets_and_exact_right_angles():
     assert parse_spec("zup-to-yup").tolist() == parse_spec("x:-90").tolist()
     assert parse_spec("yup-to-zup").tolist() == parse_spec("x:90").tolist()
-    for spec in ("x:90", "y:-270", "z:0.5turn", "axis:0,0,1:90", "euler:ZXZ:90,180,-90", "align:0,0,1:1,0,0", "rotvec:0,180,0deg"):
+    for spec in (
+        "x:90",
+        "y:-270",
+        "z:0.5turn",
+        "axis:0,0,1:90",
+        "euler:ZXZ:90,180,-90",
+        "align:0,0,1:1,0,0",
+        "rotvec:0,180,0deg",
+    ):
         assert set(np.unique(parse_spec(spec))) <= {-1.0, 0.0, 1.0}, spec
     # z-up (+z) becomes y-up (+y).
     assert (parse_spec("zup-to-yup")[:3, :3] @ [0, 0, 1]).tolist() == [0, 1, 0]
@@ -89,14 +97,21 @@ def test_non_unit_quaternion_warns_and_normalises():
 
 
 def test_unit_suffix_on_last_angle_applies_to_all():
-    np.testing.assert_allclose(parse_spec("euler:xyz:0.1,0.2,0.3rad"), parse_spec("euler:xyz:" + fmt(np.degrees([0.1, 0.2, 0.3]))), atol=1e-15)
-    np.testing.assert_allclose(parse_spec("euler:xyz:90deg,0.25turn,1rad"), parse_spec(f"euler:xyz:90,90,{float(np.degrees(1))!r}"), atol=1e-15)
+    np.testing.assert_allclose(
+        parse_spec("euler:xyz:0.1,0.2,0.3rad"), parse_spec("euler:xyz:" + fmt(np.degrees([0.1, 0.2, 0.3]))), atol=1e-15
+    )
+    np.testing.assert_allclose(
+        parse_spec("euler:xyz:90deg,0.25turn,1rad"), parse_spec(f"euler:xyz:90,90,{float(np.degrees(1))!r}"), atol=1e-15
+    )
 
 
 def test_error_quotes_spec_part_and_form():
     with pytest.raises(SpecError) as info:
         parse_spec("euler:XYW:1,2,3")
-    assert str(info.value) == "bad spec 'euler:XYW:1,2,3': sequence must be 3 letters of x,y,z, got 'XYW' (expected euler:SEQ:A1,A2,A3)"
+    assert (
+        str(info.value)
+        == "bad spec 'euler:XYW:1,2,3': sequence must be 3 letters of x,y,z, got 'XYW' (expected euler:SEQ:A1,A2,A3)"
+    )
 
 
 @settings(max_examples=500, deadline=None)

@@ -30,8 +30,22 @@ ROTCLI = str(Path(sys.executable).with_name("rotcli"))
 
 BOX_VERTICES = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=np.float64)
 #: Counter-clockwise seen from outside: volume +1, area 6.
-BOX_FACES = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+BOX_FACES = np.array(
+    [
+        [0, 1, 3],
+        [0, 3, 2],
+        [4, 6, 7],
+        [4, 7, 5],
+        [0, 4, 5],
+        [0, 5, 1],
+        [2, 3, 7],
+        [2, 7, 6],
+        [0, 2, 6],
+        [0, 6, 4],
+        [1, 5, 7],
+        [1, 7, 3],
+    ]
+)
 
 
 def box(size=1.0, offset=(0.0, 0.0, 0.0)):
@@ -77,8 +91,11 @@ GEOMETRY = {
     "inside out": (lambda: (BOX_VERTICES, BOX_FACES[:, ::-1]), "stl obj", (True, "NoError", -1.0, -1.0, 6.0, 0, 1)),
     "one flipped face": (one_flipped_face, "stl obj", (False, "NotManifold", None, 5 / 6, 6.0, None, 1)),
     "two bodies": (two_bodies, "stl obj", (True, "NoError", 9.0, 9.0, 30.0, 0, 2)),
-    "one open body of two": (lambda: two_bodies(slice(0, -1)), "stl obj",
-                             (False, "NotManifold", None, None, 28.0, None, 2)),
+    "one open body of two": (
+        lambda: two_bodies(slice(0, -1)),
+        "stl obj",
+        (False, "NotManifold", None, None, 28.0, None, 2),
+    ),
     # manifold3d 2.x and 3.x build an empty solid of this closed box; 4.x does not
     "far vertex": (lambda: far_vertex(2.0**126), "stl obj", (True, "NoError", 2**126 / 3, 2**126 / 3, 2**127, 0, 1)),
     # finite in float64, infinite in manifold3d's float32 (OBJ only: STL holds float32)
@@ -88,20 +105,30 @@ FORMATS = {"stl": stl_bytes, "obj": obj_bytes}
 
 #: case -> (file name, bytes, words the one error line holds): refused by every reader, exit 3.
 REFUSED = {
-    "nan vertex stl": ("nan.stl", lambda: stl_bytes(np.where(BOX_VERTICES == 1, np.nan, BOX_VERTICES), BOX_FACES),
-                       "not all finite"),
-    "nan vertex obj": ("nan.obj", lambda: obj_bytes(None, None, vertex_lines=["v nan 0 0", "v 1 0 0", "v 0 1 0"],
-                                                     face_lines=["f 1 2 3"]), "expected 3 numbers after 'v'"),
-    "face index out of range": ("range.obj", lambda: obj_bytes(*box(), face_lines=["f 1 2 3", "f 1 3 99"]),
-                                "refers to vertex 99"),
+    "nan vertex stl": (
+        "nan.stl",
+        lambda: stl_bytes(np.where(BOX_VERTICES == 1, np.nan, BOX_VERTICES), BOX_FACES),
+        "not all finite",
+    ),
+    "nan vertex obj": (
+        "nan.obj",
+        lambda: obj_bytes(None, None, vertex_lines=["v nan 0 0", "v 1 0 0", "v 0 1 0"], face_lines=["f 1 2 3"]),
+        "expected 3 numbers after 'v'",
+    ),
+    "face index out of range": (
+        "range.obj",
+        lambda: obj_bytes(*box(), face_lines=["f 1 2 3", "f 1 3 99"]),
+        "refers to vertex 99",
+    ),
     "face index zero": ("zero.obj", lambda: obj_bytes(*box(), face_lines=["f 0 1 2"]), "refers to vertex 0"),
 }
 
 
 def cli(*args):
     """The installed ``rotcli`` in a subprocess: (exit code, stdout, stderr)."""
-    done = subprocess.run([ROTCLI, *map(str, args)], capture_output=True, text=True, timeout=120,
-                          env=dict(os.environ, ROTCLI_DEBUG=""))
+    done = subprocess.run(
+        [ROTCLI, *map(str, args)], capture_output=True, text=True, timeout=120, env=dict(os.environ, ROTCLI_DEBUG="")
+    )
     return done.returncode, done.stdout, done.stderr
 
 
@@ -119,8 +146,9 @@ def assert_row(row, expected, faces):
         assert row["signed_volume"] == pytest.approx(signed_volume, rel=1e-9, abs=1e-12)
 
 
-@pytest.mark.parametrize("case, fmt", [(case, fmt) for case, (_, formats, _) in GEOMETRY.items()
-                                       for fmt in formats.split()])
+@pytest.mark.parametrize(
+    "case, fmt", [(case, fmt) for case, (_, formats, _) in GEOMETRY.items() for fmt in formats.split()]
+)
 def test_geometry_verdicts_through_cli_and_api(tmp_path, case, fmt):
     build, _, expected = GEOMETRY[case]
     vertices, faces = build()
@@ -176,8 +204,11 @@ def test_refused_input_is_one_line_exit_3_through_cli_and_api(tmp_path, case):
 @pytest.mark.parametrize("fmt", sorted(FORMATS))
 def test_empty_mesh_has_no_rows_and_checks(tmp_path, fmt):
     source = tmp_path / f"empty.{fmt}"
-    source.write_bytes(stl_bytes(np.zeros((0, 3)), np.zeros((0, 3), dtype=int)) if fmt == "stl"
-                       else obj_bytes(None, None, vertex_lines=["v 0 0 0", "v 1 0 0", "v 0 1 0"], face_lines=[]))
+    source.write_bytes(
+        stl_bytes(np.zeros((0, 3)), np.zeros((0, 3), dtype=int))
+        if fmt == "stl"
+        else obj_bytes(None, None, vertex_lines=["v 0 0 0", "v 1 0 0", "v 0 1 0"], face_lines=[])
+    )
     code, out, err = cli("info", "--json", source)
     assert_no_internal_error(code, err)
     assert code == 0, err
@@ -194,9 +225,12 @@ def test_empty_mesh_has_no_rows_and_checks(tmp_path, fmt):
 
 def ascii_box_solid(name, offset):
     vertices, faces = box(offset=offset)
-    facets = "".join("  facet normal 0 0 0\n    outer loop\n" + "".join(f"      vertex {x!r} {y!r} {z!r}\n"
-                                                                        for x, y, z in vertices[face].tolist())
-                     + "    endloop\n  endfacet\n" for face in faces)
+    facets = "".join(
+        "  facet normal 0 0 0\n    outer loop\n"
+        + "".join(f"      vertex {x!r} {y!r} {z!r}\n" for x, y, z in vertices[face].tolist())
+        + "    endloop\n  endfacet\n"
+        for face in faces
+    )
     return f"solid {name}\n{facets}endsolid {name}\n"
 
 
@@ -204,8 +238,9 @@ def ascii_box_solid(name, offset):
 def test_ascii_stl_solids_keep_their_spelling(tmp_path, names):
     # trimesh 4.0 lower-cases solid names and gives a lone solid no name; later versions keep them
     source = tmp_path / "solids.stl"
-    source.write_bytes("".join(ascii_box_solid(n, (3.0 * k, 0.0, 0.0)) for k, n in enumerate(names))
-                       .replace("\n", "\r\n").encode())
+    source.write_bytes(
+        "".join(ascii_box_solid(n, (3.0 * k, 0.0, 0.0)) for k, n in enumerate(names)).replace("\n", "\r\n").encode()
+    )
     code, out, err = cli("info", "--json", source)
     assert code == 0, err
     rows = json.loads(out)["meshes"]
@@ -232,18 +267,27 @@ def gltf_triangle(material, *, uv=False, image=None):
     blob = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype="<f4").tobytes()
     attributes = {"POSITION": 0}
     views = [{"buffer": 0, "byteOffset": 0, "byteLength": 36}]
-    accessors = [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0],
-                  "max": [1, 1, 0]}]
+    accessors = [
+        {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}
+    ]
     if uv:
         views.append({"buffer": 0, "byteOffset": 36, "byteLength": 24})
         accessors.append({"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC2"})
         attributes["TEXCOORD_0"] = 1
         blob += np.array([[0, 0], [1, 0], [0, 1]], dtype="<f4").tobytes()
-    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
-           "meshes": [{"primitives": [{"attributes": attributes, "material": 0}]}], "materials": [material],
-           "accessors": accessors, "bufferViews": views,
-           "buffers": [{"byteLength": len(blob), "uri": "data:application/octet-stream;base64,"
-                        + base64.b64encode(blob).decode()}]}
+    doc = {
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": attributes, "material": 0}]}],
+        "materials": [material],
+        "accessors": accessors,
+        "bufferViews": views,
+        "buffers": [
+            {"byteLength": len(blob), "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}
+        ],
+    }
     if image is not None:
         doc["images"] = [{"uri": "data:image/png;base64," + base64.b64encode(image).decode()}]
         doc["textures"] = [{"source": 0}]
@@ -278,10 +322,16 @@ def test_texture_coordinates_pyrender_refuses_are_drawn_plain_with_a_warning(tmp
     # "vt u" (v omitted, as the OBJ format allows) beside "vt u v": pyrender raises ValueError
     source = tmp_path / "uv.obj"
     vertices, faces = box()
-    source.write_bytes(obj_bytes(None, None, vertex_lines=[f"v {x} {y} {z}" for x, y, z in vertices.tolist()]
-                                 + ["vt 0.5"] + [f"vt 0.{k} 0.5" for k in range(1, 8)],
-                                 face_lines=[f"f {a + 1}/{a + 1} {b + 1}/{b + 1} {c + 1}/{c + 1}"
-                                             for a, b, c in faces.tolist()]))
+    source.write_bytes(
+        obj_bytes(
+            None,
+            None,
+            vertex_lines=[f"v {x} {y} {z}" for x, y, z in vertices.tolist()]
+            + ["vt 0.5"]
+            + [f"vt 0.{k} 0.5" for k in range(1, 8)],
+            face_lines=[f"f {a + 1}/{a + 1} {b + 1}/{b + 1} {c + 1}/{c + 1}" for a, b, c in faces.tolist()],
+        )
+    )
     code, err, pixels = render(tmp_path, source)
     assert code == 0, err
     (line,) = err.splitlines()
@@ -297,10 +347,11 @@ def test_a_texture_image_that_cannot_be_decoded_is_left_out_with_a_warning(tmp_p
     png = tmp_path / "texture.png"
     write_rgb(png, np.full((64, 64, 3), 0.5))
     broken = png.read_bytes()
-    broken = broken[:broken.index(b"IDAT") + 12] + b"\0" * 40 + broken[-12:]  # header intact, pixels not
+    broken = broken[: broken.index(b"IDAT") + 12] + b"\0" * 40 + broken[-12:]  # header intact, pixels not
     source = tmp_path / "textured.gltf"
-    source.write_bytes(gltf_triangle({"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}, uv=True,
-                                     image=broken))
+    source.write_bytes(
+        gltf_triangle({"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}, uv=True, image=broken)
+    )
     code, err, _ = render(tmp_path, source)
     assert code == 0, err
     (line,) = err.splitlines()
@@ -320,6 +371,7 @@ def test_obj_materials_without_texture_coordinates_render(tmp_path, gl, relative
 
 def strict_json(text):
     """``json.loads`` that refuses NaN and Infinity (which are not JSON)."""
+
     def refuse(constant):
         raise ValueError(f"not JSON: {constant}")
 
@@ -347,5 +399,14 @@ def test_multi_primitive_gltf_nodes_are_named_after_the_node():
     from conftest import corpus_path
 
     rows = rotcli.info(corpus_path("gltf/TestScene-gltf/TestScene.gltf"))["meshes"]
-    assert [row["node"] for row in rows] == ["d8", "d8", "Cube_1", "d8 (1)", "d8 (1)", "Cylinder", "Plane", "Sphere",
-                                             "Cube"]
+    assert [row["node"] for row in rows] == [
+        "d8",
+        "d8",
+        "Cube_1",
+        "d8 (1)",
+        "d8 (1)",
+        "Cylinder",
+        "Plane",
+        "Sphere",
+        "Cube",
+    ]

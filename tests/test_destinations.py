@@ -58,9 +58,16 @@ def _unwritable(tmp_path, kind):
 
 
 @pytest.mark.parametrize("kind", ["parent-is-a-file", "under-proc-file", "proc-root"])
-@pytest.mark.parametrize("source, name", [("bracket.stl", "o.stl"), ("bracket.stl", "o.obj"),
-                                          ("bracket.obj", "o.obj"), ("bracket.gltf", "o.gltf"),
-                                          ("bracket.glb", "o.glb")])
+@pytest.mark.parametrize(
+    "source, name",
+    [
+        ("bracket.stl", "o.stl"),
+        ("bracket.stl", "o.obj"),
+        ("bracket.obj", "o.obj"),
+        ("bracket.gltf", "o.gltf"),
+        ("bracket.glb", "o.glb"),
+    ],
+)
 def test_unwritable_output_is_exit_4(tmp_path, kind, source, name):
     folder = _unwritable(tmp_path, kind)
     for extra in ([], ["--mode", "bake"] if name.endswith((".gltf", ".glb")) else [], ["--check"]):
@@ -131,8 +138,9 @@ def test_companion_that_cannot_be_written_keeps_the_main_destination(tmp_path):
 def test_render_to_unwritable_folder_is_exit_4(tmp_path, gl):
     for folder in (_unwritable(tmp_path, "parent-is-a-file"), _unwritable(tmp_path, "under-proc-file")):
         assert_error(run("render", SAMPLES / "bracket.stl", "-o", folder / "p.png", "--size", "32"), 4)
-        result = run("apply", SAMPLES / "bracket.stl", "-r", "x:90", "-o", tmp_path / "ok.stl",
-                     "--render", folder / "p.png")
+        result = run(
+            "apply", SAMPLES / "bracket.stl", "-r", "x:90", "-o", tmp_path / "ok.stl", "--render", folder / "p.png"
+        )
         assert result.code == 4, result.stderr
     assert temporaries(tmp_path) == []
 
@@ -146,10 +154,12 @@ def test_folder_as_input_is_exit_3(tmp_path, name):
     folder.mkdir()
     out = tmp_path / "out"
     out.mkdir()
-    for argv in (["apply", folder, "-r", "x:90", "-o", out / "o.stl"],
-                 ["apply", folder, "-r", "x:90", "--in-place"],
-                 ["apply", folder, "-r", "x:90", "--out-dir", out],
-                 ["info", folder]):
+    for argv in (
+        ["apply", folder, "-r", "x:90", "-o", out / "o.stl"],
+        ["apply", folder, "-r", "x:90", "--in-place"],
+        ["apply", folder, "-r", "x:90", "--out-dir", out],
+        ["info", folder],
+    ):
         assert_error(run(*argv), 3)
     assert list(out.iterdir()) == []
 
@@ -170,12 +180,24 @@ def test_folder_as_input_to_render_is_exit_3(tmp_path, gl):
 def test_missing_output_folders_are_created(tmp_path):
     cases = [
         (["-o", tmp_path / "a" / "b" / "o.stl"], [tmp_path / "a" / "b" / "o.stl"], "bracket.stl"),
-        (["--out-dir", tmp_path / "c" / "d"], [tmp_path / "c" / "d" / "bracket.obj",
-                                              tmp_path / "c" / "d" / "bracket.mtl",
-                                              tmp_path / "c" / "d" / "textures" / "checker.png"], "bracket.obj"),
-        (["--mode", "bake", "-o", tmp_path / "e" / "f" / "o.gltf"],
-         [tmp_path / "e" / "f" / "o.gltf", tmp_path / "e" / "f" / "o.bin",
-          tmp_path / "e" / "f" / "textures" / "checker.png"], "bracket.gltf"),
+        (
+            ["--out-dir", tmp_path / "c" / "d"],
+            [
+                tmp_path / "c" / "d" / "bracket.obj",
+                tmp_path / "c" / "d" / "bracket.mtl",
+                tmp_path / "c" / "d" / "textures" / "checker.png",
+            ],
+            "bracket.obj",
+        ),
+        (
+            ["--mode", "bake", "-o", tmp_path / "e" / "f" / "o.gltf"],
+            [
+                tmp_path / "e" / "f" / "o.gltf",
+                tmp_path / "e" / "f" / "o.bin",
+                tmp_path / "e" / "f" / "textures" / "checker.png",
+            ],
+            "bracket.gltf",
+        ),
         (["-o", tmp_path / "g" / "o.glb", "--check"], [tmp_path / "g" / "o.glb"], "bracket.glb"),
     ]
     for args, expected, source in cases:
@@ -260,8 +282,9 @@ def test_sigkill_leaves_old_or_complete_new_destination(tmp_path):
 
     rng = random.Random(11)
     # spread over the run, most after start-up (imports), where reading, rotating and writing happen
-    moments = sorted([rng.uniform(0.05, 0.4) * full for _ in range(2)] + [rng.uniform(0.4, 1.0) * full
-                                                                         for _ in range(8)])
+    moments = sorted(
+        [rng.uniform(0.05, 0.4) * full for _ in range(2)] + [rng.uniform(0.4, 1.0) * full for _ in range(8)]
+    )
     outcomes = {"old": 0, "new": 0}
     for moment in moments:
         dest.write_bytes(OLD)
@@ -282,8 +305,12 @@ def test_missing_input_with_an_existing_destination_is_exit_3(tmp_path):
     """The overwrite-the-input test must not trip over an input that does not exist."""
     dest = tmp_path / "old.glb"
     dest.write_bytes(b"old bytes")
-    proc = subprocess.run([sys.executable, "-m", "rotcli", "apply", str(tmp_path / "missing.glb"), "-r", "x:90",
-                           "-o", str(dest)], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "rotcli", "apply", str(tmp_path / "missing.glb"), "-r", "x:90", "-o", str(dest)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 3, proc.stderr
     assert proc.stderr.strip().splitlines() == [f"rotcli: error: {tmp_path / 'missing.glb'}: no such file"]
     assert dest.read_bytes() == b"old bytes"

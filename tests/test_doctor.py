@@ -9,9 +9,8 @@ from pathlib import Path
 import pytest
 
 import rotcli
-from rotcli.ops.doctor import environment
-
 from conftest import REPO, run
+from rotcli.ops.doctor import environment
 
 ROTCLI = str(Path(sys.executable).with_name("rotcli"))
 #: Makes glvnd's libEGL find no vendor library: no EGL context can be created.
@@ -51,17 +50,20 @@ def test_version_json_is_the_same_as_the_text_and_the_api():
     found = json.loads(result.stdout)
     assert found == rotcli.versions()
     assert found["rotcli"] == rotcli.__version__
-    assert found["python"] == {"version": ".".join(map(str, sys.version_info[:3])),
-                               "implementation": {"cpython": "CPython"}.get(sys.implementation.name,
-                                                                            sys.implementation.name)}
+    assert found["python"] == {
+        "version": ".".join(map(str, sys.version_info[:3])),
+        "implementation": {"cpython": "CPython"}.get(sys.implementation.name, sys.implementation.name),
+    }
     assert all(found["packages"][name] == installed(name) for name in NAMES)
     assert environment.version_lines(found) == run("--version").stdout.splitlines()
 
 
 def test_version_imports_none_of_the_stack():
-    code = ("import sys; from rotcli.cli import main; code = main(['--version', '--json']); "
-            "print(sorted({m.split('.')[0] for m in sys.modules} & {'numpy', 'trimesh', 'manifold3d', "
-            "'OpenImageIO', 'pyrender', 'OpenGL', 'dask', 'distributed', 'orjson', 'lxml'}), code)")
+    code = (
+        "import sys; from rotcli.cli import main; code = main(['--version', '--json']); "
+        "print(sorted({m.split('.')[0] for m in sys.modules} & {'numpy', 'trimesh', 'manifold3d', "
+        "'OpenImageIO', 'pyrender', 'OpenGL', 'dask', 'distributed', 'orjson', 'lxml'}), code)"
+    )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=60)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().splitlines()[-1] == "[] 0"
@@ -83,7 +85,7 @@ def test_doctor_reports_the_context_render_uses(gl):
     code, out, err = rotcli_cli("doctor")
     assert code == 0 and err == "", err
     lines = out.splitlines()
-    assert lines[:len(environment.version_lines(rotcli.versions()))] == environment.version_lines(rotcli.versions())
+    assert lines[: len(environment.version_lines(rotcli.versions()))] == environment.version_lines(rotcli.versions())
     platform = environment.render_platform()
     assert f"rendering: ok (rotcli render uses PYOPENGL_PLATFORM={platform})" in lines
     (row,) = [line for line in lines if line.startswith(f"  {platform}: ")]
@@ -136,8 +138,14 @@ def test_a_probe_that_crashes_or_hangs_is_reported_not_raised(monkeypatch):
     assert crashed["ok"] is False and crashed["error"].startswith("the probe crashed (SIGSEGV)")
     monkeypatch.setattr(environment, "_PROBE", "import time; time.sleep(30)")
     hung = environment.probe_platform("egl", timeout=0.5)
-    assert hung == {"platform": "egl", "ok": False, "renderer": None, "vendor": None, "version": None,
-                    "error": "no answer within 0.5 s (the probe was stopped)"}
+    assert hung == {
+        "platform": "egl",
+        "ok": False,
+        "renderer": None,
+        "vendor": None,
+        "version": None,
+        "error": "no answer within 0.5 s (the probe was stopped)",
+    }
     monkeypatch.setattr(environment, "_PROBE", "import sys; sys.exit('no display here')")
     assert environment.probe_platform("osmesa")["error"] == "the probe exited with status 1: no display here"
 
@@ -163,7 +171,11 @@ def test_validator_and_draco_status_say_what_is_missing(tmp_path, monkeypatch):
 
     monkeypatch.setattr(environment, "DRACO_MODULE", "no_such_draco_module")
     draco = environment.draco_status()
-    assert draco == {"available": False, "module": "no_such_draco_module", "version": None,
-                     "reason": "No module named 'no_such_draco_module'"}
+    assert draco == {
+        "available": False,
+        "module": "no_such_draco_module",
+        "version": None,
+        "reason": "No module named 'no_such_draco_module'",
+    }
     monkeypatch.setattr(environment, "DRACO_MODULE", "json")  # any importable module stands in
     assert environment.draco_status()["available"] is True

@@ -18,8 +18,7 @@ import os
 import random
 
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from conftest import REPO, run
 
@@ -38,20 +37,58 @@ fuzz = _load_runner()
 
 # --------------------------------------------------------------------------- spec language
 
-_WORDS = ["x", "y", "z", "axis", "euler", "quat", "quat-xyzw", "rotvec", "matrix", "align", "zup-to-yup",
-          "yup-to-zup", "XYZ", "zyx", "ZXZ", "xyw", "deg", "rad", "turn", "°", "nan", "inf", "-inf", "1e999",
-          "1e-400", "0", "-0", "90", "1.5", ".5", "5.", "+3", "1_0", "0x1"]
+_WORDS = [
+    "x",
+    "y",
+    "z",
+    "axis",
+    "euler",
+    "quat",
+    "quat-xyzw",
+    "rotvec",
+    "matrix",
+    "align",
+    "zup-to-yup",
+    "yup-to-zup",
+    "XYZ",
+    "zyx",
+    "ZXZ",
+    "xyw",
+    "deg",
+    "rad",
+    "turn",
+    "°",
+    "nan",
+    "inf",
+    "-inf",
+    "1e999",
+    "1e-400",
+    "0",
+    "-0",
+    "90",
+    "1.5",
+    ".5",
+    "5.",
+    "+3",
+    "1_0",
+    "0x1",
+]
 _SEPARATORS = [":", ",", " ", "", "::", ",,"]
 
 spec_shaped = st.lists(
-    st.one_of(st.sampled_from(_WORDS), st.sampled_from(_SEPARATORS),
-              st.floats(allow_nan=True, allow_infinity=True).map(repr),
-              st.integers(-10**30, 10**30).map(str), st.text(max_size=3)),
+    st.one_of(
+        st.sampled_from(_WORDS),
+        st.sampled_from(_SEPARATORS),
+        st.floats(allow_nan=True, allow_infinity=True).map(repr),
+        st.integers(-(10**30), 10**30).map(str),
+        st.text(max_size=3),
+    ),
     max_size=14,
 ).map("".join)
 
-_SETTINGS = settings(max_examples=500, deadline=None, derandomize=True, database=None,
-                     suppress_health_check=[HealthCheck.too_slow])
+_SETTINGS = settings(
+    max_examples=500, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow]
+)
 
 
 def assert_spec_outcome(result, text):
@@ -120,8 +157,7 @@ def test_mutated_files_through_the_cli(tmp_path, target, ext):
     for k in range(12):
         path = tmp_path / f"m{k}{ext}"
         path.write_bytes(fuzz.mutate(rng, rng.choice(pool), pool, target))
-        for argv in (["apply", path, "-r", "x:90", "--mode", "bake", "-o", tmp_path / f"o{k}{ext}"],
-                     ["info", path]):
+        for argv in (["apply", path, "-r", "x:90", "--mode", "bake", "-o", tmp_path / f"o{k}{ext}"], ["info", path]):
             result = run(*argv)
             context = f"{argv[0]} of mutant {k}: exit {result.code}\n{result.stderr}"
             assert result.code in (0, 3), context

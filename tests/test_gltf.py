@@ -112,11 +112,22 @@ class Ref:
                 out = np.array([np.frombuffer(buf, dtype, n, base + i * stride) for i in range(count)])
         if "sparse" in acc:
             sp = acc["sparse"]
-            iv, vv = self.json["bufferViews"][sp["indices"]["bufferView"]], self.json["bufferViews"][sp["values"]["bufferView"]]
-            idx = np.frombuffer(self.buffers[iv["buffer"]], DTYPES[sp["indices"]["componentType"]], sp["count"],
-                                iv.get("byteOffset", 0) + sp["indices"].get("byteOffset", 0))
-            vals = np.frombuffer(self.buffers[vv["buffer"]], dtype, sp["count"] * n,
-                                 vv.get("byteOffset", 0) + sp["values"].get("byteOffset", 0))
+            iv, vv = (
+                self.json["bufferViews"][sp["indices"]["bufferView"]],
+                self.json["bufferViews"][sp["values"]["bufferView"]],
+            )
+            idx = np.frombuffer(
+                self.buffers[iv["buffer"]],
+                DTYPES[sp["indices"]["componentType"]],
+                sp["count"],
+                iv.get("byteOffset", 0) + sp["indices"].get("byteOffset", 0),
+            )
+            vals = np.frombuffer(
+                self.buffers[vv["buffer"]],
+                dtype,
+                sp["count"] * n,
+                vv.get("byteOffset", 0) + sp["values"].get("byteOffset", 0),
+            )
             out[idx.astype(int)] = vals.reshape(-1, n)
         return out
 
@@ -146,8 +157,11 @@ class Ref:
                 walk(c, world)
 
         scenes = self.json.get("scenes")
-        roots = [r for s in scenes for r in s.get("nodes", [])] if scenes else \
-            [n for n in range(len(nodes)) if not any(n in m.get("children", []) for m in nodes)]
+        roots = (
+            [r for s in scenes for r in s.get("nodes", [])]
+            if scenes
+            else [n for n in range(len(nodes)) if not any(n in m.get("children", []) for m in nodes)]
+        )
         for r in dict.fromkeys(roots):
             walk(r, np.eye(4))
         self.worlds = worlds
@@ -193,6 +207,7 @@ class Ref:
 
 # ----------------------------------------------------------------- helpers
 
+
 def _rotate(rel, matrix, mode, output_name=None):
     src = read_source(CORPUS / rel)
     with warnings.catch_warnings():
@@ -237,6 +252,7 @@ def _assert_world_equal(actual, expected, tol):
 
 # ----------------------------------------------------------------- node mode on the corpus
 
+
 @pytest.mark.parametrize("rel", GLTF_FILES)
 @pytest.mark.parametrize("mname", list(MATRICES))
 def test_node_mode_world_positions_and_fidelity(rel, mname):
@@ -252,6 +268,7 @@ def test_node_mode_world_positions_and_fidelity(rel, mname):
         nrm = before.world("NORMAL")
         rot = {k: v @ matrix[:3, :3].T for k, v in nrm.items()}
         _assert_world_equal(after.world("NORMAL"), rot, 1e-6)
+
     # everything but nodes/scenes is identical; old nodes are unchanged, new ones appended
     def strip(j):
         return {k: v for k, v in j.items() if k not in ("nodes", "scenes")}
@@ -271,8 +288,12 @@ def test_node_mode_world_positions_and_fidelity(rel, mname):
     for b, buf in enumerate(before.json.get("buffers", [])):
         assert after.json["buffers"][b] == buf
     src_dir = (CORPUS / rel).parent
-    expected_copies = {urllib.parse.unquote(x["uri"]) for k in ("buffers", "images")
-                       for x in before.json.get(k, []) if "uri" in x and not x["uri"].startswith("data:")}
+    expected_copies = {
+        urllib.parse.unquote(x["uri"])
+        for k in ("buffers", "images")
+        for x in before.json.get(k, [])
+        if "uri" in x and not x["uri"].startswith("data:")
+    }
     assert set(result.copies) == expected_copies
     assert all(p.resolve() == (src_dir / r).resolve() for r, p in result.copies.items())
     assert result.files == {}
@@ -281,8 +302,11 @@ def test_node_mode_world_positions_and_fidelity(rel, mname):
 def test_node_mode_x90_writes_exact_matrix():
     result = _rotate("gltf/Box-glb/Box.glb", X90, "node")
     after = _out_ref(result, "gltf/Box-glb/Box.glb")
-    assert after.json["nodes"][-1] == {"name": "rotcli", "matrix": [1, 0, 0, 0, 0, 0, 1, 0, 0, -1, 0, 0, 0, 0, 0, 1],
-                                       "children": [0]}
+    assert after.json["nodes"][-1] == {
+        "name": "rotcli",
+        "matrix": [1, 0, 0, 0, 0, 0, 1, 0, 0, -1, 0, 0, 0, 0, 0, 1],
+        "children": [0],
+    }
     assert result.counts["vertices"] == 24 and result.counts["faces"] == 12 and result.counts["nodes"] == 2
 
 
@@ -360,8 +384,10 @@ def test_bake_rotates_tangents_keeping_w():
     np.testing.assert_allclose(t1[:, :3], t0[:, :3].astype(np.float64) @ X90[:3, :3].T, atol=1e-7)
 
 
-@pytest.mark.parametrize("rel", ["gltf/AnimatedMorphCube-glb/AnimatedMorphCube.glb",
-                                 "gltf/SparseMorphCube-glb/singleBlendshapeCube_sparse.glb"])
+@pytest.mark.parametrize(
+    "rel",
+    ["gltf/AnimatedMorphCube-glb/AnimatedMorphCube.glb", "gltf/SparseMorphCube-glb/singleBlendshapeCube_sparse.glb"],
+)
 def test_bake_rotates_morph_deltas_without_translation(rel):
     matrix = MATRICES["random"]
     before = Ref.of(CORPUS / rel)
@@ -387,8 +413,10 @@ def test_bake_duplicates_mesh_shared_by_different_transforms():
     before = Ref.of(CORPUS / rel)
     result = _rotate(rel, X90, "bake")
     after = _out_ref(result, rel)
-    positions = {after.json["meshes"][after.json["nodes"][n]["mesh"]]["primitives"][0]["attributes"]["POSITION"]
-                 for n, _ in after.instances()}
+    positions = {
+        after.json["meshes"][after.json["nodes"][n]["mesh"]]["primitives"][0]["attributes"]["POSITION"]
+        for n, _ in after.instances()
+    }
     # one copy per distinct mesh-space matrix N^-1 M N (nodes in one row share it)
     locals_ = {np.round(np.linalg.inv(w) @ X90 @ w, 9).tobytes() for w, _ in before.instances().values()}
     assert len(positions) == len(locals_) > 1
@@ -416,10 +444,11 @@ def test_bake_glb_bin_keeps_unbaked_bytes():
     view = before.json["bufferViews"][before.json["accessors"][1]["bufferView"]]
     assert view.get("byteStride") == 24
     assert not changed[: view.get("byteOffset", 0)].any()
-    assert not changed[view.get("byteOffset", 0) + view["byteLength"]:].any()
+    assert not changed[view.get("byteOffset", 0) + view["byteLength"] :].any()
 
 
 # ----------------------------------------------------------------- synthetic documents
+
 
 def _glb(doc, bin_bytes):
     j = json.dumps(doc).encode()
@@ -436,9 +465,19 @@ def _tri_doc(nodes, positions_shared_by=1, component=5126, extra_accessor=False)
     doc = {
         "asset": {"version": "2.0"},
         "buffers": [{"byteLength": len(data)}],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36}, {"buffer": 0, "byteOffset": 36, "byteLength": 36}],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 36},
+            {"buffer": 0, "byteOffset": 36, "byteLength": 36},
+        ],
         "accessors": [
-            {"bufferView": 0, "componentType": component, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 2, 0]},
+            {
+                "bufferView": 0,
+                "componentType": component,
+                "count": 3,
+                "type": "VEC3",
+                "min": [0, 0, 0],
+                "max": [1, 2, 0],
+            },
             {"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC3"},
         ],
         "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1}}]} for _ in range(positions_shared_by)],
@@ -467,7 +506,7 @@ def test_bake_aliased_accessors_rotated_once():
     doc = json.loads(src.data[20 : 20 + struct.unpack_from("<I", src.data, 12)[0]])
     doc["accessors"].append(dict(doc["accessors"][0]))  # same bytes, another accessor (trimesh dedupe)
     doc["meshes"][1]["primitives"][0]["attributes"]["POSITION"] = 2
-    data = src.data[28 + struct.unpack_from("<I", src.data, 12)[0]:]
+    data = src.data[28 + struct.unpack_from("<I", src.data, 12)[0] :]
     src = Source(_glb(doc, data), None, "glb")
     after = Ref(gltf.rotate(src, X90, mode="bake").data, "/tmp")
     assert len(after.json["accessors"]) == 3 and len(after.json["bufferViews"]) == 2
@@ -509,7 +548,7 @@ def test_no_scenes_wraps_parentless_nodes():
     src = _tri_doc([{"mesh": 0, "children": [1]}, {"mesh": 0, "_child": True}, {"mesh": 0}])
     doc = json.loads(src.data[20 : 20 + struct.unpack_from("<I", src.data, 12)[0]])
     del doc["scenes"]
-    data = src.data[28 + struct.unpack_from("<I", src.data, 12)[0]:]
+    data = src.data[28 + struct.unpack_from("<I", src.data, 12)[0] :]
     out = Ref(gltf.rotate(Source(_glb(doc, data), None, "glb"), X90, mode="node").data, "/tmp")
     assert "scenes" not in out.json
     assert out.json["nodes"][3]["children"] == [0, 2]
@@ -517,11 +556,18 @@ def test_no_scenes_wraps_parentless_nodes():
 
 # ----------------------------------------------------------------- broken files, URIs
 
-@pytest.mark.parametrize("rel, pattern", [
-    ("broken/glb-WrongJsonLength/WrongJsonLength.glb", "chunk"),
-    ("broken/gltf-MissingBin/BoxTextured.gltf", "BoxTextured0.bin.*missing"),
-    ("broken/gltf-invalid-primitive-indices/invalid-primitive-indices.gltf", r"meshes\[0\].primitives\[0\].indices"),
-])
+
+@pytest.mark.parametrize(
+    "rel, pattern",
+    [
+        ("broken/glb-WrongJsonLength/WrongJsonLength.glb", "chunk"),
+        ("broken/gltf-MissingBin/BoxTextured.gltf", "BoxTextured0.bin.*missing"),
+        (
+            "broken/gltf-invalid-primitive-indices/invalid-primitive-indices.gltf",
+            r"meshes\[0\].primitives\[0\].indices",
+        ),
+    ],
+)
 @pytest.mark.parametrize("mode", ["node", "bake"])
 def test_broken_files_are_input_errors(rel, pattern, mode):
     path = corpus_path(rel)
@@ -543,21 +589,31 @@ def test_empty_nodes_file():
 
 def test_glb_header_checks():
     good = (CORPUS / "gltf/Box-glb/Box.glb").read_bytes() if CORPUS.is_dir() else pytest.skip("no corpus")
-    for bad, pattern in [(good[:10], "too short"), (b"glTX" + good[4:], "magic"),
-                         (good[:4] + struct.pack("<I", 1) + good[8:], "version 1"),
-                         (good[:-4], "header says"), (good[:8] + struct.pack("<I", 9999) + good[12:], "header says")]:
+    for bad, pattern in [
+        (good[:10], "too short"),
+        (b"glTX" + good[4:], "magic"),
+        (good[:4] + struct.pack("<I", 1) + good[8:], "version 1"),
+        (good[:-4], "header says"),
+        (good[:8] + struct.pack("<I", 9999) + good[12:], "header says"),
+    ]:
         with pytest.raises(InputError, match=pattern):
             gltf.rotate(Source(bad, None, "glb"), X90, mode="node")
 
 
 def _gltf_with_uri(folder, uri, extra=None):
     data = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32).tobytes()
-    doc = {"asset": {"version": "2.0"}, "buffers": [{"uri": uri, "byteLength": 36}],
-           "bufferViews": [{"buffer": 0, "byteLength": 36}],
-           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
-                          "min": [0, 0, 0], "max": [1, 1, 0]}],
-           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
-           "nodes": [{"mesh": 0}], "scenes": [{"nodes": [0]}], "scene": 0}
+    doc = {
+        "asset": {"version": "2.0"},
+        "buffers": [{"uri": uri, "byteLength": 36}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}
+        ],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "nodes": [{"mesh": 0}],
+        "scenes": [{"nodes": [0]}],
+        "scene": 0,
+    }
     doc.update(extra or {})
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "a.gltf"
@@ -570,8 +626,14 @@ def test_unsafe_uris_are_refused_and_never_read(tmp_path, monkeypatch, kind):
     secret = tmp_path / "secret.bin"
     secret.write_bytes(b"\0" * 36)
     asset = tmp_path / "asset"
-    uri = {"dotdot": "../secret.bin", "encoded": "%2e%2e/secret.bin", "absolute": str(secret),
-           "file-scheme": secret.as_uri(), "http": "http://example.com/secret.bin", "symlink": "link.bin"}[kind]
+    uri = {
+        "dotdot": "../secret.bin",
+        "encoded": "%2e%2e/secret.bin",
+        "absolute": str(secret),
+        "file-scheme": secret.as_uri(),
+        "http": "http://example.com/secret.bin",
+        "symlink": "link.bin",
+    }[kind]
     path, _ = _gltf_with_uri(asset, uri)
     if kind == "symlink":
         (asset / "link.bin").symlink_to(secret)
@@ -635,6 +697,7 @@ def test_gltf_bake_writes_new_bin_never_the_input_one(tmp_path):
 
 # ----------------------------------------------------------------- world positions, determinism, validator
 
+
 @pytest.mark.parametrize("rel", [f for f in GLTF_FILES if f not in COMPRESSED])
 def test_world_positions_match_reference(rel):
     ref = Ref.of(CORPUS / rel).world("POSITION")
@@ -644,8 +707,9 @@ def test_world_positions_match_reference(rel):
     np.testing.assert_allclose(np.sort(got, axis=0), np.sort(want, axis=0), atol=_tol(ref))
 
 
-@pytest.mark.parametrize("rel", ["gltf/Box-glb/Box.glb", "gltf/Suzanne-gltf/Suzanne.gltf",
-                                 "gltf/OrientationTest-glb/OrientationTest.glb"])
+@pytest.mark.parametrize(
+    "rel", ["gltf/Box-glb/Box.glb", "gltf/Suzanne-gltf/Suzanne.gltf", "gltf/OrientationTest-glb/OrientationTest.glb"]
+)
 def test_world_positions_agree_with_trimesh(rel):
     trimesh = pytest.importorskip("trimesh")
     scene = trimesh.load_scene(CORPUS / rel, process=False)
@@ -706,11 +770,19 @@ def test_bake_sparse_position_without_buffer_view_gets_translation():
     doc, data = _split(_tri_doc([{"mesh": 0}]))
     idx = np.array([1], np.uint16).tobytes() + b"\0\0"
     val = np.array([[4, 5, 6]], np.float32).tobytes()
-    doc["bufferViews"] += [{"buffer": 0, "byteOffset": 72, "byteLength": 2}, {"buffer": 0, "byteOffset": 76, "byteLength": 12}]
+    doc["bufferViews"] += [
+        {"buffer": 0, "byteOffset": 72, "byteLength": 2},
+        {"buffer": 0, "byteOffset": 76, "byteLength": 12},
+    ]
     doc["buffers"][0]["byteLength"] = 88
-    doc["accessors"][0] = {"componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [4, 5, 6],
-                           "sparse": {"count": 1, "indices": {"bufferView": 2, "componentType": 5123},
-                                      "values": {"bufferView": 3}}}
+    doc["accessors"][0] = {
+        "componentType": 5126,
+        "count": 3,
+        "type": "VEC3",
+        "min": [0, 0, 0],
+        "max": [4, 5, 6],
+        "sparse": {"count": 1, "indices": {"bufferView": 2, "componentType": 5123}, "values": {"bufferView": 3}},
+    }
     src = Source(_glb(doc, data + idx + val), None, "glb")
     matrix = MATRICES["random"]
     want = np.array([[0, 0, 0], [4, 5, 6], [0, 0, 0]]) @ matrix[:3, :3].T + matrix[:3, 3]
@@ -800,9 +872,9 @@ def test_edited_buffer_equals_edits_of_a_full_copy(writable):
             start = int(rng.integers(0, len(original)))
             stop = int(rng.integers(start, len(original) + 1))
             region, offset = edited.region(start, stop)
-            assert bytes(region[offset:offset + stop - start]) == bytes(reference[start:stop])
+            assert bytes(region[offset : offset + stop - start]) == bytes(reference[start:stop])
             new = rng.integers(0, 256, stop - start, dtype=np.uint8).tobytes()
-            region[offset:offset + stop - start] = new
+            region[offset : offset + stop - start] = new
             reference[start:stop] = new
             if rng.random() < 0.3:
                 extra = rng.integers(0, 256, 5, dtype=np.uint8).tobytes()

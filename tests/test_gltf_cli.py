@@ -29,8 +29,14 @@ OLD = b"old destination bytes\n"
 
 def rotcli(*args, input=None, preexec_fn=None, timeout=120):
     """``python -m rotcli ARGS`` in a child process (bytes in, bytes out)."""
-    return subprocess.run([sys.executable, "-m", "rotcli", *map(str, args)], input=input, capture_output=True,
-                          timeout=timeout, preexec_fn=preexec_fn, cwd=REPO)
+    return subprocess.run(
+        [sys.executable, "-m", "rotcli", *map(str, args)],
+        input=input,
+        capture_output=True,
+        timeout=timeout,
+        preexec_fn=preexec_fn,
+        cwd=REPO,
+    )
 
 
 def error_line(proc):
@@ -44,11 +50,11 @@ def error_line(proc):
 def split_glb(data):
     """(JSON dict, BIN chunk bytes or None) of a GLB, read from the spec."""
     jlen = struct.unpack_from("<I", data, 12)[0]
-    doc = json.loads(data[20:20 + jlen])
+    doc = json.loads(data[20 : 20 + jlen])
     if len(data) <= 20 + jlen:
         return doc, None
     blen = struct.unpack_from("<I", data, 20 + jlen)[0]
-    return doc, bytes(data[28 + jlen:28 + jlen + blen])
+    return doc, bytes(data[28 + jlen : 28 + jlen + blen])
 
 
 def join_glb(doc, bin_chunk):
@@ -69,11 +75,12 @@ def poke(doc, bin_chunk, accessor, element, values):
     stride = view.get("byteStride", 4 * len(values))
     at = view.get("byteOffset", 0) + acc.get("byteOffset", 0) + stride * element
     out = bytearray(bin_chunk)
-    out[at:at + 4 * len(values)] = np.asarray(values, dtype="<f4").tobytes()
+    out[at : at + 4 * len(values)] = np.asarray(values, dtype="<f4").tobytes()
     return bytes(out)
 
 
 # ---------------------------------------------------------------- issue 11 item 5: non-finite bake data
+
 
 def _box_with(tmp_path, semantic, values, element=5, drop_bounds=True):
     """Box.glb with ``values`` written into one element of its ``semantic`` accessor."""
@@ -88,11 +95,14 @@ def _box_with(tmp_path, semantic, values, element=5, drop_bounds=True):
     return path, accessor
 
 
-@pytest.mark.parametrize("semantic, values", [
-    ("NORMAL", [np.nan, 0, 1]),
-    ("NORMAL", [0, np.inf, 0]),
-    ("POSITION", [np.nan, 0.5, 0.5]),
-])
+@pytest.mark.parametrize(
+    "semantic, values",
+    [
+        ("NORMAL", [np.nan, 0, 1]),
+        ("NORMAL", [0, np.inf, 0]),
+        ("POSITION", [np.nan, 0.5, 0.5]),
+    ],
+)
 @pytest.mark.parametrize("spec", ["x:90", "x:33"])  # an exact right-angle turn and the float64 product
 def test_bake_refuses_non_finite_data_naming_the_accessor(tmp_path, semantic, values, spec):
     """Bake of NaN/inf in an attribute it rewrites: exit 3, one line naming accessors[N], nothing written."""
@@ -165,12 +175,16 @@ def spaced_box(folder):
     return path
 
 
-@pytest.mark.parametrize("argv", [
-    ["-r", "x:90", "-o", "{out}/node.gltf"],
-    ["-r", "x:90", "--mode", "bake", "-o", "{out}/bake.gltf"],
-    ["-r", "x:90", "--check", "-o", "{out}/checked.gltf"],
-    ["-r", "x:90", "-o", "{out}/cross.obj"],
-], ids=["node", "bake", "check", "cross-format"])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["-r", "x:90", "-o", "{out}/node.gltf"],
+        ["-r", "x:90", "--mode", "bake", "-o", "{out}/bake.gltf"],
+        ["-r", "x:90", "--check", "-o", "{out}/checked.gltf"],
+        ["-r", "x:90", "-o", "{out}/cross.obj"],
+    ],
+    ids=["node", "bake", "check", "cross-format"],
+)
 def test_uris_with_spaces_are_file_names(tmp_path, argv):
     """Leading, trailing and repeated spaces, %20 and '+' name the files as written; every apply path reads them."""
     path = spaced_box(tmp_path / "asset")
@@ -180,7 +194,7 @@ def test_uris_with_spaces_are_file_names(tmp_path, argv):
     if argv[-1].endswith(".gltf"):
         written = Path(argv[-1].format(out=out))
         assert (out / SPACED_PNG).read_bytes() == (path.parent / SPACED_PNG).read_bytes()
-        report, = validate_many([written])
+        (report,) = validate_many([written])
         assert not error_codes(report), report["issues"]["messages"][:3]
         assert report["info"]["resources"] and all(r.get("storage") != "missing" for r in report["info"]["resources"])
 
@@ -211,6 +225,7 @@ def test_a_space_is_not_trimmed_into_another_file(tmp_path):
 
 # ---------------------------------------------------------------- issue 11 item 9: a GLB is one file
 
+
 def gltf_buffers(path):
     """(JSON, list of buffer bytes) of a .gltf or .glb, read from the spec (external files, data: URIs, BIN)."""
     import base64
@@ -233,7 +248,7 @@ def gltf_buffers(path):
 def view_bytes(doc, buffers, v):
     view = doc["bufferViews"][v]
     start = view.get("byteOffset", 0)
-    return buffers[view["buffer"]][start:start + view["byteLength"]]
+    return buffers[view["buffer"]][start : start + view["byteLength"]]
 
 
 def image_file_bytes(doc, buffers, folder, i):
@@ -255,29 +270,38 @@ def assert_same_asset(before_path, after_path, mode):
     views = len(before.get("bufferViews", []))
     for v in range(views):
         old, new = before["bufferViews"][v], after["bufferViews"][v]
-        assert {k: x for k, x in old.items() if k not in ("buffer", "byteOffset")} == \
-               {k: x for k, x in new.items() if k not in ("buffer", "byteOffset")}
+        assert {k: x for k, x in old.items() if k not in ("buffer", "byteOffset")} == {
+            k: x for k, x in new.items() if k not in ("buffer", "byteOffset")
+        }
         if mode == "node":
             assert view_bytes(after, bufs_after, v) == view_bytes(before, bufs_before, v), v
     for i in range(len(before.get("images", []))):
-        assert image_file_bytes(after, bufs_after, Path(after_path).parent, i) == \
-               image_file_bytes(before, bufs_before, Path(before_path).parent, i)
-        assert {k: x for k, x in before["images"][i].items() if k not in ("uri", "bufferView", "mimeType")} == \
-               {k: x for k, x in after["images"][i].items() if k not in ("uri", "bufferView", "mimeType")}
+        assert image_file_bytes(after, bufs_after, Path(after_path).parent, i) == image_file_bytes(
+            before, bufs_before, Path(before_path).parent, i
+        )
+        assert {k: x for k, x in before["images"][i].items() if k not in ("uri", "bufferView", "mimeType")} == {
+            k: x for k, x in after["images"][i].items() if k not in ("uri", "bufferView", "mimeType")
+        }
     moved = {"buffers", "bufferViews", "images", "nodes", "scenes", "accessors", "meshes", "asset"}
     assert {k: v for k, v in before.items() if k not in moved} == {k: v for k, v in after.items() if k not in moved}
     if mode == "node":
         assert after["accessors"] == before["accessors"] and after["meshes"] == before["meshes"]
-        assert after["nodes"][:len(before["nodes"])] == before["nodes"]  # node mode only appends its root
+        assert after["nodes"][: len(before["nodes"])] == before["nodes"]  # node mode only appends its root
 
 
-TO_GLB = ["gltf/BoxTextured-gltf/BoxTextured.gltf", "gltf/SimpleSkin-gltf/SimpleSkin.gltf",
-          "gltf/Suzanne-gltf/Suzanne.gltf", "gltf/TextureCoordinateTest-embedded/TextureCoordinateTest.gltf",
-          "gltf/TestScene-gltf/TestScene.gltf", "gltf/TextureTransformTest-gltf/TextureTransformTest.gltf"]
+TO_GLB = [
+    "gltf/BoxTextured-gltf/BoxTextured.gltf",
+    "gltf/SimpleSkin-gltf/SimpleSkin.gltf",
+    "gltf/Suzanne-gltf/Suzanne.gltf",
+    "gltf/TextureCoordinateTest-embedded/TextureCoordinateTest.gltf",
+    "gltf/TestScene-gltf/TestScene.gltf",
+    "gltf/TextureTransformTest-gltf/TextureTransformTest.gltf",
+]
 
 
-@pytest.mark.parametrize("rel, mode", [(rel, mode) for rel in TO_GLB for mode in ("node", "bake")
-                                       if not (mode == "bake" and "Skin" in rel)])  # skins cannot be baked
+@pytest.mark.parametrize(
+    "rel, mode", [(rel, mode) for rel in TO_GLB for mode in ("node", "bake") if not (mode == "bake" and "Skin" in rel)]
+)  # skins cannot be baked
 def test_gltf_to_glb_embeds_every_buffer_and_image(tmp_path, rel, mode):
     """.gltf -> .glb in another folder writes one self-contained file.
 
@@ -290,7 +314,9 @@ def test_gltf_to_glb_embeds_every_buffer_and_image(tmp_path, rel, mode):
     assert sorted(p.name for p in out.parent.iterdir()) == ["asset.glb"]
     doc, chunk = split_glb(out.read_bytes())
     assert "uri" not in json.dumps(doc.get("buffers", [])) and all("uri" not in i for i in doc.get("images", []))
-    assert len(doc["buffers"]) == 1 and doc["buffers"][0]["byteLength"] <= len(chunk) < doc["buffers"][0]["byteLength"] + 4
+    assert (
+        len(doc["buffers"]) == 1 and doc["buffers"][0]["byteLength"] <= len(chunk) < doc["buffers"][0]["byteLength"] + 4
+    )
     assert_same_asset(source, out, mode)
     before, after = validate_many([source, out])
     assert not set(error_codes(after)) - set(error_codes(before)), after["issues"]["messages"][:5]
@@ -305,7 +331,7 @@ def test_gltf_to_glb_with_spaced_names(tmp_path):
     assert proc.returncode == 0, proc.stderr.decode()
     assert sorted(p.name for p in out.parent.iterdir()) == ["my box.glb"]
     assert_same_asset(path, out, "node")
-    report, = validate_many([out])
+    (report,) = validate_many([out])
     assert not error_codes(report)
 
 
@@ -340,18 +366,25 @@ def test_glb_to_gltf_on_stdout_embeds_data_uris(tmp_path):
     doc = json.loads(proc.stdout)
     assert doc["images"][0]["uri"].startswith("data:image/png;base64,")
     assert_same_asset(source, tmp_path / "fox.gltf", "node")
-    report, = validate_many([tmp_path / "fox.gltf"])
+    (report,) = validate_many([tmp_path / "fox.gltf"])
     assert not error_codes(report)
 
 
 # ---------------------------------------------------------------- issue 14 item 3: GLB node mode as a copy
 
-CORPUS_GLBS = ["gltf/Box-glb/Box.glb", "gltf/BoxMeshopt-glb/BoxMeshopt.glb", "gltf/Fox-glb/Fox.glb",
-               "gltf/ClearCoatTest-glb/ClearCoatTest.glb", "gltf/SparseMorphCube-glb/singleBlendshapeCube_sparse.glb",
-               "gltf/NormalTangentMirrorTest-glb/NormalTangentMirrorTest.glb"]
+CORPUS_GLBS = [
+    "gltf/Box-glb/Box.glb",
+    "gltf/BoxMeshopt-glb/BoxMeshopt.glb",
+    "gltf/Fox-glb/Fox.glb",
+    "gltf/ClearCoatTest-glb/ClearCoatTest.glb",
+    "gltf/SparseMorphCube-glb/singleBlendshapeCube_sparse.glb",
+    "gltf/NormalTangentMirrorTest-glb/NormalTangentMirrorTest.glb",
+]
 
 
-@pytest.mark.parametrize("options", [[], ["--pivot", "center"], ["--pivot", "1,2,3"]], ids=["origin", "center", "point"])
+@pytest.mark.parametrize(
+    "options", [[], ["--pivot", "center"], ["--pivot", "1,2,3"]], ids=["origin", "center", "point"]
+)
 @pytest.mark.parametrize("rel", CORPUS_GLBS)
 def test_node_copy_equals_stdout_and_stdin(tmp_path, rel, options):
     """File -> file (the BIN chunk copied in the kernel) gives the bytes of -o - and of stdin -> stdout."""
@@ -365,8 +398,9 @@ def test_node_copy_equals_stdout_and_stdin(tmp_path, rel, options):
         return
     assert to_stdout.stdout == out.read_bytes()
     if options != ["--pivot", "center"]:  # a pivot from the geometry needs a file it can read twice
-        piped = rotcli("apply", "-", "--from", "glb", "-r", "axis:1,2,3:37", *options, "-o", "-",
-                       input=source.read_bytes())
+        piped = rotcli(
+            "apply", "-", "--from", "glb", "-r", "axis:1,2,3:37", *options, "-o", "-", input=source.read_bytes()
+        )
         assert piped.returncode == 0 and piped.stdout == out.read_bytes()
     assert split_glb(out.read_bytes())[1] == split_glb(source.read_bytes())[1]
     before, after = validate_many([source, out])
@@ -388,8 +422,9 @@ def _big_glb(path, extra_bytes):
 
 
 def _peak_rss_mib(*args):
-    proc = subprocess.Popen([sys.executable, "-m", "rotcli", *map(str, args)], cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rotcli", *map(str, args)], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     _, status, usage = os.wait4(proc.pid, 0)
     assert os.waitstatus_to_exitcode(status) == 0, proc.stderr.read().decode()
     proc.stderr.close()
@@ -403,7 +438,7 @@ def test_node_mode_does_not_hold_the_bin_chunk(tmp_path):
     node = _peak_rss_mib("apply", big, "-r", "x:90", "-o", tmp_path / "out.glb")
     assert node < floor + 24, (node, floor)
     assert split_glb((tmp_path / "out.glb").read_bytes())[1] == split_glb(big.read_bytes())[1]
-    report, = validate_many([tmp_path / "out.glb"])
+    (report,) = validate_many([tmp_path / "out.glb"])
     assert not error_codes(report)
 
 
@@ -519,6 +554,7 @@ def test_node_stream_notices_a_file_that_shrinks(tmp_path):
 
 # ---------------------------------------------------------------- issue 11 item 8b: one parser, one message
 
+
 @pytest.mark.parametrize("case", sorted(set(MALFORMED_GLB) - {"external-bin-missing"}) + ["nan-literal"])
 def test_every_command_words_a_malformed_glb_alike(tmp_path, case):
     """apply, render and info refuse a malformed GLB with exit 3 and the very same line."""
@@ -529,9 +565,11 @@ def test_every_command_words_a_malformed_glb_alike(tmp_path, case):
         path.write_bytes(join_glb(doc, chunk).replace(b"[0, 0, 0]", b"[NaN, 0, 0]"))
     else:
         path.write_bytes(MALFORMED_GLB[case]())
-    runs = [rotcli("apply", path, "-r", "x:90", "-o", tmp_path / "out.glb"),
-            rotcli("render", path, "--size", "32", "-o", tmp_path / "out.png"),
-            rotcli("info", path)]
+    runs = [
+        rotcli("apply", path, "-r", "x:90", "-o", tmp_path / "out.glb"),
+        rotcli("render", path, "--size", "32", "-o", tmp_path / "out.png"),
+        rotcli("info", path),
+    ]
     assert [r.returncode for r in runs] == [3, 3, 3], [r.stderr for r in runs]
     lines = {error_line(r) for r in runs}
     assert len(lines) == 1, lines
@@ -540,6 +578,7 @@ def test_every_command_words_a_malformed_glb_alike(tmp_path, case):
 
 # ---------------------------------------------------------------- issue 12 item 6: a zero-length BIN chunk
 
+
 def _zero_bin(variant):
     doc, _chunk = split_glb(corpus_path("gltf/Box-glb/Box.glb").read_bytes())
     if variant == "buffer-needs-bin":
@@ -547,8 +586,9 @@ def _zero_bin(variant):
     elif variant == "accessors-without-data":
         doc.pop("buffers"), doc.pop("bufferViews")
         doc["meshes"][0]["primitives"][0].pop("indices")
-        doc["accessors"] = [{k: v for k, v in a.items() if k not in ("bufferView", "byteOffset")}
-                            for a in doc["accessors"]]
+        doc["accessors"] = [
+            {k: v for k, v in a.items() if k not in ("bufferView", "byteOffset")} for a in doc["accessors"]
+        ]
         doc["meshes"][0]["primitives"][0]["attributes"] = {"NORMAL": 1, "POSITION": 2}
     text = json.dumps(doc).encode()
     text += b" " * (-len(text) % 4)
@@ -564,12 +604,14 @@ def test_zero_length_bin_chunk_is_exit_3_before_any_write(tmp_path, variant):
     """
     path = tmp_path / "zero.glb"
     path.write_bytes(_zero_bin(variant))
-    for argv in (["render", path, "--size", "32", "-o", tmp_path / "out.png"], ["info", path],
-                 ["apply", path, "-r", "x:90", "-o", tmp_path / "out.obj"]):
+    for argv in (
+        ["render", path, "--size", "32", "-o", tmp_path / "out.png"],
+        ["info", path],
+        ["apply", path, "-r", "x:90", "-o", tmp_path / "out.obj"],
+    ):
         proc = rotcli(*argv)
         assert proc.returncode == 3, (argv[0], proc.stderr.decode())
         line = error_line(proc)
         assert "Traceback" not in proc.stderr.decode() and "internal error" not in line
         assert ("only 0 bytes are present" if variant == "buffer-needs-bin" else "has no bufferView") in line, line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["zero.glb"]
-

@@ -13,12 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, run
-from validator import validate_many
 
+from conftest import REPO, run
 from rotcli import api
 from rotcli.errors import CheckFailed
 from rotcli.formats import gltf, read_source
+from validator import validate_many
 
 DATA = REPO / "tests" / "data" / "instancing"
 PLAIN, INSTANCED = DATA / "boxes7.glb", DATA / "boxes7_instanced.glb"
@@ -35,20 +35,25 @@ def _info(path):
 def _glb_json(path):
     data = path.read_bytes()
     length = struct.unpack_from("<I", data, 12)[0]
-    return json.loads(data[20:20 + length]), data
+    return json.loads(data[20 : 20 + length]), data
 
 
 def _rewrite(path, out, edit):
     """Write ``out``: ``path`` (a GLB) with ``edit(json, bin)`` applied (the BIN chunk is a bytearray)."""
     doc, data = _glb_json(path)
     length = struct.unpack_from("<I", data, 12)[0]
-    binary = bytearray(data[28 + length:])
+    binary = bytearray(data[28 + length :])
     edit(doc, binary)
     text = json.dumps(doc).encode()
     text += b" " * (-len(text) % 4)
     total = 28 + len(text) + len(binary)
-    out.write_bytes(struct.pack("<III", 0x46546C67, 2, total) + struct.pack("<II", len(text), 0x4E4F534A) + text
-                    + struct.pack("<II", len(binary), 0x004E4942) + bytes(binary))
+    out.write_bytes(
+        struct.pack("<III", 0x46546C67, 2, total)
+        + struct.pack("<II", len(text), 0x4E4F534A)
+        + text
+        + struct.pack("<II", len(binary), 0x004E4942)
+        + bytes(binary)
+    )
     return out
 
 
@@ -65,8 +70,9 @@ def test_info_counts_every_instance_and_has_the_plain_bounds():
     assert instanced["counts"]["vertices"] == plain["counts"]["vertices"]
     for key in ("min", "max", "center", "centroid"):
         np.testing.assert_allclose(instanced["bounds"][key], plain["bounds"][key], atol=1e-6)
-    assert sum(m["area"] for m in instanced["meshes"]) == pytest.approx(sum(m["area"] for m in plain["meshes"]),
-                                                                        rel=1e-6)
+    assert sum(m["area"] for m in instanced["meshes"]) == pytest.approx(
+        sum(m["area"] for m in plain["meshes"]), rel=1e-6
+    )
 
 
 def test_world_positions_include_every_instance():
@@ -86,8 +92,9 @@ def test_node_mode_is_checked_and_validator_clean(tmp_path, pivot):
     assert _info(out)["counts"]["instances"] == 7
     plain_out = tmp_path / "plain.glb"
     assert run("apply", PLAIN, *[a for s in SPEC for a in ("-r", s)], "--pivot", pivot, "-o", plain_out).code == 0
-    np.testing.assert_allclose(gltf.world_positions(read_source(out)), gltf.world_positions(read_source(plain_out)),
-                               atol=1e-5)
+    np.testing.assert_allclose(
+        gltf.world_positions(read_source(out)), gltf.world_positions(read_source(plain_out)), atol=1e-5
+    )
 
 
 def test_check_fails_when_one_instance_is_moved(tmp_path):
@@ -151,8 +158,13 @@ def test_bake_refuses_instances_it_would_shear(tmp_path):
 
     src = _rewrite(INSTANCED, tmp_path / "stretched.glb", stretched_parent)
     out = tmp_path / "out.glb"
-    proc = subprocess.run([ROTCLI, "apply", str(src), "-r", "axis:1,2,3:40", "--mode", "bake", "-o", str(out)],
-                          capture_output=True, text=True, timeout=120, check=False)
+    proc = subprocess.run(
+        [ROTCLI, "apply", str(src), "-r", "axis:1,2,3:40", "--mode", "bake", "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 3
     (line,) = proc.stderr.splitlines()
     assert line.startswith("rotcli: error: ") and "EXT_mesh_gpu_instancing" in line and "sheared" in line

@@ -8,14 +8,11 @@ similarity matrix. Both validator-clean.
 
 import json
 import struct
-import warnings
 
 import numpy as np
 import pytest
 
 from conftest import CORPUS, corpus_path, run
-from rotcli.errors import InputError, RotcliWarning
-from rotcli.formats import Source, gltf, read_source
 from test_gltf import Ref, _glb, _out_ref, _rotate, _tri_doc
 from validator import error_codes, validate_many
 
@@ -30,9 +27,15 @@ def _faces(ref, prim, count):
 
 
 @pytest.mark.parametrize("matrix", [MIRROR, SIMILARITY], ids=["mirror", "mirror-scale"])
-@pytest.mark.parametrize("rel", ["gltf/NormalTangentMirrorTest-glb/NormalTangentMirrorTest.glb",
-                                 "gltf/Box-glb/Box.glb", "gltf/TriangleWithoutIndices-gltf/TriangleWithoutIndices.gltf",
-                                 "gltf/BoxInterleaved-glb/BoxInterleaved.glb"])
+@pytest.mark.parametrize(
+    "rel",
+    [
+        "gltf/NormalTangentMirrorTest-glb/NormalTangentMirrorTest.glb",
+        "gltf/Box-glb/Box.glb",
+        "gltf/TriangleWithoutIndices-gltf/TriangleWithoutIndices.gltf",
+        "gltf/BoxInterleaved-glb/BoxInterleaved.glb",
+    ],
+)
 def test_bake_reverses_winding_and_tangent_handedness(rel, matrix):
     corpus_path(rel)
     before = Ref.of(CORPUS / rel)
@@ -73,8 +76,11 @@ def test_bake_reverses_winding_and_tangent_handedness(rel, matrix):
 
 
 def test_bake_mirror_validator_clean_and_checked(tmp_path):
-    rels = ["gltf/NormalTangentMirrorTest-glb/NormalTangentMirrorTest.glb",
-            "gltf/TriangleWithoutIndices-gltf/TriangleWithoutIndices.gltf", "gltf/BoxTextured-gltf/BoxTextured.gltf"]
+    rels = [
+        "gltf/NormalTangentMirrorTest-glb/NormalTangentMirrorTest.glb",
+        "gltf/TriangleWithoutIndices-gltf/TriangleWithoutIndices.gltf",
+        "gltf/BoxTextured-gltf/BoxTextured.gltf",
+    ]
     outs = []
     for rel in rels:
         src = corpus_path(rel)
@@ -102,9 +108,9 @@ def test_node_mode_carries_the_similarity_matrix(tmp_path):
 def _strip_glb(mode):
     data = _tri_doc([{"mesh": 0}]).data
     length = struct.unpack_from("<I", data, 12)[0]
-    doc = json.loads(data[20:20 + length])
+    doc = json.loads(data[20 : 20 + length])
     doc["meshes"][0]["primitives"][0]["mode"] = mode
-    bin_chunk = data[28 + length:]
+    bin_chunk = data[28 + length :]
     return _glb(doc, bin_chunk)
 
 

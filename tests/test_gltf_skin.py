@@ -11,13 +11,13 @@ import json
 
 import numpy as np
 import pytest
-from conftest import CORPUS, corpus_files, corpus_path, run
-from validator import validate_many
 
+from conftest import CORPUS, corpus_files, corpus_path, run
 from rotcli import api
 from rotcli.errors import CheckFailed
 from rotcli.formats import gltf, read_source
 from rotcli.formats.gltf_document import load
+from validator import validate_many
 
 SPEC = ["-r", "axis:1,2,3:40", "-r", "x:90", "--pivot", "0.5,-2,3"]
 
@@ -118,11 +118,37 @@ def test_render_of_the_rotated_skin_is_the_rotation_rendered(gl, tmp_path):
     out = tmp_path / "fox.glb"
     assert run("apply", src, "-r", "y:30", "-r", "x:90", "-o", out).code == 0
     common = ["--size", "128", "--no-labels"]
-    a = run("render", src, "-r", "y:30", "-r", "x:90", "-o", tmp_path / "a.png", "--before", tmp_path / "a0.png",
-            "--after", tmp_path / "a1.png", *common)
+    a = run(
+        "render",
+        src,
+        "-r",
+        "y:30",
+        "-r",
+        "x:90",
+        "-o",
+        tmp_path / "a.png",
+        "--before",
+        tmp_path / "a0.png",
+        "--after",
+        tmp_path / "a1.png",
+        *common,
+    )
     assert a.code == 0, a.stderr
-    b = run("render", out, "-r", "x:-90", "-r", "y:-30", "-o", tmp_path / "b.png", "--before", tmp_path / "b0.png",
-            "--after", tmp_path / "b1.png", *common)
+    b = run(
+        "render",
+        out,
+        "-r",
+        "x:-90",
+        "-r",
+        "y:-30",
+        "-o",
+        tmp_path / "b.png",
+        "--before",
+        tmp_path / "b0.png",
+        "--after",
+        tmp_path / "b1.png",
+        *common,
+    )
     assert b.code == 0, b.stderr
     for ref, actual in (("a1.png", "b0.png"), ("a0.png", "b1.png")):
         result = run("compare", tmp_path / ref, tmp_path / actual)

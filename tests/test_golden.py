@@ -89,8 +89,18 @@ def test_golden_pictures_match(gl, tmp_path, update_golden, name):
     kind, args, _ = CASES[name]
     out = tmp_path / "out.png"
     extra = ["--update-golden"] if update_golden else []
-    result = run("render", _write_mesh(tmp_path, kind), *args, *SIZE, "-o", out, "--golden", GOLDEN / name, *extra,
-                 env={"CI": None} if update_golden else None)
+    result = run(
+        "render",
+        _write_mesh(tmp_path, kind),
+        *args,
+        *SIZE,
+        "-o",
+        out,
+        "--golden",
+        GOLDEN / name,
+        *extra,
+        env={"CI": None} if update_golden else None,
+    )
     assert result.code == 0, result.stderr
     assert not (tmp_path / "out.diff.png").exists()
 
@@ -125,22 +135,39 @@ def test_update_golden_flag_and_environment(gl, tmp_path):
     ref, out = tmp_path / "ref.png", tmp_path / "out.png"
     assert run("render", mesh, "-r", "z:90", "--size", "64", "-o", out, "--golden", ref, env={"CI": None}).code == 1
     assert run("render", mesh, "-r", "z:60", "--size", "64", "-o", out, "--golden", ref).code == 1  # mismatch
-    result = run("render", mesh, "-r", "z:60", "--size", "64", "-o", out, "--golden", ref, "--update-golden",
-                 env={"CI": None})
+    result = run(
+        "render", mesh, "-r", "z:60", "--size", "64", "-o", out, "--golden", ref, "--update-golden", env={"CI": None}
+    )
     assert result.code == 0 and "updated golden" in result.stderr
     assert ref.read_bytes() == out.read_bytes()
-    result = run("render", mesh, "-r", "z:30", "--size", "64", "-o", out, "--golden", ref,
-                 env={"ROTCLI_UPDATE_GOLDEN": "1", "CI": None})
+    result = run(
+        "render",
+        mesh,
+        "-r",
+        "z:30",
+        "--size",
+        "64",
+        "-o",
+        out,
+        "--golden",
+        ref,
+        env={"ROTCLI_UPDATE_GOLDEN": "1", "CI": None},
+    )
     assert result.code == 0 and ref.read_bytes() == out.read_bytes()
-    assert run("render", mesh, "-r", "z:30", "--size", "64", "-o", out, "--golden", ref,
-               env={"ROTCLI_UPDATE_GOLDEN": "0"}).code == 0  # compared, and it matches
+    assert (
+        run(
+            "render", mesh, "-r", "z:30", "--size", "64", "-o", out, "--golden", ref, env={"ROTCLI_UPDATE_GOLDEN": "0"}
+        ).code
+        == 0
+    )  # compared, and it matches
 
 
 def test_golden_in_another_format_and_size_mismatch(gl, tmp_path):
     mesh = _write_mesh(tmp_path, "bracket.stl")
     ref, out = tmp_path / "ref.exr", tmp_path / "out.png"
-    assert run("render", mesh, "--size", "64", "-o", out, "--golden", ref, "--update-golden",
-               env={"CI": None}).code == 0
+    assert (
+        run("render", mesh, "--size", "64", "-o", out, "--golden", ref, "--update-golden", env={"CI": None}).code == 0
+    )
     assert run("render", mesh, "--size", "64", "-o", out, "--golden", ref).code == 0  # EXR vs PNG, linear vs sRGB
     small = run("render", mesh, "--size", "60", "-o", out, "--golden", ref)
     assert_one_error_line(small, 1)

@@ -24,8 +24,11 @@ def _bracket(path):
     import trimesh
 
     parts = []
-    for extents, offset in (((2.0, 0.5, 0.5), (0.75, 0, 0)), ((0.5, 1.5, 0.5), (0, 0.5, 0)),
-                            ((0.5, 0.5, 1.0), (0, 0, 0.75))):
+    for extents, offset in (
+        ((2.0, 0.5, 0.5), (0.75, 0, 0)),
+        ((0.5, 1.5, 0.5), (0, 0.5, 0)),
+        ((0.5, 0.5, 1.0), (0, 0, 0.75)),
+    ):
         box = trimesh.creation.box(extents=extents)
         box.apply_translation(offset)
         parts.append(box)
@@ -107,8 +110,9 @@ def test_pictures_carry_their_provenance_and_describe_prints_it(gl, tmp_path):
     assert f"gl_renderer: {gl}" in text.stdout and "input: bracket.stl" in text.stdout
     assert "camera: perspective, vertical field of view 36.0 deg" in text.stdout and "    top: eye (" in text.stdout
 
-    with_golden = run("render", mesh, *SIZE, "-o", tmp_path / "g.png", "--golden", tmp_path / "ref.png",
-                      env={"CI": None})
+    with_golden = run(
+        "render", mesh, *SIZE, "-o", tmp_path / "g.png", "--golden", tmp_path / "ref.png", env={"CI": None}
+    )
     assert with_golden.code == 1  # a missing baseline: written from the picture
     recorded = _describe(tmp_path / "ref.png")
     assert recorded["thresholds"]["metric"] == "abs" and recorded["thresholds"]["fail_threshold"] > 0
@@ -182,13 +186,13 @@ def test_update_golden_records_the_camera_fitted_to_the_new_geometry(gl, tmp_pat
 def test_a_baseline_from_another_renderer_is_named_in_every_report(gl, tmp_path):
     mesh = _bracket(tmp_path / "bracket.stl")
     golden_dir, out = tmp_path / "golden", tmp_path / "out"
-    assert run("render", mesh, *SIZE, "--out-dir", out, "--golden-dir", golden_dir,
-               "--update-golden=missing").code == 0
+    assert run("render", mesh, *SIZE, "--out-dir", out, "--golden-dir", golden_dir, "--update-golden=missing").code == 0
     _rewrite_metadata(golden_dir / "bracket.png", gl_renderer="NVIDIA GeForce RTX 4090/PCIe/SSE2")
 
     report, junit = tmp_path / "report", tmp_path / "junit.xml"
-    result = run("render", mesh, *SIZE, "--out-dir", out, "--golden-dir", golden_dir, "--report", report,
-                 "--junit", junit)
+    result = run(
+        "render", mesh, *SIZE, "--out-dir", out, "--golden-dir", golden_dir, "--report", report, "--junit", junit
+    )
     assert result.code == 0, result.stderr
     warning = [line for line in result.stderr.splitlines() if "renderer changed" in line]
     assert len(warning) == 1 and warning[0].startswith("rotcli: warning: ")
@@ -202,8 +206,7 @@ def test_a_baseline_from_another_renderer_is_named_in_every_report(gl, tmp_path)
     (prop,) = [p for p in case.iter("property") if p.get("name") == "renderer_change"]
     assert "NVIDIA GeForce RTX 4090" in prop.get("value")
 
-    failed = run("render", mesh, "-r", "z:40", *SIZE, "--out-dir", out, "--golden-dir", golden_dir,
-                 "--junit", junit)
+    failed = run("render", mesh, "-r", "z:40", *SIZE, "--out-dir", out, "--golden-dir", golden_dir, "--junit", junit)
     assert failed.code == 1
     assert "golden check failed" in failed.stderr and "renderer changed" in failed.stderr
     failure = ET.parse(junit).getroot().find(".//testcase/failure")

@@ -49,8 +49,9 @@ def ascii_stl(body):
     return ("solid hostile\n" + body + "endsolid hostile\n").encode()
 
 
-GOOD_FACET = (" facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 0 0\n   vertex 0 1 0\n"
-              "  endloop\n endfacet\n")
+GOOD_FACET = (
+    " facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 0 0\n   vertex 0 1 0\n  endloop\n endfacet\n"
+)
 
 
 def gltf_json(positions=None, *, indices=None, extra=None, **overrides):
@@ -59,8 +60,9 @@ def gltf_json(positions=None, *, indices=None, extra=None, **overrides):
     blob = pos.tobytes()
     prim = {"attributes": {"POSITION": 0}}
     views = [{"buffer": 0, "byteOffset": 0, "byteLength": len(blob)}]
-    accessors = [{"bufferView": 0, "componentType": 5126, "count": len(pos), "type": "VEC3",
-                  "min": [0, 0, 0], "max": [1, 1, 0]}]
+    accessors = [
+        {"bufferView": 0, "componentType": 5126, "count": len(pos), "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}
+    ]
     if indices is not None:
         idx = np.asarray(indices, dtype="<u2").tobytes()
         idx += b"\0" * (-len(idx) % 4)
@@ -76,8 +78,9 @@ def gltf_json(positions=None, *, indices=None, extra=None, **overrides):
         "meshes": [{"primitives": [prim]}],
         "accessors": accessors,
         "bufferViews": views,
-        "buffers": [{"byteLength": len(blob),
-                     "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}],
+        "buffers": [
+            {"byteLength": len(blob), "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}
+        ],
     }
     doc.update(overrides)
     if extra:
@@ -107,11 +110,13 @@ def glb_triangle():
 
 def _set(path, value):
     """An ``extra`` callback setting ``doc[path...] = value``."""
+
     def apply(doc):
         target = doc
         for key in path[:-1]:
             target = target[key]
         target[path[-1]] = value
+
     return apply
 
 
@@ -119,6 +124,7 @@ def _nodes(nodes, roots=(0,)):
     def apply(doc):
         doc["nodes"] = nodes
         doc["scenes"] = [{"nodes": list(roots)}]
+
     return apply
 
 
@@ -152,7 +158,7 @@ def _signalling_nan_stl():
     data = bytearray(stl_binary(tetra_facets()))
     words = np.frombuffer(data, dtype="<u4", count=(len(data) - 84) // 4, offset=84).copy()
     words[words == 0x3F800000] = 0x7F800001  # every 1.0 becomes a signalling NaN (numpy warns on casts)
-    data[84:84 + 4 * len(words)] = words.tobytes()
+    data[84 : 84 + 4 * len(words)] = words.tobytes()
     return bytes(data)
 
 
@@ -197,35 +203,87 @@ HOSTILE = {
     "gltf-not-json": ("n.gltf", lambda: b"this is not json {"),
     "gltf-nested-brackets": ("n.gltf", lambda: b"[" * 400_000),
     "gltf-nested-objects": ("n.gltf", lambda: b'{"a":' * 200_000),
-    "gltf-huge-integer": ("n.gltf", lambda: gltf_bytes(gltf_json()).replace(b'"scene": 0', b'"scene": ' + b"9" * 50_000)),
+    "gltf-huge-integer": (
+        "n.gltf",
+        lambda: gltf_bytes(gltf_json()).replace(b'"scene": 0', b'"scene": ' + b"9" * 50_000),
+    ),
     "gltf-json-array": ("a.gltf", lambda: b"[1, 2, 3]"),
     "gltf-version-1": ("v.gltf", lambda: gltf_bytes(gltf_json(asset={"version": "1.0"}))),
     "gltf-no-asset": ("v.gltf", lambda: gltf_bytes({"scenes": []})),
-    "gltf-accessor-count-1e12": ("a.gltf", lambda: gltf_bytes(gltf_json(extra=_set(["accessors", 0, "count"], 10**12)))),
-    "gltf-accessor-offset-2e40": ("a.gltf", lambda: gltf_bytes(gltf_json(extra=_set(["accessors", 0, "byteOffset"], 2**40)))),
-    "gltf-view-offset-2e40": ("a.gltf", lambda: gltf_bytes(gltf_json(extra=_set(["bufferViews", 0, "byteOffset"], 2**40)))),
-    "gltf-view-length-2e40": ("a.gltf", lambda: gltf_bytes(gltf_json(extra=_set(["bufferViews", 0, "byteLength"], 2**40)))),
-    "gltf-buffer-length-2e40": ("a.gltf", lambda: gltf_bytes(gltf_json(extra=_set(["buffers", 0, "byteLength"], 2**40)))),
+    "gltf-accessor-count-1e12": (
+        "a.gltf",
+        lambda: gltf_bytes(gltf_json(extra=_set(["accessors", 0, "count"], 10**12))),
+    ),
+    "gltf-accessor-offset-2e40": (
+        "a.gltf",
+        lambda: gltf_bytes(gltf_json(extra=_set(["accessors", 0, "byteOffset"], 2**40))),
+    ),
+    "gltf-view-offset-2e40": (
+        "a.gltf",
+        lambda: gltf_bytes(gltf_json(extra=_set(["bufferViews", 0, "byteOffset"], 2**40))),
+    ),
+    "gltf-view-length-2e40": (
+        "a.gltf",
+        lambda: gltf_bytes(gltf_json(extra=_set(["bufferViews", 0, "byteLength"], 2**40))),
+    ),
+    "gltf-buffer-length-2e40": (
+        "a.gltf",
+        lambda: gltf_bytes(gltf_json(extra=_set(["buffers", 0, "byteLength"], 2**40))),
+    ),
     "gltf-stride-huge": ("a.gltf", lambda: gltf_bytes(gltf_json(extra=_set(["bufferViews", 0, "byteStride"], 2**40)))),
-    "gltf-accessor-no-view-1e12": ("a.gltf", lambda: gltf_bytes(gltf_json(
-        extra=lambda d: d["accessors"][0].update(count=10**12) or d["accessors"][0].pop("bufferView")))),
+    "gltf-accessor-no-view-1e12": (
+        "a.gltf",
+        lambda: gltf_bytes(
+            gltf_json(extra=lambda d: d["accessors"][0].update(count=10**12) or d["accessors"][0].pop("bufferView"))
+        ),
+    ),
     "gltf-indices-out-of-range": ("i.gltf", lambda: gltf_bytes(gltf_json(indices=[0, 1, 999]))),
-    "gltf-accessor-index-out-of-range": ("i.gltf", lambda: gltf_bytes(gltf_json(
-        extra=_set(["meshes", 0, "primitives", 0, "attributes", "POSITION"], 5)))),
-    "gltf-node-cycle": ("c.gltf", lambda: gltf_bytes(gltf_json(extra=_nodes([{"children": [1]}, {"children": [0], "mesh": 0}])))),
+    "gltf-accessor-index-out-of-range": (
+        "i.gltf",
+        lambda: gltf_bytes(gltf_json(extra=_set(["meshes", 0, "primitives", 0, "attributes", "POSITION"], 5))),
+    ),
+    "gltf-node-cycle": (
+        "c.gltf",
+        lambda: gltf_bytes(gltf_json(extra=_nodes([{"children": [1]}, {"children": [0], "mesh": 0}]))),
+    ),
     "gltf-node-self-child": ("c.gltf", lambda: gltf_bytes(gltf_json(extra=_nodes([{"children": [0], "mesh": 0}])))),
-    "gltf-node-two-parents": ("c.gltf", lambda: gltf_bytes(gltf_json(
-        extra=_nodes([{"children": [i + 1, i + 1]} for i in range(40)] + [{"mesh": 0}])))),
-    "gltf-bad-base64": ("b.gltf", lambda: gltf_bytes(gltf_json(
-        extra=_set(["buffers", 0, "uri"], "data:application/octet-stream;base64,AAA$$$!!")))),
+    "gltf-node-two-parents": (
+        "c.gltf",
+        lambda: gltf_bytes(gltf_json(extra=_nodes([{"children": [i + 1, i + 1]} for i in range(40)] + [{"mesh": 0}]))),
+    ),
+    "gltf-bad-base64": (
+        "b.gltf",
+        lambda: gltf_bytes(
+            gltf_json(extra=_set(["buffers", 0, "uri"], "data:application/octet-stream;base64,AAA$$$!!"))
+        ),
+    ),
     "gltf-image-bad-base64": ("b.gltf", lambda: gltf_bytes(gltf_json(images=[{"uri": "data:image/png;base64,@@@"}]))),
     "gltf-nonfinite-positions": ("f.gltf", _gltf_nonfinite),
-    "gltf-nonfinite-matrix": ("f.gltf", lambda: gltf_bytes(gltf_json()).replace(b'{"mesh": 0}', b'{"mesh": 0, "translation": [1e999, 0, 0]}')),
-    "gltf-nan-literal": ("f.gltf", lambda: gltf_bytes(gltf_json()).replace(b'{"mesh": 0}', b'{"mesh": 0, "translation": [NaN, 0, 0]}')),
+    "gltf-nonfinite-matrix": (
+        "f.gltf",
+        lambda: gltf_bytes(gltf_json()).replace(b'{"mesh": 0}', b'{"mesh": 0, "translation": [1e999, 0, 0]}'),
+    ),
+    "gltf-nan-literal": (
+        "f.gltf",
+        lambda: gltf_bytes(gltf_json()).replace(b'{"mesh": 0}', b'{"mesh": 0, "translation": [NaN, 0, 0]}'),
+    ),
     "gltf-missing-bin": ("m.gltf", lambda: gltf_bytes(gltf_json(extra=_set(["buffers", 0, "uri"], "absent.bin")))),
     "gltf-wrong-types": ("t.gltf", lambda: gltf_bytes(gltf_json(nodes={"mesh": 0}))),
-    "gltf-sparse-index-out-of-range": ("s.gltf", lambda: gltf_bytes(gltf_json(indices=[999, 1, 2], extra=lambda d: d["accessors"][0].update(
-        sparse={"count": 1, "indices": {"bufferView": 1, "componentType": 5123}, "values": {"bufferView": 0}})))),
+    "gltf-sparse-index-out-of-range": (
+        "s.gltf",
+        lambda: gltf_bytes(
+            gltf_json(
+                indices=[999, 1, 2],
+                extra=lambda d: d["accessors"][0].update(
+                    sparse={
+                        "count": 1,
+                        "indices": {"bufferView": 1, "componentType": 5123},
+                        "values": {"bufferView": 0},
+                    }
+                ),
+            )
+        ),
+    ),
 }
 
 BAD_INPUT = 3
@@ -255,8 +313,10 @@ def _commands(name):
     other = ".obj" if ext != ".obj" else ".stl"
     cmds = [
         ("apply-bake", lambda i, o: ["apply", i, "-r", "z:90", "--mode", "bake", "-o", o / f"out{ext}"]),
-        ("apply-bake-pivot", lambda i, o: ["apply", i, "-r", "x:90", "--pivot", "center", "--mode", "bake",
-                                           "-o", o / f"out{ext}"]),
+        (
+            "apply-bake-pivot",
+            lambda i, o: ["apply", i, "-r", "x:90", "--pivot", "center", "--mode", "bake", "-o", o / f"out{ext}"],
+        ),
         ("apply-check", lambda i, o: ["apply", i, "-r", "z:90", "--check", "--mode", "bake", "-o", o / f"out{ext}"]),
         ("apply-cross", lambda i, o: ["apply", i, "-r", "y:90", "-o", o / f"out{other}"]),
         ("apply-dry-run", lambda i, o: ["apply", i, "-r", "y:90", "--dry-run", "-o", o / f"out{ext}"]),
@@ -267,8 +327,10 @@ def _commands(name):
         cmds += [
             ("apply-node", lambda i, o: ["apply", i, "-r", "z:90", "--mode", "node", "-o", o / f"out{ext}"]),
             ("apply-node-check", lambda i, o: ["apply", i, "-r", "z:90", "--check", "-o", o / f"out{ext}"]),
-            ("apply-other-container", lambda i, o: ["apply", i, "-r", "z:90",
-                                                    "-o", o / ("out.glb" if ext == ".gltf" else "out.gltf")]),
+            (
+                "apply-other-container",
+                lambda i, o: ["apply", i, "-r", "z:90", "-o", o / ("out.glb" if ext == ".gltf" else "out.gltf")],
+            ),
         ]
     return cmds
 
@@ -338,10 +400,22 @@ def assert_carried_through(result, destinations, folder):
 @pytest.mark.parametrize("case", sorted(HOSTILE))
 def test_hostile_file_is_refused_by_render(tmp_path, case, gl):
     path, out = write_case(tmp_path, case)
-    for argv in (["render", path, "-o", out / "picture.png", "--size", "64"],
-                 ["render", path, "-r", "y:90", "-o", out / "picture.png", "--size", "64"],
-                 ["apply", path, "-r", "y:90", "--mode", "bake", "-o", out / ("o" + path.suffix),
-                  "--render", out / "picture.png"]):
+    for argv in (
+        ["render", path, "-o", out / "picture.png", "--size", "64"],
+        ["render", path, "-r", "y:90", "-o", out / "picture.png", "--size", "64"],
+        [
+            "apply",
+            path,
+            "-r",
+            "y:90",
+            "--mode",
+            "bake",
+            "-o",
+            out / ("o" + path.suffix),
+            "--render",
+            out / "picture.png",
+        ],
+    ):
         # apply --render of a carried-through file writes the mesh, then the picture is refused
         mesh = [out / ("o" + path.suffix)] if argv[0] == "apply" and case not in PASS_THROUGH else []
         dests = [out / "picture.png"] + mesh
@@ -357,9 +431,17 @@ def test_hostile_file_is_refused_by_render(tmp_path, case, gl):
 # --------------------------------------------------------------------------- bounded resources
 
 #: The cases most likely to allocate or recurse without bound.
-RESOURCE_CASES = ["stl-count-4-billion", "glb-nested-brackets", "glb-bin-chunk-4-gib", "gltf-accessor-count-1e12",
-                  "gltf-accessor-no-view-1e12", "gltf-view-offset-2e40", "gltf-node-two-parents",
-                  "gltf-node-cycle", "obj-binary-junk"]
+RESOURCE_CASES = [
+    "stl-count-4-billion",
+    "glb-nested-brackets",
+    "glb-bin-chunk-4-gib",
+    "gltf-accessor-count-1e12",
+    "gltf-accessor-no-view-1e12",
+    "gltf-view-offset-2e40",
+    "gltf-node-two-parents",
+    "gltf-node-cycle",
+    "obj-binary-junk",
+]
 ADDRESS_SPACE = 8 << 30
 
 
@@ -370,8 +452,15 @@ def _limit_address_space():
 def rotcli_subprocess(*args, timeout=60):
     """Run ``python -m rotcli ARGS`` under the 8 GiB address-space limit (raises on timeout)."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run([sys.executable, "-m", "rotcli", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, preexec_fn=_limit_address_space, env=env, cwd=REPO)
+    return subprocess.run(
+        [sys.executable, "-m", "rotcli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        preexec_fn=_limit_address_space,
+        env=env,
+        cwd=REPO,
+    )
 
 
 _DRIVER = r"""
@@ -399,8 +488,16 @@ def test_every_hostile_file_within_8_gib(tmp_path):
         jobs += [["apply", str(path), "-r", "z:90", "--mode", m, "--pivot", "center", "-o", str(out)] for m in modes]
         jobs += [["info", str(path)], ["render", str(path), "-r", "y:90", "-o", str(out) + ".png", "--size", "32"]]
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    proc = subprocess.run([sys.executable, "-c", _DRIVER], input=json.dumps(jobs), capture_output=True, text=True,
-                          timeout=600, preexec_fn=_limit_address_space, env=env, cwd=REPO)
+    proc = subprocess.run(
+        [sys.executable, "-c", _DRIVER],
+        input=json.dumps(jobs),
+        capture_output=True,
+        text=True,
+        timeout=600,
+        preexec_fn=_limit_address_space,
+        env=env,
+        cwd=REPO,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     results = json.loads(proc.stdout)
     assert len(results) == len(jobs) and sum(code == 3 for _, code, _, _ in results) > len(jobs) // 2
@@ -423,9 +520,11 @@ def test_resource_limits_under_8_gib_and_60_s(tmp_path):
         picture = folder / "p.png"
         picture.write_bytes(OLD)
         # one process per command: apply (with --check) and info; render needs the picture path
-        for argv in (["apply", path, "-r", "z:90", "--mode", "bake", "--check", "-o", out],
-                     ["info", path],
-                     ["render", path, "-r", "y:90", "-o", picture, "--size", "32"]):
+        for argv in (
+            ["apply", path, "-r", "z:90", "--mode", "bake", "--check", "-o", out],
+            ["info", path],
+            ["render", path, "-r", "y:90", "-o", picture, "--size", "32"],
+        ):
             proc = rotcli_subprocess(*argv)
             lines = proc.stderr.strip().splitlines()
             context = f"{case} / {argv[0]}: exit {proc.returncode}\n{proc.stderr}"

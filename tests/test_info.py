@@ -11,8 +11,20 @@ from rotcli.ops.inspect.info import COUNT_KEYS, file_info
 from rotcli.ops.scene import meshes
 from rotcli.ops.scene.pivot import pivot_point
 
-MESH_KEYS = {"name", "node", "vertices", "faces", "closed", "volume", "signed_volume", "area", "genus",
-             "components", "status", "topology"}
+MESH_KEYS = {
+    "name",
+    "node",
+    "vertices",
+    "faces",
+    "closed",
+    "volume",
+    "signed_volume",
+    "area",
+    "genus",
+    "components",
+    "status",
+    "topology",
+}
 
 
 def binary_stl(corners, header=b"", tail=b""):
@@ -34,8 +46,17 @@ def test_json_schema_for_a_glb():
     assert set(info) == {"file", "format", "encoding", "geometry", "counts", "bounds", "meshes"}
     assert (info["format"], info["encoding"], info["geometry"]) == ("glb", "binary", "decoded")
     assert set(info["counts"]) == set(COUNT_KEYS)
-    assert info["counts"] | {} == {"vertices": 24, "faces": 12, "meshes": 1, "instances": 1, "nodes": 2,
-                                   "materials": 1, "textures": 0, "animations": 0, "skins": 0}
+    assert info["counts"] | {} == {
+        "vertices": 24,
+        "faces": 12,
+        "meshes": 1,
+        "instances": 1,
+        "nodes": 2,
+        "materials": 1,
+        "textures": 0,
+        "animations": 0,
+        "skins": 0,
+    }
     assert info["bounds"] == {"min": [-0.5] * 3, "max": [0.5] * 3, "center": [0.0] * 3, "centroid": [0.0] * 3}
     (mesh,) = info["meshes"]
     assert set(mesh) == MESH_KEYS
@@ -61,10 +82,13 @@ def test_gltf_counts_come_from_the_json():
     assert (cube["encoding"], cube["counts"]["animations"], cube["counts"]["textures"]) == ("json", 1, 2)
 
 
-@pytest.mark.parametrize("relative, extension", [
-    ("gltf/Box-Draco-gltf/Box.gltf", "KHR_draco_mesh_compression"),
-    ("gltf/BoxMeshopt-glb/BoxMeshopt.glb", "EXT_meshopt_compression"),
-])
+@pytest.mark.parametrize(
+    "relative, extension",
+    [
+        ("gltf/Box-Draco-gltf/Box.gltf", "KHR_draco_mesh_compression"),
+        ("gltf/BoxMeshopt-glb/BoxMeshopt.glb", "EXT_meshopt_compression"),
+    ],
+)
 def test_compressed_gltf_is_decoded(relative, extension):
     info = file_info(corpus_path(relative))
     assert info["geometry"] == "decoded"
@@ -86,12 +110,15 @@ def test_binary_stl_with_solid_header_and_trailing_byte(tmp_path):
     assert info["bounds"]["center"] == pytest.approx([0.5, 0.5, 0.5])
 
 
-@pytest.mark.parametrize("relative, encoding", [
-    ("stl/angle_block.STL", "binary"),  # header starts with 'solid'
-    ("stl/StarWithEmptyHeader.stl", "binary"),
-    ("stl/HalfDonut.stl", "ascii"),
-    ("stl/1002_tray_bottom.STL", "ascii"),
-])
+@pytest.mark.parametrize(
+    "relative, encoding",
+    [
+        ("stl/angle_block.STL", "binary"),  # header starts with 'solid'
+        ("stl/StarWithEmptyHeader.stl", "binary"),
+        ("stl/HalfDonut.stl", "ascii"),
+        ("stl/1002_tray_bottom.STL", "ascii"),
+    ],
+)
 def test_stl_encoding(relative, encoding):
     info = file_info(corpus_path(relative))
     assert info["encoding"] == encoding and info["counts"]["faces"] > 0
@@ -115,9 +142,14 @@ def test_closed_obj_known_answer():
     assert mesh["closed"] and mesh["genus"] == 1 and mesh["faces"] == 2880
 
 
-@pytest.mark.parametrize("relative", [
-    "broken/stl/stl_empty_bin.stl", "broken/glb-empty_nodes/empty_nodes.glb", "broken/obj/obj_wireframe.obj",
-])
+@pytest.mark.parametrize(
+    "relative",
+    [
+        "broken/stl/stl_empty_bin.stl",
+        "broken/glb-empty_nodes/empty_nodes.glb",
+        "broken/obj/obj_wireframe.obj",
+    ],
+)
 def test_edge_cases_give_zero_counts(relative):
     result = run("info", corpus_path(relative), "--json")
     assert result.code == 0, result.stderr
@@ -127,13 +159,16 @@ def test_edge_cases_give_zero_counts(relative):
     assert "none (no vertices)" in run("info", corpus_path(relative)).stdout
 
 
-@pytest.mark.parametrize("relative", [
-    "broken/glb-WrongJsonLength/WrongJsonLength.glb",
-    "broken/gltf-MissingBin/BoxTextured.gltf",
-    "broken/gltf-invalid-primitive-indices/invalid-primitive-indices.gltf",
-    "broken/obj/notenoughindices.obj",
-    "obj/number_formats.obj",  # 'v 1e+2 2.e+1 3.1+e2' is refused as apply refuses it
-])
+@pytest.mark.parametrize(
+    "relative",
+    [
+        "broken/glb-WrongJsonLength/WrongJsonLength.glb",
+        "broken/gltf-MissingBin/BoxTextured.gltf",
+        "broken/gltf-invalid-primitive-indices/invalid-primitive-indices.gltf",
+        "broken/obj/notenoughindices.obj",
+        "obj/number_formats.obj",  # 'v 1e+2 2.e+1 3.1+e2' is refused as apply refuses it
+    ],
+)
 def test_broken_input_exits_3_with_one_line(relative):
     path = corpus_path(relative)
     result = run("info", path)
@@ -149,15 +184,22 @@ def test_missing_truncated_and_unknown_inputs(tmp_path):
     assert_one_error_line(result, 3)
     assert "malformed binary STL" in result.stderr
     no_end = tmp_path / "no_end.stl"
-    no_end.write_text("solid x\n facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 0 0\n"
-                      "   vertex 0 1 0\n  endloop\n endfacet\n")
+    no_end.write_text(
+        "solid x\n facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 0 0\n"
+        "   vertex 0 1 0\n  endloop\n endfacet\n"
+    )
     assert "no 'endsolid'" in run("info", no_end).stderr  # the message apply gives
     (tmp_path / "x.xyz").write_text("1 2 3")
     assert_one_error_line(run("info", tmp_path / "x.xyz"), 3)
 
 
-@pytest.mark.parametrize("relative", corpus_files("stl/*") + [f for f in corpus_files("obj/**/*.obj") if f != "obj/number_formats.obj"]
-                         + corpus_files("gltf/*/*.gl*") + corpus_files("ply/*.ply"))
+@pytest.mark.parametrize(
+    "relative",
+    corpus_files("stl/*")
+    + [f for f in corpus_files("obj/**/*.obj") if f != "obj/number_formats.obj"]
+    + corpus_files("gltf/*/*.gl*")
+    + corpus_files("ply/*.ply"),
+)
 def test_every_good_corpus_file_reports(relative):
     result = run("info", corpus_path(relative), "--json")
     assert result.code == 0, result.stderr
@@ -176,9 +218,19 @@ def test_text_output_is_aligned_and_has_mesh_rows():
     value_columns = {len(line) - len(line.split(":", 1)[1].lstrip()) for line in head}
     assert len(value_columns) == 1  # keys of different lengths, values in one column
     assert head[keys.index("format")].endswith("stl (binary)")
-    table = lines[lines.index("") + 1:]
-    assert table[0].split() == ["#", "name", "vertices", "faces", "closed", "volume", "area", "genus", "status",
-                                "topology"]
+    table = lines[lines.index("") + 1 :]
+    assert table[0].split() == [
+        "#",
+        "name",
+        "vertices",
+        "faces",
+        "closed",
+        "volume",
+        "area",
+        "genus",
+        "status",
+        "topology",
+    ]
     cells = table[1].split()
     assert cells[0] == "0" and cells[-6:] == ["yes", "25.09238753", "56.518395", "0", "NoError", "manifold3d"]
     for header, value in (("volume", "25.09238753"), ("faces", "416")):  # numbers right-aligned
@@ -202,12 +254,12 @@ def test_mirroring_node_keeps_the_surface_outward(tmp_path):
     source = corpus_path("gltf/Box-glb/Box.glb")
     data = source.read_bytes()
     length = struct.unpack_from("<I", data, 12)[0]
-    document = json.loads(data[20:20 + length])
+    document = json.loads(data[20 : 20 + length])
     document["nodes"][0].pop("matrix", None)
     document["nodes"][0]["scale"] = [-1.0, 2.0, 1.0]
     text = json.dumps(document).encode()
     text += b" " * (-len(text) % 4)
-    body = struct.pack("<II", len(text), 0x4E4F534A) + text + data[20 + length:]
+    body = struct.pack("<II", len(text), 0x4E4F534A) + text + data[20 + length :]
     path = tmp_path / "mirrored.glb"
     path.write_bytes(b"glTF" + struct.pack("<II", 2, 12 + len(body)) + body)
     (mesh,) = file_info(path)["meshes"]

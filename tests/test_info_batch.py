@@ -16,8 +16,7 @@ GOOD = [SAMPLES / "bracket.stl", SAMPLES / "bracket_ascii.stl", SAMPLES / "brack
 
 
 def rotcli(*args, input=None, cwd=None):
-    return subprocess.run([*ROTCLI, *map(str, args)], input=input, capture_output=True, env=ENV, cwd=cwd,
-                          timeout=300)
+    return subprocess.run([*ROTCLI, *map(str, args)], input=input, capture_output=True, env=ENV, cwd=cwd, timeout=300)
 
 
 def single(path, *options):
@@ -121,8 +120,9 @@ def test_a_progress_bar_on_a_terminal_and_none_elsewhere():
 
     main, secondary = pty.openpty()
     try:
-        done = subprocess.run([*ROTCLI, "info", *map(str, GOOD), "--json"], stdout=subprocess.PIPE, stderr=secondary,
-                              env=ENV, timeout=300)
+        done = subprocess.run(
+            [*ROTCLI, "info", *map(str, GOOD), "--json"], stdout=subprocess.PIPE, stderr=secondary, env=ENV, timeout=300
+        )
     finally:
         os.close(secondary)
     screen = b""

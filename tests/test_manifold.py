@@ -15,12 +15,18 @@ def box(size=(1.0, 2.0, 3.0), offset=(0.0, 0.0, 0.0)):
     vertices = corners * np.asarray(size) + np.asarray(offset)
     faces = np.array(
         [
-            [0, 1, 3], [0, 3, 2],  # x = 0
-            [4, 6, 7], [4, 7, 5],  # x = 1
-            [0, 4, 5], [0, 5, 1],  # y = 0
-            [2, 3, 7], [2, 7, 6],  # y = 1
-            [0, 2, 6], [0, 6, 4],  # z = 0
-            [1, 5, 7], [1, 7, 3],  # z = 1
+            [0, 1, 3],
+            [0, 3, 2],  # x = 0
+            [4, 6, 7],
+            [4, 7, 5],  # x = 1
+            [0, 4, 5],
+            [0, 5, 1],  # y = 0
+            [2, 3, 7],
+            [2, 7, 6],  # y = 1
+            [0, 2, 6],
+            [0, 6, 4],  # z = 0
+            [1, 5, 7],
+            [1, 7, 3],  # z = 1
         ]
     )
     return vertices, faces
@@ -28,8 +34,11 @@ def box(size=(1.0, 2.0, 3.0), offset=(0.0, 0.0, 0.0)):
 
 def torus(major=2.0, minor=0.5, rings=48, sides=24):
     """A closed torus grid (genus 1) with outward triangles."""
-    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, rings, endpoint=False),
-                       np.linspace(0, 2 * np.pi, sides, endpoint=False), indexing="ij")
+    u, v = np.meshgrid(
+        np.linspace(0, 2 * np.pi, rings, endpoint=False),
+        np.linspace(0, 2 * np.pi, sides, endpoint=False),
+        indexing="ij",
+    )
     radius = major + minor * np.cos(v)
     vertices = np.stack([radius * np.cos(u), radius * np.sin(u), minor * np.sin(v)], axis=-1).reshape(-1, 3)
     i, j = np.meshgrid(np.arange(rings), np.arange(sides), indexing="ij")
@@ -44,8 +53,13 @@ def torus(major=2.0, minor=0.5, rings=48, sides=24):
 def test_box_1x2x3_is_closed_with_volume_6_area_22_genus_0():
     result = analyse(*box())
     assert result == {
-        "closed": True, "volume": pytest.approx(6.0), "signed_volume": pytest.approx(6.0),
-        "area": pytest.approx(22.0), "genus": 0, "status": "NoError", "components": 1,
+        "closed": True,
+        "volume": pytest.approx(6.0),
+        "signed_volume": pytest.approx(6.0),
+        "area": pytest.approx(22.0),
+        "genus": 0,
+        "status": "NoError",
+        "components": 1,
         "topology": "manifold3d",
     }
 
@@ -144,6 +158,7 @@ def test_inconsistently_wound_corpus_stl_is_refused():
 
 # The edge-list path (meshes too big for manifold3d) must say what manifold3d says.
 
+
 def _open_box():
     vertices, faces = box()
     return vertices, faces[:-2]
@@ -205,9 +220,17 @@ def _non_finite():
 
 
 MESHES = {
-    "box": box, "torus": torus, "open box": _open_box, "two boxes": _two_boxes, "flipped face": _flipped_face,
-    "inside out": _inside_out, "soup": _soup, "degenerate face": _with_degenerate_face,
-    "duplicated face": _duplicated_face, "pinched": _pinched_tetrahedra, "non-finite": _non_finite,
+    "box": box,
+    "torus": torus,
+    "open box": _open_box,
+    "two boxes": _two_boxes,
+    "flipped face": _flipped_face,
+    "inside out": _inside_out,
+    "soup": _soup,
+    "degenerate face": _with_degenerate_face,
+    "duplicated face": _duplicated_face,
+    "pinched": _pinched_tetrahedra,
+    "non-finite": _non_finite,
     "edge of four faces": _two_boxes_on_an_edge,
 }
 
@@ -236,8 +259,9 @@ def test_edge_path_agrees_with_manifold3d(name):
     _same_answer(vertices, faces)
 
 
-@pytest.mark.parametrize("relative", ["stl/cylinder.stl", "stl/round.stl", "obj/quadknot.obj", "stl/multibody.stl",
-                                      "obj/two_objects.obj"])
+@pytest.mark.parametrize(
+    "relative", ["stl/cylinder.stl", "stl/round.stl", "obj/quadknot.obj", "stl/multibody.stl", "obj/two_objects.obj"]
+)
 def test_edge_path_agrees_with_manifold3d_on_corpus_files(relative):
     for mesh in meshes.load(corpus_path(relative)).meshes:
         _same_answer(mesh.vertices, mesh.faces)

@@ -14,8 +14,22 @@ import pytest
 from rotcli.ops.inspect.manifold_adapter import STATUS_NAMES, error_name, measure_solid, status_name
 
 CUBE_VERTICES = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=np.float64)
-CUBE_FACES = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                       [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+CUBE_FACES = np.array(
+    [
+        [0, 1, 3],
+        [0, 3, 2],
+        [4, 6, 7],
+        [4, 7, 5],
+        [0, 4, 5],
+        [0, 5, 1],
+        [2, 3, 7],
+        [2, 7, 6],
+        [0, 2, 6],
+        [0, 6, 4],
+        [1, 5, 7],
+        [1, 7, 3],
+    ]
+)
 
 
 def verdict_of(vertices, faces):
@@ -51,8 +65,11 @@ class ManifoldError(Exception):
     pass
 
 
-MESSAGES_4X = {"NotManifold": "Not manifold", "NonFiniteVertex": "Non-finite vertex",
-               "VertexOutOfBounds": "Vertex index out of bounds"}
+MESSAGES_4X = {
+    "NotManifold": "Not manifold",
+    "NonFiniteVertex": "Non-finite vertex",
+    "VertexOutOfBounds": "Vertex index out of bounds",
+}
 
 
 def fake_module(style):
@@ -119,11 +136,17 @@ def test_status_names_of_2x_3x_and_4x_values_agree():
         assert status_name(Error2x(name)) == status_name(Error3x[name]) == name
 
 
-@pytest.mark.parametrize("message, name", [
-    ("Not manifold", "NotManifold"), ("Non-finite vertex", "NonFiniteVertex"),
-    ("Vertex index out of bounds", "VertexOutOfBounds"), ("Result too large", "ResultTooLarge"),
-    ("Invalid tangents", "InvalidTangents"), ("something new in 5.0", "InvalidConstruction"),
-])
+@pytest.mark.parametrize(
+    "message, name",
+    [
+        ("Not manifold", "NotManifold"),
+        ("Non-finite vertex", "NonFiniteVertex"),
+        ("Vertex index out of bounds", "VertexOutOfBounds"),
+        ("Result too large", "ResultTooLarge"),
+        ("Invalid tangents", "InvalidTangents"),
+        ("something new in 5.0", "InvalidConstruction"),
+    ],
+)
 def test_a_4x_error_without_code_is_named_from_its_message(message, name):
     assert error_name(ManifoldError(message)) == name
     assert name in STATUS_NAMES

@@ -111,7 +111,9 @@ def test_companions_capsule_and_box():
     resolved = {name: path.resolve() for name, path in capsule.copies.items()}
     assert resolved == {"capsule.mtl": folder / "capsule.mtl", "capsule0.jpg": folder / "capsule0.jpg"}
     box = rotate_quietly(read_source(corpus_path("obj/box/box.obj")), X90)
-    assert {name: path.resolve() for name, path in box.copies.items()} == {"box.mtl": corpus_path("obj/box/box.mtl").resolve()}
+    assert {name: path.resolve() for name, path in box.copies.items()} == {
+        "box.mtl": corpus_path("obj/box/box.mtl").resolve()
+    }
 
 
 @pytest.mark.parametrize("rel, mtl", [("obj/jacked.obj", "nonexistent.mtl"), ("obj/polygonfaces.obj", "surface.mtl")])
@@ -182,7 +184,14 @@ def test_node_mode_is_a_usage_error():
 def test_format_numbers():
     values = np.array([1.0, -0.0, 0.1 + 0.2, 1e16, 1e-5, -3.0, 123456.789, 2.0**-30])
     assert textnum.format_numbers(values) == [
-        b"1", b"0", b"0.30000000000000004", b"1e+16", b"1e-05", b"-3", b"123456.789", b"9.313225746154785e-10"
+        b"1",
+        b"0",
+        b"0.30000000000000004",
+        b"1e+16",
+        b"1e-05",
+        b"-3",
+        b"123456.789",
+        b"9.313225746154785e-10",
     ]
     assert [float(x) for x in textnum.format_numbers(values)] == values.tolist()
 

@@ -25,8 +25,9 @@ COMMENT = "# Modèle café ☃ 𝄞 — exporté\n"
 
 def rotcli(*args, input=None, cwd=None):
     """The installed rotcli in a subprocess."""
-    return subprocess.run([sys.executable, "-m", "rotcli", *map(str, args)], input=input, capture_output=True,
-                          cwd=cwd, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "rotcli", *map(str, args)], input=input, capture_output=True, cwd=cwd, timeout=120
+    )
 
 
 def _capsule(folder, encoding=None):
@@ -46,7 +47,7 @@ def _text(data, encoding):
     """The text of an encoded file (asserting its byte-order mark)."""
     bom, codec = ENCODINGS[encoding]
     assert data.startswith(bom)
-    return data[len(bom):].decode(codec)
+    return data[len(bom) :].decode(codec)
 
 
 @pytest.mark.parametrize("encoding", sorted(ENCODINGS))
@@ -109,15 +110,28 @@ def test_render_reads_utf16(tmp_path):
 _LINES = "v 1 2 3\nv 0 1 0\n".encode("utf-16-le")
 
 
-@pytest.mark.parametrize("data, message", [
-    (b"\xff\xfe" + _LINES + b"v", "byte 34: not valid UTF-16-LE text (truncated data)"),
-    (b"\xff\xfe" + _LINES + b"\x00\xdc" + _LINES, "byte 34: not valid UTF-16-LE text (illegal encoding)"),
-    (b"\xff\xfe" + _LINES + b"\x00\xd8" + _LINES, "byte 34: not valid UTF-16-LE text (illegal UTF-16 surrogate)"),
-    (b"\xfe\xff" + "v 1 2 3\n".encode("utf-16-be") + b"\xd8\x00", "byte 18: not valid UTF-16-BE text (unexpected end of data)"),
-    (b"\xff\xfe\x00\x00" + "v 1 2 3\n".encode("utf-32-le"), "UTF-32 text is not supported; save the OBJ as UTF-8 or UTF-16"),
-    ("v 1 2 3\n".encode("utf-16-le"), "contains NUL bytes; not a text OBJ file (UTF-16 text needs a byte-order mark)"),
-    (b"\xff\xfe" + "v 1 2\n".encode("utf-16-le"), "line 1: expected 3 numbers after 'v', got 'v 1 2'"),
-], ids=["odd-length", "lone-low-surrogate", "lone-high-surrogate", "truncated-pair", "utf-32", "no-bom", "short-line"])
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        (b"\xff\xfe" + _LINES + b"v", "byte 34: not valid UTF-16-LE text (truncated data)"),
+        (b"\xff\xfe" + _LINES + b"\x00\xdc" + _LINES, "byte 34: not valid UTF-16-LE text (illegal encoding)"),
+        (b"\xff\xfe" + _LINES + b"\x00\xd8" + _LINES, "byte 34: not valid UTF-16-LE text (illegal UTF-16 surrogate)"),
+        (
+            b"\xfe\xff" + "v 1 2 3\n".encode("utf-16-be") + b"\xd8\x00",
+            "byte 18: not valid UTF-16-BE text (unexpected end of data)",
+        ),
+        (
+            b"\xff\xfe\x00\x00" + "v 1 2 3\n".encode("utf-32-le"),
+            "UTF-32 text is not supported; save the OBJ as UTF-8 or UTF-16",
+        ),
+        (
+            "v 1 2 3\n".encode("utf-16-le"),
+            "contains NUL bytes; not a text OBJ file (UTF-16 text needs a byte-order mark)",
+        ),
+        (b"\xff\xfe" + "v 1 2\n".encode("utf-16-le"), "line 1: expected 3 numbers after 'v', got 'v 1 2'"),
+    ],
+    ids=["odd-length", "lone-low-surrogate", "lone-high-surrogate", "truncated-pair", "utf-32", "no-bom", "short-line"],
+)
 def test_undecodable_is_an_input_error(tmp_path, data, message):
     src = tmp_path / "bad.obj"
     src.write_bytes(data)
@@ -146,8 +160,11 @@ def test_face_checks_read_utf16_text(tmp_path):
     src = tmp_path / "bad-face.obj"
     src.write_bytes(b"\xfe\xff" + "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n".encode("utf-16-be"))
     message = f"rotcli: error: {src}: malformed OBJ: a face refers to vertex 9, but the file has 3 vertices\n"
-    for args in (["render", src, "-o", tmp_path / "p.png", "--size", "64"], ["info", src],
-                 ["apply", src, "-r", "x:1", "-o", tmp_path / "o.stl"]):
+    for args in (
+        ["render", src, "-o", tmp_path / "p.png", "--size", "64"],
+        ["info", src],
+        ["apply", src, "-r", "x:1", "-o", tmp_path / "o.stl"],
+    ):
         result = rotcli(*args)
         assert result.returncode == 3
         assert result.stderr.decode() == message

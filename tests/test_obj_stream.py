@@ -52,17 +52,22 @@ def _obj_text(vertices=300, seed=0, eol="\n", irregular=False, long_line=0):
     numbers = _numbers(rng, 3 * vertices)
     normals = _numbers(rng, 3 * vertices)
     for i in range(vertices):
-        x, y, z = numbers[3 * i:3 * i + 3] if i % 7 else numbers[:3]  # every 7th repeats the first point
+        x, y, z = numbers[3 * i : 3 * i + 3] if i % 7 else numbers[:3]  # every 7th repeats the first point
         line = f"v {x} {y} {z}"
         if irregular and i % 5 == 1:
-            line = [f"v {x} {y} {z} 0.5", f"v {x} {y} {z} 0.25 0.5 1", f"v\t{x}  {y} {z}", f"  v {x} {y} {z} # c",
-                    f"v {x} {y} {z}\t"][i % 25 // 5]
+            line = [
+                f"v {x} {y} {z} 0.5",
+                f"v {x} {y} {z} 0.25 0.5 1",
+                f"v\t{x}  {y} {z}",
+                f"  v {x} {y} {z} # c",
+                f"v {x} {y} {z}\t",
+            ][i % 25 // 5]
         lines.append(line)
         if i % 40 == 39:
             lines += ["g part", "vt 0.5 0.25", "usemtl m", ""]
         if long_line and i == vertices // 2:
             lines.append("# " + "long comment " * (long_line // 13))
-    lines += [f"vn {' '.join(normals[3 * i:3 * i + 3])}" for i in range(vertices)]
+    lines += [f"vn {' '.join(normals[3 * i : 3 * i + 3])}" for i in range(vertices)]
     if irregular:
         lines += ["vn 0 1 0 # up", "", "vn\t0 0 1"]
     lines += [f"f {i}//{i} {i + 1}//{i + 1} {i + 2}//{i + 2}" for i in range(1, vertices - 1, 3)]
@@ -98,9 +103,16 @@ def no_whole_reads(monkeypatch):
     monkeypatch.setattr(rotcli.formats, "read_source", refuse)
 
 
-@pytest.mark.parametrize("variant", [
-    {}, {"eol": "\r\n"}, {"irregular": True}, {"long_line": 3000}, {"irregular": True, "eol": "\r\n"},
-])
+@pytest.mark.parametrize(
+    "variant",
+    [
+        {},
+        {"eol": "\r\n"},
+        {"irregular": True},
+        {"long_line": 3000},
+        {"irregular": True, "eol": "\r\n"},
+    ],
+)
 @pytest.mark.parametrize("encoding", sorted(ENCODINGS))
 @pytest.mark.parametrize("pivot", PIVOTS)
 @pytest.mark.parametrize("spec", sorted(SPECS))

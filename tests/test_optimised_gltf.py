@@ -25,8 +25,9 @@ MESHOPT = sorted(p.name for p in FIXTURES.glob("*_meshopt.glb"))
 
 def rotcli(*args, env=None):
     """The installed rotcli in a subprocess (exit codes and stderr as a user sees them)."""
-    return subprocess.run([sys.executable, "-m", "rotcli", *map(str, args)], capture_output=True, text=True,
-                          env=env, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "rotcli", *map(str, args)], capture_output=True, text=True, env=env, timeout=300
+    )
 
 
 def glb_json(path):
@@ -127,8 +128,12 @@ def test_meshopt_fixtures_cover_every_mode_and_filter_but_indices():
             ext = (view.get("extensions") or {}).get("EXT_meshopt_compression")
             if ext:
                 used.add((ext["mode"], ext.get("filter", "NONE")))
-    assert {("ATTRIBUTES", "NONE"), ("ATTRIBUTES", "OCTAHEDRAL"), ("ATTRIBUTES", "QUATERNION"),
-            ("TRIANGLES", "NONE")} <= used
+    assert {
+        ("ATTRIBUTES", "NONE"),
+        ("ATTRIBUTES", "OCTAHEDRAL"),
+        ("ATTRIBUTES", "QUATERNION"),
+        ("TRIANGLES", "NONE"),
+    } <= used
 
 
 def _varint(value):
@@ -168,8 +173,18 @@ def test_check_passes_after_decoding_and_pivot_centroid_matches_the_plain_file(t
     outs = {}
     for kind in ("plain", variant):
         out = tmp_path / f"{kind}.glb"
-        proc = rotcli("apply", FIXTURES / f"{base}_{kind}.glb", "-r", "z:90", "--pivot", "centroid", "-o", out,
-                      "--check", "--json")
+        proc = rotcli(
+            "apply",
+            FIXTURES / f"{base}_{kind}.glb",
+            "-r",
+            "z:90",
+            "--pivot",
+            "centroid",
+            "-o",
+            out,
+            "--check",
+            "--json",
+        )
         assert proc.returncode == 0, proc.stderr
         outs[kind] = info(out)["bounds"]
     step = quantization_step(FIXTURES / f"{base}_{variant}.glb")
@@ -264,8 +279,13 @@ def _glb(doc, blob):
     text = json.dumps(doc).encode()
     text += b" " * (-len(text) % 4)
     blob = bytes(blob) + b"\0" * (-len(blob) % 4)
-    return (struct.pack("<4sII", b"glTF", 2, 28 + len(text) + len(blob)) + struct.pack("<II", len(text), 0x4E4F534A)
-            + text + struct.pack("<II", len(blob), 0x004E4942) + blob)
+    return (
+        struct.pack("<4sII", b"glTF", 2, 28 + len(text) + len(blob))
+        + struct.pack("<II", len(text), 0x4E4F534A)
+        + text
+        + struct.pack("<II", len(blob), 0x004E4942)
+        + blob
+    )
 
 
 def _lying_meshopt_count(doc, blob):
@@ -286,16 +306,20 @@ def _flipped_meshopt_header(doc, blob):
 
 
 def _truncated_draco(doc, blob):
-    doc["bufferViews"][doc["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]
-                       ["bufferView"]]["byteLength"] //= 2
+    doc["bufferViews"][doc["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]["bufferView"]][
+        "byteLength"
+    ] //= 2
 
 
-@pytest.mark.parametrize("base, damage, needle", [
-    ("bracket_meshopt.glb", _lying_meshopt_count, "more than"),
-    ("bracket_meshopt.glb", _truncated_meshopt, "truncated"),
-    ("bracket_meshopt.glb", _flipped_meshopt_header, "not an attribute stream"),
-    ("bracket_draco.glb", _truncated_draco, "Draco stream does not decode"),
-])
+@pytest.mark.parametrize(
+    "base, damage, needle",
+    [
+        ("bracket_meshopt.glb", _lying_meshopt_count, "more than"),
+        ("bracket_meshopt.glb", _truncated_meshopt, "truncated"),
+        ("bracket_meshopt.glb", _flipped_meshopt_header, "not an attribute stream"),
+        ("bracket_draco.glb", _truncated_draco, "Draco stream does not decode"),
+    ],
+)
 def test_hostile_compressed_data_is_an_input_error(tmp_path, base, damage, needle):
     import resource
 
@@ -308,8 +332,13 @@ def test_hostile_compressed_data_is_an_input_error(tmp_path, base, damage, needl
         resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
 
     for args in (("info", path), ("apply", path, "-r", "x:30", "-o", tmp_path / "o.glb", "--check")):
-        proc = subprocess.run([sys.executable, "-m", "rotcli", *map(str, args)], capture_output=True, text=True,
-                              timeout=300, preexec_fn=limit)
+        proc = subprocess.run(
+            [sys.executable, "-m", "rotcli", *map(str, args)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            preexec_fn=limit,
+        )
         lines = proc.stderr.strip().splitlines()
         assert proc.returncode == 3 and len(lines) == 1 and lines[0].startswith("rotcli: error: "), proc.stderr
         assert needle in lines[0]

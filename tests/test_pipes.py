@@ -37,7 +37,10 @@ def _stdout_commands():
         ("apply-obj", ["apply", obj, "-r", "x:90", "-o", "-"]),
         ("apply-glb", ["apply", glb, "-r", "x:90", "-o", "-"]),
         ("apply-glb-bake", ["apply", glb, "-r", "x:90", "--mode", "bake", "-o", "-"]),
-        ("apply-gltf", ["apply", "gltf/TextureCoordinateTest-embedded/TextureCoordinateTest.gltf", "-r", "x:90", "-o", "-"]),
+        (
+            "apply-gltf",
+            ["apply", "gltf/TextureCoordinateTest-embedded/TextureCoordinateTest.gltf", "-r", "x:90", "-o", "-"],
+        ),
         # eight records of ~500 bytes: half of them is more than one 1 KB output file
         ("apply-json", ["apply", "COPIES", "-r", "x:90", "--out-dir", "OUT", "--json"]),
         ("apply-dry-run", ["apply", stl, "-r", "x:90", "--dry-run"]),
@@ -94,8 +97,15 @@ def test_short_write_to_stdout_is_exit_4(tmp_path, label):
     limit = len(full.stdout) // 2  # the output cannot fit: a short write, then EFBIG
     target = tmp_path / "stdout.bin"
     with open(target, "wb") as stdout:
-        result = subprocess.run([*ROTCLI, *argv], input=_stdin(label), stdout=stdout, stderr=subprocess.PIPE,
-                                env=ENV, cwd=tmp_path, preexec_fn=_limit(limit))
+        result = subprocess.run(
+            [*ROTCLI, *argv],
+            input=_stdin(label),
+            stdout=stdout,
+            stderr=subprocess.PIPE,
+            env=ENV,
+            cwd=tmp_path,
+            preexec_fn=_limit(limit),
+        )
     stderr = result.stderr.decode()
     assert result.returncode == 4, (label, result.returncode, stderr)
     errors = [line for line in stderr.splitlines() if not line.startswith("rotcli: warning: ")]
@@ -108,8 +118,12 @@ def test_streamed_output_file_over_the_size_limit_is_exit_4_and_leaves_nothing(t
     src = corpus_path(BIG_STL)
     out = tmp_path / "out"
     out.mkdir()
-    result = subprocess.run([*ROTCLI, "apply", str(src), "-r", "x:90", "-o", str(out / "o.stl")], env=ENV,
-                            capture_output=True, preexec_fn=_limit(100_000))
+    result = subprocess.run(
+        [*ROTCLI, "apply", str(src), "-r", "x:90", "-o", str(out / "o.stl")],
+        env=ENV,
+        capture_output=True,
+        preexec_fn=_limit(100_000),
+    )
     assert result.returncode == 4, result.stderr
     assert result.stderr.decode().splitlines() == [f"rotcli: error: cannot write {out / 'o.stl'}: File too large"]
     assert list(out.iterdir()) == []
@@ -131,8 +145,14 @@ def test_closed_pipe_is_exit_141_with_nothing_on_stderr(tmp_path, label, debug):
     argv = _argv(label, tmp_path)
     write_end = _closed_pipe()
     try:
-        result = subprocess.run([*ROTCLI, *(["--debug"] if debug else []), *argv], input=_stdin(label),
-                                stdout=write_end, stderr=subprocess.PIPE, env=ENV, cwd=tmp_path)
+        result = subprocess.run(
+            [*ROTCLI, *(["--debug"] if debug else []), *argv],
+            input=_stdin(label),
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            env=ENV,
+            cwd=tmp_path,
+        )
     finally:
         os.close(write_end)
     stderr = result.stderr.decode()
@@ -144,8 +164,12 @@ def test_closed_pipe_is_exit_141_with_nothing_on_stderr(tmp_path, label, debug):
 def test_reader_that_stops_after_100_bytes_ends_rotcli_with_141(tmp_path, debug):
     """``rotcli apply big.stl -o - | head -c 100``."""
     src = corpus_path(BIG_STL)
-    proc = subprocess.Popen([*ROTCLI, *(["--debug"] if debug else []), "apply", str(src), "-r", "x:90", "-o", "-"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+    proc = subprocess.Popen(
+        [*ROTCLI, *(["--debug"] if debug else []), "apply", str(src), "-r", "x:90", "-o", "-"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=ENV,
+    )
     head = proc.stdout.read(100)
     proc.stdout.close()
     stderr = proc.stderr.read().decode()
@@ -163,8 +187,12 @@ def test_closed_pipe_stops_the_batch(tmp_path):
     out = tmp_path / "out"
     write_end = _closed_pipe()
     try:
-        result = subprocess.run([*ROTCLI, "apply", *inputs, "-r", "x:90", "--out-dir", str(out), "--json"],
-                                stdout=write_end, stderr=subprocess.PIPE, env=ENV)
+        result = subprocess.run(
+            [*ROTCLI, "apply", *inputs, "-r", "x:90", "--out-dir", str(out), "--json"],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            env=ENV,
+        )
     finally:
         os.close(write_end)
     assert result.returncode == 141, result.stderr

@@ -145,8 +145,9 @@ def _nan_normal_glb(path):
 
 
 def _render(args, cwd):
-    done = subprocess.run([str(BIN / "rotcli"), "render", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=300, check=False)
+    done = subprocess.run(
+        [str(BIN / "rotcli"), "render", *args], cwd=cwd, capture_output=True, text=True, timeout=300, check=False
+    )
     assert done.returncode == 0, done.stderr
 
 
@@ -176,8 +177,10 @@ def files(tmp_path_factory):
     shutil.copy2(SAMPLES / "bracket_zup.stl", root / "part.stl")
     _binary_stl(root / "tray.stl", 6_000, seed=1)
     _binary_stl(root / "big.stl", 1_000_000, seed=2)
-    (root / "bad.stl").write_text("solid bad\nfacet normal 0 0 1\nouter loop\nvertex 0 0 zero\nvertex 1 0 0\n"
-                                  "vertex 0 1 0\nendloop\nendfacet\nendsolid bad\n")
+    (root / "bad.stl").write_text(
+        "solid bad\nfacet normal 0 0 1\nouter loop\nvertex 0 0 zero\nvertex 1 0 0\n"
+        "vertex 0 1 0\nendloop\nendfacet\nendsolid bad\n"
+    )
     _nan_normal_glb(root / "scan.glb")
     text = (SAMPLES / "bracket.obj").read_text()
     (root / "scan.obj").write_bytes(b"\xff\xfe" + text.encode("utf-16-le"))
@@ -205,9 +208,14 @@ def golden_files(root):
     glb = bytearray((SAMPLES / "bracket.glb").read_bytes()[:24])
     struct.pack_into("<I", glb, 8, len(glb))  # a GLB whose JSON chunk says it is longer than the file
     (assets / "wheel.glb").write_bytes(bytes(glb))
-    turned = subprocess.run([str(BIN / "rotcli"), "apply", "assets/bracket.glb", "-r", "y:3",
-                             "-o", "turned/bracket.glb"], cwd=root, capture_output=True, text=True, timeout=300,
-                            check=False)
+    turned = subprocess.run(
+        [str(BIN / "rotcli"), "apply", "assets/bracket.glb", "-r", "y:3", "-o", "turned/bracket.glb"],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert turned.returncode == 0, turned.stderr
     _render(["turned/bracket.glb", "--size", "256", "-o", "golden/bracket.png"], root)
     shutil.rmtree(root / "turned")
@@ -263,8 +271,8 @@ def _script(commands, address):
         text = command.text.replace("tcp://HOST:8786", address).replace("/shared/", "shared/")
         # wait for the temporary file of the rotcli started in the background, not a fixed time
         text = KILL_AFTER_SLEEP.sub(
-            "for _ in $(seq 6000); do compgen -G 'out/.rotcli-*.tmp' >/dev/null && break; sleep 0.01; done; kill",
-            text)
+            "for _ in $(seq 6000); do compgen -G 'out/.rotcli-*.tmp' >/dev/null && break; sleep 0.01; done; kill", text
+        )
         parts += [_marker(number), text]
     parts.append(_marker(len(commands)))
     return "\n".join(parts) + "\n"
@@ -290,8 +298,9 @@ def _start_cluster(daemons, folder, env):
         else:
             argv = [a.replace("tcp://HOST:8786", address) for a in argv] + ["--no-dashboard"]
         log = open(folder / f"dask-{number}.log", "wb")  # noqa: SIM115 - closed with the process
-        processes.append((subprocess.Popen(argv, cwd=folder, env=env, stdout=log, stderr=log,
-                                           start_new_session=True), log))
+        processes.append(
+            (subprocess.Popen(argv, cwd=folder, env=env, stdout=log, stderr=log, start_new_session=True), log)
+        )
         if argv[1] == "scheduler":
             _wait_for_port(port)
     _wait_for_workers(address, len(daemons) - 1, folder, env)
@@ -309,10 +318,13 @@ def _wait_for_port(port, timeout=120):
 
 
 def _wait_for_workers(address, count, folder, env):
-    code = (f"import distributed; c = distributed.Client({address!r}, timeout=60); "
-            f"c.wait_for_workers({count}, timeout=120); c.close()")
-    done = subprocess.run([sys.executable, "-c", code], cwd=folder, env=env, capture_output=True, text=True,
-                          timeout=300, check=False)
+    code = (
+        f"import distributed; c = distributed.Client({address!r}, timeout=60); "
+        f"c.wait_for_workers({count}, timeout=120); c.close()"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], cwd=folder, env=env, capture_output=True, text=True, timeout=300, check=False
+    )
     assert done.returncode == 0, done.stderr
 
 
@@ -350,8 +362,15 @@ def test_readme_shell_example_runs_as_shown(session, files, tmp_path, request):
     try:
         if daemons:
             address, processes = _start_cluster(daemons, folder, env)
-        done = subprocess.run(["bash", "-c", _script(commands, address)], cwd=folder, env=env,
-                              stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, timeout=600, check=False)
+        done = subprocess.run(
+            ["bash", "-c", _script(commands, address)],
+            cwd=folder,
+            env=env,
+            stdout=subprocess.PIPE,
+            stdin=subprocess.DEVNULL,
+            timeout=600,
+            check=False,
+        )
     finally:
         _stop(processes)
     output = done.stdout.decode("utf-8", "replace")
@@ -365,5 +384,8 @@ def test_readme_shell_example_runs_as_shown(session, files, tmp_path, request):
         if MACHINE_REPORT.match(command.text):
             actual, expected = [_label(line) for line in actual], [_label(line) for line in expected]
         assert _matches(expected, actual), (
-            f"README.md:{session.line}: $ {command.text}\n--- shown\n" + "\n".join(expected)
-            + "\n--- printed\n" + "\n".join(actual))
+            f"README.md:{session.line}: $ {command.text}\n--- shown\n"
+            + "\n".join(expected)
+            + "\n--- printed\n"
+            + "\n".join(actual)
+        )

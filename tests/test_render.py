@@ -36,7 +36,11 @@ def _l_shape():
     import trimesh
 
     parts = []
-    for extents, offset in (((2.0, 0.5, 0.5), (0.75, 0, 0)), ((0.5, 1.5, 0.5), (0, 0.5, 0)), ((0.5, 0.5, 1.0), (0, 0, 0.75))):
+    for extents, offset in (
+        ((2.0, 0.5, 0.5), (0.75, 0, 0)),
+        ((0.5, 1.5, 0.5), (0, 0.5, 0)),
+        ((0.5, 0.5, 1.0), (0, 0, 0.75)),
+    ):
         box = trimesh.creation.box(extents=extents)
         box.apply_translation(offset)
         parts.append(box)
@@ -71,8 +75,13 @@ def test_same_command_writes_the_same_bytes(gl, tmp_path):
     assert first.read_bytes() == second.read_bytes()
     # and in a fresh process (new context, new imports)
     third = tmp_path / "c.png"
-    proc = subprocess.run([sys.executable, "-m", "rotcli", "render", str(source), *args, "-o", str(third)],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "rotcli", "render", str(source), *args, "-o", str(third)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     assert third.read_bytes() == first.read_bytes()
 
@@ -133,8 +142,22 @@ def test_input_alone_grid_of_views_and_single_columns(gl, tmp_path):
     assert images.read_rgb(alone).shape == (40, 48, 3)
 
     grid, before, after = tmp_path / "grid.png", tmp_path / "before.png", tmp_path / "after.png"
-    result = run("render", source, "-r", "x:90", "-o", grid, "--size", "48", "--view", "iso,top,left",
-                 "--before", before, "--after", after)
+    result = run(
+        "render",
+        source,
+        "-r",
+        "x:90",
+        "-o",
+        grid,
+        "--size",
+        "48",
+        "--view",
+        "iso,top,left",
+        "--before",
+        before,
+        "--after",
+        after,
+    )
     assert result.code == 0, result.stderr
     g = images.read_rgb(grid)
     assert g.shape == (3 * 48 + 2 * render.GUTTER, 2 * 48 + render.GUTTER, 3)
@@ -181,10 +204,20 @@ def test_apply_render_entry_point_signature(tmp_path, gl):
 def test_no_opengl_exits_4_with_one_hint_line(tmp_path):
     source = corpus_path("stl/cylinder.stl")
     # No EGL vendor library for glvnd, and a device index that does not exist where glvnd is absent.
-    env = dict(os.environ, PYOPENGL_PLATFORM="egl", __EGL_VENDOR_LIBRARY_FILENAMES="/nonexistent/vendor.json",
-               EGL_DEVICE_ID="99")
-    proc = subprocess.run([sys.executable, "-m", "rotcli", "render", str(source), "-o", str(tmp_path / "x.png")],
-                          cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    env = dict(
+        os.environ,
+        PYOPENGL_PLATFORM="egl",
+        __EGL_VENDOR_LIBRARY_FILENAMES="/nonexistent/vendor.json",
+        EGL_DEVICE_ID="99",
+    )
+    proc = subprocess.run(
+        [sys.executable, "-m", "rotcli", "render", str(source), "-o", str(tmp_path / "x.png")],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 4, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("rotcli: error: "), proc.stderr
@@ -209,9 +242,17 @@ def test_unrenderable_inputs_exit_3(tmp_path, relative, needle):
 def test_usage_errors(tmp_path):
     source = corpus_path("stl/cylinder.stl")
     out = tmp_path / "x.png"
-    for args in (["--size", "0"], ["--size", "10x"], ["--view", "sideways"], ["--background", "#12"],
-                 ["--after", tmp_path / "a.png"], ["--pivot", "center"], ["-r", "q:1"],
-                 ["--update-golden"], ["--fail", "-1", "-r", "x:1"]):
+    for args in (
+        ["--size", "0"],
+        ["--size", "10x"],
+        ["--view", "sideways"],
+        ["--background", "#12"],
+        ["--after", tmp_path / "a.png"],
+        ["--pivot", "center"],
+        ["-r", "q:1"],
+        ["--update-golden"],
+        ["--fail", "-1", "-r", "x:1"],
+    ):
         assert_one_error_line(run("render", source, "-o", out, *args), 2)
     assert_one_error_line(run("render", tmp_path / "missing.stl", "-o", out), 3)
     assert not out.exists()

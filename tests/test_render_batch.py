@@ -20,8 +20,13 @@ from rotcli.ops.render import images, offscreen, render
 pytestmark = pytest.mark.render
 
 #: Corpus files of every family, small enough to draw quickly.
-FILES = ("stl/cylinder.stl", "obj/capsule/capsule.obj", "gltf/BoxVertexColors-glb/BoxVertexColors.glb",
-         "gltf/OrientationTest-glb/OrientationTest.glb", "gltf/Suzanne-gltf/Suzanne.gltf")
+FILES = (
+    "stl/cylinder.stl",
+    "obj/capsule/capsule.obj",
+    "gltf/BoxVertexColors-glb/BoxVertexColors.glb",
+    "gltf/OrientationTest-glb/OrientationTest.glb",
+    "gltf/Suzanne-gltf/Suzanne.gltf",
+)
 SIZE = ["--size", "48"]
 NO_CI = {"CI": None}  # the suite itself runs under CI=true; these tests choose for themselves
 
@@ -35,8 +40,11 @@ def _write_bracket(path, degrees=0.0):
     import trimesh
 
     parts = []
-    for extents, offset in (((2.0, 0.5, 0.5), (0.75, 0, 0)), ((0.5, 1.5, 0.5), (0, 0.5, 0)),
-                            ((0.5, 0.5, 1.0), (0, 0, 0.75))):
+    for extents, offset in (
+        ((2.0, 0.5, 0.5), (0.75, 0, 0)),
+        ((0.5, 1.5, 0.5), (0, 0.5, 0)),
+        ((0.5, 0.5, 1.0), (0, 0, 0.75)),
+    ):
         box = trimesh.creation.box(extents=extents)
         box.apply_translation(offset)
         parts.append(box)
@@ -53,16 +61,33 @@ def test_batch_pictures_are_byte_identical_to_single_file_renders(gl, tmp_path):
     assert result.code == 0, result.stderr
     for source in inputs:
         single = tmp_path / f"single-{source.stem}.png"
-        proc = subprocess.run([sys.executable, "-m", "rotcli", "render", str(source), *args, "-o", str(single)],
-                              cwd=REPO, capture_output=True, text=True, timeout=300)
+        proc = subprocess.run(
+            [sys.executable, "-m", "rotcli", "render", str(source), *args, "-o", str(single)],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert proc.returncode == 0, proc.stderr
         assert (tmp_path / "batch" / f"{source.stem}.png").read_bytes() == single.read_bytes(), source
 
 
 def test_one_picture_per_view_with_the_view_field_and_other_sizes_in_one_process(gl, tmp_path):
     source = _inputs("gltf/BoxVertexColors-glb/BoxVertexColors.glb")[0]
-    batch = run("render", source, "-r", "z:20", "--size", "40x32", "--view", "front,left", "--out-dir", tmp_path,
-                "--name", "{parent}/{stem}-{view}.png")
+    batch = run(
+        "render",
+        source,
+        "-r",
+        "z:20",
+        "--size",
+        "40x32",
+        "--view",
+        "front,left",
+        "--out-dir",
+        tmp_path,
+        "--name",
+        "{parent}/{stem}-{view}.png",
+    )
     assert batch.code == 0, batch.stderr
     for view in ("front", "left"):
         single = tmp_path / f"{view}.png"
@@ -132,8 +157,14 @@ def test_golden_dir_pass_fail_missing_and_stale_diff_images(gl, tmp_path):
     assert not diff.exists() and not triptych.exists()
 
 
-@pytest.mark.parametrize("scope, rewritten", [("missing", {"part2.png"}), ("failed", {"part1.png", "part2.png"}),
-                                              ("all", {"part0.png", "part1.png", "part2.png"})])
+@pytest.mark.parametrize(
+    "scope, rewritten",
+    [
+        ("missing", {"part2.png"}),
+        ("failed", {"part1.png", "part2.png"}),
+        ("all", {"part0.png", "part1.png", "part2.png"}),
+    ],
+)
 def test_update_scopes(gl, tmp_path, scope, rewritten):
     inputs, out, golden = _golden_setup(tmp_path)
     _write_bracket(inputs[1], 14.0)
@@ -143,8 +174,9 @@ def test_update_scopes(gl, tmp_path, scope, rewritten):
     pixels[0, 0] = np.clip(pixels[0, 0] - 2 / 255, 0, 1)
     images.write_rgb(golden / "part0.png", pixels)
     before = {p.name: p.read_bytes() for p in golden.iterdir()}
-    result = run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, f"--update-golden={scope}",
-                 env=NO_CI)
+    result = run(
+        "render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, f"--update-golden={scope}", env=NO_CI
+    )
     changed = {p.name for p in golden.iterdir() if before.get(p.name) != p.read_bytes()}
     assert changed == rewritten
     for name in rewritten:
@@ -162,8 +194,10 @@ def test_update_golden_without_a_scope_means_failed_and_the_environment_variable
     _write_bracket(inputs[1], 18.0)
     env = {"ROTCLI_UPDATE_GOLDEN": "failed", "CI": None}
     assert run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, env=env).code == 0
-    assert_one_error_line(run("render", inputs[0], *SIZE, "--out-dir", out, "--golden-dir", golden,
-                              env={"ROTCLI_UPDATE_GOLDEN": "some"}), 2)
+    assert_one_error_line(
+        run("render", inputs[0], *SIZE, "--out-dir", out, "--golden-dir", golden, env={"ROTCLI_UPDATE_GOLDEN": "some"}),
+        2,
+    )
 
 
 def test_ci_never_creates_a_missing_baseline_silently(gl, tmp_path):
@@ -176,8 +210,9 @@ def test_ci_never_creates_a_missing_baseline_silently(gl, tmp_path):
         assert len(message) == 1 and "CI" in message[0] and "--update-golden=missing" in message[0]
         assert not (golden / "part.png").exists()
     # an explicit update is not silent: it creates the baseline, says it was written on CI and fails
-    result = run("render", source, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden=missing",
-                 env={"CI": "true"})
+    result = run(
+        "render", source, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden=missing", env={"CI": "true"}
+    )
     assert result.code == 1
     (line,) = [line for line in result.stderr.splitlines() if line.startswith("rotcli: error: ")]
     assert "created golden image" in line and "on CI" in line
@@ -193,8 +228,9 @@ def test_update_golden_takes_its_scope_only_after_an_equals_sign(gl, tmp_path):
     old = run("render", a, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden", "all", env=NO_CI)
     assert_one_error_line(old, 2)
     assert "--update-golden=all" in old.stderr
-    assert_one_error_line(run("render", a, *SIZE, "--out-dir", out, "--golden-dir", golden,
-                              "--update-golden=some", env=NO_CI), 2)
+    assert_one_error_line(
+        run("render", a, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden=some", env=NO_CI), 2
+    )
 
 
 def _report_files(tmp_path):
@@ -225,11 +261,24 @@ def test_a_baseline_written_on_ci_is_announced_and_fails_unless_allowed(gl, tmp_
     assert not any(r["passed"] for r in written) and all(r["exit_code"] == 1 for r in written)
     assert suite.get("failures") == "2" and suite.get("skipped") == "0"
     assert [c.find("failure").get("type") for c in suite.iter("testcase") if c.find("failure") is not None] == [
-        "ci-write", "ci-write"]
+        "ci-write",
+        "ci-write",
+    ]
     assert page.count('data-status="ci-write"') == 2 and "2 of 3 pictures failed" in page
     # allowed: exit 0, still marked as written on CI (skipped in JUnit), never as passed
-    result = run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden=all",
-                 "--allow-update-in-ci", *reports, env=env)
+    result = run(
+        "render",
+        *inputs,
+        *SIZE,
+        "--out-dir",
+        out,
+        "--golden-dir",
+        golden,
+        "--update-golden=all",
+        "--allow-update-in-ci",
+        *reports,
+        env=env,
+    )
     assert result.code == 0, result.stderr
     assert result.stderr.count("rotcli: warning: ") == 3 and "on CI" in result.stderr
     document, suite, page = _report_files(tmp_path)
@@ -253,8 +302,21 @@ def test_report_json_and_junit_carry_compare_json_numbers(gl, tmp_path):
     (golden / "part2.png").unlink()
     missing_input = tmp_path / "absent.stl"
     report, junit = tmp_path / "report", tmp_path / "junit.xml"
-    result = run("render", *inputs, missing_input, *SIZE, "--out-dir", out, "--golden-dir", golden,
-                 "--report", report, "--junit", junit, env=NO_CI)
+    result = run(
+        "render",
+        *inputs,
+        missing_input,
+        *SIZE,
+        "--out-dir",
+        out,
+        "--golden-dir",
+        golden,
+        "--report",
+        report,
+        "--junit",
+        junit,
+        env=NO_CI,
+    )
     assert result.code == 3  # the unreadable input decides over the failed checks
     document = json.loads((report / "report.json").read_text())
     assert document["schema"] == "rotcli-render-report/1" and document["exit_code"] == 3
@@ -262,7 +324,13 @@ def test_report_json_and_junit_carry_compare_json_numbers(gl, tmp_path):
     assert all(tuple(record) == render_report.RECORD_KEYS for record in document["records"])
     assert document["gl_renderer"] == offscreen.gl_renderer_name()
     totals = document["totals"]
-    assert (totals["pictures"], totals["passed"], totals["failed"], totals["missing"], totals["errors"]) == (4, 1, 1, 1, 1)
+    assert (totals["pictures"], totals["passed"], totals["failed"], totals["missing"], totals["errors"]) == (
+        4,
+        1,
+        1,
+        1,
+        1,
+    )
     records = {r["input"]: r for r in document["records"]}
     failed = records[str(inputs[1])]
     assert failed["status"] == "fail" and failed["triptych"] == str(out / "part1.triptych.png")
@@ -299,9 +367,24 @@ def test_jobs_give_the_same_bytes_as_one_process(gl, tmp_path):
     inputs = _inputs()
     args = ["-r", "y:60", *SIZE]
     assert run("render", *inputs, *args, "--out-dir", tmp_path / "one").code == 0
-    proc = subprocess.run([sys.executable, "-m", "rotcli", "render", *map(str, inputs), *args,
-                           "--out-dir", str(tmp_path / "two"), "--jobs", "2"],
-                          cwd=REPO, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rotcli",
+            "render",
+            *map(str, inputs),
+            *args,
+            "--out-dir",
+            str(tmp_path / "two"),
+            "--jobs",
+            "2",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     for source in inputs:
         name = f"{source.stem}.png"
@@ -311,11 +394,21 @@ def test_jobs_give_the_same_bytes_as_one_process(gl, tmp_path):
 def test_jobs_without_opengl_exit_4_with_the_one_hint_line(tmp_path):
     """Each worker makes its renderer when it starts; when it cannot, the first picture says why (exit 4)."""
     inputs = [_write_bracket(tmp_path / f"b{i}.stl", 10.0 * i) for i in range(4)]
-    env = dict(os.environ, PYOPENGL_PLATFORM="egl", __EGL_VENDOR_LIBRARY_FILENAMES="/nonexistent/vendor.json",
-               EGL_DEVICE_ID="99")
+    env = dict(
+        os.environ,
+        PYOPENGL_PLATFORM="egl",
+        __EGL_VENDOR_LIBRARY_FILENAMES="/nonexistent/vendor.json",
+        EGL_DEVICE_ID="99",
+    )
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "rotcli", "render", *map(str, inputs), *SIZE, "--out-dir", str(out),
-                           "--jobs", "2"], cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "rotcli", "render", *map(str, inputs), *SIZE, "--out-dir", str(out), "--jobs", "2"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 4, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("rotcli: error: cannot create an OpenGL context"), proc.stderr
@@ -333,9 +426,28 @@ def test_without_an_opengl_context_every_input_is_an_error_record_in_all_three_r
     inputs, out, golden = _golden_setup(tmp_path)  # drawn once with a context: pictures of an earlier run
     report, junit = tmp_path / "report", tmp_path / "junit.xml"
     env = {k: v for k, v in os.environ.items() if k != "CI"}
-    proc = subprocess.run([ROTCLI, "render", *map(str, inputs), *map(str, SIZE), "--out-dir", str(out),
-                           "--golden-dir", str(golden), "--report", str(report), "--junit", str(junit),
-                           "--jobs", jobs], env=dict(env, **NO_EGL), capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            ROTCLI,
+            "render",
+            *map(str, inputs),
+            *map(str, SIZE),
+            "--out-dir",
+            str(out),
+            "--golden-dir",
+            str(golden),
+            "--report",
+            str(report),
+            "--junit",
+            str(junit),
+            "--jobs",
+            jobs,
+        ],
+        env=dict(env, **NO_EGL),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     if proc.returncode == 0:
         pytest.skip("this machine's libEGL ignores __EGL_VENDOR_LIBRARY_DIRS (not glvnd)")
     assert proc.returncode == 4, proc.stderr
@@ -345,8 +457,10 @@ def test_without_an_opengl_context_every_input_is_an_error_record_in_all_three_r
     document = json.loads((report / "report.json").read_text())
     assert document["exit_code"] == 4 and document["totals"]["errors"] == 3
     assert [r["input"] for r in document["records"]] == list(map(str, inputs))
-    assert all(r["status"] == "error" and r["error"] == "RenderEnvironmentError" and r["exit_code"] == 4
-               for r in document["records"])
+    assert all(
+        r["status"] == "error" and r["error"] == "RenderEnvironmentError" and r["exit_code"] == 4
+        for r in document["records"]
+    )
     assert all(tuple(r) == render_report.RECORD_KEYS for r in document["records"])
     suite = ET.parse(junit).getroot().find("testsuite")
     assert suite.get("errors") == "3" and len(suite.findall("testcase/error")) == 3
@@ -379,19 +493,28 @@ def test_the_batch_exit_code_does_not_depend_on_the_input_order(gl, tmp_path):
     import itertools
 
     inputs, out, golden = _golden_setup(tmp_path)
-    _write_bracket(inputs[0], 14.0)                       # a failed check: 1
+    _write_bracket(inputs[0], 14.0)  # a failed check: 1
     unreadable = tmp_path / "junk.stl"
-    unreadable.write_bytes(b"junk")                       # an unreadable input: 3
+    unreadable.write_bytes(b"junk")  # an unreadable input: 3
     (out / "part2.png").unlink()
-    (out / "part2.png").mkdir()                           # a picture that cannot be written: 4
+    (out / "part2.png").mkdir()  # a picture that cannot be written: 4
     for order in itertools.permutations([inputs[0], unreadable, inputs[2]]):
         assert run("render", *order, *SIZE, "--out-dir", out, "--golden-dir", golden, env=NO_CI).code == 4, order
     for order in itertools.permutations([inputs[0], unreadable, inputs[1]]):
         assert run("render", *order, *SIZE, "--out-dir", out, "--golden-dir", golden, env=NO_CI).code == 3, order
 
 
-@pytest.mark.parametrize("signum, jobs", [(signal.SIGINT, "1"), (signal.SIGTERM, "1"), (signal.SIGQUIT, "1"),
-                                          (signal.SIGINT, "2"), (signal.SIGTERM, "2"), (signal.SIGHUP, "2")])
+@pytest.mark.parametrize(
+    "signum, jobs",
+    [
+        (signal.SIGINT, "1"),
+        (signal.SIGTERM, "1"),
+        (signal.SIGQUIT, "1"),
+        (signal.SIGINT, "2"),
+        (signal.SIGTERM, "2"),
+        (signal.SIGHUP, "2"),
+    ],
+)
 def test_a_stop_signal_ends_the_batch_promptly_without_partial_pictures(gl, tmp_path, signum, jobs):
     import trimesh
 
@@ -402,9 +525,29 @@ def test_a_stop_signal_ends_the_batch_promptly_without_partial_pictures(gl, tmp_
         path.write_bytes(heavy.export(file_type="stl"))
         inputs.append(str(path))
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "rotcli", "render", *inputs, "-r", "x:90", "--size", "512",
-                             "--view", "iso,top", "--out-dir", str(out), "--jobs", jobs],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "rotcli",
+            "render",
+            *inputs,
+            "-r",
+            "x:90",
+            "--size",
+            "512",
+            "--view",
+            "iso,top",
+            "--out-dir",
+            str(out),
+            "--jobs",
+            jobs,
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 120
     while not (out.is_dir() and any(p.suffix == ".png" for p in out.iterdir())):
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
@@ -452,28 +595,44 @@ def test_obj_with_texture_coordinates_but_no_material_shades_like_without_them(g
 def test_glb_with_a_zero_length_bin_chunk_exits_3_before_anything_is_written(tmp_path):
     import struct
 
-    document = {"asset": {"version": "2.0"}, "buffers": [{"byteLength": 36}],
-                "bufferViews": [{"buffer": 0, "byteLength": 36}],
-                "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
-                               "min": [0, 0, 0], "max": [1, 1, 0]}],
-                "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}], "nodes": [{"mesh": 0}],
-                "scenes": [{"nodes": [0]}], "scene": 0}
+    document = {
+        "asset": {"version": "2.0"},
+        "buffers": [{"byteLength": 36}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}
+        ],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "nodes": [{"mesh": 0}],
+        "scenes": [{"nodes": [0]}],
+        "scene": 0,
+    }
     text = json.dumps(document).encode()
     text += b" " * (-len(text) % 4)
     chunks = struct.pack("<II", len(text), 0x4E4F534A) + text + struct.pack("<II", 0, 0x004E4942)
     source = tmp_path / "empty-bin.glb"
     source.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(chunks)) + chunks)
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "rotcli", "render", str(source), "-o", str(out / "x.png")],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "rotcli", "render", str(source), "-o", str(out / "x.png")],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 3, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and proc.stderr.startswith("rotcli: error: ")
     assert not out.exists()
 
 
-@pytest.mark.parametrize("relative", ["broken/glb-WrongJsonLength/WrongJsonLength.glb",
-                                      "broken/gltf-MissingBin/BoxTextured.gltf",
-                                      "broken/gltf-invalid-primitive-indices/invalid-primitive-indices.gltf"])
+@pytest.mark.parametrize(
+    "relative",
+    [
+        "broken/glb-WrongJsonLength/WrongJsonLength.glb",
+        "broken/gltf-MissingBin/BoxTextured.gltf",
+        "broken/gltf-invalid-primitive-indices/invalid-primitive-indices.gltf",
+    ],
+)
 def test_apply_and_render_give_one_message_for_a_malformed_file(tmp_path, relative):
     source = corpus_path(relative)
     applied = run("apply", source, "-r", "x:90", "-o", tmp_path / ("out" + source.suffix))
@@ -486,8 +645,8 @@ def test_apply_and_render_give_one_message_for_a_malformed_file(tmp_path, relati
 
 def test_the_readme_makefile_rule_fails_again_on_a_rerun_after_a_failure(gl, tmp_path):
     readme = (REPO / "README.md").read_text()
-    section = readme[readme.index("## Golden checks"):]
-    block = section[section.index("```make\n") + len("```make\n"):]
+    section = readme[readme.index("## Golden checks") :]
+    block = section[section.index("```make\n") + len("```make\n") :]
     rule = block[: block.index("```")]
     assert "\t" in rule and ".DELETE_ON_ERROR:" in rule
     (tmp_path / "Makefile").write_text(rule.replace("rotcli render", f"{sys.executable} -m rotcli render"))
@@ -495,15 +654,38 @@ def test_the_readme_makefile_rule_fails_again_on_a_rerun_after_a_failure(gl, tmp
     assets.mkdir()
     for relative in ("gltf/BoxVertexColors-glb/BoxVertexColors.glb", "gltf/OrientationTest-glb/OrientationTest.glb"):
         (assets / relative.split("/")[-1]).write_bytes(corpus_path(relative).read_bytes())
-    baselines = subprocess.run([sys.executable, "-m", "rotcli", "render", *sorted(map(str, assets.iterdir())),
-                                "--size", "256", "--out-dir", "build/pictures", "--golden-dir", "golden",
-                                "--update-golden=all"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
-                               env={k: v for k, v in os.environ.items() if k != "CI"})
+    baselines = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rotcli",
+            "render",
+            *sorted(map(str, assets.iterdir())),
+            "--size",
+            "256",
+            "--out-dir",
+            "build/pictures",
+            "--golden-dir",
+            "golden",
+            "--update-golden=all",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={k: v for k, v in os.environ.items() if k != "CI"},
+    )
     assert baselines.returncode == 0, baselines.stderr
 
     def make():
-        return subprocess.run(["make", "build/golden.stamp"], cwd=tmp_path, capture_output=True, text=True,
-                              timeout=300, env=dict(os.environ, CI="true"))
+        return subprocess.run(
+            ["make", "build/golden.stamp"],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env=dict(os.environ, CI="true"),
+        )
 
     first = make()
     assert first.returncode == 0, first.stderr

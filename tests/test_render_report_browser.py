@@ -42,13 +42,28 @@ def _open(browser, page_path):
 def test_report_page_loads_clean_with_every_image_and_failures_first(gl, tmp_path, browser):
     inputs = [_write_bracket(tmp_path / f"part{i}.stl", 5.0 * i) for i in range(4)]
     out, golden, report = tmp_path / "out", tmp_path / "golden", tmp_path / "report"
-    assert run("render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden=all",
-               env={"CI": None}).code == 0
-    _write_bracket(inputs[1], 8.0)    # a small failure
-    _write_bracket(inputs[3], 40.0)   # a large one: listed first
-    (golden / "part2.png").unlink()   # missing baseline
-    result = run("render", *inputs, tmp_path / "absent.stl", *SIZE, "--out-dir", out, "--golden-dir", golden,
-                 "--report", report, env={"CI": "true"})
+    assert (
+        run(
+            "render", *inputs, *SIZE, "--out-dir", out, "--golden-dir", golden, "--update-golden=all", env={"CI": None}
+        ).code
+        == 0
+    )
+    _write_bracket(inputs[1], 8.0)  # a small failure
+    _write_bracket(inputs[3], 40.0)  # a large one: listed first
+    (golden / "part2.png").unlink()  # missing baseline
+    result = run(
+        "render",
+        *inputs,
+        tmp_path / "absent.stl",
+        *SIZE,
+        "--out-dir",
+        out,
+        "--golden-dir",
+        golden,
+        "--report",
+        report,
+        env={"CI": "true"},
+    )
     assert result.code == 3  # an unreadable input (3) decides over failed checks (1), whatever the order
     shutil.rmtree(out)  # the report folder stands alone (as a CI artifact does)
     shutil.rmtree(golden)
@@ -79,17 +94,25 @@ def _write_gltf_with_a_point(path):
 
     data = struct.pack("<12f", 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1)
     document = {
-        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0, 1]}], "nodes": [{"mesh": 0}, {"mesh": 1}],
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]},
-                   {"primitives": [{"attributes": {"POSITION": 1}, "mode": 0}]}],
-        "buffers": [{"byteLength": len(data),
-                     "uri": "data:application/octet-stream;base64," + base64.b64encode(data).decode()}],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36},
-                        {"buffer": 0, "byteOffset": 36, "byteLength": 12}],
-        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
-                       "min": [0, 0, 0], "max": [1, 1, 0]},
-                      {"bufferView": 1, "componentType": 5126, "count": 1, "type": "VEC3",
-                       "min": [0, 0, 1], "max": [0, 0, 1]}],
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1]}],
+        "nodes": [{"mesh": 0}, {"mesh": 1}],
+        "meshes": [
+            {"primitives": [{"attributes": {"POSITION": 0}}]},
+            {"primitives": [{"attributes": {"POSITION": 1}, "mode": 0}]},
+        ],
+        "buffers": [
+            {"byteLength": len(data), "uri": "data:application/octet-stream;base64," + base64.b64encode(data).decode()}
+        ],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 36},
+            {"buffer": 0, "byteOffset": 36, "byteLength": 12},
+        ],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]},
+            {"bufferView": 1, "componentType": 5126, "count": 1, "type": "VEC3", "min": [0, 0, 1], "max": [0, 0, 1]},
+        ],
     }
     path.write_text(json.dumps(document))
     return path
@@ -116,8 +139,10 @@ def test_passes_are_thumbnails_linked_to_full_size_and_warnings_sit_beside_their
     # the asset with a warning is listed under Warnings, with its warning line beside it
     assert warning in page.inner_text("#case-4 .warnings") and page.locator("#case-4").is_visible()
     page.evaluate("document.querySelectorAll('details').forEach(d => d.open = true)")
-    thumbs = page.evaluate("Array.from(document.querySelectorAll('.thumb img')).map(i => "
-                           "[i.naturalWidth, i.naturalHeight, i.parentElement.getAttribute('href')])")
+    thumbs = page.evaluate(
+        "Array.from(document.querySelectorAll('.thumb img')).map(i => "
+        "[i.naturalWidth, i.naturalHeight, i.parentElement.getAttribute('href')])"
+    )
     assert len(thumbs) == 3 and all(0 < w <= THUMBNAIL and 0 < h <= THUMBNAIL for w, h, _ in thumbs), thumbs
     page.click("#case-1 a")  # the thumbnail opens the picture at full size
     page.wait_for_load_state("load")

@@ -65,8 +65,12 @@ def test_signal_during_streamed_apply_removes_the_temporary(tmp_path, big, signu
     out.mkdir()
     dest = out / "big.stl"
     dest.write_bytes(OLD)
-    proc = subprocess.Popen([*ROTCLI, "apply", str(src), "-r", "x:90", "-o", str(dest)], env=ENV,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [*ROTCLI, "apply", str(src), "-r", "x:90", "-o", str(dest)],
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     assert _wait_for_temporary(proc, out), "finished before the signal"
     proc.send_signal(signum)
     _interrupted(proc, signum)
@@ -125,8 +129,13 @@ def test_signal_cancels_a_jobs_batch_and_stops_its_workers(tmp_path, to_group):
     """``--jobs 2``: CI cancellation (SIGTERM to rotcli alone) and Ctrl-C (SIGINT to the whole process group)."""
     srcs, out, expected = _batch(tmp_path)
     signum = signal.SIGINT if to_group else signal.SIGTERM
-    proc = subprocess.Popen([*ROTCLI, "apply", *map(str, srcs), "-r", "x:90", "--out-dir", str(out), "--jobs", "2"],
-                            env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    proc = subprocess.Popen(
+        [*ROTCLI, "apply", *map(str, srcs), "-r", "x:90", "--out-dir", str(out), "--jobs", "2"],
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     try:
         assert _wait_for_temporary(proc, out), "finished before the signal"
         if to_group:

@@ -65,12 +65,19 @@ def test_obj_from_standard_input_to_standard_output_is_the_file_output(tmp_path)
 
 def _peak_child_mib(argv, stdout_path):
     """Peak RSS (MiB) of ``argv`` run in a fresh parent, so that no other child counts."""
-    script = ("import resource, subprocess, sys\n"
-              "with open(sys.argv[1], 'wb') as out:\n"
-              "    code = subprocess.run(sys.argv[2:], stdout=out).returncode\n"
-              "print(code, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)\n")
-    done = subprocess.run([sys.executable, "-c", script, str(stdout_path), *map(str, argv)], capture_output=True,
-                          env=ENV, text=True, timeout=300)
+    script = (
+        "import resource, subprocess, sys\n"
+        "with open(sys.argv[1], 'wb') as out:\n"
+        "    code = subprocess.run(sys.argv[2:], stdout=out).returncode\n"
+        "print(code, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script, str(stdout_path), *map(str, argv)],
+        capture_output=True,
+        env=ENV,
+        text=True,
+        timeout=300,
+    )
     code, peak = done.stdout.split()
     assert code == "0", done.stderr
     return float(peak)

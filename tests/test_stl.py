@@ -23,12 +23,13 @@ STL_FILES = corpus_files("stl/*") + corpus_files("broken/stl/*")
 
 # --- an independent reader -------------------------------------------------------
 
+
 def read_binary(data):
     """Header, count, (n, 4, 3) float32, attribute words, trailing bytes."""
     (n,) = struct.unpack("<I", data[80:84])
     dt = np.dtype([("f", "<f4", (4, 3)), ("a", "<u2")])
     rec = np.frombuffer(data, dtype=dt, count=n, offset=84)
-    return data[:80], data[80:84], rec["f"].copy(), rec["a"].copy(), data[84 + 50 * n:]
+    return data[:80], data[80:84], rec["f"].copy(), rec["a"].copy(), data[84 + 50 * n :]
 
 
 NUM_LINE = re.compile(r"^(\s*(?:facet\s+normal|vertex)\s+)(\S+)(\s+)(\S+)(\s+)(\S+)(\s*)$", re.I)
@@ -50,6 +51,7 @@ def is_binary(data):
 
 
 # --- every corpus STL -------------------------------------------------------------
+
 
 @pytest.mark.parametrize("name", sorted(MATRICES))
 @pytest.mark.parametrize("rel", STL_FILES)
@@ -190,6 +192,7 @@ def test_empty_binary_is_valid():
 
 # --- errors -------------------------------------------------------------------------
 
+
 def test_huge_count_fails_fast_without_allocating():
     data = b"\x00" * 80 + struct.pack("<I", 0xFFFFFFFF) + b"\x01" * 100
     start = time.perf_counter()
@@ -218,11 +221,15 @@ def test_one_record_too_many_bytes_is_not_binary():
     [
         (b"solid a\nfacet normal 0 0 1\nouter loop\nvertex 1 2 x\n", "line 4: expected 3 numbers after 'vertex'"),
         (b"solid a\nfacet normal 0 0\n", "line 2: expected 3 numbers after 'facet normal'"),
-        (b"solid a\nfacet normal 0 0 1\nouter loop\nvertex 1 2 3\nvertex 1 2 3\nendloop\n",
-         "line 6: expected 'vertex'"),
+        (
+            b"solid a\nfacet normal 0 0 1\nouter loop\nvertex 1 2 3\nvertex 1 2 3\nendloop\n",
+            "line 6: expected 'vertex'",
+        ),
         (b"solid a\nfacet normal 0 0 1\nouter loop\nvertex 1 2 3 4\n", "line 4: expected 3 numbers"),
-        ((b"solid a\nfacet normal 0 0 1\nouter loop\nvertex 1 2 3\nvertex 1 2 3\nvertex 1 2 3\n"
-          b"endloop\nendfacet\n"), "the file ends inside the solid opened on line 1"),
+        (
+            (b"solid a\nfacet normal 0 0 1\nouter loop\nvertex 1 2 3\nvertex 1 2 3\nvertex 1 2 3\nendloop\nendfacet\n"),
+            "the file ends inside the solid opened on line 1",
+        ),
         (b"solid a\nfacet normal 0 0 1\nouter loop\n", "the file ends inside the facet opened on line 2"),
         (b"solid a\n\nhello world\nendsolid\n", "line 3: expected 'facet' or 'endsolid'"),
         (b"solid a\nfacet normal nan 0 1\n", "line 2: expected 3 numbers"),

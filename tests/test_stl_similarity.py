@@ -64,13 +64,18 @@ def test_corpus_stl_under_similarity(rel, name):
 
 
 @pytest.mark.parametrize("sample", ["bracket.stl", "bracket_ascii.stl"])
-@pytest.mark.parametrize("spec, volume_factor", [("mirror:z", 1.0), ("mirror:1,2,3", 1.0), ("scale:0.01", 1e-6),
-                                                 ("mirror:x scale:10", 1e3)])
+@pytest.mark.parametrize(
+    "spec, volume_factor", [("mirror:z", 1.0), ("mirror:1,2,3", 1.0), ("scale:0.01", 1e-6), ("mirror:x scale:10", 1e3)]
+)
 def test_closed_mesh_stays_outward_through_the_cli(tmp_path, sample, spec, volume_factor):
     out = tmp_path / sample
     args = [a for s in spec.split() for a in ("-t", s)]
-    proc = subprocess.run([sys.executable, "-m", "rotcli", "apply", str(SAMPLES / sample), *args, "-o", str(out)],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "rotcli", "apply", str(SAMPLES / sample), *args, "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     before = trimesh.load(SAMPLES / sample, process=True)
     after = trimesh.load(out, process=True)
@@ -102,8 +107,9 @@ def test_streamed_binary_equals_in_memory_under_a_mirror(tmp_path):
         assert subprocess.run([*base, str(src), *args, "-o", str(streamed)], timeout=120).returncode == 0
         # standard input takes the in-memory path
         with open(src, "rb") as stdin:
-            piped = subprocess.run([*base, "-", "--from", "stl", *args, "-o", "-"], stdin=stdin,
-                                   capture_output=True, timeout=120)
+            piped = subprocess.run(
+                [*base, "-", "--from", "stl", *args, "-o", "-"], stdin=stdin, capture_output=True, timeout=120
+            )
         assert piped.returncode == 0
         memory.write_bytes(piped.stdout)
         assert streamed.read_bytes() == memory.read_bytes(), spec

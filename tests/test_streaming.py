@@ -187,7 +187,10 @@ def test_right_angle_fast_path_matches_general_arithmetic():
     shifted[0, 3] = 1.0
     fast = floats.copy()
     stl_records.rotate_records(Named, fast, shifted)  # a translation takes the general path
-    assert fast.tobytes() == stl_records.transform_facets(floats.reshape(-1, 4, 3), shifted).reshape(-1, 12).astype(np.float32).tobytes()
+    assert (
+        fast.tobytes()
+        == stl_records.transform_facets(floats.reshape(-1, 4, 3), shifted).reshape(-1, 12).astype(np.float32).tobytes()
+    )
     assert signed_permutation(np.diag([2.0, 1.0, 1.0])) is None
     assert signed_permutation([[0, 1, 0], [0, 1, 0], [1, 0, 0]]) is None
 
@@ -221,7 +224,7 @@ def _ascii_stl(path, facets, seed=0, eol=b"\n", bom=b"", middle=None):
     for index, facet in enumerate(numbers):
         text = [repr(float(v)).encode() for v in facet.ravel()]
         block = [b"  facet normal " + b" ".join(text[:3]), b"    outer loop"]
-        block += [b"      vertex " + b" ".join(text[k:k + 3]) for k in (3, 6, 9)]
+        block += [b"      vertex " + b" ".join(text[k : k + 3]) for k in (3, 6, 9)]
         block += [b"    endloop", b"  endfacet"]
         if middle is not None and index == facets // 2:
             block = middle
@@ -252,15 +255,51 @@ def test_ascii_streamed_equals_in_memory(tmp_path, monkeypatch, spec, pivot, var
         assert want == src.read_bytes()
 
 
-@pytest.mark.parametrize("middle, message", [
-    ([b" facet normal 0 0 1", b"outer loop", b"vertex 1 2 3", b"vertex 4 5 6", b"vertex 7 8 9", b"endloop", b"endfacet"], None),
-    ([b"facet normal 0 0 1", b"outer loop", b"vertex 1 2", b"vertex 4 5 6", b"vertex 7 8 9", b"endloop", b"endfacet"],
-     "expected 3 numbers after 'vertex'"),
-    ([b"facet normal 0 0 1", b"outer loop", b"vertex 1 2 1e999", b"vertex 4 5 6", b"vertex 7 8 9", b"endloop", b"endfacet"],
-     "out of float64 range"),
-    ([b"facet normal 0 0 1", b"outer loop", b"vertex 1 2 3", b"vertex 4 5 6", b"endloop", b"endfacet"],
-     "expected 'vertex', got 'endloop'"),
-])
+@pytest.mark.parametrize(
+    "middle, message",
+    [
+        (
+            [
+                b" facet normal 0 0 1",
+                b"outer loop",
+                b"vertex 1 2 3",
+                b"vertex 4 5 6",
+                b"vertex 7 8 9",
+                b"endloop",
+                b"endfacet",
+            ],
+            None,
+        ),
+        (
+            [
+                b"facet normal 0 0 1",
+                b"outer loop",
+                b"vertex 1 2",
+                b"vertex 4 5 6",
+                b"vertex 7 8 9",
+                b"endloop",
+                b"endfacet",
+            ],
+            "expected 3 numbers after 'vertex'",
+        ),
+        (
+            [
+                b"facet normal 0 0 1",
+                b"outer loop",
+                b"vertex 1 2 1e999",
+                b"vertex 4 5 6",
+                b"vertex 7 8 9",
+                b"endloop",
+                b"endfacet",
+            ],
+            "out of float64 range",
+        ),
+        (
+            [b"facet normal 0 0 1", b"outer loop", b"vertex 1 2 3", b"vertex 4 5 6", b"endloop", b"endfacet"],
+            "expected 'vertex', got 'endloop'",
+        ),
+    ],
+)
 def test_ascii_irregular_piece_gives_the_in_memory_result(tmp_path, monkeypatch, middle, message):
     monkeypatch.setattr(stl_ascii._RegularAscii, "PIECE", 500)
     src = tmp_path / "in.stl"
@@ -283,7 +322,7 @@ def test_ascii_file_that_shrinks_while_read_takes_the_general_path(tmp_path):
     src = tmp_path / "in.stl"
     data = _ascii_stl(src, 100)
     stream = stl.open_stream(src)
-    src.write_bytes(data[:len(data) // 2])
+    src.write_bytes(data[: len(data) // 2])
     with pytest.raises(InputError, match=r"ends inside the facet|expected"):
         stream.write_rotated(None, np.eye(4))
 

@@ -19,7 +19,7 @@ def _ascii_stl(facets=5, seed=0, indent=(b"", b"  ", b"    "), eol=b"\n", keywor
         text = [repr(float(v)).encode() for v in facet.ravel()]
         out.append(indent[0] + b"facet normal " + b" ".join(text[:3]) + eol + indent[1] + b"outer loop" + eol)
         for k in (3, 6, 9):
-            out.append(indent[2] + keyword + b" " + b" ".join(text[k:k + 3]) + eol)
+            out.append(indent[2] + keyword + b" " + b" ".join(text[k : k + 3]) + eol)
         out.append(indent[1] + b"endloop" + eol + indent[0] + b"endfacet" + eol)
     out.append(b"endsolid test" + eol)
     return b"".join(out)
@@ -31,9 +31,16 @@ def _both_ascii(data):
 
 
 @pytest.mark.skipif(textnum._orjson is None, reason="the regular ASCII STL path needs orjson")
-@pytest.mark.parametrize("variant", [
-    {}, {"eol": b"\r\n"}, {"indent": (b"\t", b"\t\t", b"\t\t\t")}, {"keyword": b"VERTEX"}, {"facets": 2},
-])
+@pytest.mark.parametrize(
+    "variant",
+    [
+        {},
+        {"eol": b"\r\n"},
+        {"indent": (b"\t", b"\t\t", b"\t\t\t")},
+        {"keyword": b"VERTEX"},
+        {"facets": 2},
+    ],
+)
 def test_regular_ascii_equals_general(variant):
     data = _ascii_stl(**variant)
     fast, source = _both_ascii(data)
@@ -80,8 +87,10 @@ def _irregular(kind):
     return b"\n".join(lines)
 
 
-@pytest.mark.parametrize("kind", ["indent", "four numbers", "swapped lines", "plus sign", "negative zero",
-                                  "missing endloop", "two solids", "huge"])
+@pytest.mark.parametrize(
+    "kind",
+    ["indent", "four numbers", "swapped lines", "plus sign", "negative zero", "missing endloop", "two solids", "huge"],
+)
 def test_irregular_ascii_takes_the_general_path(kind):
     data = _irregular(kind)
     fast, source = _both_ascii(data)
@@ -126,8 +135,10 @@ def test_obj_block_path_equals_line_path(variant, monkeypatch):
     assert slow.counts == fast.counts and slow.mtllibs == fast.mtllibs
 
 
-@pytest.mark.parametrize("line", [b"v 1 2 3 4", b"v  1 2 3", b"v 1 2", b"v +1 .5 2.", b"v 1n 2 3", b"v -0 1 2",
-                                  b"v 1e999 1 2", b"v 1 2 3 # c"])
+@pytest.mark.parametrize(
+    "line",
+    [b"v 1 2 3 4", b"v  1 2 3", b"v 1 2", b"v +1 .5 2.", b"v 1n 2 3", b"v -0 1 2", b"v 1e999 1 2", b"v 1 2 3 # c"],
+)
 def test_obj_unusual_lines_keep_the_general_behaviour(line, monkeypatch):
     data = b"v 0 0 0\n" + line + b"\nvn 0 1 0\nf 1 2 3\n"
     source = Source(data, None, "obj")

@@ -21,11 +21,39 @@ def _hostile_values(n=200_000, seed=0):
     random_bits = bits.view(np.float64)
     random_bits = random_bits[np.isfinite(random_bits)]
     scaled = rng.standard_normal(n) * 10.0 ** rng.integers(-12, 22, n)
-    edges = np.array([0.0, -0.0, 1.0, -1.0, 3.0, 1e16, -1e16, 1e15, 9999999999999998.0, 2.0**53, 1e-4, -1e-4,
-                      np.nextafter(1e-4, 0), 1e-5, 1.5e-7, 5e-324, -5e-324, 1.7976931348623157e308, 0.1, 1e22,
-                      textnum._SENTINEL * 0.5])
-    near = np.concatenate([np.nextafter(1e-4, np.zeros(20)), np.nextafter(1e16, np.full(20, 1e20)),
-                           np.linspace(1e-6, 2e-4, 500), np.round(rng.standard_normal(500) * 1e4)])
+    edges = np.array(
+        [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            3.0,
+            1e16,
+            -1e16,
+            1e15,
+            9999999999999998.0,
+            2.0**53,
+            1e-4,
+            -1e-4,
+            np.nextafter(1e-4, 0),
+            1e-5,
+            1.5e-7,
+            5e-324,
+            -5e-324,
+            1.7976931348623157e308,
+            0.1,
+            1e22,
+            textnum._SENTINEL * 0.5,
+        ]
+    )
+    near = np.concatenate(
+        [
+            np.nextafter(1e-4, np.zeros(20)),
+            np.nextafter(1e16, np.full(20, 1e20)),
+            np.linspace(1e-6, 2e-4, 500),
+            np.round(rng.standard_normal(500) * 1e4),
+        ]
+    )
     single = rng.standard_normal(n // 4).astype(np.float32).astype(np.float64)
     values = np.concatenate([random_bits, scaled, edges, near, single])
     rng.shuffle(values)
@@ -45,7 +73,8 @@ def test_without_orjson_the_bytes_are_the_same(monkeypatch):
     monkeypatch.setattr(textnum, "_orjson", None)
     assert textnum.format_numbers(values) == fast == _reference(values)
     assert textnum.format_table(values[:3000].reshape(-1, 3), b" ", b"\n") == b"\n".join(
-        b" ".join(row) for row in np.array(fast[:3000], dtype=object).reshape(-1, 3).tolist())
+        b" ".join(row) for row in np.array(fast[:3000], dtype=object).reshape(-1, 3).tolist()
+    )
 
 
 def test_format_table_rows_and_columns():
@@ -68,15 +97,23 @@ def test_parse_joined_is_correctly_rounded():
     rng = np.random.default_rng(2)
     v = rng.standard_normal(20_000) * 10.0 ** rng.integers(-300, 300, 20_000)
     tokens = [b"%.25e" % x for x in v] + [b"%.17g" % x for x in v] + [b"%.6g" % x for x in v]
-    tokens += [b"2.4703282292062327e-324", b"2.4703282292062328e-324", b"9007199254740993",
-               b"123456789012345678901234567890", b"1e-400", b"1E5", b"-7"]
+    tokens += [
+        b"2.4703282292062327e-324",
+        b"2.4703282292062328e-324",
+        b"9007199254740993",
+        b"123456789012345678901234567890",
+        b"1e-400",
+        b"1E5",
+        b"-7",
+    ]
     got = textnum.parse_joined(b",".join(tokens))
     assert got is not None
     assert got.tobytes() == np.array([float(t) for t in tokens]).tobytes()
 
 
-@pytest.mark.parametrize("text", [b"-0,1", b"1,-0", b"+1", b".5", b"2.", b"01", b"1,,2", b"1 2", b"1e999", b"nan",
-                                  b"1,2]"])
+@pytest.mark.parametrize(
+    "text", [b"-0,1", b"1,-0", b"+1", b".5", b"2.", b"01", b"1,,2", b"1 2", b"1e999", b"nan", b"1,2]"]
+)
 def test_parse_joined_refuses_what_it_cannot_read_exactly(text):
     assert textnum.parse_joined(text) is None
 

@@ -35,8 +35,9 @@ def gltf_doc(buffer_uri, image_uri=None):
         "scenes": [{"nodes": [0]}],
         "nodes": [{"mesh": 0}],
         "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
-        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
-                       "min": [0, 0, 0], "max": [1, 1, 0]}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}
+        ],
         "bufferViews": [{"buffer": 0, "byteLength": len(pos)}],
         "buffers": [{"byteLength": len(pos), "uri": buffer_uri}],
     }
@@ -88,8 +89,11 @@ def _commands(path, out):
         ("node-to-glb", ["apply", path, "-r", "y:90", "-o", o("b.glb")], [o("b.glb")]),
         ("bake", ["apply", path, "-r", "y:90", "--mode", "bake", "-o", o("c.gltf")], [o("c.gltf")]),
         ("bake-to-glb", ["apply", path, "-r", "y:90", "--mode", "bake", "-o", o("d.glb")], [o("d.glb")]),
-        ("bake-pivot", ["apply", path, "-r", "y:90", "--pivot", "centroid", "--mode", "bake", "-o", o("e.gltf")],
-         [o("e.gltf")]),
+        (
+            "bake-pivot",
+            ["apply", path, "-r", "y:90", "--pivot", "centroid", "--mode", "bake", "-o", o("e.gltf")],
+            [o("e.gltf")],
+        ),
         ("cross", ["apply", path, "-r", "y:90", "-o", o("f.obj")], [o("f.obj")]),
         ("check", ["apply", path, "-r", "y:90", "--check", "-o", o("g.gltf")], [o("g.gltf")]),
         ("dry-run", ["apply", path, "-r", "y:90", "--dry-run", "-o", o("h.gltf")], [o("h.gltf")]),
@@ -120,8 +124,20 @@ def assert_refused_everywhere(path, out):
             assert SECRET not in p.read_bytes()
 
 
-@pytest.mark.parametrize("case", ["dotdot", "dotdot-nested", "dotdot-encoded", "absolute", "file-scheme",
-                                  "http-scheme", "backslash", "symlink-file", "symlink-folder"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "dotdot",
+        "dotdot-nested",
+        "dotdot-encoded",
+        "absolute",
+        "file-scheme",
+        "http-scheme",
+        "backslash",
+        "symlink-file",
+        "symlink-folder",
+    ],
+)
 def test_buffer_uri_outside_the_folder_is_refused(layout, case):
     root, asset, out = layout
     uri = _buffer_cases(root, asset)[case]
@@ -135,8 +151,12 @@ def test_buffer_uri_outside_the_folder_is_refused(layout, case):
 @pytest.mark.parametrize("case", ["dotdot", "absolute", "file-scheme", "symlink-file"])
 def test_image_uri_outside_the_folder_is_refused(layout, case):
     root, asset, out = layout
-    image = {"dotdot": "../secret.png", "absolute": str(root / "secret.png"),
-             "file-scheme": (root / "secret.png").as_uri(), "symlink-file": "link.png"}[case]
+    image = {
+        "dotdot": "../secret.png",
+        "absolute": str(root / "secret.png"),
+        "file-scheme": (root / "secret.png").as_uri(),
+        "symlink-file": "link.png",
+    }[case]
     os.symlink(root / "secret.png", asset / "link.png")
     data_uri = "data:application/octet-stream;base64," + base64.b64encode(_triangle()).decode()
     path = asset / "scene.gltf"
@@ -176,8 +196,9 @@ def test_obj_references_outside_the_folder_are_not_copied(tmp_path):
     asset.mkdir()
     (asset / "inside.mtl").write_bytes(b"newmtl n\nmap_Kd ../secret.png\nmap_Ks /etc/hostname\n")
     obj = asset / "m.obj"
-    obj.write_bytes(b"mtllib ../secret.mtl\nmtllib inside.mtl\nmtllib /etc/hostname\n"
-                    b"v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 3\n")
+    obj.write_bytes(
+        b"mtllib ../secret.mtl\nmtllib inside.mtl\nmtllib /etc/hostname\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 3\n"
+    )
     out = tmp_path / "deep" / "out"
     result = run("apply", obj, "-r", "z:90", "-o", out / "m.obj")
     assert result.code == 0, result.stderr

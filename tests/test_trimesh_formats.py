@@ -27,28 +27,39 @@ CORE = "{http://schemas.microsoft.com/3dmanufacturing/core/2015/02}"
 
 def ply():
     rows = "".join(f"{x:g} {y:g} {z:g}\n" for x, y, z in TETRA) + "".join(f"3 {a} {b} {c}\n" for a, b, c in TETRA_FACES)
-    return ("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
-            "element face 4\nproperty list uchar int vertex_indices\nend_header\n" + rows).encode()
+    return (
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+        "element face 4\nproperty list uchar int vertex_indices\nend_header\n" + rows
+    ).encode()
 
 
 def off():
-    return ("OFF\n4 4 0\n" + "".join(f"{x:g} {y:g} {z:g}\n" for x, y, z in TETRA)
-            + "".join(f"3 {a} {b} {c}\n" for a, b, c in TETRA_FACES)).encode()
+    return (
+        "OFF\n4 4 0\n"
+        + "".join(f"{x:g} {y:g} {z:g}\n" for x, y, z in TETRA)
+        + "".join(f"3 {a} {b} {c}\n" for a, b, c in TETRA_FACES)
+    ).encode()
 
 
 def three_mf():
     vertices = "".join(f'<vertex x="{x:g}" y="{y:g}" z="{z:g}"/>' for x, y, z in TETRA)
     triangles = "".join(f'<triangle v1="{a}" v2="{b}" v3="{c}"/>' for a, b, c in TETRA_FACES)
-    model = (f'<?xml version="1.0" encoding="UTF-8"?><model unit="millimeter" xmlns="{CORE[1:-1]}"><resources>'
-             f'<object id="1" type="model" name="tetra"><mesh><vertices>{vertices}</vertices><triangles>'
-             f'{triangles}</triangles></mesh></object></resources><build><item objectid="1"/></build></model>')
-    types = ('<?xml version="1.0" encoding="UTF-8"?><Types xmlns="http://schemas.openxmlformats.org/package/2006/'
-             'content-types"><Default Extension="rels" ContentType="application/vnd.openxmlformats-package.'
-             'relationships+xml"/><Default Extension="model" ContentType="application/vnd.ms-package.'
-             '3dmanufacturing-3dmodel+xml"/></Types>')
-    rels = ('<?xml version="1.0" encoding="UTF-8"?><Relationships xmlns="http://schemas.openxmlformats.org/package/'
-            '2006/relationships"><Relationship Target="/3D/3dmodel.model" Id="rel0" Type="http://schemas.microsoft'
-            '.com/3dmanufacturing/2013/01/3dmodel"/></Relationships>')
+    model = (
+        f'<?xml version="1.0" encoding="UTF-8"?><model unit="millimeter" xmlns="{CORE[1:-1]}"><resources>'
+        f'<object id="1" type="model" name="tetra"><mesh><vertices>{vertices}</vertices><triangles>'
+        f'{triangles}</triangles></mesh></object></resources><build><item objectid="1"/></build></model>'
+    )
+    types = (
+        '<?xml version="1.0" encoding="UTF-8"?><Types xmlns="http://schemas.openxmlformats.org/package/2006/'
+        'content-types"><Default Extension="rels" ContentType="application/vnd.openxmlformats-package.'
+        'relationships+xml"/><Default Extension="model" ContentType="application/vnd.ms-package.'
+        '3dmanufacturing-3dmodel+xml"/></Types>'
+    )
+    rels = (
+        '<?xml version="1.0" encoding="UTF-8"?><Relationships xmlns="http://schemas.openxmlformats.org/package/'
+        '2006/relationships"><Relationship Target="/3D/3dmodel.model" Id="rel0" Type="http://schemas.microsoft'
+        '.com/3dmanufacturing/2013/01/3dmodel"/></Relationships>'
+    )
     out = io.BytesIO()
     with zipfile.ZipFile(out, "w") as archive:
         archive.writestr("[Content_Types].xml", types)
@@ -116,7 +127,10 @@ def test_3mf_output_is_a_3mf_with_the_rotated_positions_and_the_same_bytes_every
 
 def test_3mf_says_what_it_cannot_carry(tmp_path):
     source = tmp_path / "tetra.obj"
-    source.write_text("o tetra\n" + "".join(f"v {x:g} {y:g} {z:g}\n" for x, y, z in TETRA)
-                      + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in TETRA_FACES))
+    source.write_text(
+        "o tetra\n"
+        + "".join(f"v {x:g} {y:g} {z:g}\n" for x, y, z in TETRA)
+        + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in TETRA_FACES)
+    )
     code, _, err = cli("apply", source, "-r", "x:90", "-o", tmp_path / "t.3mf", "--strict")
     assert code == 3 and "--strict" in err and "OBJ object/group names" in err, err

@@ -15,7 +15,7 @@ import warnings
 # contention (measured: GLB bake 1.10 s -> 0.57 s single-threaded on 2 busy cores).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import click  # noqa: E402
+import click
 
 from rotcli import errors
 
@@ -71,10 +71,18 @@ def _command_module_exists(name):
     return os.path.exists(os.path.join(os.path.dirname(__file__), f"{name}.py"))
 
 
-@click.group(cls=LazyGroup, invoke_without_command=True, no_args_is_help=True,
-             context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("--version", "show_version", is_flag=True,
-              help="Show rotcli's version (first line: rotcli X.Y.Z), Python's and the dependencies', and exit.")
+@click.group(
+    cls=LazyGroup,
+    invoke_without_command=True,
+    no_args_is_help=True,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+@click.option(
+    "--version",
+    "show_version",
+    is_flag=True,
+    help="Show rotcli's version (first line: rotcli X.Y.Z), Python's and the dependencies', and exit.",
+)
 @click.option("--json", "as_json", is_flag=True, help="With --version: print the versions as one JSON object.")
 @click.option("--debug", is_flag=True, envvar="ROTCLI_DEBUG", help="Show tracebacks for errors.")
 @click.pass_context

@@ -12,35 +12,94 @@ MODES = ("node", "bake")
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
-@click.option("-r", "--rotate", "-t", "--transform", "specs", multiple=True, required=True, metavar="SPEC",
-              help="A transform spec: rotation, scale, mirror, translate (see 'rotcli matrix --help'; "
-                   "-t/--transform is the same option); repeat to compose, first applied first.")
-@click.option("-o", "--output", metavar="OUTPUT", help="Output file ('-' for standard output); its extension picks the format.")
-@click.option("--out-dir", metavar="DIR", help="Write each output into DIR under its input's file name (created if missing).")
+@click.option(
+    "-r",
+    "--rotate",
+    "-t",
+    "--transform",
+    "specs",
+    multiple=True,
+    required=True,
+    metavar="SPEC",
+    help="A transform spec: rotation, scale, mirror, translate (see 'rotcli matrix --help'; "
+    "-t/--transform is the same option); repeat to compose, first applied first.",
+)
+@click.option(
+    "-o", "--output", metavar="OUTPUT", help="Output file ('-' for standard output); its extension picks the format."
+)
+@click.option(
+    "--out-dir", metavar="DIR", help="Write each output into DIR under its input's file name (created if missing)."
+)
 @click.option("--in-place", is_flag=True, help="Replace each input (atomically).")
-@click.option("--pivot", default="origin", show_default=True, metavar="origin|center|centroid|X,Y,Z",
-              help="Rotate about the origin, the bounding-box centre, the vertex centroid, or a point.")
-@click.option("--mode", type=click.Choice(MODES), help="glTF: node adds a root node (default), bake rewrites vertex data. STL/OBJ are always baked.")
+@click.option(
+    "--pivot",
+    default="origin",
+    show_default=True,
+    metavar="origin|center|centroid|X,Y,Z",
+    help="Rotate about the origin, the bounding-box centre, the vertex centroid, or a point.",
+)
+@click.option(
+    "--mode",
+    type=click.Choice(MODES),
+    help="glTF: node adds a root node (default), bake rewrites vertex data. STL/OBJ are always baked.",
+)
 @click.option("--check", is_flag=True, help="Re-read each output and verify it independently (exit 1 on failure).")
-@click.option("--render", "render_path", metavar="IMAGE",
-              help="Also write each input's before/after picture; with several inputs name them with a field, "
-                   "e.g. pics/{stem}.png (fields as in 'rotcli render --name').")
+@click.option(
+    "--render",
+    "render_path",
+    metavar="IMAGE",
+    help="Also write each input's before/after picture; with several inputs name them with a field, "
+    "e.g. pics/{stem}.png (fields as in 'rotcli render --name').",
+)
 @click.option("--strict", is_flag=True, help="Fail (exit 3) when a cross-format run cannot carry something over.")
 @click.option("--dry-run", is_flag=True, help="Print the plan and the matrix; write nothing.")
-@click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True, help="Process files in parallel.")
-@click.option("--scheduler", metavar="ADDRESS|auto",
-              help="Run each file as one task on a Dask cluster (tcp://HOST:8786; auto: DASK_SCHEDULER_ADDRESS). "
-                   "Workers must see the same paths. Needs the dask extra: pip install '.[dask]' in a "
-                   "rotcli checkout.")
-@click.option("--scheduler-timeout", type=click.FloatRange(min=0, min_open=True), default=5.0, show_default=True,
-              metavar="SECONDS", help="Give up reaching the scheduler after this long (exit 4).")
+@click.option(
+    "--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True, help="Process files in parallel."
+)
+@click.option(
+    "--scheduler",
+    metavar="ADDRESS|auto",
+    help="Run each file as one task on a Dask cluster (tcp://HOST:8786; auto: DASK_SCHEDULER_ADDRESS). "
+    "Workers must see the same paths. Needs the dask extra: pip install '.[dask]' in a "
+    "rotcli checkout.",
+)
+@click.option(
+    "--scheduler-timeout",
+    type=click.FloatRange(min=0, min_open=True),
+    default=5.0,
+    show_default=True,
+    metavar="SECONDS",
+    help="Give up reaching the scheduler after this long (exit 4).",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON record per file on stdout.")
-@click.option("--fsync", "durable", is_flag=True,
-              help="Flush each output to disk before renaming it into place (survives power loss; slower).")
+@click.option(
+    "--fsync",
+    "durable",
+    is_flag=True,
+    help="Flush each output to disk before renaming it into place (survives power loss; slower).",
+)
 @click.option("--from", "input_format", metavar="FORMAT", help="Format of the input (needed for '-').")
 @click.option("--to", "output_format", metavar="FORMAT", help="Format of the output (default for '-': the input's).")
-def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render_path, strict, dry_run, jobs,
-            scheduler, scheduler_timeout, as_json, durable, input_format, output_format):
+def command(
+    inputs,
+    specs,
+    output,
+    out_dir,
+    in_place,
+    pivot,
+    mode,
+    check,
+    render_path,
+    strict,
+    dry_run,
+    jobs,
+    scheduler,
+    scheduler_timeout,
+    as_json,
+    durable,
+    input_format,
+    output_format,
+):
     """Rotate mesh files (STL, OBJ, glTF/GLB; PLY, OFF, 3MF through trimesh).
 
     Same-format runs change only what the rotation changes; cross-format runs
@@ -66,8 +125,15 @@ def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render
     pivot_value = parse_pivot(pivot)
     if output is None and out_dir is None and not in_place and not dry_run:
         raise UsageError("say where the result goes: -o OUTPUT, --out-dir DIR or --in-place")
-    plan = plan_outputs(list(inputs), output=output, out_dir=out_dir, in_place=in_place,
-                        input_format=input_format, output_format=output_format, mode=mode)
+    plan = plan_outputs(
+        list(inputs),
+        output=output,
+        out_dir=out_dir,
+        in_place=in_place,
+        input_format=input_format,
+        output_format=output_format,
+        mode=mode,
+    )
     to_stdout = output == "-"
     if to_stdout and (as_json or dry_run):
         raise UsageError("-o - writes the mesh to standard output; it cannot be combined with --json or --dry-run")
@@ -83,8 +149,13 @@ def command(inputs, specs, output, out_dir, in_place, pivot, mode, check, render
     from rotcli.ops.run.batch import executor_for, run_batch
     from rotcli.ops.transform.apply import apply_task
 
-    options = {"pivot": pivot_value, "strict": strict, "write": not dry_run, "check": check and not dry_run,
-               "durable": durable}
+    options = {
+        "pivot": pivot_value,
+        "strict": strict,
+        "write": not dry_run,
+        "check": check and not dry_run,
+        "durable": durable,
+    }
     if to_stdout and not dry_run:
         options["stdout"] = sys.stdout.buffer  # one input: the serial executor, this process
     tasks = [(job, matrix, options) for job in plan]
@@ -129,8 +200,7 @@ def _render(pictures, records):
     code = 0
     for record in records:
         settings = RenderSettings(rotation=_array(record["matrix"]))  # the pivot is in the matrix
-        code = code or _run([pictures[record["input"]]], settings, 1, batch=False, report_dir=None,
-                            junit_path=None)
+        code = code or _run([pictures[record["input"]]], settings, 1, batch=False, report_dir=None, junit_path=None)
     return code
 
 
@@ -142,8 +212,10 @@ def _array(rows):
 
 def _print_plan(record):
     destination = record["output"] or "(no output named)"
-    click.echo(f"{record['input']} -> {destination}  [{record['format']} -> {record['output_format']}, "
-               f"{record['mode']}, {record['path']}, {record['counts'].get('vertices', 0)} vertices]")
+    click.echo(
+        f"{record['input']} -> {destination}  [{record['format']} -> {record['output_format']}, "
+        f"{record['mode']}, {record['path']}, {record['counts'].get('vertices', 0)} vertices]"
+    )
     for row in record["matrix"]:
         click.echo("  " + " ".join(format_number(v) for v in row))
     for loss in record["losses"]:

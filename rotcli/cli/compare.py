@@ -15,16 +15,31 @@ def threshold_options(function):
         return ", ".join(f"{metric} {getattr(limits, name):g}" for metric, limits in DEFAULTS.items())
 
     options = [
-        click.option("--metric", type=click.Choice(list(DEFAULTS)), default="abs", show_default=True,
-                     help="Per-pixel error: largest channel difference (abs) or NVIDIA FLIP (flip)."),
-        click.option("--fail", "fail", type=float, metavar="T",
-                     help=f"A pixel fails when its error exceeds T [{shown('fail')}]."),
-        click.option("--failpercent", type=float, metavar="P",
-                     help=f"Fail when more than P% of pixels fail [{shown('failpercent')}]."),
-        click.option("--warn", "warn", type=float, metavar="T",
-                     help=f"A pixel warns when its error exceeds T [{shown('warn')}]."),
-        click.option("--warnpercent", type=float, metavar="P",
-                     help=f"Warn when more than P% of pixels warn [{shown('warnpercent')}]."),
+        click.option(
+            "--metric",
+            type=click.Choice(list(DEFAULTS)),
+            default="abs",
+            show_default=True,
+            help="Per-pixel error: largest channel difference (abs) or NVIDIA FLIP (flip).",
+        ),
+        click.option(
+            "--fail", "fail", type=float, metavar="T", help=f"A pixel fails when its error exceeds T [{shown('fail')}]."
+        ),
+        click.option(
+            "--failpercent",
+            type=float,
+            metavar="P",
+            help=f"Fail when more than P% of pixels fail [{shown('failpercent')}].",
+        ),
+        click.option(
+            "--warn", "warn", type=float, metavar="T", help=f"A pixel warns when its error exceeds T [{shown('warn')}]."
+        ),
+        click.option(
+            "--warnpercent",
+            type=float,
+            metavar="P",
+            help=f"Warn when more than P% of pixels warn [{shown('warnpercent')}].",
+        ),
     ]
     for option in reversed(options):
         function = option(function)
@@ -42,8 +57,12 @@ def thresholds_from(metric, fail, failpercent, warn, warnpercent):
 @click.argument("reference", metavar="REFERENCE")
 @click.argument("actual", metavar="ACTUAL")
 @threshold_options
-@click.option("--diff", "diff_path", metavar="PATH",
-              help="Write a difference image: |ref-actual| scaled by 1/--fail (abs) or the FLIP heat map (flip).")
+@click.option(
+    "--diff",
+    "diff_path",
+    metavar="PATH",
+    help="Write a difference image: |ref-actual| scaled by 1/--fail (abs) or the FLIP heat map (flip).",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object on stdout.")
 def command(reference, actual, metric, fail, failpercent, warn, warnpercent, diff_path, as_json):
     """Compare ACTUAL with the golden REFERENCE image (like OpenImageIO's idiff).
@@ -77,8 +96,16 @@ def command(reference, actual, metric, fail, failpercent, warn, warnpercent, dif
     from rotcli.cli.output import echo_json
     from rotcli.errors import CheckFailed, RotcliWarning
 
-    report = compare_images(reference, actual, metric=metric, fail=fail, failpercent=failpercent, warn=warn,
-                            warnpercent=warnpercent, diff=diff_path)
+    report = compare_images(
+        reference,
+        actual,
+        metric=metric,
+        fail=fail,
+        failpercent=failpercent,
+        warn=warn,
+        warnpercent=warnpercent,
+        diff=diff_path,
+    )
     if as_json:
         echo_json(report)
     else:

@@ -7,8 +7,14 @@ from rotcli.cli.output import echo_json
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
-@click.option("--timeout", type=click.FloatRange(min=0, min_open=True), default=30.0, show_default=True,
-              metavar="SECONDS", help="Give up on an OpenGL platform whose probe takes longer than this.")
+@click.option(
+    "--timeout",
+    type=click.FloatRange(min=0, min_open=True),
+    default=30.0,
+    show_default=True,
+    metavar="SECONDS",
+    help="Give up on an OpenGL platform whose probe takes longer than this.",
+)
 def command(as_json, timeout):
     """Report the versions and the OpenGL rotcli runs with.
 
@@ -43,5 +49,7 @@ def command(as_json, timeout):
     if not found["ok"]:
         probe = next((p for p in rendering["platforms"] if p["platform"] == rendering["platform"]), None)
         reason = probe["error"] if probe else "no context"
-        raise CheckFailed(f"rotcli render cannot create an OpenGL context here (PYOPENGL_PLATFORM="
-                          f"{rendering['platform']}: {reason}); {rendering['hint']}")
+        raise CheckFailed(
+            f"rotcli render cannot create an OpenGL context here (PYOPENGL_PLATFORM="
+            f"{rendering['platform']}: {reason}); {rendering['hint']}"
+        )

@@ -45,19 +45,25 @@ def _text_lines(specs, d):
         yield f"{label:<12}" + _row(row)
     yield f"determinant       {num(d['determinant'])}  (orthonormality error of R {num(d['orthonormality_error'])})"
     mirror = "yes, F = mirror:z (z -> -z)" if d["mirrors"] else "no"
-    yield (f"decomposition     M = T(t) s R F: translation {' '.join(num(v) for v in d['translation'])}, "
-           f"scale {num(d['scale'])}, mirror {mirror}")
+    yield (
+        f"decomposition     M = T(t) s R F: translation {' '.join(num(v) for v in d['translation'])}, "
+        f"scale {num(d['scale'])}, mirror {mirror}"
+    )
     if d["rotation_matrix"] != d["matrix"]:
         for label, row in zip(("rotation R", "", "", ""), d["rotation_matrix"], strict=True):
             yield f"{label:<12}" + _row(row)
     yield f"quaternion wxyz   {' '.join(num(v) for v in d['quaternion_wxyz'])}   (quat:…, canonical w >= 0)"
     yield f"quaternion xyzw   {' '.join(num(v) for v in d['quaternion_xyzw'])}   (quat-xyzw:…, glTF/ROS/scipy order)"
-    yield (f"axis-angle        axis {' '.join(num(v) for v in d['axis'])}, "
-           f"angle {num(d['angle_deg'])} deg ({num(d['angle_rad'])} rad)")
+    yield (
+        f"axis-angle        axis {' '.join(num(v) for v in d['axis'])}, "
+        f"angle {num(d['angle_deg'])} deg ({num(d['angle_rad'])} rad)"
+    )
     yield f"rotation vector   {' '.join(num(v) for v in d['rotation_vector'])} (rad)"
     a = d["axis_alignment"]
-    yield (f"axis alignment    M = Rz(-a) Rx(-b) Rz(t) Rx(b) Rz(a) with a = {num(a['alpha_deg'])}, "
-           f"b = {num(a['beta_deg'])}, t = {num(a['theta_deg'])} deg (recomposed within {num(a['max_error'])})")
+    yield (
+        f"axis alignment    M = Rz(-a) Rx(-b) Rz(t) Rx(b) Rz(a) with a = {num(a['alpha_deg'])}, "
+        f"b = {num(a['beta_deg'])}, t = {num(a['theta_deg'])} deg (recomposed within {num(a['max_error'])})"
+    )
     if a["note"]:
         yield f"                  note: {a['note']}"
     yield "euler angles      degrees; upper case = intrinsic (rotating axes), lower case = extrinsic (fixed axes)"

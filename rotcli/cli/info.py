@@ -7,18 +7,35 @@ from rotcli.cli.output import echo_json, format_readable
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
-@click.option("--from", "fmt", metavar="FORMAT",
-              help="Format of the inputs when their extensions do not say (stl, obj, gltf, glb, ...).")
-@click.option("--json", "as_json", is_flag=True,
-              help="Print one JSON document (full float precision) instead of text; with several inputs, "
-                   "one compact JSON object per line (JSON Lines).")
+@click.option(
+    "--from",
+    "fmt",
+    metavar="FORMAT",
+    help="Format of the inputs when their extensions do not say (stl, obj, gltf, glb, ...).",
+)
+@click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help="Print one JSON document (full float precision) instead of text; with several inputs, "
+    "one compact JSON object per line (JSON Lines).",
+)
 @click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True, help="Read files in parallel.")
-@click.option("--scheduler", metavar="ADDRESS|auto",
-              help="Read each file as one task on a Dask cluster (tcp://HOST:8786; auto: DASK_SCHEDULER_ADDRESS). "
-                   "Workers must see the same paths. Needs the dask extra: pip install '.[dask]' in a "
-                   "rotcli checkout.")
-@click.option("--scheduler-timeout", type=click.FloatRange(min=0, min_open=True), default=5.0, show_default=True,
-              metavar="SECONDS", help="Give up reaching the scheduler after this long (exit 4).")
+@click.option(
+    "--scheduler",
+    metavar="ADDRESS|auto",
+    help="Read each file as one task on a Dask cluster (tcp://HOST:8786; auto: DASK_SCHEDULER_ADDRESS). "
+    "Workers must see the same paths. Needs the dask extra: pip install '.[dask]' in a "
+    "rotcli checkout.",
+)
+@click.option(
+    "--scheduler-timeout",
+    type=click.FloatRange(min=0, min_open=True),
+    default=5.0,
+    show_default=True,
+    metavar="SECONDS",
+    help="Give up reaching the scheduler after this long (exit 4).",
+)
 def command(inputs, fmt, as_json, jobs, scheduler, scheduler_timeout):
     """Report counts, bounds and manifold properties of mesh files.
 
@@ -125,7 +142,10 @@ def format_text(info):
     if bounds is None:
         pairs.append(("bounds", "none (no vertices)"))
     else:
-        size = [hi - lo if hi is not None and lo is not None else None for lo, hi in zip(bounds["min"], bounds["max"], strict=True)]
+        size = [
+            hi - lo if hi is not None and lo is not None else None
+            for lo, hi in zip(bounds["min"], bounds["max"], strict=True)
+        ]
         pairs += [
             ("bbox min", _vector(bounds["min"])),
             ("bbox max", _vector(bounds["max"])),
@@ -163,7 +183,9 @@ def _table(rows):
     widths = [max(len(r[i]) for r in table) for i in range(len(header))]
     right = {0, 2, 3, 5, 6, 7}
     return [
-        "  ".join(cell.rjust(w) if i in right else cell.ljust(w) for i, (cell, w) in enumerate(zip(r, widths, strict=True))).rstrip()
+        "  ".join(
+            cell.rjust(w) if i in right else cell.ljust(w) for i, (cell, w) in enumerate(zip(r, widths, strict=True))
+        ).rstrip()
         for r in table
     ]
 

@@ -14,10 +14,20 @@ FORMATS = ("text", "json", "gltf")
 @click.option("--pivot", metavar="X,Y,Z", help="Rotate about this point: T(c) M T(-c).")
 @click.option("--inverse", is_flag=True, help="Print the inverse transform.")
 @click.option("--passive", is_flag=True, help="Print the passive (frame) matrix, the transpose of the active one.")
-@click.option("--format", "fmt", type=click.Choice(FORMATS), default="text", show_default=True,
-              help="text: 4 lines of 4 numbers; json: nested rows; gltf: 16 column-major numbers of a node.matrix.")
-@click.option("--precision", type=click.IntRange(0, 17), metavar="N",
-              help="Round to N digits after the decimal point (default: shortest exact form).")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(FORMATS),
+    default="text",
+    show_default=True,
+    help="text: 4 lines of 4 numbers; json: nested rows; gltf: 16 column-major numbers of a node.matrix.",
+)
+@click.option(
+    "--precision",
+    type=click.IntRange(0, 17),
+    metavar="N",
+    help="Round to N digits after the decimal point (default: shortest exact form).",
+)
 def command(specs, pivot, inverse, passive, fmt, precision):
     """Print the 4x4 matrix of one or more transform specs.
 

@@ -95,8 +95,12 @@ def checked_stdout():
         yield
         return
     raw = CheckedWriter(fd)
-    stream = io.TextIOWrapper(io.BufferedWriter(raw), encoding=original.encoding, errors=original.errors,
-                              line_buffering=bool(original.line_buffering))
+    stream = io.TextIOWrapper(
+        io.BufferedWriter(raw),
+        encoding=original.encoding,
+        errors=original.errors,
+        line_buffering=bool(original.line_buffering),
+    )
     sys.stdout = stream
     try:
         yield

@@ -8,8 +8,10 @@ UPDATE_SCOPES = ("missing", "failed", "all")
 _UPDATE = "--update-golden"
 _UPDATE_SCOPE = "--update-golden-scope"
 #: The environment variables worth trying when no OpenGL context can be made (see 'rotcli doctor').
-_NO_CONTEXT_VARIABLES = ("environment variables to try: PYOPENGL_PLATFORM=egl or PYOPENGL_PLATFORM=osmesa, "
-                         "EGL_PLATFORM=surfaceless, LIBGL_ALWAYS_SOFTWARE=1; 'rotcli doctor' shows which works")
+_NO_CONTEXT_VARIABLES = (
+    "environment variables to try: PYOPENGL_PLATFORM=egl or PYOPENGL_PLATFORM=osmesa, "
+    "EGL_PLATFORM=surfaceless, LIBGL_ALWAYS_SOFTWARE=1; 'rotcli doctor' shows which works"
+)
 
 
 class _RenderCommand(click.Command):
@@ -29,7 +31,7 @@ class _RenderCommand(click.Command):
                 rewritten += args[i:]
                 break
             if arg.startswith(_UPDATE + "="):
-                rewritten += [_UPDATE, _UPDATE_SCOPE, arg[len(_UPDATE) + 1:]]
+                rewritten += [_UPDATE, _UPDATE_SCOPE, arg[len(_UPDATE) + 1 :]]
             else:
                 rewritten.append(arg)
         return super().parse_args(ctx, rewritten)
@@ -37,57 +39,155 @@ class _RenderCommand(click.Command):
 
 @click.command(cls=_RenderCommand, context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
-@click.option("-r", "--rotate", "-t", "--transform", "specs", multiple=True, metavar="SPEC",
-              help="A transform spec: rotation, scale, mirror, translate (see 'rotcli matrix --help'; "
-                   "-t/--transform is the same option); repeat to compose. Without -r the input is drawn alone.")
-@click.option("--pivot", default="origin", show_default=True, metavar="origin|center|centroid|X,Y,Z",
-              help="Rotate about the origin, the bounding-box centre, the vertex centroid, or a point.")
-@click.option("-o", "--output", metavar="IMAGE",
-              help="The picture of a single INPUT; its extension picks the format (.png, .exr, .tif, .jpg).")
+@click.option(
+    "-r",
+    "--rotate",
+    "-t",
+    "--transform",
+    "specs",
+    multiple=True,
+    metavar="SPEC",
+    help="A transform spec: rotation, scale, mirror, translate (see 'rotcli matrix --help'; "
+    "-t/--transform is the same option); repeat to compose. Without -r the input is drawn alone.",
+)
+@click.option(
+    "--pivot",
+    default="origin",
+    show_default=True,
+    metavar="origin|center|centroid|X,Y,Z",
+    help="Rotate about the origin, the bounding-box centre, the vertex centroid, or a point.",
+)
+@click.option(
+    "-o",
+    "--output",
+    metavar="IMAGE",
+    help="The picture of a single INPUT; its extension picks the format (.png, .exr, .tif, .jpg).",
+)
 @click.option("--out-dir", metavar="DIR", help="Write one picture per INPUT into DIR (names from --name).")
-@click.option("--name", "template", default="{stem}.png", show_default=True, metavar="TEMPLATE",
-              help="With --out-dir: picture names, fields {stem} {name} {ext} {parent} {index} {view} "
-                   "(with {view}, one picture per view).")
+@click.option(
+    "--name",
+    "template",
+    default="{stem}.png",
+    show_default=True,
+    metavar="TEMPLATE",
+    help="With --out-dir: picture names, fields {stem} {name} {ext} {parent} {index} {view} "
+    "(with {view}, one picture per view).",
+)
 @click.option("--size", default="512", show_default=True, metavar="N|WxH", help="Size of one panel in pixels.")
-@click.option("--view", "view", default="iso", show_default=True, metavar="VIEW[,VIEW...]",
-              help="iso, front, back, left, right, top, bottom; several make a grid, one row per view.")
-@click.option("--background", default="white", show_default=True, metavar="COLOR",
-              help="Opaque background: white, black, gray, lightgray, darkgray, #rrggbb or #rgb.")
+@click.option(
+    "--view",
+    "view",
+    default="iso",
+    show_default=True,
+    metavar="VIEW[,VIEW...]",
+    help="iso, front, back, left, right, top, bottom; several make a grid, one row per view.",
+)
+@click.option(
+    "--background",
+    default="white",
+    show_default=True,
+    metavar="COLOR",
+    help="Opaque background: white, black, gray, lightgray, darkgray, #rrggbb or #rgb.",
+)
 @click.option("--labels/--no-labels", default=True, show_default=True, help="Small 'BEFORE ISO' labels in the panels.")
 @click.option("--before", "before_path", metavar="PATH", help="Also write the before column alone (with -o).")
 @click.option("--after", "after_path", metavar="PATH", help="Also write the after column alone (with -o).")
-@click.option("--golden", "golden_path", metavar="REF",
-              help="With -o: compare the picture with REF (thresholds as in 'rotcli compare').")
-@click.option("--golden-dir", metavar="DIR",
-              help="With --out-dir: compare each picture with the baseline of the same name in DIR.")
-@click.option(_UPDATE, "update_flag", is_flag=True,
-              help="Rewrite baselines: --update-golden=missing (absent ones), --update-golden=failed (missing or "
-                   "failed ones; a bare --update-golden), --update-golden=all. The scope takes '=' only. "
-                   "Also ROTCLI_UPDATE_GOLDEN=SCOPE (1 = failed).")
+@click.option(
+    "--golden",
+    "golden_path",
+    metavar="REF",
+    help="With -o: compare the picture with REF (thresholds as in 'rotcli compare').",
+)
+@click.option(
+    "--golden-dir",
+    metavar="DIR",
+    help="With --out-dir: compare each picture with the baseline of the same name in DIR.",
+)
+@click.option(
+    _UPDATE,
+    "update_flag",
+    is_flag=True,
+    help="Rewrite baselines: --update-golden=missing (absent ones), --update-golden=failed (missing or "
+    "failed ones; a bare --update-golden), --update-golden=all. The scope takes '=' only. "
+    "Also ROTCLI_UPDATE_GOLDEN=SCOPE (1 = failed).",
+)
 @click.option(_UPDATE_SCOPE, "update_scope", type=click.Choice(UPDATE_SCOPES), hidden=True)
-@click.option("--allow-update-in-ci", is_flag=True,
-              help="With CI set: a baseline written by this run does not fail it (it is still reported as a "
-                   "write made on CI, never as a pass).")
-@click.option("--golden-per-renderer", "per_renderer", is_flag=True,
-              help="Check and write each baseline under the GL renderer's own name, {stem}.{renderer}.png "
-                   "(without it, such a file is used when it exists).")
+@click.option(
+    "--allow-update-in-ci",
+    is_flag=True,
+    help="With CI set: a baseline written by this run does not fail it (it is still reported as a "
+    "write made on CI, never as a pass).",
+)
+@click.option(
+    "--golden-per-renderer",
+    "per_renderer",
+    is_flag=True,
+    help="Check and write each baseline under the GL renderer's own name, {stem}.{renderer}.png "
+    "(without it, such a file is used when it exists).",
+)
 @click.option("--report", "report_dir", metavar="DIR", help="Write DIR/index.html and DIR/report.json.")
 @click.option("--junit", "junit_path", metavar="FILE", help="Write JUnit XML, one testcase per picture.")
-@click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True,
-              help="Worker processes, each with its own OpenGL context.")
-@click.option("--scheduler", metavar="ADDRESS|auto",
-              help="Render each file as one task on a Dask cluster (as in 'rotcli apply --scheduler').")
-@click.option("--scheduler-timeout", type=click.FloatRange(min=0, min_open=True), default=5.0, show_default=True,
-              metavar="SECONDS", help="Give up reaching the scheduler after this long (exit 4).")
-@click.option("--describe", is_flag=True,
-              help="Print how each INPUT picture was made (its rotcli provenance: version, GL renderer, size, "
-                   "views, camera, lighting, thresholds, input name, geometry hash) instead of rendering.")
+@click.option(
+    "--jobs",
+    "-j",
+    type=click.IntRange(1, 256),
+    default=1,
+    show_default=True,
+    help="Worker processes, each with its own OpenGL context.",
+)
+@click.option(
+    "--scheduler",
+    metavar="ADDRESS|auto",
+    help="Render each file as one task on a Dask cluster (as in 'rotcli apply --scheduler').",
+)
+@click.option(
+    "--scheduler-timeout",
+    type=click.FloatRange(min=0, min_open=True),
+    default=5.0,
+    show_default=True,
+    metavar="SECONDS",
+    help="Give up reaching the scheduler after this long (exit 4).",
+)
+@click.option(
+    "--describe",
+    is_flag=True,
+    help="Print how each INPUT picture was made (its rotcli provenance: version, GL renderer, size, "
+    "views, camera, lighting, thresholds, input name, geometry hash) instead of rendering.",
+)
 @click.option("--json", "as_json", is_flag=True, help="With --describe: one JSON object per picture, in a list.")
 @threshold_options
-def command(inputs, specs, pivot, output, out_dir, template, size, view, background, labels, before_path,
-            after_path, golden_path, golden_dir, update_flag, update_scope, allow_update_in_ci, per_renderer,
-            report_dir, junit_path, jobs, scheduler, scheduler_timeout, describe, as_json, metric, fail, failpercent,
-            warn, warnpercent):
+def command(
+    inputs,
+    specs,
+    pivot,
+    output,
+    out_dir,
+    template,
+    size,
+    view,
+    background,
+    labels,
+    before_path,
+    after_path,
+    golden_path,
+    golden_dir,
+    update_flag,
+    update_scope,
+    allow_update_in_ci,
+    per_renderer,
+    report_dir,
+    junit_path,
+    jobs,
+    scheduler,
+    scheduler_timeout,
+    describe,
+    as_json,
+    metric,
+    fail,
+    failpercent,
+    warn,
+    warnpercent,
+):
     """Render INPUT before | after a rotation, side by side, with one shared camera.
 
     Both panels use the same camera, fitted to a sphere holding the original
@@ -158,9 +258,13 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
     if not batch and len(inputs) > 1:
         raise UsageError(f"-o names one picture but {len(inputs)} inputs were given: use --out-dir DIR")
     named = template if template != DEFAULT_TEMPLATE else None
-    for flag, value, mode in (("--golden", golden_path, "-o"), ("--before", before_path, "-o"),
-                              ("--after", after_path, "-o"), ("--golden-dir", golden_dir, "--out-dir"),
-                              ("--name", named, "--out-dir")):
+    for flag, value, mode in (
+        ("--golden", golden_path, "-o"),
+        ("--before", before_path, "-o"),
+        ("--after", after_path, "-o"),
+        ("--golden-dir", golden_dir, "--out-dir"),
+        ("--name", named, "--out-dir"),
+    ):
         if value is not None and mode != ("--out-dir" if batch else "-o"):
             raise UsageError(f"{flag} goes with {mode}")
     for path in (output, before_path, after_path, golden_path):
@@ -181,10 +285,18 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
         tasks = plan_batch(list(inputs), out_dir=out_dir, template=template, views=views, golden_dir=golden_dir)
     else:
         tasks = [FileTask(inputs[0], (PictureTask(views, output, golden_path, before_path, after_path),))]
-    settings = RenderSettings(rotation=rotation, pivot=pivot_value, size=panel, background=colour, labels=labels,
-                              limits=limits if checking else None, scope=scope, ci=golden.in_ci(),
-                              allow_ci_writes=allow_update_in_ci,
-                              per_renderer=per_renderer)
+    settings = RenderSettings(
+        rotation=rotation,
+        pivot=pivot_value,
+        size=panel,
+        background=colour,
+        labels=labels,
+        limits=limits if checking else None,
+        scope=scope,
+        ci=golden.in_ci(),
+        allow_ci_writes=allow_update_in_ci,
+        per_renderer=per_renderer,
+    )
     executor = None
     if scheduler is not None:
         from rotcli.ops.run.cluster import cluster_executor
@@ -193,8 +305,16 @@ def command(inputs, specs, pivot, output, out_dir, template, size, view, backgro
     import os
 
     absent = golden_dir if golden_dir is not None and not os.path.isdir(golden_dir) else None
-    return _run(tasks, settings, jobs, batch=batch, report_dir=report_dir, junit_path=junit_path, executor=executor,
-                absent_golden_dir=absent)
+    return _run(
+        tasks,
+        settings,
+        jobs,
+        batch=batch,
+        report_dir=report_dir,
+        junit_path=junit_path,
+        executor=executor,
+        absent_golden_dir=absent,
+    )
 
 
 def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None, absent_golden_dir=None):
@@ -204,11 +324,9 @@ def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None,
     every picture ``missing``, that is said in one line instead of one per picture.
     """
     from rotcli.cli import exit_code_for
-    from rotcli.ops.golden import render_report
-    from rotcli.ops.golden.render_batch import run_tasks
-
     from rotcli.errors import RenderEnvironmentError
-    from rotcli.ops.golden.render_batch import environment_records
+    from rotcli.ops.golden import render_report
+    from rotcli.ops.golden.render_batch import environment_records, run_tasks
 
     records = []
     no_context = None
@@ -234,24 +352,34 @@ def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None,
         _write_reports(records, settings, code, report_dir, junit_path)
     if no_context is not None:
         failed = sum(1 for r in records if r["status"] == "error")
-        click.echo(f"rotcli: error: {no_context} ({failed} of {len(records)} pictures not drawn; "
-                   f"{_NO_CONTEXT_VARIABLES})", err=True)
+        click.echo(
+            f"rotcli: error: {no_context} ({failed} of {len(records)} pictures not drawn; {_NO_CONTEXT_VARIABLES})",
+            err=True,
+        )
         return code
     missing = sum(1 for r in records if r["status"] == "missing")
     if absent_golden_dir is not None and missing:
         if settings.ci:
-            advice = ("CI is set, so none was created; run the same command with --update-golden=missing outside CI, "
-                    "check the new images and commit them")
+            advice = (
+                "CI is set, so none was created; run the same command with --update-golden=missing outside CI, "
+                "check the new images and commit them"
+            )
         else:
             them = "it" if missing == 1 else "them"
             advice = f"wrote {them} from the pictures: check {them} and keep {them} (a missing baseline is not a pass)"
-        click.echo(f"rotcli: error: golden directory {absent_golden_dir} does not exist: {missing} "
-                   f"{'baseline' if missing == 1 else 'baselines'} missing; {advice}", err=True)
+        click.echo(
+            f"rotcli: error: golden directory {absent_golden_dir} does not exist: {missing} "
+            f"{'baseline' if missing == 1 else 'baselines'} missing; {advice}",
+            err=True,
+        )
         if missing == len(records):
             return code
     if batch:
-        click.echo(f"rotcli: {_summary(render_report.totals(records))}"
-                   + (f" (report: {report_dir}/index.html)" if report_dir else ""), err=True)
+        click.echo(
+            f"rotcli: {_summary(render_report.totals(records))}"
+            + (f" (report: {report_dir}/index.html)" if report_dir else ""),
+            err=True,
+        )
     return code
 
 
@@ -288,8 +416,9 @@ def _write_reports(records, settings, code, report_dir, junit_path):
     from rotcli.ops.render.offscreen import gl_renderer_name
 
     drawn = any(r["image"] for r in records)
-    document = render_report.build_report(records, limits=settings.limits,
-                                          gl_renderer=gl_renderer_name() if drawn else None, exit_code=code)
+    document = render_report.build_report(
+        records, limits=settings.limits, gl_renderer=gl_renderer_name() if drawn else None, exit_code=code
+    )
     if report_dir is not None:
         from rotcli.ops.golden.render_html import write_html_report
 
@@ -298,8 +427,7 @@ def _write_reports(records, settings, code, report_dir, junit_path):
     if junit_path is not None:
         from rotcli.ops.golden.render_junit import write_junit
 
-        write_junit(junit_path, records, gl_renderer=document["gl_renderer"],
-                    rotcli_version=document["rotcli_version"])
+        write_junit(junit_path, records, gl_renderer=document["gl_renderer"], rotcli_version=document["rotcli_version"])
 
 
 def _describe(paths, as_json):
@@ -310,8 +438,13 @@ def _describe(paths, as_json):
 
     described = [(path, provenance.read(path)) for path in paths]
     if as_json:
-        click.echo(json.dumps([{"file": str(path), "provenance": fields or None} for path, fields in described],
-                              indent=2, sort_keys=True))
+        click.echo(
+            json.dumps(
+                [{"file": str(path), "provenance": fields or None} for path, fields in described],
+                indent=2,
+                sort_keys=True,
+            )
+        )
     else:
         for path, fields in described:
             click.echo("\n".join(provenance.describe_lines(path, fields)))

@@ -107,8 +107,10 @@ def _axis_alignment(m: NDArray[np.float64], axis: NDArray[np.float64], degrees: 
     if degrees == 0.0:
         note = "identity: any axis works; (0, 0, 1) is used, so α is undefined"
     elif degenerate:
-        note = ("axis along ±z: α = atan2(0, 0) is undefined and taken as 0 "
-                "(a singularity of the axis parameterisation, not gimbal lock)")
+        note = (
+            "axis along ±z: α = atan2(0, 0) is undefined and taken as 0 "
+            "(a singularity of the axis parameterisation, not gimbal lock)"
+        )
     return {
         "alpha_deg": alpha,
         "beta_deg": beta,

@@ -69,11 +69,15 @@ def check_similarity_matrix(values: ArrayLike) -> NDArray[np.float64]:
     lengths_off = float(np.abs(np.diag(gram) - 1.0).max())
     shear = float(np.abs(gram - np.diag(np.diag(gram))).max())
     if shear > SIMILARITY_TOLERANCE:
-        raise ValueError(f"columns are not orthogonal (shear: |LᵀL/s² − I| off the diagonal = {shear:.3g} > "
-                         f"{SIMILARITY_TOLERANCE:g})")
+        raise ValueError(
+            f"columns are not orthogonal (shear: |LᵀL/s² − I| off the diagonal = {shear:.3g} > "
+            f"{SIMILARITY_TOLERANCE:g})"
+        )
     if lengths_off > SIMILARITY_TOLERANCE:
-        raise ValueError(f"non-uniform scale: the columns have lengths {' '.join(f'{v:.9g}' for v in lengths)}; "
-                         "only a uniform scale is allowed")
+        raise ValueError(
+            f"non-uniform scale: the columns have lengths {' '.join(f'{v:.9g}' for v in lengths)}; "
+            "only a uniform scale is allowed"
+        )
     result = np.eye(4)
     deviation = max(lengths_off, shear)
     result[:3, :3] = linear if deviation <= 4 * np.finfo(float).eps else s * _nearest_orthogonal(unit)

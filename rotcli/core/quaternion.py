@@ -56,12 +56,14 @@ def product(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     """Hamilton product ``a b``, shape (4,)."""
     aw, ax, ay, az = np.asarray(a, dtype=np.float64)
     bw, bx, by, bz = np.asarray(b, dtype=np.float64)
-    return np.array([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ])
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
 
 
 def conjugate(q: ArrayLike) -> NDArray[np.float64]:

@@ -142,7 +142,9 @@ class _Parts:
     def fields(self, count: int) -> list[str]:
         parts = self.rest.split(":")
         if len(parts) != count:
-            self.fail(f"needs {count} ':'-separated field{'s' if count > 1 else ''} after '{self.kind}:', got {len(parts)}")
+            self.fail(
+                f"needs {count} ':'-separated field{'s' if count > 1 else ''} after '{self.kind}:', got {len(parts)}"
+            )
         return [p.strip() for p in parts]
 
     def numbers(self, text: str, count: int, what: str) -> list[float]:
@@ -185,7 +187,7 @@ class _Parts:
         value = float(match.group())
         if not math.isfinite(value):
             self.fail(f"{what}: {text!r} is out of range")
-        return value, text[match.end():].strip()
+        return value, text[match.end() :].strip()
 
 
 def _axis_rotation(parts: _Parts) -> NDArray[np.float64]:
@@ -246,8 +248,11 @@ def _matrix(parts: _Parts) -> NDArray[np.float64]:
     except ValueError as exc:
         parts.fail(str(exc))
     if is_mirror(m):
-        warnings.warn(f"matrix in {parts.spec!r} mirrors (determinant < 0): faces are re-wound so they stay outward",
-                      RotcliWarning, stacklevel=2)
+        warnings.warn(
+            f"matrix in {parts.spec!r} mirrors (determinant < 0): faces are re-wound so they stay outward",
+            RotcliWarning,
+            stacklevel=2,
+        )
     return m
 
 

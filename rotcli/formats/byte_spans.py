@@ -12,7 +12,7 @@ import numpy as np
 class Span:
     """The bytes of one footprint: ``count`` runs of ``elem`` bytes, ``stride`` apart, from ``start``."""
 
-    __slots__ = ("buffer", "start", "stride", "elem", "count", "end", "id")
+    __slots__ = ("buffer", "count", "elem", "end", "id", "start", "stride")
 
     def __init__(self, f, ident):
         self.buffer, self.start, self.stride = f["buffer"], f["start"], f["stride"]

@@ -44,10 +44,24 @@ _CAN_HOLD = {
     "stl": set(),
     "off": set(),
     "ply": {"vertex normals", "texture coordinates (UVs)", "vertex colours"},
-    "obj": {"vertex normals", "texture coordinates (UVs)", "materials", "textures", "vertex colours",
-            "separate meshes"},
-    "glb": {"vertex normals", "texture coordinates (UVs)", "materials", "textures", "vertex colours",
-            "face colours", "node hierarchy", "separate meshes"},
+    "obj": {
+        "vertex normals",
+        "texture coordinates (UVs)",
+        "materials",
+        "textures",
+        "vertex colours",
+        "separate meshes",
+    },
+    "glb": {
+        "vertex normals",
+        "texture coordinates (UVs)",
+        "materials",
+        "textures",
+        "vertex colours",
+        "face colours",
+        "node hierarchy",
+        "separate meshes",
+    },
 }
 _CAN_HOLD["gltf"] = _CAN_HOLD["glb"]
 # trimesh writes a 3MF's meshes as objects and its nodes as components and build items, nothing else
@@ -72,7 +86,7 @@ def gltf_json(data):
             length, kind = struct.unpack_from("<II", data, 12)
             if kind != 0x4E4F534A or 20 + length > len(data):
                 return None
-            return json.loads(data[20:20 + length])
+            return json.loads(data[20 : 20 + length])
         return json.loads(data)
     except (ValueError, UnicodeDecodeError, RecursionError):
         return None
@@ -178,8 +192,10 @@ def _check_obj_faces(source, vertices):
         raise InputError(f"{source.name}: malformed OBJ: a face refers to a vertex by something other than a number")
     bad = (numbers == 0) | (numbers > vertices) | (numbers < -vertices)
     if bad.any():
-        raise InputError(f"{source.name}: malformed OBJ: a face refers to vertex {int(numbers[bad][0])}, "
-                         f"but the file has {vertices} vertices")
+        raise InputError(
+            f"{source.name}: malformed OBJ: a face refers to vertex {int(numbers[bad][0])}, "
+            f"but the file has {vertices} vertices"
+        )
 
 
 def require_finite(name, arrays):
@@ -355,7 +371,7 @@ def _present(scene, source):
         if mesh.metadata.get("stl_solids", 1) > 1:
             found.append(f"separate STL solids ({mesh.metadata['stl_solids']}, merged into one mesh)")
     if source.format == "ply" and "vertex colours" not in found:
-        header = source.data[:source.data.find(b"end_header")]
+        header = source.data[: source.data.find(b"end_header")]
         if re.search(rb"property\s+\w+\s+(?:red|r)\b", header):
             found.append("vertex colours (trimesh keeps only the UV texture)")
     return found
@@ -378,15 +394,16 @@ def _has_textures(source, materials):
     the file itself is asked where it can be.
     """
     if source.format == "ply":
-        header = source.data[:source.data.find(b"end_header")]
+        header = source.data[: source.data.find(b"end_header")]
         named = re.search(rb"(?m)^comment\s+TextureFile\s+(.+?)\s*$", header)
         return named is not None and (source.base_dir / named[1].decode("utf-8", "replace")).is_file()
     if source.format == "obj":
         return any(not name.lower().endswith(".mtl") for name in _obj_companions(source))
     if source.format in ("gltf", "glb"):
         return bool((gltf_json(source.data) or {}).get("images"))
-    return any(getattr(m, "image", None) is not None or getattr(m, "baseColorTexture", None) is not None
-               for m in materials)
+    return any(
+        getattr(m, "image", None) is not None or getattr(m, "baseColorTexture", None) is not None for m in materials
+    )
 
 
 def _format_features(source):
@@ -409,8 +426,11 @@ def _format_features(source):
                 found.append(f"{label} ({len(document[key])})")
         if any(p.get("targets") for m in document.get("meshes") or [] for p in m.get("primitives") or []):
             found.append("morph targets")
-        if any("TANGENT" in (p.get("attributes") or {}) for m in document.get("meshes") or []
-               for p in m.get("primitives") or []):
+        if any(
+            "TANGENT" in (p.get("attributes") or {})
+            for m in document.get("meshes") or []
+            for p in m.get("primitives") or []
+        ):
             found.append("tangents")
         if document.get("extensionsUsed"):
             found.append("glTF extensions: " + ", ".join(sorted(document["extensionsUsed"])))
@@ -514,7 +534,11 @@ def _stable_3mf(data):
                 numbers = iter(range(1, len(content)))
 
                 def stable_uuid(m, digest=digest, numbers=numbers):
-                    return m[1] + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rotcli:3mf:{digest}:{next(numbers)}")).encode() + m[2]
+                    return (
+                        m[1]
+                        + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rotcli:3mf:{digest}:{next(numbers)}")).encode()
+                        + m[2]
+                    )
 
                 content = _UUID.sub(stable_uuid, content)
             stable = zipfile.ZipInfo(info.filename, date_time=(1980, 1, 1, 0, 0, 0))

@@ -31,9 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from rotcli.core.quaternion import matrix_from_quaternion
-from rotcli.formats import RotatedFile, Source, gltf_decode
-from rotcli.formats import gltf_container as gc
-from rotcli.formats import gltf_document as gd
+from rotcli.formats import RotatedFile, Source, gltf_container as gc, gltf_decode, gltf_document as gd
 from rotcli.formats.gltf_accessors import check_type, read_accessor, undecodable
 from rotcli.formats.gltf_bake import bake, product
 from rotcli.formats.gltf_instancing import EXTENSION, instance_matrices
@@ -45,6 +43,7 @@ NODE_NAME = "rotcli"
 
 
 # ---------------------------------------------------------------- scene graph
+
 
 def _local_matrix(node):
     """A node's local 4x4 transform from ``matrix`` or ``translation``/``rotation``/``scale``."""
@@ -113,6 +112,7 @@ class _Graph:
 
 # ---------------------------------------------------------------- counts, world positions
 
+
 def _counts(doc):
     meshes = doc.items("meshes")
     accessors = doc.items("accessors")
@@ -126,8 +126,13 @@ def _counts(doc):
             n = accessors[prim["indices"]]["count"] if "indices" in prim else nverts
             mode = prim.get("mode", 4)
             faces += n // 3 if mode == 4 else max(n - 2, 0) if mode in (5, 6) else 0
-    counts = {"vertices": vertices, "faces": faces, "meshes": len(meshes), "nodes": len(doc.items("nodes")),
-              "primitives": primitives}
+    counts = {
+        "vertices": vertices,
+        "faces": faces,
+        "meshes": len(meshes),
+        "nodes": len(doc.items("nodes")),
+        "primitives": primitives,
+    }
     for key in ("scenes", "materials", "textures", "images", "animations", "skins"):
         counts[key] = len(doc.items(key))
     return counts
@@ -240,6 +245,7 @@ def skinned_primitives(source):
 
 # ---------------------------------------------------------------- node mode
 
+
 def _matrix_json(matrix):
     """The 16 column-major numbers of a glTF ``node.matrix`` (integral values as ints)."""
     return [json_number(v) for v in np.asarray(matrix, dtype=np.float64).T.reshape(16)]
@@ -275,8 +281,10 @@ def _wrap(doc, graph, matrix):
             continue
         for n in key:
             if owner.get(n, key) != key:
-                raise doc.error("scenes", f"nodes[{n}] is a root of scenes with different root lists; "
-                                "one rotation node cannot wrap both")
+                raise doc.error(
+                    "scenes",
+                    f"nodes[{n}] is a root of scenes with different root lists; one rotation node cannot wrap both",
+                )
             owner[n] = key
         kept = set(_kept_at_root(doc, graph, key))
         node = {"name": NODE_NAME, "matrix": _matrix_json(matrix)}
@@ -298,6 +306,7 @@ def _wrap(doc, graph, matrix):
 
 
 # ---------------------------------------------------------------- output
+
 
 def _companion_name(output_name, taken, first, numbered):
     """A new companion file name beside the output: ``first``, else ``numbered``, else ``numbered`` + ``_k``.
@@ -332,8 +341,10 @@ def _finish(doc, changed, output_name, output_format, counts):
     glb_out = output_format == "glb"
     to_stdout = output_name == "-"
     if glb_out and doc.container == "gltf":
-        contents = [changed[b] if b in changed else [doc.buffer(b)] if doc.buffer_size(b) is not None else None
-                    for b in range(len(buffers))]
+        contents = [
+            changed[b] if b in changed else [doc.buffer(b)] if doc.buffer_size(b) is not None else None
+            for b in range(len(buffers))
+        ]
         bin_chunk = gc.embed(doc, contents)
         json_bytes = dump_json(doc.json, "glb")
         return RotatedFile(data=build_glb(json_bytes, bin_chunk), counts=counts)
@@ -343,10 +354,16 @@ def _finish(doc, changed, output_name, output_format, counts):
         def view_bytes(v):
             view = views[v]
             start = view.get("byteOffset", 0)
-            return memoryview(doc.buffer(view["buffer"])).cast("B")[start:start + view["byteLength"]]
+            return memoryview(doc.buffer(view["buffer"])).cast("B")[start : start + view["byteLength"]]
 
-        files.update(gc.extract_images(doc, view_bytes, lambda i, ext: _companion_name(
-            output_name, taken, None, f"{{stem}}_image{i}{ext}"), to_stdout))
+        files.update(
+            gc.extract_images(
+                doc,
+                view_bytes,
+                lambda i, ext: _companion_name(output_name, taken, None, f"{{stem}}_image{i}{ext}"),
+                to_stdout,
+            )
+        )
     for b, buf in enumerate(buffers):
         embedded_bin = doc.container == "glb" and b == 0 and "uri" not in buf
         if embedded_bin and not glb_out and b not in changed:
@@ -428,6 +445,7 @@ def rotate(source, matrix, *, mode="node", output_name=None, output_format=None)
 
 
 # ---------------------------------------------------------------- node mode as a copy
+
 
 class NodeStream:
     """Node mode of a GLB on disk: the JSON chunk edited, the BIN chunk copied file to file.

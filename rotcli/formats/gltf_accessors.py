@@ -111,8 +111,11 @@ def accessor_layout(doc, index):
         raise doc.error(where, f"bufferViews[{v}].byteStride {stride} is smaller than one element ({elem} bytes)")
     end = offset + stride * (count - 1) + elem
     if end > view["byteLength"]:
-        raise doc.error(where, f"{count} elements of {elem} bytes (stride {stride}) need {end} bytes, "
-                               f"bufferViews[{v}] has {view['byteLength']}")
+        raise doc.error(
+            where,
+            f"{count} elements of {elem} bytes (stride {stride}) need {end} bytes, "
+            f"bufferViews[{v}] has {view['byteLength']}",
+        )
     layout.update(buffer=view["buffer"], view=v, start=view.get("byteOffset", 0) + offset, stride=stride)
     return layout
 
@@ -121,7 +124,10 @@ def strided(buf, layout):
     """A (count, ncomp) view of a layout's elements inside ``buf`` (bytes or bytearray)."""
     dtype, ncomp = layout["dtype"], layout["ncomp"]
     return np.ndarray(
-        (layout["count"], ncomp), dtype=dtype, buffer=buf, offset=layout["start"],
+        (layout["count"], ncomp),
+        dtype=dtype,
+        buffer=buf,
+        offset=layout["start"],
         strides=(layout["stride"], dtype.itemsize),
     )
 
@@ -148,9 +154,14 @@ def sparse_parts(doc, index):
     vv = doc.items("bufferViews")[val["bufferView"]]
     dtype, ncomp = COMPONENT_DTYPES[acc["componentType"]], TYPE_SIZES[acc["type"]]
     layout = {
-        "dtype": dtype, "ncomp": ncomp, "count": count, "elem": dtype.itemsize * ncomp,
-        "buffer": vv["buffer"], "view": val["bufferView"],
-        "start": vv.get("byteOffset", 0) + val.get("byteOffset", 0), "stride": dtype.itemsize * ncomp,
+        "dtype": dtype,
+        "ncomp": ncomp,
+        "count": count,
+        "elem": dtype.itemsize * ncomp,
+        "buffer": vv["buffer"],
+        "view": val["bufferView"],
+        "start": vv.get("byteOffset", 0) + val.get("byteOffset", 0),
+        "stride": dtype.itemsize * ncomp,
     }
     return idx, layout
 
@@ -164,8 +175,10 @@ def read_accessor(doc, index):
     acc = doc.items("accessors")[index]
     if layout["buffer"] is None:
         if layout["count"] * layout["ncomp"] > MAX_ZERO_ELEMENTS:
-            raise doc.error(f"accessors[{index}]", f"count {layout['count']} is implausibly large "
-                            "for an accessor without a bufferView")
+            raise doc.error(
+                f"accessors[{index}]",
+                f"count {layout['count']} is implausibly large for an accessor without a bufferView",
+            )
         out = np.zeros((layout["count"], layout["ncomp"]))
     else:
         out = strided(doc.buffer(layout["buffer"]), layout).astype(np.float64)
@@ -205,9 +218,12 @@ def check_data(doc):
                 acc = doc.items("accessors")[a]
                 if "bufferView" not in acc and "sparse" not in acc:
                     # valid glTF (all zeros), but trimesh fails on it with an internal error
-                    raise doc.error(f"{where}.{here}", f"accessors[{a}] has no bufferView (its values are implicit "
-                                    "zeros), which the trimesh reader behind info, --check, render and "
-                                    "cross-format runs cannot load")
+                    raise doc.error(
+                        f"{where}.{here}",
+                        f"accessors[{a}] has no bufferView (its values are implicit "
+                        "zeros), which the trimesh reader behind info, --check, render and "
+                        "cross-format runs cannot load",
+                    )
             if "POSITION" not in attributes:
                 continue
             positions = read_accessor(doc, attributes["POSITION"])
@@ -216,8 +232,9 @@ def check_data(doc):
             if "indices" in prim:
                 indices = read_accessor(doc, prim["indices"])
                 if indices.size and indices.max() >= len(positions):
-                    raise doc.error(f"{where}.indices", f"index {int(indices.max())} is out of range "
-                                    f"({len(positions)} vertices)")
+                    raise doc.error(
+                        f"{where}.indices", f"index {int(indices.max())} is out of range ({len(positions)} vertices)"
+                    )
 
 
 def undecodable(doc, prim, semantic, where):
@@ -225,7 +242,9 @@ def undecodable(doc, prim, semantic, where):
     if "KHR_draco_mesh_compression" in (prim.get("extensions") or {}):
         return f"{where} is Draco-compressed (KHR_draco_mesh_compression)"
     acc = doc.items("accessors")[prim["attributes"][semantic]]
-    views = [acc.get("bufferView")] + [(acc.get("sparse") or {}).get(k, {}).get("bufferView") for k in ("indices", "values")]
+    views = [acc.get("bufferView")] + [
+        (acc.get("sparse") or {}).get(k, {}).get("bufferView") for k in ("indices", "values")
+    ]
     for v in views:
         if v is not None and "EXT_meshopt_compression" in (doc.items("bufferViews")[v].get("extensions") or {}):
             return f"{where} is meshopt-compressed (EXT_meshopt_compression)"

@@ -57,8 +57,10 @@ def _check_bakeable(doc, graph, instances):
     nodes = doc.items("nodes")
     for n in instances:
         if "skin" in nodes[n]:
-            raise doc.error(f"nodes[{n}]", f"the mesh is skinned (skins[{nodes[n]['skin']}]): "
-                            f"baking cannot rotate skinned geometry; {_NODE_HINT}")
+            raise doc.error(
+                f"nodes[{n}]",
+                f"the mesh is skinned (skins[{nodes[n]['skin']}]): baking cannot rotate skinned geometry; {_NODE_HINT}",
+            )
     above = set()
     for n in instances:
         node = n
@@ -74,13 +76,20 @@ def _check_bakeable(doc, graph, instances):
             if match:
                 node, path = int(match.group(1)), match.group(2)
             if node in above and path in ("translation", "rotation", "scale", "matrix"):
-                raise doc.error(f"animations[{a}].channels[{c}]", f"animates the {path} of nodes[{node}], "
-                                f"at or above geometry, so baked vertices would not match; {_NODE_HINT}")
+                raise doc.error(
+                    f"animations[{a}].channels[{c}]",
+                    f"animates the {path} of nodes[{node}], "
+                    f"at or above geometry, so baked vertices would not match; {_NODE_HINT}",
+                )
     for n in set(graph.descendants([r for roots in graph.wrapped_roots(doc) for r in roots])):
         ext = nodes[n].get("extensions") or {}
         if "camera" in nodes[n] or "KHR_lights_punctual" in ext:
-            warnings.warn(f"{doc.name}: nodes[{n}] holds a camera or light, which --mode bake does not rotate "
-                          "(only mesh data is baked)", RotcliWarning, stacklevel=3)
+            warnings.warn(
+                f"{doc.name}: nodes[{n}] holds a camera or light, which --mode bake does not rotate "
+                "(only mesh data is baked)",
+                RotcliWarning,
+                stacklevel=3,
+            )
 
 
 def _transform(kind, local):
@@ -257,7 +266,7 @@ class _EditedBuffer:
         last = max([stop] + [r[0] + len(r[1]) for r in merged])
         data = bytearray(self.original[first:last])
         for at, old in merged:
-            data[at - first:at - first + len(old)] = old
+            data[at - first : at - first + len(old)] = old
         self.regions = sorted(keep + [[first, data]], key=lambda r: r[0])
         return data, start - first
 
@@ -453,8 +462,10 @@ class _Baker:
             view = doc.items("bufferViews")[v]
             if v not in referenced:
                 n = view["byteLength"]
-                mark(next(fresh), {"buffer": view["buffer"], "start": view.get("byteOffset", 0),
-                                   "stride": n, "elem": n, "count": 1})
+                mark(
+                    next(fresh),
+                    {"buffer": view["buffer"], "start": view.get("byteOffset", 0), "stride": n, "elem": n, "count": 1},
+                )
         conflicted = shared_ids(marks, len(classes))
         for (_, _), cid in classes.items():
             accs = members[cid]
@@ -474,8 +485,9 @@ class _Baker:
             for f in footprints:
                 span = f["stride"] * (f["count"] - 1) + f["elem"] if f["count"] else 0
                 region, offset = self._edited(f["buffer"]).region(f["start"], f["start"] + span)
-                written = self.rotated(accs[0], strided(doc.buffer(f["buffer"]), f), req,
-                                       out=strided(region, {**f, "start": offset}))
+                written = self.rotated(
+                    accs[0], strided(doc.buffer(f["buffer"]), f), req, out=strided(region, {**f, "start": offset})
+                )
                 values = written if values is None else values
             for a in accs:
                 self._minmax(doc.items("accessors")[a], req[0], values)
@@ -509,8 +521,11 @@ def bake(doc, graph, matrix):
             except np.linalg.LinAlgError:
                 local = None
             # det(W^-1 M W) = det M unless W is too close to singular to invert
-            if (local is None or not np.isfinite(local).all()
-                    or abs(np.linalg.det(local[:3, :3]) - determinant) > 1e-6 * abs(determinant)):
+            if (
+                local is None
+                or not np.isfinite(local).all()
+                or abs(np.linalg.det(local[:3, :3]) - determinant) > 1e-6 * abs(determinant)
+            ):
                 raise doc.error(f"nodes[{n}]", f"world transform is singular (zero scale); cannot bake; {_NODE_HINT}")
         else:
             local = np.eye(4)
@@ -528,8 +543,11 @@ def bake(doc, graph, matrix):
             if key != identity_key:
                 for p, prim in enumerate(meshes[m]["primitives"]):
                     if mirrored and prim.get("mode", 4) in (5, 6):
-                        raise doc.error(f"meshes[{m}].primitives[{p}]", "is a triangle strip or fan, whose winding "
-                                        f"baking a mirror cannot reverse without re-triangulating; {_NODE_HINT}")
+                        raise doc.error(
+                            f"meshes[{m}].primitives[{p}]",
+                            "is a triangle strip or fan, whose winding "
+                            f"baking a mirror cannot reverse without re-triangulating; {_NODE_HINT}",
+                        )
                     for sem in _BAKED:
                         if sem in (prim.get("attributes") or {}):
                             _check_attribute(doc, prim, sem, f"meshes[{m}].primitives[{p}]")
@@ -568,8 +586,14 @@ def bake(doc, graph, matrix):
         hint = _instance_buffer(doc, attributes)
         for name, values in zip(("TRANSLATION", "ROTATION", "SCALE"), trs, strict=True):
             view = baker._append(hint, values.astype("<f4").tobytes())
-            doc.json["accessors"].append({"bufferView": view, "componentType": FLOAT, "count": len(values),
-                                          "type": "VEC3" if values.shape[1] == 3 else "VEC4"})
+            doc.json["accessors"].append(
+                {
+                    "bufferView": view,
+                    "componentType": FLOAT,
+                    "count": len(values),
+                    "type": "VEC3" if values.shape[1] == 3 else "VEC4",
+                }
+            )
             attributes[name] = len(doc.json["accessors"]) - 1
     baker.write_in_place()
     return {b: buf.pieces() for b, buf in baker.writable.items()}
@@ -596,8 +620,11 @@ def _turned_instances(doc, n, local):
     gram = np.einsum("kji,kjl->kil", rotations, rotations)
     bad = np.flatnonzero(np.abs(gram - np.eye(3)).max(axis=(1, 2)) > 1e-9)
     if len(bad):
-        raise doc.error(where, f"instance {bad[0]} rotated is sheared (its node's world transform scales unevenly), "
-                        f"which an instance's translation/rotation/scale cannot hold; {_NODE_HINT}")
+        raise doc.error(
+            where,
+            f"instance {bad[0]} rotated is sheared (its node's world transform scales unevenly), "
+            f"which an instance's translation/rotation/scale cannot hold; {_NODE_HINT}",
+        )
     quaternions = np.array([xyzw(quaternion_from_matrix(r)) for r in rotations])
     return turned[:, :3, 3], quaternions, scales
 
@@ -662,8 +689,11 @@ def _check_target(doc, acc, where):
     entry = doc.items("accessors")[acc]
     check_type(doc, acc, "VEC4" if where.endswith("attributes.TANGENT") else "VEC3", where)
     if entry["componentType"] != FLOAT:
-        raise doc.error(where, f"accessors[{acc}] is quantised (componentType {entry['componentType']}, "
-                        f"KHR_mesh_quantization): only FLOAT data can be baked; {_NODE_HINT}")
+        raise doc.error(
+            where,
+            f"accessors[{acc}] is quantised (componentType {entry['componentType']}, "
+            f"KHR_mesh_quantization): only FLOAT data can be baked; {_NODE_HINT}",
+        )
     for ref in (entry.get("bufferView"), (entry.get("sparse") or {}).get("values", {}).get("bufferView")):
         if ref is not None and "EXT_meshopt_compression" in (doc.items("bufferViews")[ref].get("extensions") or {}):
             raise doc.error(where, f"accessors[{acc}] is meshopt-compressed (EXT_meshopt_compression); {_NODE_HINT}")

@@ -23,15 +23,34 @@ _SCHEMA: dict[str, dict[str, Any]] = {
     "scenes": {"nodes": "intlist", "extensions": "dict"},
     "nodes": {"children": "intlist", "mesh": "int", "skin": "int", "camera": "int", "extensions": "dict"},
     "meshes": {"primitives": ("list", "primitive")},
-    "primitive": {"attributes": "intmap", "indices": "int", "targets": ("list", "intmap"), "mode": "int",
-                  "extensions": "dict"},
-    "accessors": {"bufferView": "int", "byteOffset": "int", "componentType": "int", "count": "int", "type": "str",
-                  "normalized": "bool", "sparse": ("dict", "sparse"), "min": "numlist", "max": "numlist"},
+    "primitive": {
+        "attributes": "intmap",
+        "indices": "int",
+        "targets": ("list", "intmap"),
+        "mode": "int",
+        "extensions": "dict",
+    },
+    "accessors": {
+        "bufferView": "int",
+        "byteOffset": "int",
+        "componentType": "int",
+        "count": "int",
+        "type": "str",
+        "normalized": "bool",
+        "sparse": ("dict", "sparse"),
+        "min": "numlist",
+        "max": "numlist",
+    },
     "sparse": {"count": "int", "indices": ("dict", "sparse.indices"), "values": ("dict", "sparse.values")},
     "sparse.indices": {"bufferView": "int", "byteOffset": "int", "componentType": "int"},
     "sparse.values": {"bufferView": "int", "byteOffset": "int"},
-    "bufferViews": {"buffer": "int", "byteOffset": "int", "byteLength": "int", "byteStride": "int",
-                    "extensions": "dict"},
+    "bufferViews": {
+        "buffer": "int",
+        "byteOffset": "int",
+        "byteLength": "int",
+        "byteStride": "int",
+        "extensions": "dict",
+    },
     "buffers": {"uri": "str", "byteLength": "int", "extensions": ("dict", "extensions")},
     "images": {"uri": "str", "bufferView": "int"},
     "animations": {"channels": ("list", "channel"), "samplers": ("list", "sampler")},
@@ -39,12 +58,25 @@ _SCHEMA: dict[str, dict[str, Any]] = {
     "target": {"node": "int", "path": "str", "extensions": ("dict", "extensions")},
     "sampler": {"input": "int", "output": "int"},
     "skins": {"joints": "intlist", "inverseBindMatrices": "int"},
-    "extensions": {name: "dict" for name in ("EXT_meshopt_compression", "KHR_animation_pointer")},
+    "extensions": dict.fromkeys(("EXT_meshopt_compression", "KHR_animation_pointer"), "dict"),
 }
 
 
-_TOP_ARRAYS = {"accessors", "animations", "buffers", "bufferViews", "cameras", "images", "materials",
-               "meshes", "nodes", "samplers", "scenes", "skins", "textures"}
+_TOP_ARRAYS = {
+    "accessors",
+    "animations",
+    "buffers",
+    "bufferViews",
+    "cameras",
+    "images",
+    "materials",
+    "meshes",
+    "nodes",
+    "samplers",
+    "scenes",
+    "skins",
+    "textures",
+}
 
 
 def _is_int(v):
@@ -119,8 +151,11 @@ def _check_node_transform(doc, n, node):
     for key, size in _NODE_VECTORS.items():
         if key in node:
             value = node[key]
-            if not (isinstance(value, list) and len(value) == size
-                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+            if not (
+                isinstance(value, list)
+                and len(value) == size
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+            ):
                 raise doc.error(f"nodes[{n}].{key}", f"must be an array of {size} numbers")
 
 
@@ -137,8 +172,11 @@ def check_references(doc):
         for k, c in enumerate(node.get("children", [])):
             checked_index(doc, c, "nodes", f"nodes[{n}].children[{k}]")
             if c in parents:
-                raise doc.error(f"nodes[{n}].children[{k}]", f"nodes[{c}] already has the parent nodes[{parents[c]}]"
-                                " (the node hierarchy must be a set of trees)")
+                raise doc.error(
+                    f"nodes[{n}].children[{k}]",
+                    f"nodes[{c}] already has the parent nodes[{parents[c]}]"
+                    " (the node hierarchy must be a set of trees)",
+                )
             parents[c] = n
         for key, array in (("mesh", "meshes"), ("skin", "skins"), ("camera", "cameras")):
             if key in node:
@@ -147,7 +185,9 @@ def check_references(doc):
     for s, scene in enumerate(doc.items("scenes")):
         for k, n in enumerate(scene.get("nodes", [])):
             if n in parents:
-                raise doc.error(f"scenes[{s}].nodes[{k}]", f"nodes[{n}] is not a root node (its parent is nodes[{parents[n]}])")
+                raise doc.error(
+                    f"scenes[{s}].nodes[{k}]", f"nodes[{n}] is not a root node (its parent is nodes[{parents[n]}])"
+                )
     for m, mesh in enumerate(doc.items("meshes")):
         prims = mesh.get("primitives")
         if not isinstance(prims, list) or not all(isinstance(p, dict) for p in prims):

@@ -16,10 +16,21 @@ import urllib.parse
 from rotcli.formats.gltf_document import decode_data_uri
 
 #: MIME type -> file extension of the image formats glTF and its extensions use.
-IMAGE_TYPES = {"image/png": ".png", "image/jpeg": ".jpg", "image/webp": ".webp", "image/ktx2": ".ktx2",
-               "image/vnd-ms.dds": ".dds"}
-_EXTENSION_TYPES = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg", ".webp": "image/webp",
-                    ".ktx2": "image/ktx2", ".dds": "image/vnd-ms.dds"}
+IMAGE_TYPES = {
+    "image/png": ".png",
+    "image/jpeg": ".jpg",
+    "image/webp": ".webp",
+    "image/ktx2": ".ktx2",
+    "image/vnd-ms.dds": ".dds",
+}
+_EXTENSION_TYPES = {
+    ".png": "image/png",
+    ".jpg": "image/jpeg",
+    ".jpeg": "image/jpeg",
+    ".webp": "image/webp",
+    ".ktx2": "image/ktx2",
+    ".dds": "image/vnd-ms.dds",
+}
 #: Byte alignment of each embedded buffer and image: glTF aligns accessors to their component size (<= 4).
 ALIGN = 4
 
@@ -78,8 +89,11 @@ def embed(doc, contents):
         data = image_bytes(doc, i)
         mime = image.get("mimeType") or image_type(data, image["uri"])
         if mime is None:
-            raise doc.error(f"images[{i}]", f"cannot tell the format of {image['uri'][:60]!r} to embed it "
-                            "(no mimeType, not PNG/JPEG/WebP/KTX2/DDS)")
+            raise doc.error(
+                f"images[{i}]",
+                f"cannot tell the format of {image['uri'][:60]!r} to embed it "
+                "(no mimeType, not PNG/JPEG/WebP/KTX2/DDS)",
+            )
         size = _pad(pieces, size)
         views.append({"buffer": 0, "byteOffset": size, "byteLength": len(data)})
         pieces.append(data)
@@ -100,7 +114,7 @@ def embed(doc, contents):
     first = next(iter(moved), None)
     merged = {k: v for k, v in buffers[first].items() if k not in ("uri", "byteLength")} if first is not None else {}
     merged["byteLength"] = size
-    index = {b: 0 for b in moved} | {b: k + 1 for k, b in enumerate(kept)}
+    index = dict.fromkeys(moved, 0) | {b: k + 1 for k, b in enumerate(kept)}
     doc.json["buffers"] = [merged] + [buffers[b] for b in kept]
     for view in views[:old_views]:
         offset = moved.get(view["buffer"])

@@ -14,9 +14,9 @@ import copy
 import numpy as np
 
 from rotcli.errors import InputError
+from rotcli.formats import meshopt
 from rotcli.formats.gltf_accessors import read_accessor
 from rotcli.formats.gltf_document import Document
-from rotcli.formats import meshopt
 from rotcli.formats.gltf_write import build_glb, dump_json
 
 DRACO = "KHR_draco_mesh_compression"
@@ -135,8 +135,9 @@ def _undecodable(doc):
                 if have_draco is None:
                     have_draco = draco_module() is not None
                 if not have_draco:
-                    found.append(f"{where} is Draco-compressed ({DRACO}) and the Draco decoder is not "
-                                 f"installed: {DRACO_HINT}")
+                    found.append(
+                        f"{where} is Draco-compressed ({DRACO}) and the Draco decoder is not installed: {DRACO_HINT}"
+                    )
     return found
 
 
@@ -151,8 +152,9 @@ def _decode_meshopt(doc, index, view, ext):
     if count < 0 or stride <= 0 or length < 0 or start < 0:
         raise doc.error(where, "has a negative count, byteOffset or byteLength, or a byteStride below 1")
     if count * stride != view["byteLength"]:
-        raise doc.error(where, f"count {count} × byteStride {stride} is not the bufferView's byteLength "
-                        f"{view['byteLength']}")
+        raise doc.error(
+            where, f"count {count} × byteStride {stride} is not the bufferView's byteLength {view['byteLength']}"
+        )
     # Each mode needs at least this many compressed bytes: a lying count is refused before any allocation.
     least = {"ATTRIBUTES": count * stride / 64, "TRIANGLES": count / 3, "INDICES": count}.get(mode, 0)
     if least > length:
@@ -161,8 +163,9 @@ def _decode_meshopt(doc, index, view, ext):
         raise doc.error(where, f"buffer {buffer} does not exist")
     data = doc.buffer(buffer)
     if start + length > len(data):
-        raise doc.error(where, f"byteOffset {start} + byteLength {length} runs past buffers[{buffer}] "
-                        f"({len(data)} bytes)")
+        raise doc.error(
+            where, f"byteOffset {start} + byteLength {length} runs past buffers[{buffer}] ({len(data)} bytes)"
+        )
     try:
         return meshopt.decode(memoryview(data)[start : start + length], count, stride, mode, filter_)
     except InputError as exc:
@@ -209,13 +212,16 @@ def _decode_draco(doc, out, prim, where, append):
         acc = accessors[index]
         values = np.asarray(attribute["data"]).reshape(points, int(attribute["num_components"]))
         if len(values) != acc["count"]:
-            raise doc.error(f"{where}.attributes.{semantic}", f"the Draco stream decodes {len(values)} values, "
-                            f"accessors[{index}] declares {acc['count']}")
+            raise doc.error(
+                f"{where}.attributes.{semantic}",
+                f"the Draco stream decodes {len(values)} values, accessors[{index}] declares {acc['count']}",
+            )
         if acc.get("normalized") and acc["componentType"] != _FLOAT:
             values = np.maximum(values / np.iinfo(_component_dtype(acc["componentType"])).max, -1.0)
         values = np.ascontiguousarray(values, dtype=np.float32)
-        out["bufferViews"].append({"buffer": 0, "byteOffset": append(values.tobytes()),
-                                   "byteLength": values.nbytes, "target": _ARRAY_BUFFER})
+        out["bufferViews"].append(
+            {"buffer": 0, "byteOffset": append(values.tobytes()), "byteLength": values.nbytes, "target": _ARRAY_BUFFER}
+        )
         acc.update(bufferView=len(out["bufferViews"]) - 1, byteOffset=0, componentType=_FLOAT)
         acc.pop("normalized", None)
         acc.pop("sparse", None)
@@ -225,10 +231,19 @@ def _decode_draco(doc, out, prim, where, append):
         faces = np.ascontiguousarray(mesh.faces, dtype=np.uint32).reshape(-1)
         index = prim["indices"]
         if len(faces) != accessors[index]["count"] or (len(faces) and faces.max() >= points):
-            raise doc.error(f"{where}.indices", f"the Draco stream decodes {len(faces)} indices below "
-                            f"{points}, accessors[{index}] declares {accessors[index]['count']}")
-        out["bufferViews"].append({"buffer": 0, "byteOffset": append(faces.tobytes()),
-                                   "byteLength": faces.nbytes, "target": _ELEMENT_ARRAY_BUFFER})
+            raise doc.error(
+                f"{where}.indices",
+                f"the Draco stream decodes {len(faces)} indices below "
+                f"{points}, accessors[{index}] declares {accessors[index]['count']}",
+            )
+        out["bufferViews"].append(
+            {
+                "buffer": 0,
+                "byteOffset": append(faces.tobytes()),
+                "byteLength": faces.nbytes,
+                "target": _ELEMENT_ARRAY_BUFFER,
+            }
+        )
         accessors[index].update(bufferView=len(out["bufferViews"]) - 1, byteOffset=0, componentType=_UINT32)
         accessors[index].pop("sparse", None)
     _drop_extension(prim, (DRACO,))
@@ -259,8 +274,14 @@ def _dequantize(flat, append):
                 if index not in done:
                     values = np.ascontiguousarray(read_accessor(flat, index), dtype=np.float32)
                     done[index] = values
-                    out["bufferViews"].append({"buffer": 0, "byteOffset": append(values.tobytes()),
-                                               "byteLength": values.nbytes, "target": _ARRAY_BUFFER})
+                    out["bufferViews"].append(
+                        {
+                            "buffer": 0,
+                            "byteOffset": append(values.tobytes()),
+                            "byteLength": values.nbytes,
+                            "target": _ARRAY_BUFFER,
+                        }
+                    )
                     acc.update(bufferView=len(out["bufferViews"]) - 1, byteOffset=0, componentType=_FLOAT)
                     for key in ("normalized", "sparse"):
                         acc.pop(key, None)

@@ -177,7 +177,9 @@ def _glb_layout(read, length, name):
             raise InputError(f"{name}: malformed GLB: chunk header at byte {pos} runs past the end of the file")
         size, kind = struct.unpack("<II", read(pos, 8))
         if pos + 8 + size > length:
-            raise InputError(f"{name}: malformed GLB: chunk at byte {pos} says {size} bytes, only {length - pos - 8} remain")
+            raise InputError(
+                f"{name}: malformed GLB: chunk at byte {pos} says {size} bytes, only {length - pos - 8} remain"
+            )
         chunks.append((kind, pos + 8, size))
         pos += 8 + size
     if not chunks or chunks[0][0] != CHUNK_JSON:
@@ -194,10 +196,10 @@ def _glb_layout(read, length, name):
 def _parse_glb(data, name):
     """Split a GLB held in memory into (JSON, BIN chunk or None, unknown chunks), as memoryviews of ``data``."""
     view = memoryview(data)  # chunks are views: a 30 MB BIN chunk is not copied
-    json_chunk, bin_chunk, rest = _glb_layout(lambda at, n: data[at:at + n], len(data), name)
+    json_chunk, bin_chunk, rest = _glb_layout(lambda at, n: data[at : at + n], len(data), name)
 
     def part(chunk):
-        return view[chunk[1]:chunk[1] + chunk[2]]
+        return view[chunk[1] : chunk[1] + chunk[2]]
 
     return part(json_chunk), part(bin_chunk) if bin_chunk else None, [(chunk[0], part(chunk)) for chunk in rest]
 
@@ -358,8 +360,9 @@ def read_json(data, name, fmt=None):
 
 def _parse_json(json_bytes, name):
     try:
-        doc_json = json.loads(str(json_bytes, "utf-8-sig").rstrip(" \0\t\r\n"), parse_constant=_no_constant,
-                              parse_float=_finite_float)
+        doc_json = json.loads(
+            str(json_bytes, "utf-8-sig").rstrip(" \0\t\r\n"), parse_constant=_no_constant, parse_float=_finite_float
+        )
     except (UnicodeDecodeError, ValueError) as exc:
         raise InputError(f"{name}: malformed glTF JSON: {exc}") from None
     except RecursionError:
@@ -410,5 +413,3 @@ def _load_buffers(doc):
             decode_data_uri(doc, uri, f"images[{i}]")
         elif isinstance(uri, str):
             doc.image_files[i] = _resolve_uri(doc, uri, f"images[{i}]")
-
-

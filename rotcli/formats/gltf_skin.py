@@ -67,8 +67,9 @@ def blend_matrices(doc, world, node_index, prim, where):
             raise doc.error(f"{where}.attributes.JOINTS_{k}", "JOINTS/WEIGHTS do not match POSITION's count")
         used = weights != 0
         if used.any() and (joints[used].max() >= len(matrices) or joints[used].min() < 0):
-            raise doc.error(f"{where}.attributes.JOINTS_{k}",
-                            f"a joint index outside the skin's {len(matrices)} joints")
+            raise doc.error(
+                f"{where}.attributes.JOINTS_{k}", f"a joint index outside the skin's {len(matrices)} joints"
+            )
         picked = matrices[np.where(used, joints, 0).astype(np.int64)]
         out += np.einsum("nc,ncij->nij", weights, picked)
         k += 1

@@ -6,6 +6,7 @@ import struct
 
 from rotcli.formats.gltf_document import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC
 
+
 def json_number(value):
     """A float as the JSON number to write: an int when integral (``-0.0`` -> ``0``)."""
     value = float(value)

@@ -52,8 +52,7 @@ def decode(stream, count, stride, mode, filter_="NONE"):
     if mode == "ATTRIBUTES":
         if stride <= 0 or stride % 4 or stride > 256:
             raise InputError(f"byteStride {stride} is not a multiple of 4 up to 256")
-        allowed = {"NONE": True, "OCTAHEDRAL": stride in (4, 8), "QUATERNION": stride == 8,
-                   "EXPONENTIAL": True}
+        allowed = {"NONE": True, "OCTAHEDRAL": stride in (4, 8), "QUATERNION": stride == 8, "EXPONENTIAL": True}
         if not allowed[filter_]:
             raise InputError(f"filter {filter_} does not allow byteStride {stride}")
         data = _attributes(stream, count, stride)
@@ -318,5 +317,9 @@ def _exponential(data, count, stride):
     return np.ldexp(m.astype(np.float64), e.astype(np.int64)).astype("<f4").tobytes()
 
 
-_FILTER_FUNCTIONS = {"NONE": lambda data, count, stride: data, "OCTAHEDRAL": _octahedral,
-                     "QUATERNION": _quaternion, "EXPONENTIAL": _exponential}
+_FILTER_FUNCTIONS = {
+    "NONE": lambda data, count, stride: data,
+    "OCTAHEDRAL": _octahedral,
+    "QUATERNION": _quaternion,
+    "EXPONENTIAL": _exponential,
+}

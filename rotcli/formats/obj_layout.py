@@ -76,7 +76,7 @@ def _line_keywords(data, starts, ends):
     is_f = (b0 == ord("f")) & np.isin(b1, _TOKEN_END)
     indented = np.flatnonzero(np.isin(b0, _BLANK))
     for i in indented.tolist():  # rare: only lines that start with blanks
-        word = data[starts[i]:ends[i]].split(None, 1)[:1]
+        word = data[starts[i] : ends[i]].split(None, 1)[:1]
         is_v[i] = word == [b"v"]
         is_vn[i] = word == [b"vn"]
         is_f[i] = word == [b"f"]
@@ -272,7 +272,7 @@ class Layout:
             self.prefix, self.codec, data = b"", None, source.data
         else:
             self.prefix, self.codec = text_encoding(source.data, name)
-            data = utf8_text(source.data[len(self.prefix):], self.codec, name, len(self.prefix))
+            data = utf8_text(source.data[len(self.prefix) :], self.codec, name, len(self.prefix))
         if b"\x00" in data:
             raise ranked_error(NUL, nul_message(name))
         self.data = data
@@ -299,7 +299,7 @@ class Layout:
         }
         self.mtllibs = []
         for i in other:
-            words = data[self.starts[i]:self.ends[i]].split(None, 1)
+            words = data[self.starts[i] : self.ends[i]].split(None, 1)
             if words and words[0] == b"mtllib" and len(words) == 2:
                 self.mtllibs.append((first_line + i + 1, words[1].strip()))
 
@@ -319,7 +319,7 @@ class Layout:
             return None
         values, ends = [], set()
         for first, last in runs:
-            block = self.data[self.starts[self.index[first]]:self.ends[self.index[last]]]
+            block = self.data[self.starts[self.index[first]] : self.ends[self.index[last]]]
             simple = _simple_values(block, last - first + 1)
             if simple is None:
                 return None
@@ -347,10 +347,8 @@ class Layout:
             self.parts = _VERTEX_LINE.split(block)
             if len(self.parts) // (_GROUPS + 1) != len(selected):
                 self._raise_bad_line(name, selected)
-            self.values = np.stack(
-                [parse_numbers(self.parts[k::_GROUPS + 1]) for k in (2, 4, 6)], axis=1
-            )
-            self.weights = _weights(self.parts[_GROUPS + 1::_GROUPS + 1], self.is_vn)
+            self.values = np.stack([parse_numbers(self.parts[k :: _GROUPS + 1]) for k in (2, 4, 6)], axis=1)
+            self.weights = _weights(self.parts[_GROUPS + 1 :: _GROUPS + 1], self.is_vn)
 
     def _raise_bad_line(self, name, selected):
         for i, line in zip(self.index.tolist(), selected, strict=True):
@@ -358,7 +356,8 @@ class Layout:
                 keyword = line.split(None, 1)[0].decode("latin-1")
                 shown = line.rstrip(b"\r").decode("latin-1")
                 raise ranked_error(
-                    MALFORMED, f"{name}: line {self.first_line + i + 1}: expected 3 numbers after {keyword!r}, got {shown!r}"
+                    MALFORMED,
+                    f"{name}: line {self.first_line + i + 1}: expected 3 numbers after {keyword!r}, got {shown!r}",
                 )
         raise ranked_error(MALFORMED, f"{name}: malformed 'v'/'vn' lines")  # pragma: no cover - split and match agree
 
@@ -395,7 +394,7 @@ class Layout:
             for first, last in self.runs:
                 start, end = self.starts[self.index[first]], self.ends[self.index[last]]
                 keyword = b"vn" if self.is_vn[first] else b"v"
-                pieces += [data[done:start], _simple_text(keyword, out[first:last + 1], self.crlf)]
+                pieces += [data[done:start], _simple_text(keyword, out[first : last + 1], self.crlf)]
                 done = end
             pieces.append(data[done:])
             return self.prefix + encoded_text(b"".join(pieces[1:]), self.codec)
@@ -422,9 +421,7 @@ class Layout:
 #: A face written ``f a b c`` with single spaces (the common case, swapped by a C template).
 _TRIANGLE_FACE = re.compile(rb"(?m)^f ([^ \t\r\n#]+) ([^ \t\r\n#]+) ([^ \t\r\n#]+)(\r?)$")
 #: Any other face line: keyword, then the references with their separators.
-_OTHER_FACE = re.compile(
-    rb"(?m)^(?!f [^ \t\r\n#]+ [^ \t\r\n#]+ [^ \t\r\n#]+\r?$)([ \t]*f)((?:[ \t]+[^ \t\r\n#]+)+)"
-)
+_OTHER_FACE = re.compile(rb"(?m)^(?!f [^ \t\r\n#]+ [^ \t\r\n#]+ [^ \t\r\n#]+\r?$)([ \t]*f)((?:[ \t]+[^ \t\r\n#]+)+)")
 _BLANKS = re.compile(rb"([ \t]+)")
 
 

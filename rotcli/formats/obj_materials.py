@@ -12,18 +12,43 @@ from pathlib import Path, PurePosixPath
 from rotcli.errors import RotcliWarning
 from rotcli.formats.textnum import NUMBER
 
-
 #: MTL statements whose last argument is a texture file.
 _MAP_KEYWORDS = {
-    b"map_ka", b"map_kd", b"map_ks", b"map_ke", b"map_ns", b"map_d", b"map_bump", b"bump",
-    b"disp", b"decal", b"norm", b"refl", b"map_pr", b"map_pm", b"map_ps", b"map_rma", b"map_orm",
+    b"map_ka",
+    b"map_kd",
+    b"map_ks",
+    b"map_ke",
+    b"map_ns",
+    b"map_d",
+    b"map_bump",
+    b"bump",
+    b"disp",
+    b"decal",
+    b"norm",
+    b"refl",
+    b"map_pr",
+    b"map_pm",
+    b"map_ps",
+    b"map_rma",
+    b"map_orm",
 }
 
 
 #: MTL texture options and how many arguments each takes (``-o/-s/-t`` take 1 to 3 numbers).
 _MAP_OPTIONS = {
-    b"-blendu": 1, b"-blendv": 1, b"-bm": 1, b"-boost": 1, b"-cc": 1, b"-clamp": 1,
-    b"-imfchan": 1, b"-texres": 1, b"-type": 1, b"-mm": 2, b"-o": 3, b"-s": 3, b"-t": 3,
+    b"-blendu": 1,
+    b"-blendv": 1,
+    b"-bm": 1,
+    b"-boost": 1,
+    b"-cc": 1,
+    b"-clamp": 1,
+    b"-imfchan": 1,
+    b"-texres": 1,
+    b"-type": 1,
+    b"-mm": 2,
+    b"-o": 3,
+    b"-s": 3,
+    b"-t": 3,
 }
 
 
@@ -83,7 +108,7 @@ def _texture_names(mtl_bytes):
         # the rest of the line is the name (it may hold spaces)
         rest = raw.strip()
         for word in words[:k]:
-            rest = rest[len(word):].lstrip()
+            rest = rest[len(word) :].lstrip()
         if rest:
             names.append(rest.decode("utf-8", errors="surrogateescape"))
     return names

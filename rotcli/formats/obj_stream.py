@@ -166,8 +166,7 @@ class ObjStream:
             if problem is not None:
                 # only a problem the whole-file reading meets first can replace it
                 if b"\x00" in text:
-                    problem = min(problem, ranked_error(NUL, nul_message(self.name)),
-                                  key=lambda e: e.rank)
+                    problem = min(problem, ranked_error(NUL, nul_message(self.name)), key=lambda e: e.rank)
                 elif problem.rank > MALFORMED:
                     try:
                         Layout(Source(text, self.path, "obj"), first_line=first_line, piece=True)

@@ -127,7 +127,7 @@ def utf8_source(source):
     bom, codec = text_encoding(source.data[:4], source.name)
     if not bom:
         return source
-    return Source(utf8_text(source.data[len(bom):], codec, source.name, len(bom)), source.path, source.format)
+    return Source(utf8_text(source.data[len(bom) :], codec, source.name, len(bom)), source.path, source.format)
 
 
 def utf16_cut(data, codec):

@@ -166,7 +166,7 @@ def rotate(source, matrix, *, mode, output_name):
         out = bytearray(source.data)
         records = record_floats(out, value)
         for first in range(0, value, STREAM_RECORDS):
-            rotate_records(source, records[first:first + STREAM_RECORDS], matrix)
+            rotate_records(source, records[first : first + STREAM_RECORDS], matrix)
         data, facets = bytes(out), value
     else:
         ascii_file = _ascii(source, value)
@@ -254,7 +254,7 @@ class BinaryStream:
         remaining = self.count
         while remaining:
             m = min(remaining, STREAM_RECORDS)
-            raw = buffer[:RECORD_BYTES * m]
+            raw = buffer[: RECORD_BYTES * m]
             if read_into(handle, raw) != raw.size:
                 raise InputError(f"{self.name}: the file got shorter while it was read")
             yield raw.reshape(m, RECORD_BYTES), raw

@@ -26,8 +26,13 @@ from rotcli.formats.stl_records import BOM, HEADER_BYTES, binary_mismatch, trans
 from rotcli.formats.textnum import NUMBER, format_grid, format_numbers, parse_joined, parse_numbers
 
 _NUMBER_LINE = re.compile(
-    rb"(?mi)^([ \t]*(?:facet[ \t]+normal|vertex)[ \t]+)(" + NUMBER + rb")([ \t]+)("
-    + NUMBER + rb")([ \t]+)(" + NUMBER + rb")(?=[ \t]*\r?$)"
+    rb"(?mi)^([ \t]*(?:facet[ \t]+normal|vertex)[ \t]+)("
+    + NUMBER
+    + rb")([ \t]+)("
+    + NUMBER
+    + rb")([ \t]+)("
+    + NUMBER
+    + rb")(?=[ \t]*\r?$)"
 )
 _STRIDE = 7  # text before the match + 6 groups
 _FIRST_TOKEN = re.compile(rb"(?m)^[ \t]*(\S*)")
@@ -179,8 +184,8 @@ class _RegularAscii:
         final = finals[-1] if finals else None
         if len(matches) < 5 or final is None or any(m[3] != b" " or m[5] != b" " for m in matches + [final]):
             return None
-        seps = tuple(first[a.end(6):b.start(2)] for a, b in itertools.pairwise(matches))
-        self = cls(prefix, first[:matches[0].start(2)], seps, last[final.end(6):])
+        seps = tuple(first[a.end(6) : b.start(2)] for a, b in itertools.pairwise(matches))
+        self = cls(prefix, first[: matches[0].start(2)], seps, last[final.end(6) :])
         if len(self._marks) != 4 - (seps[2] == seps[1]) or any(m in s for s in seps for m in _MARKS):
             return None
         # the general checks, on the same layout with 2 and with 3 facets
@@ -204,7 +209,7 @@ class _RegularAscii:
         data = source.data
         length = len(data) - start
         last_from = max(0, length - cls.PROBE)
-        self = cls.detect(data[:start], data[start:start + cls.PROBE], data[start + last_from:], last_from)
+        self = cls.detect(data[:start], data[start : start + cls.PROBE], data[start + last_from :], last_from)
         if self is None:
             return None
         handle = io.BytesIO(data)
@@ -255,7 +260,7 @@ class _RegularAscii:
                 carry = text
                 continue
             yield text[:cut]
-            carry = text[cut + len(s3):]
+            carry = text[cut + len(s3) :]
         if remaining < 0 or handle.read(len(self.tail) + 1) != self.tail:
             raise Irregular
         yield carry
@@ -295,7 +300,7 @@ class _RegularAscii:
         """The file (read by :meth:`parse`) with every normal and vertex rotated (bytes)."""
         out, first = [], 0
         for facets in self._piece_facets:
-            out.append(self._text(self.values[4 * first:4 * (first + facets)], matrix))
+            out.append(self._text(self.values[4 * first : 4 * (first + facets)], matrix))
             first += facets
         return b"".join((self.prefix, self.head, self.seps[3].join(out), self.tail))
 
@@ -347,7 +352,7 @@ def _ascii_problem(name, text, data):
     problem = _first_ascii_problem(name, text)
     if len(data) >= HEADER_BYTES + 4 and b"\x00" in data[:4096]:
         # binary-looking data: the size mismatch is the likelier cause
-        return f"{name}: {binary_mismatch(data)} and not ASCII STL ({problem[len(name) + 2:]})"
+        return f"{name}: {binary_mismatch(data)} and not ASCII STL ({problem[len(name) + 2 :]})"
     return problem
 
 
@@ -432,5 +437,5 @@ def detect_stream(handle, head, size):
     last_from = max(0, length - _RegularAscii.PROBE)
     handle.seek(start + last_from)
     last = handle.read()
-    layout = _RegularAscii.detect(head[:start], head[start:start + _RegularAscii.PROBE], last, last_from)
+    layout = _RegularAscii.detect(head[:start], head[start : start + _RegularAscii.PROBE], last, last_from)
     return (layout, start, length) if layout is not None else None

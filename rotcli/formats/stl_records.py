@@ -35,7 +35,7 @@ def binary_count(data):
     """
     if len(data) < HEADER_BYTES + 4:
         return None
-    count = int.from_bytes(data[HEADER_BYTES:HEADER_BYTES + 4], "little")
+    count = int.from_bytes(data[HEADER_BYTES : HEADER_BYTES + 4], "little")
     extra = len(data) - (HEADER_BYTES + 4 + RECORD_BYTES * count)
     return count if 0 <= extra < RECORD_BYTES else None
 
@@ -54,7 +54,7 @@ def record_floats(buffer, count):
 
 def binary_mismatch(data):
     """Why ``data`` is not a binary STL: its size against the count at byte 80 (for messages)."""
-    count = int.from_bytes(data[HEADER_BYTES:HEADER_BYTES + 4], "little")
+    count = int.from_bytes(data[HEADER_BYTES : HEADER_BYTES + 4], "little")
     return f"not a binary STL (size {len(data)} does not match 84 + 50 × count {count})"
 
 

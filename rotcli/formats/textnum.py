@@ -134,7 +134,7 @@ def format_grid(values, after):
     commas = np.flatnonzero(raw == ord(","))
     for j, byte in enumerate(after):
         if byte != b",":
-            raw[commas[j::len(after)]] = ord(byte)
+            raw[commas[j :: len(after)]] = ord(byte)
     return raw.tobytes()
 
 
@@ -153,9 +153,32 @@ _SENTINEL = 1.2345678901234567e300
 _SENTINEL_TEXT = b"1.2345678901234567e+300"
 #: Values whose spelling depends on formatting choices (exponent thresholds and
 #: padding, integral values, halfway digits), checked once against ``repr``.
-_PROBES = (1.0, 3.0, -7.0, 0.1, 0.5, 2.5e-3, 1e-4, 9.999999999999999e-05, 1e-05, 1.5e-07, 5e-324, 1e15,
-           9999999999999998.0, 1e16, 1.2345678901234568e17, 1e22, 1.7976931348623157e308, 123.456,
-           2.0 ** 53, 0.3, 2.675, 1e-320, -1.2345e-300, 100.0)
+_PROBES = (
+    1.0,
+    3.0,
+    -7.0,
+    0.1,
+    0.5,
+    2.5e-3,
+    1e-4,
+    9.999999999999999e-05,
+    1e-05,
+    1.5e-07,
+    5e-324,
+    1e15,
+    9999999999999998.0,
+    1e16,
+    1.2345678901234568e17,
+    1e22,
+    1.7976931348623157e308,
+    123.456,
+    2.0**53,
+    0.3,
+    2.675,
+    1e-320,
+    -1.2345e-300,
+    100.0,
+)
 
 
 def _orjson_agrees():

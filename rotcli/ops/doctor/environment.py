@@ -64,8 +64,10 @@ def stack_versions() -> dict[str, Any]:
     machine = os.uname() if hasattr(os, "uname") else None
     return {
         "rotcli": installed_version("rotcli") or "unknown",
-        "python": {"version": ".".join(map(str, sys.version_info[:3])),
-                   "implementation": sys.implementation.name.replace("cpython", "CPython").replace("pypy", "PyPy")},
+        "python": {
+            "version": ".".join(map(str, sys.version_info[:3])),
+            "implementation": sys.implementation.name.replace("cpython", "CPython").replace("pypy", "PyPy"),
+        },
         "platform": f"{machine.sysname} {machine.machine}" if machine else sys.platform,
         "packages": packages,
     }
@@ -91,8 +93,10 @@ def installed_version(name):
 def version_lines(versions):
     """The text of ``rotcli --version``: ``rotcli X`` first (what scripts parse), then one line each."""
     python = versions["python"]
-    lines = [f"rotcli {versions['rotcli']}",
-             f"Python {python['version']} ({python['implementation']}) on {versions['platform']}"]
+    lines = [
+        f"rotcli {versions['rotcli']}",
+        f"Python {python['version']} ({python['implementation']}) on {versions['platform']}",
+    ]
     lines += [f"{name} {found or '(not installed)'}" for name, found in versions["packages"].items()]
     return lines
 
@@ -126,8 +130,15 @@ def probe_platform(platform, *, timeout=PROBE_TIMEOUT):
     env = dict(os.environ, PYOPENGL_PLATFORM=platform)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
     try:
-        child = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=timeout,
-                               env=env, stdin=subprocess.DEVNULL, check=False)
+        child = subprocess.run(
+            [sys.executable, "-c", _PROBE],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            check=False,
+        )
     except subprocess.TimeoutExpired:
         result["error"] = f"no answer within {timeout:g} s (the probe was stopped)"
         return result
@@ -140,8 +151,7 @@ def probe_platform(platform, *, timeout=PROBE_TIMEOUT):
     elif "error" in found:
         result["error"] = found["error"]
     else:
-        result.update(ok=True, renderer=found.get("renderer"), vendor=found.get("vendor"),
-                      version=found.get("version"))
+        result.update(ok=True, renderer=found.get("renderer"), vendor=found.get("vendor"), version=found.get("version"))
     return result
 
 
@@ -164,8 +174,14 @@ def validator_status(start=None):
     import subprocess
 
     node = shutil.which("node")
-    status: dict[str, Any] = {"available": False, "node": node, "node_version": None, "package": None,
-                              "package_version": None, "reason": None}
+    status: dict[str, Any] = {
+        "available": False,
+        "node": node,
+        "node_version": None,
+        "package": None,
+        "package_version": None,
+        "reason": None,
+    }
     for folder in _validator_folders(start):
         manifest = folder / "package.json"
         if manifest.is_file():
@@ -177,8 +193,9 @@ def validator_status(start=None):
             break
     if node is not None:
         try:
-            done = subprocess.run([node, "--version"], capture_output=True, text=True, timeout=10,
-                                  stdin=subprocess.DEVNULL, check=False)
+            done = subprocess.run(
+                [node, "--version"], capture_output=True, text=True, timeout=10, stdin=subprocess.DEVNULL, check=False
+            )
             status["node_version"] = done.stdout.strip() or None
         except (OSError, subprocess.TimeoutExpired) as exc:
             status["reason"] = f"node does not run: {_one_line(exc)}"
@@ -239,7 +256,7 @@ def report(*, platforms: Sequence[str] | None = None, timeout: float = PROBE_TIM
     if not usable:
         from rotcli.ops.render.offscreen import NO_OPENGL_HINT
 
-        hint = (f"set PYOPENGL_PLATFORM={working[0]} (it creates a context here)" if working else NO_OPENGL_HINT)
+        hint = f"set PYOPENGL_PLATFORM={working[0]} (it creates a context here)" if working else NO_OPENGL_HINT
     return {
         **stack_versions(),
         "rendering": {"platform": used, "usable": usable, "platforms": probes, "hint": hint},
@@ -264,8 +281,10 @@ def report_lines(found):
         lines.append(f"  fix: {rendering['hint']}")
     validator, draco = found["gltf_validator"], found["draco"]
     if validator["available"]:
-        lines.append(f"glTF-Validator: {VALIDATOR_PACKAGE} {validator['package_version']} in {validator['package']}, "
-                     f"node {validator['node_version']}")
+        lines.append(
+            f"glTF-Validator: {VALIDATOR_PACKAGE} {validator['package_version']} in {validator['package']}, "
+            f"node {validator['node_version']}"
+        )
     else:
         lines.append(f"glTF-Validator: not available: {validator['reason']}")
     if draco["available"]:

@@ -73,8 +73,13 @@ DEFAULTS = {
 }
 
 
-def thresholds(metric: str = "abs", fail: float | None = None, failpercent: float | None = None,
-               warn: float | None = None, warnpercent: float | None = None) -> Thresholds:
+def thresholds(
+    metric: str = "abs",
+    fail: float | None = None,
+    failpercent: float | None = None,
+    warn: float | None = None,
+    warnpercent: float | None = None,
+) -> Thresholds:
     """The defaults for ``metric`` with the given values replacing them.
 
     Raises
@@ -166,10 +171,27 @@ class Report:
 
 #: Keys of :meth:`Report.to_dict`, in output order.
 REPORT_KEYS = (
-    "verdict", "message", "reference", "actual", "reference_size", "actual_size", "metric",
-    "mean_error", "rms_error", "psnr", "max_error", "max_error_at", "pixels",
-    "fail_threshold", "fail_percent_allowed", "pixels_over_fail", "percent_over_fail",
-    "warn_threshold", "warn_percent_allowed", "pixels_over_warn", "percent_over_warn",
+    "verdict",
+    "message",
+    "reference",
+    "actual",
+    "reference_size",
+    "actual_size",
+    "metric",
+    "mean_error",
+    "rms_error",
+    "psnr",
+    "max_error",
+    "max_error_at",
+    "pixels",
+    "fail_threshold",
+    "fail_percent_allowed",
+    "pixels_over_fail",
+    "percent_over_fail",
+    "warn_threshold",
+    "warn_percent_allowed",
+    "pixels_over_warn",
+    "percent_over_warn",
 )
 
 
@@ -216,17 +238,35 @@ def compare_arrays(reference, actual, limits, *, names=("reference", "actual")):
         where = (int(colour.maxx), int(colour.maxy))
         over_fail, over_warn = int(colour.nfail), int(colour.nwarn)
     report = Report(
-        names[0], names[1], ref_size, act_size, limits, "pass", "",
-        mean_error=mean, rms_error=rms, psnr=psnr, max_error=peak, max_error_at=where, pixels=pixels,
-        pixels_over_fail=over_fail, percent_over_fail=100.0 * over_fail / pixels,
-        pixels_over_warn=over_warn, percent_over_warn=100.0 * over_warn / pixels,
+        names[0],
+        names[1],
+        ref_size,
+        act_size,
+        limits,
+        "pass",
+        "",
+        mean_error=mean,
+        rms_error=rms,
+        psnr=psnr,
+        max_error=peak,
+        max_error_at=where,
+        pixels=pixels,
+        pixels_over_fail=over_fail,
+        percent_over_fail=100.0 * over_fail / pixels,
+        pixels_over_warn=over_warn,
+        percent_over_warn=100.0 * over_warn / pixels,
     )
     report.verdict, report.message = _verdict(report)
     return report
 
 
-def compare_files(reference_path: str | os.PathLike[str], actual_path: str | os.PathLike[str], limits: Thresholds, *,
-                  background: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Report:
+def compare_files(
+    reference_path: str | os.PathLike[str],
+    actual_path: str | os.PathLike[str],
+    limits: Thresholds,
+    *,
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> Report:
     """Read two image files (:func:`rotcli.ops.render.images.read_rgb`) and :func:`compare_arrays` them.
 
     Raises
@@ -271,8 +311,10 @@ def diff_image(reference, actual, limits):
     from OpenImageIO import ImageBufAlgo
 
     if limits.metric == "flip":
-        flip = flip_map(oiio.ImageBuf(np.ascontiguousarray(reference, np.float32)),
-                        oiio.ImageBuf(np.ascontiguousarray(actual, np.float32)))
+        flip = flip_map(
+            oiio.ImageBuf(np.ascontiguousarray(reference, np.float32)),
+            oiio.ImageBuf(np.ascontiguousarray(actual, np.float32)),
+        )
         heat = ImageBufAlgo.color_map(oiio.ImageBuf(np.ascontiguousarray(flip[..., None])), 0, "magma")
         return np.clip(np.asarray(heat.get_pixels(oiio.FLOAT), dtype=np.float32), 0.0, 1.0)
     scale = 1.0 / limits.fail if limits.fail > 0 else 1.0 / 255.0
@@ -280,9 +322,14 @@ def diff_image(reference, actual, limits):
     return np.clip(difference * scale, 0.0, 1.0)
 
 
-def write_diff(path: str | os.PathLike[str], reference_path: str | os.PathLike[str],
-               actual_path: str | os.PathLike[str], limits: Thresholds, *,
-               background: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> bool:
+def write_diff(
+    path: str | os.PathLike[str],
+    reference_path: str | os.PathLike[str],
+    actual_path: str | os.PathLike[str],
+    limits: Thresholds,
+    *,
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> bool:
     """Write :func:`diff_image` of two image files to ``path`` (format by extension).
 
     Returns ``False`` (and writes nothing) when the sizes differ.

@@ -155,23 +155,34 @@ def judge(image_path, reference_path, limits, *, scope=None, ci=False, backgroun
         if scope is not None:
             _store(image_path, reference_path)
             _remove_stale(image_path)
-            return GoldenResult("created", f"created golden image {reference_path} from {image_path}",
-                                reference_written=True)
+            return GoldenResult(
+                "created", f"created golden image {reference_path} from {image_path}", reference_written=True
+            )
         if ci:
-            return GoldenResult("missing", (
-                f"golden image {reference_path} is missing and CI is set, so it was not created; "
-                f"run the same command with --update-golden=missing outside CI, check the new image "
-                f"and commit it"))
+            return GoldenResult(
+                "missing",
+                (
+                    f"golden image {reference_path} is missing and CI is set, so it was not created; "
+                    f"run the same command with --update-golden=missing outside CI, check the new image "
+                    f"and commit it"
+                ),
+            )
         _store(image_path, reference_path)
-        return GoldenResult("missing", (
-            f"golden image {reference_path} did not exist; wrote it from {image_path}: "
-            f"check it and keep it (a missing baseline is not a pass)"), reference_written=True)
+        return GoldenResult(
+            "missing",
+            (
+                f"golden image {reference_path} did not exist; wrote it from {image_path}: "
+                f"check it and keep it (a missing baseline is not a pass)"
+            ),
+            reference_written=True,
+        )
     report = compare.compare_files(reference_path, image_path, limits, background=background)
     if scope == "all" or (scope == "failed" and report.verdict == "fail"):
         _store(image_path, reference_path)
         _remove_stale(image_path)
-        return GoldenResult("updated", f"updated golden image {reference_path} ({report.message})", report,
-                            reference_written=True)
+        return GoldenResult(
+            "updated", f"updated golden image {reference_path} ({report.message})", report, reference_written=True
+        )
     if report.verdict != "fail":
         _remove_stale(image_path)
         return GoldenResult(report.verdict, report.message, report)

@@ -135,9 +135,15 @@ def plan_batch(inputs, *, out_dir, template=DEFAULT_TEMPLATE, views=("iso",), go
             raise UsageError("render reads files, not standard input: give a file name")
         source = Path(path)
         pictures = []
-        for group in ([(v,) for v in views] if per_view else [tuple(views)]):
-            values = {"stem": source.stem, "name": source.name, "ext": source.suffix.lstrip("."),
-                      "parent": source.resolve().parent.name, "view": group[0], "index": str(index)}
+        for group in [(v,) for v in views] if per_view else [tuple(views)]:
+            values = {
+                "stem": source.stem,
+                "name": source.name,
+                "ext": source.suffix.lstrip("."),
+                "parent": source.resolve().parent.name,
+                "view": group[0],
+                "index": str(index),
+            }
             relative = template.format(**values)
             if Path(relative).is_absolute() or ".." in Path(relative).parts or not Path(relative).name:
                 raise UsageError(f"bad {option} {template!r}: {relative!r} must be a file name inside its folder")
@@ -147,7 +153,8 @@ def plan_batch(inputs, *, out_dir, template=DEFAULT_TEMPLATE, views=("iso",), go
             if key in seen:
                 raise UsageError(
                     f"{seen[key]} and {path} would both be rendered to {output}: "
-                    f"use {option} with {{stem}}, {{parent}}, {{name}} or {{index}} to tell them apart")
+                    f"use {option} with {{stem}}, {{parent}}, {{name}} or {{index}} to tell them apart"
+                )
             seen[key] = path
             golden = None if golden_dir is None else str(Path(golden_dir) / relative)
             pictures.append(PictureTask(views=group, output=str(output), golden=golden))
@@ -172,7 +179,6 @@ def render_file(task: FileTask, settings: RenderSettings) -> list[RenderRecord]:
         One record per picture (:func:`rotcli.ops.golden.render_report.picture_record`),
         in the task's order, each with a ``warnings`` list of messages.
     """
-    from rotcli.ops.golden import render_report
 
     started = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
@@ -312,13 +318,20 @@ def _picture(input_path, picture, meshes, matrix, settings):
     _draw(input_path, picture, meshes, matrix, settings, framing)
     if picture.golden is None:
         return render_report.picture_record(input_path, picture, "rendered", "")
-    result = golden.judge(picture.output, picture.golden, settings.limits, scope=settings.scope,
-                          ci=settings.ci, background=settings.background)
+    result = golden.judge(
+        picture.output,
+        picture.golden,
+        settings.limits,
+        scope=settings.scope,
+        ci=settings.ci,
+        background=settings.background,
+    )
     if result.status == "updated" and framing is not None:
         # a rewritten baseline records the camera fitted to the new geometry, not the old baseline's
         _draw(input_path, picture, meshes, matrix, settings, None)
-        result = golden.judge(picture.output, picture.golden, settings.limits, scope="all", ci=settings.ci,
-                              background=settings.background)
+        result = golden.judge(
+            picture.output, picture.golden, settings.limits, scope="all", ci=settings.ci, background=settings.background
+        )
     change = _renderer_change(baseline)
     message = result.message
     if change is not None and not result.passed:
@@ -353,15 +366,28 @@ def _draw(input_path, picture, meshes, matrix, settings, framing):
     from rotcli.ops.golden import render_report
     from rotcli.ops.render import provenance, render
 
-    drawn = render.render_picture(meshes, matrix, size=settings.size, views=picture.views,
-                                  background=settings.background, labels=settings.labels, source=str(input_path),
-                                  framing=framing)
+    drawn = render.render_picture(
+        meshes,
+        matrix,
+        size=settings.size,
+        views=picture.views,
+        background=settings.background,
+        labels=settings.labels,
+        source=str(input_path),
+        framing=framing,
+    )
     thresholds = render_report.thresholds_dict(settings.limits) if picture.golden is not None else None
-    metadata = provenance.picture_metadata(drawn.camera, input_path=input_path, meshes=meshes, matrix=matrix,
-                                           size=settings.size, views=picture.views, background=settings.background,
-                                           thresholds=thresholds)
-    render.write_picture(drawn, picture.output, before_path=picture.before, after_path=picture.after,
-                         metadata=metadata)
+    metadata = provenance.picture_metadata(
+        drawn.camera,
+        input_path=input_path,
+        meshes=meshes,
+        matrix=matrix,
+        size=settings.size,
+        views=picture.views,
+        background=settings.background,
+        thresholds=thresholds,
+    )
+    render.write_picture(drawn, picture.output, before_path=picture.before, after_path=picture.after, metadata=metadata)
 
 
 def _baseline_fields(picture, settings):
@@ -388,9 +414,13 @@ def _baseline_camera(picture, baseline):
             what, why = "no recorded camera", "made by an older rotcli"
         else:
             what, why = f"no recorded camera for view {','.join(picture.views)}", "drawn with other views"
-        warnings.warn(f"golden image {picture.golden} has {what} ({why}): the camera was fitted to the new "
-                      f"geometry, so a scale or a move of it goes unnoticed; refresh the baseline with "
-                      f"--update-golden=all", RotcliWarning, stacklevel=2)
+        warnings.warn(
+            f"golden image {picture.golden} has {what} ({why}): the camera was fitted to the new "
+            f"geometry, so a scale or a move of it goes unnoticed; refresh the baseline with "
+            f"--update-golden=all",
+            RotcliWarning,
+            stacklevel=2,
+        )
     return framing
 
 
@@ -403,8 +433,10 @@ def _renderer_change(baseline):
     current = gl_strings()["renderer"]
     if baseline["gl_renderer"] == current:
         return None
-    message = (f"renderer changed: the baseline was drawn by {baseline['gl_renderer']!r}, this picture by "
-               f"{current!r} (differences may come from the renderer)")
+    message = (
+        f"renderer changed: the baseline was drawn by {baseline['gl_renderer']!r}, this picture by "
+        f"{current!r} (differences may come from the renderer)"
+    )
     return {"baseline": baseline["gl_renderer"], "current": current, "message": message}
 
 
@@ -442,6 +474,8 @@ def _template_fields(template, option="--name"):
     names = {name for _text, name, _spec, _conv in parsed if name is not None}
     unknown = sorted(n for n in names if n not in TEMPLATE_FIELDS)
     if unknown or any(spec or conv for _t, n, spec, conv in parsed if n is not None):
-        raise UsageError(f"bad {option} {template!r}: fields are {', '.join('{' + f + '}' for f in TEMPLATE_FIELDS)}"
-                         " (no format specs)")
+        raise UsageError(
+            f"bad {option} {template!r}: fields are {', '.join('{' + f + '}' for f in TEMPLATE_FIELDS)}"
+            " (no format specs)"
+        )
     return names

@@ -26,7 +26,8 @@ IMAGES = "images"
 THUMBNAIL = 128
 _BROWSER_FORMATS = (".png", ".jpg", ".jpeg")
 
-_STYLE = """
+_STYLE = (
+    """
 body{font:14px/1.4 system-ui,sans-serif;margin:24px;color:#1d1d1f;background:#fff}
 h1{font-size:22px;margin:0 0 12px}h2{font-size:18px;margin:28px 0 8px}h3{font-size:15px;margin:18px 0 6px}
 table.summary td,table.summary th{padding:2px 12px 2px 0;text-align:left}
@@ -41,8 +42,11 @@ img{display:block;border:1px solid #ccc;image-rendering:pixelated}
 .case{border-top:1px solid #ddd;padding-top:4px}
 code{font-size:12px}details summary{cursor:pointer;font-weight:600}
 .thumbs{display:flex;flex-wrap:wrap;gap:10px;margin-top:8px}
-.thumb{width:""" + f"{THUMBNAIL + 2}" + """px;font-size:11px;overflow-wrap:anywhere}.thumb img{image-rendering:auto}
+.thumb{width:"""
+    f"{THUMBNAIL + 2}"
+    """px;font-size:11px;overflow-wrap:anywhere}.thumb img{image-rendering:auto}
 """
+)
 
 
 def write_html_report(report_dir, document):
@@ -66,10 +70,12 @@ def write_html_report(report_dir, document):
         shutil.rmtree(image_dir)
     image_dir.mkdir(parents=True, exist_ok=True)
     records = list(enumerate(document["records"], start=1))
-    failing = sorted((item for item in records if item[1]["status"] in ("error", "fail", "missing", "ci-write")),
-                     key=_severity)
-    warned = [item for item in records
-              if item[1]["passed"] and (item[1]["status"] == "warn" or item[1].get("warnings"))]
+    failing = sorted(
+        (item for item in records if item[1]["status"] in ("error", "fail", "missing", "ci-write")), key=_severity
+    )
+    warned = [
+        item for item in records if item[1]["passed"] and (item[1]["status"] == "warn" or item[1].get("warnings"))
+    ]
     warned_at = {index for index, _record in warned}
     passed = [item for item in records if item[1]["passed"] and item[0] not in warned_at]
     parts = [
@@ -117,16 +123,23 @@ def _summary(document):
     totals = document["totals"]
     rows = [("Pictures", f"{totals['pictures']} from {totals['files']} files")]
     for status in STATUSES:
-        key = {"pass": "passed", "warn": "warned", "fail": "failed", "error": "errors",
-               "ci-write": "ci_writes"}.get(status, status)
+        key = {"pass": "passed", "warn": "warned", "fail": "failed", "error": "errors", "ci-write": "ci_writes"}.get(
+            status, status
+        )
         if totals.get(key):
             rows.append((f'<span class="status {status}">{status}</span>', str(totals[key])))
     limits = document.get("thresholds")
     if limits:
-        rows.append(("Thresholds", _e(
-            f"{limits['metric']}: fail above {limits['fail_threshold']:g} on more than "
-            f"{limits['fail_percent_allowed']:g}% of pixels; warn above {limits['warn_threshold']:g} "
-            f"on more than {limits['warn_percent_allowed']:g}%")))
+        rows.append(
+            (
+                "Thresholds",
+                _e(
+                    f"{limits['metric']}: fail above {limits['fail_threshold']:g} on more than "
+                    f"{limits['fail_percent_allowed']:g}% of pixels; warn above {limits['warn_threshold']:g} "
+                    f"on more than {limits['warn_percent_allowed']:g}%"
+                ),
+            )
+        )
     rows.append(("GL renderer", _e(document.get("gl_renderer") or "(nothing drawn)")))
     rows.append(("rotcli", _e(document.get("rotcli_version") or "(unknown version)")))
     rows.append(("Exit code", str(document.get("exit_code"))))
@@ -138,9 +151,11 @@ def _case(index, record, image_dir):
     """A picture that did not pass, or passed with warnings: its message, warnings, numbers and images full size."""
     status = record["status"]
     title = f"{record['input']} [{record['view']}]"
-    lines = [f'<div class="case" id="case-{index}" data-status="{status}">',
-             f'<h3><span class="status {status}">{status}</span> {_e(title)}</h3>',
-             f"<p>{_e(record['message'])}</p>" if record["message"] else ""]
+    lines = [
+        f'<div class="case" id="case-{index}" data-status="{status}">',
+        f'<h3><span class="status {status}">{status}</span> {_e(title)}</h3>',
+        f"<p>{_e(record['message'])}</p>" if record["message"] else "",
+    ]
     if record.get("warnings"):
         items = "".join(f"<li>{_e(message)}</li>" for message in record["warnings"])
         lines.append(f'<ul class="warnings">{items}</ul>')
@@ -158,8 +173,10 @@ def _case(index, record, image_dir):
         lines.append('<div class="trio">')
         for label, source in figures:
             name = _copy_image(source, image_dir, f"{index:04d}-{label}")
-            lines.append(f'<figure><figcaption>{label.upper()}</figcaption>'
-                         f'<img src="{IMAGES}/{_e(name)}" alt="{label} {_e(title)}"></figure>')
+            lines.append(
+                f"<figure><figcaption>{label.upper()}</figcaption>"
+                f'<img src="{IMAGES}/{_e(name)}" alt="{label} {_e(title)}"></figure>'
+            )
         lines.append("</div>")
     lines.append("</div>")
     return "\n".join(line for line in lines if line)
@@ -173,8 +190,10 @@ def _thumbnail(index, record, image_dir):
     if record.get("image") and Path(record["image"]).is_file():
         name = _copy_image(record["image"], image_dir, f"{index:04d}-actual")
         small, width, height = _small_copy(image_dir / name, f"{index:04d}-thumb")
-        lines.append(f'<a href="{IMAGES}/{_e(name)}"><img src="{IMAGES}/{_e(small)}" width="{width}" '
-                     f'height="{height}" alt="actual {_e(title)}"></a>')
+        lines.append(
+            f'<a href="{IMAGES}/{_e(name)}"><img src="{IMAGES}/{_e(small)}" width="{width}" '
+            f'height="{height}" alt="actual {_e(title)}"></a>'
+        )
     lines.append(f'<span class="status {status}">{status}</span> {_e(title)}</div>')
     return "\n".join(lines)
 
@@ -202,8 +221,13 @@ def _numbers(record):
         return ""
     psnr = "inf" if data["psnr"] is None else f"{data['psnr']:.2f} dB"
     rows = [
-        ("Pixels over fail threshold", (f"{data['pixels_over_fail']} ({data['percent_over_fail']:.4g}%; "
-                                        f"{data['fail_percent_allowed']:g}% allowed above {data['fail_threshold']:g})")),
+        (
+            "Pixels over fail threshold",
+            (
+                f"{data['pixels_over_fail']} ({data['percent_over_fail']:.4g}%; "
+                f"{data['fail_percent_allowed']:g}% allowed above {data['fail_threshold']:g})"
+            ),
+        ),
         ("Pixels over warn threshold", f"{data['pixels_over_warn']} ({data['percent_over_warn']:.4g}%)"),
         ("Max error", f"{data['max_error']:.6g} at x={data['max_error_at'][0]}, y={data['max_error_at'][1]}"),
         ("Mean / RMS error", f"{data['mean_error']:.6g} / {data['rms_error']:.6g}"),

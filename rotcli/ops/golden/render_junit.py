@@ -24,8 +24,14 @@ def junit_tree(records, *, gl_renderer=None, rotcli_version=None):
     failures = counts["failed"] + counts["missing"] + ci_failures
     skipped = counts["ci_writes"] - ci_failures
     seconds = f"{sum(r.get('seconds', 0.0) for r in records):.3f}"
-    attributes = {"name": "rotcli render", "tests": str(len(records)), "failures": str(failures),
-                  "errors": str(counts["errors"]), "skipped": str(skipped), "time": seconds}
+    attributes = {
+        "name": "rotcli render",
+        "tests": str(len(records)),
+        "failures": str(failures),
+        "errors": str(counts["errors"]),
+        "skipped": str(skipped),
+        "time": seconds,
+    }
     root = ET.Element("testsuites", attributes)
     suite = ET.SubElement(root, "testsuite", attributes)
     properties = ET.SubElement(suite, "properties")
@@ -33,9 +39,16 @@ def junit_tree(records, *, gl_renderer=None, rotcli_version=None):
         if value:
             ET.SubElement(properties, "property", {"name": name, "value": str(value)})
     for record in records:
-        case = ET.SubElement(suite, "testcase", {
-            "classname": "rotcli.render", "name": f"{record['input']} [{record['view']}]",
-            "file": record["input"], "time": f"{record.get('seconds', 0.0):.3f}"})
+        case = ET.SubElement(
+            suite,
+            "testcase",
+            {
+                "classname": "rotcli.render",
+                "name": f"{record['input']} [{record['view']}]",
+                "file": record["input"],
+                "time": f"{record.get('seconds', 0.0):.3f}",
+            },
+        )
         status = record["status"]
         if status in ("fail", "missing"):
             failure = ET.SubElement(case, "failure", {"message": record["message"], "type": status})
@@ -55,8 +68,9 @@ def junit_tree(records, *, gl_renderer=None, rotcli_version=None):
             ET.SubElement(case, "system-out").text = "\n".join(output)
         if record.get("renderer_change"):
             properties = ET.SubElement(case, "properties")
-            ET.SubElement(properties, "property", {"name": "renderer_change",
-                                                   "value": record["renderer_change"]["message"]})
+            ET.SubElement(
+                properties, "property", {"name": "renderer_change", "value": record["renderer_change"]["message"]}
+            )
     ET.indent(root)
     return root
 
@@ -68,8 +82,10 @@ def details(record):
     if data and data.get("mean_error") is not None:
         psnr = "inf" if data["psnr"] is None else f"{data['psnr']:.2f} dB"
         lines += [
-            (f"pixels over {data['fail_threshold']:g}: {data['pixels_over_fail']} "
-             f"({data['percent_over_fail']:.4g}%, {data['fail_percent_allowed']:g}% allowed)"),
+            (
+                f"pixels over {data['fail_threshold']:g}: {data['pixels_over_fail']} "
+                f"({data['percent_over_fail']:.4g}%, {data['fail_percent_allowed']:g}% allowed)"
+            ),
             f"max error: {data['max_error']:.6g} at ({data['max_error_at'][0]}, {data['max_error_at'][1]})",
             f"mean error: {data['mean_error']:.6g}, RMS {data['rms_error']:.6g}, PSNR {psnr}",
         ]

@@ -53,17 +53,42 @@ from rotcli.atomic import write_atomic
 
 SCHEMA = "rotcli-render-report/1"
 #: Keys of a record, in order (``seconds`` and ``warnings`` are added by the batch runner).
-RECORD_KEYS = ("input", "view", "image", "golden", "status", "passed", "message", "exit_code", "error", "diff",
-               "triptych", "compare", "golden_write", "removed", "renderer_change", "seconds", "warnings")
+RECORD_KEYS = (
+    "input",
+    "view",
+    "image",
+    "golden",
+    "status",
+    "passed",
+    "message",
+    "exit_code",
+    "error",
+    "diff",
+    "triptych",
+    "compare",
+    "golden_write",
+    "removed",
+    "renderer_change",
+    "seconds",
+    "warnings",
+)
 #: Keys of the document.
 REPORT_KEYS = ("schema", "rotcli_version", "gl_renderer", "thresholds", "exit_code", "totals", "records")
 #: Record statuses, worst first (the order the HTML page sorts failures in).
 STATUSES = ("error", "fail", "missing", "ci-write", "warn", "updated", "created", "pass", "rendered")
 PASSING = ("pass", "warn", "updated", "created", "rendered")
 #: Totals key of each status.
-TOTAL_KEYS = {"pass": "passed", "warn": "warned", "fail": "failed", "missing": "missing", "ci-write": "ci_writes",
-              "updated": "updated",
-              "created": "created", "rendered": "rendered", "error": "errors"}
+TOTAL_KEYS = {
+    "pass": "passed",
+    "warn": "warned",
+    "fail": "failed",
+    "missing": "missing",
+    "ci-write": "ci_writes",
+    "updated": "updated",
+    "created": "created",
+    "rendered": "rendered",
+    "error": "errors",
+}
 
 
 def picture_record(input_path, picture, status, message, result=None):
@@ -96,10 +121,15 @@ def ci_write_record(input_path, picture, result, *, allowed=False):
     """
     import os
 
-    hint = ("allowed by --allow-update-in-ci" if allowed
-            else "not a pass: review it and commit it, or run with --allow-update-in-ci")
-    message = (f"{result.status} golden image {picture.golden} on CI (CI={os.environ.get('CI', '')}); "
-               f"a baseline written on CI is {hint}")
+    hint = (
+        "allowed by --allow-update-in-ci"
+        if allowed
+        else "not a pass: review it and commit it, or run with --allow-update-in-ci"
+    )
+    message = (
+        f"{result.status} golden image {picture.golden} on CI (CI={os.environ.get('CI', '')}); "
+        f"a baseline written on CI is {hint}"
+    )
     record = picture_record(input_path, picture, "ci-write", message, result)
     record["exit_code"] = 0 if allowed else 1
     record["golden_write"] = result.status
@@ -134,7 +164,7 @@ def error_record(input_path, picture, exc):
 def totals(records):
     """Counts per status (:data:`TOTAL_KEYS`), plus ``pictures`` and ``files``."""
     counts = {"pictures": len(records), "files": len({r["input"] for r in records})}
-    counts.update({key: 0 for key in TOTAL_KEYS.values()})
+    counts.update(dict.fromkeys(TOTAL_KEYS.values(), 0))
     for record in records:
         counts[TOTAL_KEYS[record["status"]]] += 1
     return counts
@@ -158,8 +188,13 @@ def thresholds_dict(limits):
     """The thresholds block of the report (``None`` without golden checks)."""
     if limits is None:
         return None
-    return {"metric": limits.metric, "fail_threshold": limits.fail, "fail_percent_allowed": limits.failpercent,
-            "warn_threshold": limits.warn, "warn_percent_allowed": limits.warnpercent}
+    return {
+        "metric": limits.metric,
+        "fail_threshold": limits.fail,
+        "fail_percent_allowed": limits.failpercent,
+        "warn_threshold": limits.warn,
+        "warn_percent_allowed": limits.warnpercent,
+    }
 
 
 def build_report(records, *, limits=None, gl_renderer=None, exit_code=None):

@@ -24,8 +24,10 @@ def caption(report):
     t = report.thresholds
     psnr = "INF" if report.psnr is None else f"{report.psnr:.1f}"
     x, y = report.max_error_at
-    return (f"{report.verdict} {report.percent_over_fail:.3g}% over {t.fail:g}  "
-            f"max {report.max_error:.3g} at {x} {y}  psnr {psnr}")
+    return (
+        f"{report.verdict} {report.percent_over_fail:.3g}% over {t.fail:g}  "
+        f"max {report.max_error:.3g} at {x} {y}  psnr {psnr}"
+    )
 
 
 def label_scale(height):

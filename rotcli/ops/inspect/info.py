@@ -133,8 +133,8 @@ def _mesh_row(mesh):
     return {
         "name": mesh.name,
         "node": mesh.node,
-        "vertices": int(len(mesh.vertices)),
-        "faces": int(len(mesh.faces)),
+        "vertices": len(mesh.vertices),
+        "faces": len(mesh.faces),
         "closed": bool(result["closed"]),
         "volume": _float(result["volume"]),
         "signed_volume": _float(result["signed_volume"]),

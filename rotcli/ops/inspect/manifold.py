@@ -119,8 +119,9 @@ def analyse(vertices, faces, *, welded=False, path=None):
         return _result(False, None, signed_volume, area, None, status, components, path)
     # manifold3d only judges: its own measures come from float32 positions (2.x also sums in
     # float32), so they would change with its version; numpy's float64 ones do not.
-    return _result(True, signed_volume, signed_volume, area, _genus(faces, len(vertices), components), status,
-                   components, path)
+    return _result(
+        True, signed_volume, signed_volume, area, _genus(faces, len(vertices), components), status, components, path
+    )
 
 
 def _analyse_edges(vertices, faces, signed_volume, area, components, path):
@@ -238,7 +239,7 @@ def count_components(faces):
             edges = (np.concatenate([k[0] for k in kept]), np.concatenate([k[1] for k in kept])) if kept else None
             if edges is None:
                 break
-    return int(len(np.unique(parent)))
+    return len(np.unique(parent))
 
 
 def _used(faces, count):

@@ -21,10 +21,21 @@ import numpy as np
 
 #: The status names manifold3d's ``Error`` enum has had (2.4 to 4.0); rotcli reports these.
 STATUS_NAMES = (
-    "NoError", "NonFiniteVertex", "NotManifold", "VertexOutOfBounds", "PropertiesWrongLength",
-    "MissingPositionProperties", "MergeVectorsDifferentLengths", "MergeIndexOutOfBounds",
-    "TransformWrongLength", "RunIndexWrongLength", "FaceIDWrongLength", "InvalidConstruction",
-    "ResultTooLarge", "InvalidTangents", "Cancelled",
+    "NoError",
+    "NonFiniteVertex",
+    "NotManifold",
+    "VertexOutOfBounds",
+    "PropertiesWrongLength",
+    "MissingPositionProperties",
+    "MergeVectorsDifferentLengths",
+    "MergeIndexOutOfBounds",
+    "TransformWrongLength",
+    "RunIndexWrongLength",
+    "FaceIDWrongLength",
+    "InvalidConstruction",
+    "ResultTooLarge",
+    "InvalidTangents",
+    "Cancelled",
 )
 
 #: ManifoldError messages (4.x) whose words are not the status name; the rest camel-case to it.

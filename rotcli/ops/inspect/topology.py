@@ -22,6 +22,7 @@ import numpy as np
 #: Faces handled per piece when building the edge list (bounds the temporaries).
 PIECE_FACES = 1 << 18
 
+
 def is_closed(faces, vertex_count):
     """Whether every edge is traversed as often in one direction as in the other.
 

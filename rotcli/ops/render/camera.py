@@ -91,8 +91,15 @@ def describe(views, centre, distance, znear, zfar):
     for view in views:
         pose = camera_pose(view, centre, distance)
         poses[view] = {"eye": [float(v) for v in pose[:3, 3]], "up": [float(v) for v in pose[:3, 1]]}
-    return {"projection": "perspective", "yfov_degrees": YFOV_DEGREES, "target": [float(v) for v in centre],
-            "distance": float(distance), "znear": float(znear), "zfar": float(zfar), "views": poses}
+    return {
+        "projection": "perspective",
+        "yfov_degrees": YFOV_DEGREES,
+        "target": [float(v) for v in centre],
+        "distance": float(distance),
+        "znear": float(znear),
+        "zfar": float(zfar),
+        "views": poses,
+    }
 
 
 def camera_pose(view, centre, distance):

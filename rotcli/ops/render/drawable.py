@@ -54,8 +54,9 @@ def load_meshes(path):
         only = " (only lines or points)" if skipped else ""
         raise InputError(f"cannot render {path}: it contains no triangles{only}")
     if skipped:
-        warnings.warn(f"{path}: {skipped} geometries that are not triangle meshes are not drawn", RotcliWarning,
-                      stacklevel=2)
+        warnings.warn(
+            f"{path}: {skipped} geometries that are not triangle meshes are not drawn", RotcliWarning, stacklevel=2
+        )
     points = world_positions(meshes)
     if not np.isfinite(points).all():
         raise InputError(f"cannot render {path}: it has non-finite vertex coordinates")
@@ -212,8 +213,11 @@ def _baked(trimesh, geometry, world, path):
     try:
         mesh = geometry.copy(include_cache=True)
     except Exception as exc:  # trimesh decodes a texture image only now (PIL): a broken one fails here
-        warnings.warn(f"{path}: a texture image cannot be decoded ({one_line(exc) or type(exc).__name__}); "
-                      "drawn without it", RotcliWarning, stacklevel=2)
+        warnings.warn(
+            f"{path}: a texture image cannot be decoded ({one_line(exc) or type(exc).__name__}); drawn without it",
+            RotcliWarning,
+            stacklevel=2,
+        )
         geometry.visual = trimesh.visual.ColorVisuals()
         mesh = geometry.copy(include_cache=True)
     if not np.array_equal(world, np.eye(4)):

@@ -164,8 +164,9 @@ def read_metadata(path):
         raise InputError(f"cannot read image {path}: {' '.join((oiio.geterror() or 'unknown error').split())}")
     try:
         spec = image.spec()
-        return {p.name: p.value for p in spec.extra_attribs
-                if isinstance(p.value, str) and not p.name.startswith("oiio:")}
+        return {
+            p.name: p.value for p in spec.extra_attribs if isinstance(p.value, str) and not p.name.startswith("oiio:")
+        }
     finally:
         image.close()
 

@@ -168,9 +168,10 @@ def gl_strings():
         from OpenGL import GL
 
         try:
-            return {key: (GL.glGetString(name) or b"").decode(errors="replace")
-                    for key, name in (("renderer", GL.GL_RENDERER), ("vendor", GL.GL_VENDOR),
-                                      ("version", GL.GL_VERSION))}
+            return {
+                key: (GL.glGetString(name) or b"").decode(errors="replace")
+                for key, name in (("renderer", GL.GL_RENDERER), ("vendor", GL.GL_VENDOR), ("version", GL.GL_VERSION))
+            }
         finally:
             renderer._platform.make_uncurrent()
 

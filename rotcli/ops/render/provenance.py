@@ -124,7 +124,7 @@ def decode(metadata):
     for name, text in metadata.items():
         if not name.startswith(PREFIX):
             continue
-        field = name[len(PREFIX):]
+        field = name[len(PREFIX) :]
         value = text
         if field in JSON_FIELDS:
             try:
@@ -183,9 +183,11 @@ def describe_lines(path, fields):
             continue
         value = fields[name]
         if name == "camera" and isinstance(value, dict):
-            lines.append(f"  camera: {value.get('projection', '?')}, vertical field of view "
-                         f"{value.get('yfov_degrees')} deg, target {_vector(value.get('target'))}, "
-                         f"distance {value.get('distance')}, clip {value.get('znear')}..{value.get('zfar')}")
+            lines.append(
+                f"  camera: {value.get('projection', '?')}, vertical field of view "
+                f"{value.get('yfov_degrees')} deg, target {_vector(value.get('target'))}, "
+                f"distance {value.get('distance')}, clip {value.get('znear')}..{value.get('zfar')}"
+            )
             for view, pose in (value.get("views") or {}).items():
                 lines.append(f"    {view}: eye {_vector(pose.get('eye'))}, up {_vector(pose.get('up'))}")
         elif isinstance(value, (dict, list)):

@@ -38,13 +38,33 @@ from rotcli.ops.render import camera
 from rotcli.ops.render.bitmap_font import draw_label, luminance, text_mask  # noqa: F401 (text_mask: part of the API)
 from rotcli.ops.render.camera import VIEWS
 from rotcli.ops.render.drawable import load_meshes, world_positions
-from rotcli.ops.render.offscreen import (GL_LOCK, draw, gl_renderer_name, import_pyrender, one_line, release_scene,
-                                  shared_renderer)
+from rotcli.ops.render.offscreen import (
+    GL_LOCK,
+    draw,
+    gl_renderer_name,
+    import_pyrender,
+    one_line,
+    release_scene,
+    shared_renderer,
+)
 
 __all__ = [
-    "VIEWS", "COLOURS", "DEFAULT_SIZE", "DEFAULT_BACKGROUND", "GUTTER", "Picture", "parse_size", "parse_views",
-    "parse_colour", "load_meshes", "world_positions", "render_picture", "render_before_after", "write_picture",
-    "import_pyrender", "gl_renderer_name",
+    "COLOURS",
+    "DEFAULT_BACKGROUND",
+    "DEFAULT_SIZE",
+    "GUTTER",
+    "VIEWS",
+    "Picture",
+    "gl_renderer_name",
+    "import_pyrender",
+    "load_meshes",
+    "parse_colour",
+    "parse_size",
+    "parse_views",
+    "render_before_after",
+    "render_picture",
+    "world_positions",
+    "write_picture",
 ]
 
 #: Named background colours (sRGB, 0-1); ``#rgb`` / ``#rrggbb`` are accepted as well.
@@ -143,14 +163,19 @@ def parse_colour(text: str | Sequence[float]) -> tuple[float, ...]:
             raise ValueError
         return tuple(int(digits[i : i + 2], 16) / 255.0 for i in (0, 2, 4))
     except ValueError:
-        raise UsageError(
-            f"bad colour {text!r}: expected #rrggbb, #rgb or one of {', '.join(COLOURS)}"
-        ) from None
+        raise UsageError(f"bad colour {text!r}: expected #rrggbb, #rgb or one of {', '.join(COLOURS)}") from None
 
 
 def render_picture(
-    meshes, matrix=None, *, size=DEFAULT_SIZE, views=("iso",), background=DEFAULT_BACKGROUND, labels=True,
-    source="the mesh", framing=None,
+    meshes,
+    matrix=None,
+    *,
+    size=DEFAULT_SIZE,
+    views=("iso",),
+    background=DEFAULT_BACKGROUND,
+    labels=True,
+    source="the mesh",
+    framing=None,
 ):
     """Draw ``meshes`` before and after ``matrix`` with one shared camera per view.
 
@@ -211,8 +236,9 @@ def render_picture(
             # mirror as a pose shows the inside: draw a copy that trimesh transformed and rewound
             mirrored = [mesh.copy(include_cache=True).apply_transform(poses["after"]) for mesh in meshes]
             drawn["after"] = (scene.add(_pyrender_mesh(pyrender, mirrored, source)), np.eye(4))
-        lens = pyrender.PerspectiveCamera(yfov=math.radians(camera.YFOV_DEGREES), aspectRatio=width / height,
-                                          znear=znear, zfar=zfar)
+        lens = pyrender.PerspectiveCamera(
+            yfov=math.radians(camera.YFOV_DEGREES), aspectRatio=width / height, znear=znear, zfar=zfar
+        )
         camera_node = scene.add(lens)
         light_nodes = [
             scene.add(pyrender.DirectionalLight(color=np.ones(3), intensity=camera.KEY_INTENSITY)),
@@ -291,10 +317,23 @@ def render_before_after(
 
     meshes = load_meshes(input_path)
     picture = render_picture(
-        meshes, matrix, size=size, views=views, background=background, labels=labels, source=str(input_path),
+        meshes,
+        matrix,
+        size=size,
+        views=views,
+        background=background,
+        labels=labels,
+        source=str(input_path),
     )
-    metadata = provenance.picture_metadata(picture.camera, input_path=input_path, meshes=meshes, matrix=matrix,
-                                           size=size, views=views, background=parse_colour(background))
+    metadata = provenance.picture_metadata(
+        picture.camera,
+        input_path=input_path,
+        meshes=meshes,
+        matrix=matrix,
+        size=size,
+        views=views,
+        background=parse_colour(background),
+    )
     write_picture(picture, image_path, before_path=before_path, after_path=after_path, metadata=metadata)
     return picture
 
@@ -335,9 +374,12 @@ def _pyrender_mesh(pyrender, meshes, name="the mesh"):
         try:
             converted = pyrender.Mesh.from_trimesh(mesh, material=material, smooth=smooth).primitives
         except Exception as exc:  # pyrender refuses texture coordinates and colours trimesh accepts
-            warnings.warn(f"{name}: mesh {index}: pyrender cannot draw its colours or texture "
-                          f"({one_line(exc) or type(exc).__name__}); drawn in the default colour", RotcliWarning,
-                          stacklevel=2)
+            warnings.warn(
+                f"{name}: mesh {index}: pyrender cannot draw its colours or texture "
+                f"({one_line(exc) or type(exc).__name__}); drawn in the default colour",
+                RotcliWarning,
+                stacklevel=2,
+            )
             converted = _plain_primitives(pyrender, mesh, name)
         if not _closed_outward(mesh):
             # Open or inconsistently wound surfaces show their back faces; closed ones are
@@ -364,8 +406,9 @@ def _plain_primitives(pyrender, mesh, name):
     import trimesh
 
     plain = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=False)
-    material = pyrender.MetallicRoughnessMaterial(baseColorFactor=list(DEFAULT_BASE_COLOUR), metallicFactor=0.0,
-                                                  roughnessFactor=0.65)
+    material = pyrender.MetallicRoughnessMaterial(
+        baseColorFactor=list(DEFAULT_BASE_COLOUR), metallicFactor=0.0, roughnessFactor=0.65
+    )
     try:
         return pyrender.Mesh.from_trimesh(plain, material=material, smooth=False).primitives
     except Exception as exc:
@@ -411,5 +454,3 @@ def _stack(tiles, axis, colour):
             parts.append(np.broadcast_to(colour, shape).astype(np.uint8))
         parts.append(tile)
     return np.ascontiguousarray(np.concatenate(parts, axis=axis))
-
-

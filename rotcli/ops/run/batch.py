@@ -123,7 +123,7 @@ class RemoteTraceback(Exception):
     """Where a task's exception was raised in a worker process (its ``__cause__``, shown with ``--debug``)."""
 
     def __str__(self):
-        return f"\n\"\"\"\n{self.args[0]}\"\"\""
+        return f'\n"""\n{self.args[0]}"""'
 
 
 def run_batch(fn, tasks, *, executor=None):
@@ -221,16 +221,19 @@ class ProcessExecutor:
         # fork: workers start at once, without re-importing rotcli (spawn elsewhere)
         context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         before = set(multiprocessing.active_children())
-        pool = concurrent.futures.ProcessPoolExecutor(max_workers=self.jobs, mp_context=context,
-                                                      initializer=_worker_started, initargs=(self.initializer,))
+        pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=self.jobs, mp_context=context, initializer=_worker_started, initargs=(self.initializer,)
+        )
         futures = {}
         # many small tasks travel in chunks: one round trip per task was a sixth of a
         # 200-file batch (--jobs 2 1.12x -> 1.3x); few tasks go one by one, so a
         # cancelled batch stops within one task
         size = max(1, len(tasks) // (8 * self.jobs))
         try:
-            futures = {pool.submit(_in_worker_chunk, fn, tasks[first:first + size]): first
-                       for first in range(0, len(tasks), size)}
+            futures = {
+                pool.submit(_in_worker_chunk, fn, tasks[first : first + size]): first
+                for first in range(0, len(tasks), size)
+            }
             for future in concurrent.futures.as_completed(futures):
                 for offset, result in enumerate(future.result()):
                     yield futures[future] + offset, result

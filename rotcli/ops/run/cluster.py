@@ -39,8 +39,10 @@ from rotcli import __version__
 from rotcli.errors import OutputError, UsageError
 
 #: What to install for ``--scheduler`` (rotcli is not on PyPI: 'rotcli[dask]' would find nothing).
-EXTRA = (f"install the dask extra: pip install '.[dask]' in a rotcli checkout, "
-         f"or pip install 'rotcli-{__version__}-py3-none-any.whl[dask]' from a wheel")
+EXTRA = (
+    f"install the dask extra: pip install '.[dask]' in a rotcli checkout, "
+    f"or pip install 'rotcli-{__version__}-py3-none-any.whl[dask]' from a wheel"
+)
 #: Default ``--scheduler-timeout``: seconds to reach the scheduler before exit 4.
 DEFAULT_TIMEOUT = 5.0
 #: ``--scheduler auto`` reads this Dask setting (environment: ``DASK_SCHEDULER_ADDRESS``).
@@ -88,8 +90,10 @@ def scheduler_address(option):
 
     address = dask.config.get("scheduler-address", None)
     if not address:
-        raise UsageError("--scheduler auto: Dask has no scheduler address configured "
-                         "(set DASK_SCHEDULER_ADDRESS=tcp://HOST:8786 or scheduler-address in Dask's config)")
+        raise UsageError(
+            "--scheduler auto: Dask has no scheduler address configured "
+            "(set DASK_SCHEDULER_ADDRESS=tcp://HOST:8786 or scheduler-address in Dask's config)"
+        )
     return str(address)
 
 
@@ -110,8 +114,9 @@ def connect(address, timeout=DEFAULT_TIMEOUT):
         asyncio.run(asyncio.wait_for(_identity(address, timeout), timeout))
         return distributed.Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError, asyncio.TimeoutError) as exc:
-        raise OutputError(f"cannot reach the Dask scheduler at {address} within {timeout:g} s: "
-                          f"{_one_line(exc)}") from None
+        raise OutputError(
+            f"cannot reach the Dask scheduler at {address} within {timeout:g} s: {_one_line(exc)}"
+        ) from None
     except ValueError as exc:  # an address Dask cannot parse
         raise UsageError(f"--scheduler {address}: {_one_line(exc)}") from None
 
@@ -176,8 +181,9 @@ class DaskExecutor:
             size = chunk_size(len(tasks), sum(client.nthreads().values()))
             firsts = range(0, len(tasks), size)
             task_fn = functools.partial(run_pickled, os.getcwd(), fn)
-            futures = client.map(task_fn, [pickle.dumps(tasks[first:first + size], protocol=5) for first in firsts],
-                                 pure=False)
+            futures = client.map(
+                task_fn, [pickle.dumps(tasks[first : first + size], protocol=5) for first in firsts], pure=False
+            )
             index_of = {future.key: first for first, future in zip(firsts, futures, strict=True)}
             # with_results: results are gathered in batches in the background, not one round trip each
             finished = distributed.as_completed(futures, loop=client.loop, with_results=True, raise_errors=False)
@@ -189,8 +195,10 @@ class DaskExecutor:
                     except (distributed.KilledWorker, distributed.client.FutureCancelledError, OSError) as exc:
                         last = min(index + size, len(tasks))
                         which = f"task {last}" if last == index + 1 else f"tasks {index + 1}-{last}"
-                        raise OutputError(f"the Dask cluster at {self.address} lost {which} of "
-                                          f"{len(tasks)}: {type(exc).__name__}: {_one_line(exc)}") from None
+                        raise OutputError(
+                            f"the Dask cluster at {self.address} lost {which} of "
+                            f"{len(tasks)}: {type(exc).__name__}: {_one_line(exc)}"
+                        ) from None
                 for offset, item in enumerate(pickle.loads(result)):
                     yield index + offset, item
         finally:

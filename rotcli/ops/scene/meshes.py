@@ -42,8 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from rotcli.errors import InputError
-from rotcli.formats import format_from_name, read_source
-from rotcli.formats import gltf_decode
+from rotcli.formats import format_from_name, gltf_decode, read_source
 from rotcli.formats.convert import require_finite, validate
 from rotcli.formats.gltf_skin import skin_points
 from rotcli.ops.scene import plain_obj
@@ -358,6 +357,7 @@ def hash_rows(bits):
 
     splitmix64's finaliser chained over the three columns (uint64 arithmetic wraps).
     """
+
     def mix(x):
         x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
         x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
@@ -488,7 +488,7 @@ def gltf_tangent_signs(loaded, folder):
             uri = doc["buffers"][index].get("uri")
             if uri is None:
                 length = struct.unpack_from("<I", loaded.data, 12)[0]
-                buffers[index] = loaded.data[28 + length:]
+                buffers[index] = loaded.data[28 + length :]
             elif uri.startswith("data:"):
                 buffers[index] = base64.b64decode(uri.split(",", 1)[1])
             else:
@@ -508,10 +508,15 @@ def gltf_tangent_signs(loaded, folder):
         if sparse:
             ind, val = sparse["indices"], sparse["values"]
             iv, vv = doc["bufferViews"][ind["bufferView"]], doc["bufferViews"][val["bufferView"]]
-            rows = np.frombuffer(buffer(iv["buffer"]), _COMPONENT_DTYPES[ind["componentType"]], sparse["count"],
-                                 iv.get("byteOffset", 0) + ind.get("byteOffset", 0))
-            packed = np.frombuffer(buffer(vv["buffer"]), dtype, sparse["count"] * width,
-                                   vv.get("byteOffset", 0) + val.get("byteOffset", 0))
+            rows = np.frombuffer(
+                buffer(iv["buffer"]),
+                _COMPONENT_DTYPES[ind["componentType"]],
+                sparse["count"],
+                iv.get("byteOffset", 0) + ind.get("byteOffset", 0),
+            )
+            packed = np.frombuffer(
+                buffer(vv["buffer"]), dtype, sparse["count"] * width, vv.get("byteOffset", 0) + val.get("byteOffset", 0)
+            )
             values[rows.astype(np.int64)] = packed.reshape(-1, width)[:, k]
         return values
 
@@ -601,8 +606,7 @@ def _load_trimesh(source, from_bytes=False):
         resolver = GltfResolver(source.base_dir)  # URIs decoded as the native reader does
     try:
         with _quiet_trimesh():
-            scene = trimesh.load_scene(**trimesh_file(source, from_bytes, resolver), file_type=file_type,
-                                       process=False)
+            scene = trimesh.load_scene(**trimesh_file(source, from_bytes, resolver), file_type=file_type, process=False)
     except Exception as exc:
         raise InputError(f"{source.name}: cannot read {source.format.upper()}: {_one_line(exc)}") from None
     gltf = source.format in ("gltf", "glb")
@@ -622,8 +626,10 @@ def _load_trimesh(source, from_bytes=False):
         if node in skinned:
             placed = [(skin_points(skinned[node], vertices), skinned[node].mean(axis=0))]  # the mean: handedness
         else:
-            placed = [(vertices @ t[:3, :3].T + t[:3, 3], t)
-                      for t in ([transform] if node not in instanced else transform @ instanced[node])]
+            placed = [
+                (vertices @ t[:3, :3].T + t[:3, 3], t)
+                for t in ([transform] if node not in instanced else transform @ instanced[node])
+            ]
         for world, t in placed:
             # A mirroring node turns the front faces inside out (glTF §3.7.4): restore outward winding.
             kept = faces[:, [0, 2, 1]] if np.linalg.det(t[:3, :3]) < 0 else faces

@@ -65,9 +65,16 @@ class Job:
     options: dict = field(default_factory=dict)
 
 
-def plan_outputs(inputs: list[str], *, output: str | None = None, out_dir: str | None = None, in_place: bool = False,
-                 input_format: str | None = None, output_format: str | None = None,
-                 mode: str | None = None) -> list[Job]:
+def plan_outputs(
+    inputs: list[str],
+    *,
+    output: str | None = None,
+    out_dir: str | None = None,
+    in_place: bool = False,
+    input_format: str | None = None,
+    output_format: str | None = None,
+    mode: str | None = None,
+) -> list[Job]:
     """Turn the command line's inputs and destination into one :class:`Job` per input.
 
     Parameters
@@ -170,9 +177,17 @@ def apply_task(task):
     return outcome
 
 
-def apply_file(job: Job, matrix: NDArray[np.float64], *, pivot: str | NDArray[np.float64] = "origin", strict: bool = False,
-               write: bool = True, durable: bool = False, check: bool = False,
-               stdout: BinaryIO | None = None) -> tuple[ApplyRecord, bytes | None]:
+def apply_file(
+    job: Job,
+    matrix: NDArray[np.float64],
+    *,
+    pivot: str | NDArray[np.float64] = "origin",
+    strict: bool = False,
+    write: bool = True,
+    durable: bool = False,
+    check: bool = False,
+    stdout: BinaryIO | None = None,
+) -> tuple[ApplyRecord, bytes | None]:
     """Rotate one file as planned.
 
     Parameters
@@ -239,14 +254,19 @@ def apply_file(job: Job, matrix: NDArray[np.float64], *, pivot: str | NDArray[np
         lost = ", ".join(rotated.losses)
         if strict:
             raise InputError(f"{source.name}: --strict: the {job.output_format} output cannot carry {lost}")
-        warnings.warn(f"{source.name} -> {job.output or '-'}: not carried over to {job.output_format}: {lost}",
-                      RotcliWarning, stacklevel=2)
+        warnings.warn(
+            f"{source.name} -> {job.output or '-'}: not carried over to {job.output_format}: {lost}",
+            RotcliWarning,
+            stacklevel=2,
+        )
     record = _record(job, path_kind, m, rotated.counts, rotated.losses)
     data = None
     if write and job.output == "-":
         if rotated.files:
-            raise OutputError(f"{source.name}: the {job.output_format} output needs companion files "
-                              f"({', '.join(rotated.files)}), which standard output cannot carry; write to a file")
+            raise OutputError(
+                f"{source.name}: the {job.output_format} output needs companion files "
+                f"({', '.join(rotated.files)}), which standard output cannot carry; write to a file"
+            )
         _warn_stdout_copies(source.name, rotated.copies)
         if stdout is None:
             data = rotated.data
@@ -265,8 +285,12 @@ def apply_file(job: Job, matrix: NDArray[np.float64], *, pivot: str | NDArray[np
 
 def _warn_stdout_copies(name, copies):
     if copies:
-        warnings.warn(f"{name}: the output on standard output refers to {', '.join(sorted(copies))}; "
-                      "keep those files beside wherever it is saved", RotcliWarning, stacklevel=3)
+        warnings.warn(
+            f"{name}: the output on standard output refers to {', '.join(sorted(copies))}; "
+            "keep those files beside wherever it is saved",
+            RotcliWarning,
+            stacklevel=3,
+        )
 
 
 def _stream_for(job, pivot, to_handle=False):
@@ -410,8 +434,10 @@ class Forward(io.RawIOBase):
         self.target.flush()
 
     def _cannot_rewind(self):
-        return OutputError(f"{self.name}: the output had to start over after {self.position} bytes went to "
-                           "standard output, and differs from them; write to a file instead")
+        return OutputError(
+            f"{self.name}: the output had to start over after {self.position} bytes went to "
+            "standard output, and differs from them; write to a file instead"
+        )
 
 
 def _stage_companions(job, copies, stage):
@@ -441,8 +467,13 @@ def _check_staged(job, record, stage):
 
     temporary = stage.temporary(Path(job.output))
     try:
-        record["check"] = verify_rotation(job.input, temporary, _array(record["matrix"]),
-                                          input_format=job.input_format, output_format=job.output_format)
+        record["check"] = verify_rotation(
+            job.input,
+            temporary,
+            _array(record["matrix"]),
+            input_format=job.input_format,
+            output_format=job.output_format,
+        )
     except CheckFailed as exc:
         report = _naming_destination(getattr(exc, "report", None) or {}, temporary, job.output)
         record["check"] = report
@@ -525,8 +556,10 @@ def _stage_outputs(job, source, rotated, stage):
     new_files = [(folder / relative, data) for relative, data in sorted(rotated.files.items())]
     for target, _ in new_files:
         if not job.in_place and os.path.realpath(target) in protected:
-            raise UsageError(f"{target}: writing it would overwrite a file the input uses; "
-                             "choose another output name or use --in-place")
+            raise UsageError(
+                f"{target}: writing it would overwrite a file the input uses; "
+                "choose another output name or use --in-place"
+            )
     companions = []
     for target, data in new_files:
         stage.write(target, data)

@@ -144,13 +144,15 @@ def verify_rotation(input_path, output_path, matrix, *, input_format=None, outpu
         records = []
         for loaded in (before, after):
             if loaded.undecoded:
-                _fail(failures, "positions", f"{loaded.name}: {loaded.undecoded[0]}: its geometry was not "
-                      "decoded, so it was not checked")
+                _fail(
+                    failures,
+                    "positions",
+                    f"{loaded.name}: {loaded.undecoded[0]}: its geometry was not decoded, so it was not checked",
+                )
     else:
         records = _check_meshes(before, after, matrix, failures, applied)
         if before.gltf is not None and after.gltf is not None and not failures.get("counts"):
-            _check_tangents(before, after, Path(input_path).parent, Path(output_path).parent, matrix,
-                            failures, applied)
+            _check_tangents(before, after, Path(input_path).parent, Path(output_path).parent, matrix, failures, applied)
     tests = {test: "fail" if test in failures else "pass" if test in applied else "skipped" for test in TESTS}
     report["tests"] = tests
     report.update(_summary(records))
@@ -236,8 +238,12 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
         found, unfound = _match_faces(want, got, tolerance), _match_faces(got, want, tolerance)
         if (found < 0).any() or (unfound < 0).any():
             side, face = ("input", np.argmax(found < 0)) if (found < 0).any() else ("output", np.argmax(unfound < 0))
-            _fail(failures, "positions", f"{side} face {int(face)} has no counterpart within {tolerance:.3g} "
-                  "in the other file (M·input vs output, faces matched by position)")
+            _fail(
+                failures,
+                "positions",
+                f"{side} face {int(face)} has no counterpart within {tolerance:.3g} "
+                "in the other file (M·input vs output, faces matched by position)",
+            )
             found = np.where(found < 0, 0, found)
         got = got[found]
         errors = _corner_errors(want, got, tolerance)
@@ -249,10 +255,13 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
     record["max_position_error"] = max_error
     record["position_tolerance"] = tolerance
     if not max_error <= tolerance:
-        _fail(failures, "positions", f"{label} {where.format(worst)} is {max_error:.3g} from M·input "
-              f"(tolerance {tolerance:.3g})")
+        _fail(
+            failures,
+            "positions",
+            f"{label} {where.format(worst)} is {max_error:.3g} from M·input (tolerance {tolerance:.3g})",
+        )
 
-    record["faces_turned"] = int(len(turned))
+    record["faces_turned"] = len(turned)
     if len(turned):
         _fail(failures, "winding", f"{label} face {int(turned[0])} is turned over ({len(turned)} faces in all)")
 
@@ -261,14 +270,18 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
     volume_in, area_in, perimeter_in = surface_measures(mesh_in.vertices, mesh_in.faces)
     volume_out, area_out, _ = surface_measures(mesh_out.vertices, mesh_out.faces)
     closed = state_in["closed"]
-    record.update(closed_before=closed, closed_after=state_out["closed"],
-                  topology=[state_in["topology"], state_out["topology"]])
+    record.update(
+        closed_before=closed, closed_after=state_out["closed"], topology=[state_in["topology"], state_out["topology"]]
+    )
     if closed:
         applied.update(("closed", "volume"))
     if closed and not state_out["closed"]:
-        _fail(failures, "closed",
-              f"{label} was a closed manifold and is not any more ({_JUDGE[state_out['topology']]}: "
-              f"{state_out['status']})")
+        _fail(
+            failures,
+            "closed",
+            f"{label} was a closed manifold and is not any more ({_JUDGE[state_out['topology']]}: "
+            f"{state_out['status']})",
+        )
 
     # coordinates near float64's limit (1e308) overflow the sums: such a mesh's volume and area cannot
     # be measured, so they are not compared (nor reported as NaN, which JSON cannot hold); positions were
@@ -278,35 +291,55 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
     record["signed_volume_before"] = volume_in if closed_measured else None
     record["signed_volume_after"] = volume_out if closed_measured else None
     record["volume_rel_error"] = _relative(volume_out, volume_want) if closed_measured else None
-    record["volume_tolerance"] = (max(RELATIVE * abs(volume_want), np.sqrt(3.0) * tolerance * area_want)
-                                  if closed_measured else None)
+    record["volume_tolerance"] = (
+        max(RELATIVE * abs(volume_want), np.sqrt(3.0) * tolerance * area_want) if closed_measured else None
+    )
     meaningful = closed_measured and abs(volume_want) > record["volume_tolerance"]
     if meaningful and state_out["closed"] and np.sign(volume_in) != np.sign(volume_out):
-        _fail(failures, "winding", f"{label}'s signed volume changed sign ({volume_in:.9g} -> {volume_out:.9g}): "
-              "turned inside out")
+        _fail(
+            failures,
+            "winding",
+            f"{label}'s signed volume changed sign ({volume_in:.9g} -> {volume_out:.9g}): turned inside out",
+        )
     scaled = f" (s³ · input = {volume_want:.9g})" if s != 1.0 else ""
     if closed_measured and not abs(volume_out - volume_want) <= record["volume_tolerance"]:
-        _fail(failures, "volume", f"{label}'s volume changed from {volume_in:.9g} to {volume_out:.9g}{scaled} "
-              f"(relative {record['volume_rel_error']:.3g})")
+        _fail(
+            failures,
+            "volume",
+            f"{label}'s volume changed from {volume_in:.9g} to {volume_out:.9g}{scaled} "
+            f"(relative {record['volume_rel_error']:.3g})",
+        )
 
     if measurable:
         area_tolerance = max(RELATIVE * area_want, np.sqrt(3.0) * tolerance * perimeter_in * s)
-        record.update(area_before=area_in, area_after=area_out, area_rel_error=_relative(area_out, area_want),
-                      area_tolerance=area_tolerance)
+        record.update(
+            area_before=area_in,
+            area_after=area_out,
+            area_rel_error=_relative(area_out, area_want),
+            area_tolerance=area_tolerance,
+        )
     else:
         record.update(area_before=None, area_after=None, area_rel_error=None, area_tolerance=None)
     if measurable and not abs(area_out - area_want) <= area_tolerance:
         scaled = f" (s² · input = {area_want:.9g})" if s != 1.0 else ""
-        _fail(failures, "area", f"{label}'s surface area changed from {area_in:.9g} to {area_out:.9g}{scaled} "
-              f"(relative {record['area_rel_error']:.3g})")
+        _fail(
+            failures,
+            "area",
+            f"{label}'s surface area changed from {area_in:.9g} to {area_out:.9g}{scaled} "
+            f"(relative {record['area_rel_error']:.3g})",
+        )
 
     if indexed:
         applied.add("faces")
     if indexed and not same_faces:
         first = int(np.flatnonzero((faces_in != faces_out).any(axis=1))[0])
         reversed_note = " reversed (the transform mirrors)" if mirrored else ""
-        _fail(failures, "faces", f"{label} face {first} indexes vertices {faces_out[first].tolist()}, "
-              f"the input{reversed_note} {faces_in[first].tolist()}")
+        _fail(
+            failures,
+            "faces",
+            f"{label} face {first} indexes vertices {faces_out[first].tolist()}, "
+            f"the input{reversed_note} {faces_in[first].tolist()}",
+        )
     return record
 
 
@@ -458,8 +491,12 @@ def _check_tangents(before, after, folder_in, folder_out, matrix, failures, appl
         wrong = np.flatnonzero(w_out * hand_out != w_in * hand_in * flip)
         if len(wrong):
             expected = "negated, the transform mirrors" if flip < 0 else "kept"
-            _fail(failures, "tangents", f"nodes[{node}] primitive {p}: TANGENT w (bitangent sign) of vertex "
-                  f"{int(wrong[0])} is wrong ({len(wrong)} vertices in all; expected {expected})")
+            _fail(
+                failures,
+                "tangents",
+                f"nodes[{node}] primitive {p}: TANGENT w (bitangent sign) of vertex "
+                f"{int(wrong[0])} is wrong ({len(wrong)} vertices in all; expected {expected})",
+            )
             return
 
 
@@ -489,8 +526,13 @@ def _concatenate(meshes):
         offset += len(mesh.vertices)
     if not meshes:
         return mesh_io.WorldMesh("", None, np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
-    return mesh_io.WorldMesh("all meshes", None, np.concatenate(vertices), np.concatenate(faces),
-                             welded=all(m.welded for m in meshes) and len(meshes) == 1)
+    return mesh_io.WorldMesh(
+        "all meshes",
+        None,
+        np.concatenate(vertices),
+        np.concatenate(faces),
+        welded=all(m.welded for m in meshes) and len(meshes) == 1,
+    )
 
 
 def _magnitude(vertices):

@@ -20,24 +20,33 @@ def _glb(doc, binary):
     text += b" " * (-len(text) % 4)
     binary += b"\\0" * (-len(binary) % 4)
     total = 12 + 8 + len(text) + 8 + len(binary)
-    return (struct.pack("<III", 0x46546C67, 2, total) + struct.pack("<II", len(text), 0x4E4F534A) + text
-            + struct.pack("<II", len(binary), 0x004E4942) + binary)
+    return (
+        struct.pack("<III", 0x46546C67, 2, total)
+        + struct.pack("<II", len(text), 0x4E4F534A)
+        + text
+        + struct.pack("<II", len(binary), 0x004E4942)
+        + binary
+    )
 
 
 def main(box, folder):
     data = Path(box).read_bytes()
     length = struct.unpack_from("<I", data, 12)[0]
-    doc = json.loads(data[20:20 + length])
-    binary = data[28 + length:]
+    doc = json.loads(data[20 : 20 + length])
+    binary = data[28 + length :]
     del doc["nodes"][1:]  # Box's mesh node: the seven below replace it
     children = []
     for k in range(7):
         angle = math.radians(25 * k)
         axis = [(k % 3 == 0) * 1.0, (k % 3 == 1) * 1.0, (k % 3 == 2) * 1.0]
         s = math.sin(angle / 2)
-        node = {"name": f"box{k}", "mesh": 0, "translation": [1.5 * k - 4.5, 0.25 * k, (-1) ** k * 0.75],
-                "rotation": [axis[0] * s, axis[1] * s, axis[2] * s, math.cos(angle / 2)],
-                "scale": [0.5 + 0.1 * k] * 3 if k != 5 else [1.0, 0.5, 2.0]}
+        node = {
+            "name": f"box{k}",
+            "mesh": 0,
+            "translation": [1.5 * k - 4.5, 0.25 * k, (-1) ** k * 0.75],
+            "rotation": [axis[0] * s, axis[1] * s, axis[2] * s, math.cos(angle / 2)],
+            "scale": [0.5 + 0.1 * k] * 3 if k != 5 else [1.0, 0.5, 2.0],
+        }
         children.append(len(doc["nodes"]))
         doc["nodes"].append(node)
     doc["nodes"][0]["children"] = children
