@@ -296,6 +296,7 @@ def command(
         ci=golden.in_ci(),
         allow_ci_writes=allow_update_in_ci,
         per_renderer=per_renderer,
+        remove_stale=batch,
     )
     executor = None
     if scheduler is not None:
@@ -344,7 +345,7 @@ def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None,
     except RenderEnvironmentError as exc:
         # no OpenGL context: nothing can be drawn, but every input still gets its record and the reports
         no_context = exc
-        for record in environment_records(tasks[done:], exc):
+        for record in environment_records(tasks[done:], exc, remove_stale=settings.remove_stale):
             record["exit_code"] = exit_code_for(exc)
             records.append(record)
     code = render_report.batch_exit_code(records)

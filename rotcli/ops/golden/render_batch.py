@@ -69,6 +69,8 @@ class RenderSettings:
         ``CI`` is set: missing baselines are never created silently.
     per_renderer : bool
         Baselines are always the renderer's own (:func:`renderer_baseline`), created if need be.
+    remove_stale : bool
+        An ``--out-dir`` batch: an input that errors has its earlier run's pictures removed.
     """
 
     rotation: object = None
@@ -81,6 +83,7 @@ class RenderSettings:
     ci: bool = False
     allow_ci_writes: bool = False
     per_renderer: bool = False
+    remove_stale: bool = False
 
 
 @dataclass(frozen=True)
@@ -189,7 +192,7 @@ def render_file(task: FileTask, settings: RenderSettings) -> list[RenderRecord]:
         except RenderEnvironmentError:
             raise  # no OpenGL context: no file can be drawn, the batch stops (exit 4)
         except RotcliError as exc:
-            records = [_error_record(task.input, picture, exc) for picture in task.pictures]
+            records = [_error_record(task.input, picture, exc, settings.remove_stale) for picture in task.pictures]
         else:
             for picture in task.pictures:
                 try:
@@ -197,7 +200,7 @@ def render_file(task: FileTask, settings: RenderSettings) -> list[RenderRecord]:
                 except RenderEnvironmentError:
                     raise
                 except RotcliError as exc:
-                    records.append(_error_record(task.input, picture, exc))
+                    records.append(_error_record(task.input, picture, exc, settings.remove_stale))
     messages = [str(w.message) for w in caught if issubclass(w.category, RotcliWarning)]
     seconds = (time.perf_counter() - started) / max(1, len(records))
     for i, record in enumerate(records):
@@ -206,7 +209,7 @@ def render_file(task: FileTask, settings: RenderSettings) -> list[RenderRecord]:
     return records
 
 
-def environment_records(tasks, exc):
+def environment_records(tasks, exc, *, remove_stale=False):
     """Error records for every picture of ``tasks``, none of which could be drawn because of ``exc``.
 
     For a batch stopped by a :class:`~rotcli.errors.RenderEnvironmentError`
@@ -216,7 +219,7 @@ def environment_records(tasks, exc):
     records = []
     for task in tasks:
         for picture in task.pictures:
-            record = _error_record(task.input, picture, exc)
+            record = _error_record(task.input, picture, exc, remove_stale)
             record["seconds"], record["warnings"] = 0.0, []
             records.append(record)
     return records
@@ -244,11 +247,12 @@ def remove_stale_outputs(picture):
     return removed
 
 
-def _error_record(input_path, picture, exc):
+def _error_record(input_path, picture, exc, remove_stale):
     from rotcli.ops.golden import render_report
 
     record = render_report.error_record(input_path, picture, exc)
-    record["removed"] = remove_stale_outputs(picture)
+    # an --out-dir batch holds no picture of an earlier run; a single -o destination stays as it was on error
+    record["removed"] = remove_stale_outputs(picture) if remove_stale else []
     if record["removed"]:
         record["message"] += f" (removed the earlier run's {', '.join(record['removed'])})"
     return record
