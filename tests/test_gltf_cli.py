@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO, corpus_path
+from rotcli.ops.render.images import read_rgb
 from validator import error_codes, validate_many
 
 OLD = b"old destination bytes\n"
@@ -210,8 +211,9 @@ def test_info_and_render_read_spaced_uris(tmp_path):
     for source, name in ((path, "spaced.png"), (plain, "plain.png")):
         proc = rotcli("render", source, "-r", "y:30", "--size", "96", "-o", tmp_path / name)
         assert proc.returncode == 0, proc.stderr.decode()
-        pictures.append((tmp_path / name).read_bytes())
-    assert pictures[0] == pictures[1]
+        pictures.append(read_rgb(tmp_path / name))
+    # the same pixels (the files differ in their provenance: the input's name)
+    assert (pictures[0] == pictures[1]).all()
 
 
 def test_a_space_is_not_trimmed_into_another_file(tmp_path):

@@ -104,7 +104,10 @@ def test_render_reads_utf16(tmp_path):
     for path, image in ((plain, "plain.png"), (src, "encoded.png")):
         result = rotcli("render", path, "-r", "x:30", "--size", "96", "-o", tmp_path / image)
         assert result.returncode == 0, result.stderr
-    assert (tmp_path / "encoded.png").read_bytes() == (tmp_path / "plain.png").read_bytes()
+    # the same pixels (the files differ in their provenance: the input's name)
+    from rotcli.ops.render.images import read_rgb
+
+    assert (read_rgb(tmp_path / "encoded.png") == read_rgb(tmp_path / "plain.png")).all()
 
 
 _LINES = "v 1 2 3\nv 0 1 0\n".encode("utf-16-le")
