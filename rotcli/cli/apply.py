@@ -5,6 +5,7 @@ import sys
 
 import click
 
+from rotcli.cli.batch import batch_options, cluster_executor, progress
 from rotcli.cli.output import format_number
 
 MODES = ("node", "bake")
@@ -53,23 +54,11 @@ MODES = ("node", "bake")
 )
 @click.option("--strict", is_flag=True, help="Fail (exit 3) when a cross-format run cannot carry something over.")
 @click.option("--dry-run", is_flag=True, help="Print the plan and the matrix; write nothing.")
-@click.option(
-    "--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True, help="Process files in parallel."
-)
-@click.option(
-    "--scheduler",
-    metavar="ADDRESS|auto",
-    help="Run each file as one task on a Dask cluster (tcp://HOST:8786; auto: DASK_SCHEDULER_ADDRESS). "
+@batch_options(
+    jobs_help="Process files in parallel.",
+    scheduler_help="Run each file as one task on a Dask cluster (tcp://HOST:8786; auto: DASK_SCHEDULER_ADDRESS). "
     "Workers must see the same paths. Needs the dask extra: pip install '.[dask]' in a "
     "rotcli checkout.",
-)
-@click.option(
-    "--scheduler-timeout",
-    type=click.FloatRange(min=0, min_open=True),
-    default=5.0,
-    show_default=True,
-    metavar="SECONDS",
-    help="Give up reaching the scheduler after this long (exit 4).",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON record per file on stdout.")
 @click.option(
@@ -160,13 +149,13 @@ def command(
         options["stdout"] = sys.stdout.buffer  # one input: the serial executor, this process
     tasks = [(job, matrix, options) for job in plan]
     if scheduler is not None:
-        executor = _cluster_executor(scheduler, scheduler_timeout, jobs, inputs, output)
+        executor = cluster_executor(scheduler, scheduler_timeout, jobs, inputs, output)
     else:
         executor = executor_for(jobs, len(tasks))
     outcomes = run_batch(apply_task, tasks, executor=executor)
     exit_code = 0
     records = []
-    for outcome in _progress(outcomes, len(tasks), show=len(tasks) > 1 and sys.stderr.isatty()):
+    for outcome in progress(outcomes, len(tasks), show=len(tasks) > 1 and sys.stderr.isatty(), label="rotating"):
         for message in outcome.warnings:
             click.echo(f"rotcli: warning: {message}", err=True)
         record, data = outcome.value if outcome.value is not None else (None, None)
@@ -220,22 +209,3 @@ def _print_plan(record):
         click.echo("  " + " ".join(format_number(v) for v in row))
     for loss in record["losses"]:
         click.echo(f"  would lose: {loss}")
-
-
-def _cluster_executor(scheduler, timeout, jobs, inputs, output):
-    """The Dask executor of ``--scheduler``, after refusing what a cluster cannot do."""
-    from rotcli.errors import UsageError
-    from rotcli.ops.run.cluster import cluster_executor
-
-    if "-" in inputs or output == "-":
-        raise UsageError("--scheduler needs file inputs and outputs: the workers read and write paths, not '-'")
-    return cluster_executor(scheduler, timeout, jobs=jobs)
-
-
-def _progress(outcomes, total, show, label="rotating"):
-    """The outcomes, with a progress bar on stderr when ``show`` (``rotcli info`` shares it)."""
-    if not show:
-        yield from outcomes
-        return
-    with click.progressbar(outcomes, length=total, label=label, file=sys.stderr) as bar:
-        yield from bar

@@ -2,6 +2,7 @@
 
 import click
 
+from rotcli.cli.batch import batch_options, cluster_executor, progress
 from rotcli.cli.output import echo_json, format_readable
 
 
@@ -20,21 +21,11 @@ from rotcli.cli.output import echo_json, format_readable
     help="Print one JSON document (full float precision) instead of text; with several inputs, "
     "one compact JSON object per line (JSON Lines).",
 )
-@click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True, help="Read files in parallel.")
-@click.option(
-    "--scheduler",
-    metavar="ADDRESS|auto",
-    help="Read each file as one task on a Dask cluster (tcp://HOST:8786; auto: DASK_SCHEDULER_ADDRESS). "
+@batch_options(
+    jobs_help="Read files in parallel.",
+    scheduler_help="Read each file as one task on a Dask cluster (tcp://HOST:8786; auto: DASK_SCHEDULER_ADDRESS). "
     "Workers must see the same paths. Needs the dask extra: pip install '.[dask]' in a "
     "rotcli checkout.",
-)
-@click.option(
-    "--scheduler-timeout",
-    type=click.FloatRange(min=0, min_open=True),
-    default=5.0,
-    show_default=True,
-    metavar="SECONDS",
-    help="Give up reaching the scheduler after this long (exit 4).",
 )
 def command(inputs, fmt, as_json, jobs, scheduler, scheduler_timeout):
     """Report counts, bounds and manifold properties of mesh files.
@@ -88,20 +79,19 @@ def _batch(inputs, fmt, as_json, jobs, scheduler, scheduler_timeout):
     import sys
 
     from rotcli.cli import batch_exit_code, exit_code_for
-    from rotcli.cli.apply import _cluster_executor, _progress
     from rotcli.ops.inspect.info import info_task
     from rotcli.ops.run.batch import executor_for, run_batch
 
     tasks = [(path, fmt) for path in inputs]
     if scheduler is not None:
-        executor = _cluster_executor(scheduler, scheduler_timeout, jobs, inputs, None)
+        executor = cluster_executor(scheduler, scheduler_timeout, jobs, inputs, None)
     else:
         executor = executor_for(jobs, len(tasks))
     outcomes = run_batch(info_task, tasks, executor=executor)
     exit_code = 0
     first = True
     several = len(inputs) > 1
-    shown = _progress(outcomes, len(tasks), show=several and sys.stderr.isatty(), label="reading")
+    shown = progress(outcomes, len(tasks), show=several and sys.stderr.isatty(), label="reading")
     for path, outcome in zip(inputs, shown, strict=True):
         for message in outcome.warnings:
             click.echo(f"rotcli: warning: {message}", err=True)

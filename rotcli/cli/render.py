@@ -2,6 +2,7 @@
 
 import click
 
+from rotcli.cli.batch import batch_options
 from rotcli.cli.compare import threshold_options, thresholds_from
 
 UPDATE_SCOPES = ("missing", "failed", "all")
@@ -127,26 +128,9 @@ class _RenderCommand(click.Command):
 )
 @click.option("--report", "report_dir", metavar="DIR", help="Write DIR/index.html and DIR/report.json.")
 @click.option("--junit", "junit_path", metavar="FILE", help="Write JUnit XML, one testcase per picture.")
-@click.option(
-    "--jobs",
-    "-j",
-    type=click.IntRange(1, 256),
-    default=1,
-    show_default=True,
-    help="Worker processes, each with its own OpenGL context.",
-)
-@click.option(
-    "--scheduler",
-    metavar="ADDRESS|auto",
-    help="Render each file as one task on a Dask cluster (as in 'rotcli apply --scheduler').",
-)
-@click.option(
-    "--scheduler-timeout",
-    type=click.FloatRange(min=0, min_open=True),
-    default=5.0,
-    show_default=True,
-    metavar="SECONDS",
-    help="Give up reaching the scheduler after this long (exit 4).",
+@batch_options(
+    jobs_help="Worker processes, each with its own OpenGL context.",
+    scheduler_help="Render each file as one task on a Dask cluster (as in 'rotcli apply --scheduler').",
 )
 @click.option(
     "--describe",
