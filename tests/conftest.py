@@ -15,6 +15,17 @@ CORPUS = REPO.parent / "shared" / "corpus"
 SAMPLES = REPO / "sample_meshes"
 
 
+@pytest.fixture(autouse=True)
+def _not_on_ci(monkeypatch):
+    """Run every test as off CI, whatever runs the suite.
+
+    CI services set ``CI=true``, which changes what ``--update-golden`` means
+    (a baseline written on CI is not a pass); the tests of that rule set
+    ``CI`` themselves.
+    """
+    monkeypatch.delenv("CI", raising=False)
+
+
 def corpus_path(relative):
     """Path of a corpus file, skipping the test with the reason when the corpus is absent."""
     path = CORPUS / relative

@@ -245,9 +245,9 @@ class ProcessExecutor:
                 _stop(set(multiprocessing.active_children()) - before)
             pool.shutdown(wait=True)
             if cancelled:
-                # the pool's manager thread may start a replacement for a worker that was
-                # just stopped (Python 3.11's process accounting); it must not outlive the batch
-                _stop(set(multiprocessing.active_children()) - before)
+                # the pool's manager thread reaps the workers stopped above too: a process can
+                # look alive here for a moment after it ended; none may outlive the batch
+                _reap(before)
 
 
 # --------------------------------------------------------------------------- inside a worker process
@@ -309,6 +309,17 @@ def _in_worker_chunk(fn, chunk):
             results.append(TaskError(exc, traceback.format_exc()))
             break
     return results
+
+
+def _reap(before):
+    """Wait until every child process started since ``before`` has ended; stop stragglers."""
+    import multiprocessing
+    import time
+
+    deadline = time.monotonic() + STOP_GRACE
+    while (left := set(multiprocessing.active_children()) - before) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    _stop(left)
 
 
 def _stop(processes):
