@@ -19,6 +19,8 @@ from rotcli.interrupt import deferred
 
 #: Temporary files this process has created and not yet renamed or removed.
 _LIVE: set[str] = set()
+#: ``"<batch>-<task>"`` of the cluster task running now, innermost last (:class:`task_attempt`).
+_ATTEMPTS: list[str] = []
 
 
 def write_atomic(path, data, *, durable=False):
@@ -92,6 +94,35 @@ def remove_temporaries():
     return removed
 
 
+class task_attempt:
+    """Context manager: the temporaries made inside are named after one task of one batch.
+
+    A cluster reruns the tasks of a worker that died; a SIGKILLed attempt can
+    leave ``.rotcli-<batch>-<task>-*.tmp`` files beside its outputs, and the
+    rerun removes them from each folder it writes to before it writes there.
+    Temporaries of other tasks (perhaps being written right now by another
+    worker) and of other batches are left alone.
+
+    Parameters
+    ----------
+    batch : str
+        Names one batch (random hex digits, the same on every worker).
+    task : int
+        The task's index in the batch.
+    """
+
+    def __init__(self, batch, task):
+        self.name = f"{batch}-{task}"
+
+    def __enter__(self):
+        _ATTEMPTS.append(self.name)
+        return self
+
+    def __exit__(self, *exc_info):
+        _ATTEMPTS.pop()
+        return False
+
+
 class _temporary_beside:
     """Context manager yielding a binary handle whose content replaces ``path`` on success."""
 
@@ -140,19 +171,40 @@ class _temporary_beside:
 
 
 def _create_temporary(folder):
-    """Create ``folder/.rotcli-<12 random hex digits>.tmp`` exclusively (mode 0600); return ``(fd, path)``.
+    """Create ``folder/.rotcli-[<batch>-<task>-]<12 random hex digits>.tmp`` exclusively (mode 0600).
+
+    Returns ``(fd, path)``. Inside a :class:`task_attempt`, first removes what
+    an earlier attempt of the same task left in ``folder``.
 
     What ``tempfile.mkstemp`` does, without importing ``tempfile`` (and
     ``random``, ``shutil``) on every start.
     """
+    prefix = f".rotcli-{_ATTEMPTS[-1]}-" if _ATTEMPTS else ".rotcli-"
+    if _ATTEMPTS:
+        _remove_earlier_attempts(folder, prefix)
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
     for _ in range(100):
-        path = os.path.join(folder, f".rotcli-{os.urandom(6).hex()}.tmp")
+        path = os.path.join(folder, f"{prefix}{os.urandom(6).hex()}.tmp")
         try:
             return os.open(path, flags, 0o600), path
         except FileExistsError:
             continue
     raise FileExistsError(f"no unused temporary name in {folder}")
+
+
+def _remove_earlier_attempts(folder, prefix):
+    """Remove ``folder``'s temporaries named ``prefix*.tmp`` that this process does not hold."""
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return
+    for name in names:
+        path = os.path.join(folder, name)
+        if name.startswith(prefix) and name.endswith(".tmp") and path not in _LIVE:
+            try:
+                os.unlink(path)
+            except OSError:
+                pass
 
 
 def _keep_mode(path, tmp):

@@ -189,7 +189,38 @@ def test_a_worker_killed_mid_batch_has_its_tasks_rerun_and_every_output_is_compl
     assert batch.returncode == 0, stderr
     assert records(stdout, "cluster") == records(local.stdout, "local")
     assert tree(out) == tree(tmp_path / "local")
+    assert not list(out.glob(".rotcli-*")), "a rerun task removes what its killed attempt left"
     assert victim not in client.run(os.getpid) or client.run(os.getpid)[victim] != pids_before[victim]
+
+
+def _write_picture(task):
+    from rotcli.atomic import write_atomic
+
+    write_atomic(task, b"complete")
+    return task
+
+
+def test_a_rerun_task_removes_the_temporaries_of_its_killed_attempt_and_no_others(tmp_path):
+    import pickle
+
+    from rotcli.ops.run.cluster import run_pickled
+
+    out = tmp_path / "out"
+    out.mkdir()
+    killed = out / ".rotcli-0badcafe-5-0123456789ab.tmp"  # task 5 of this batch, SIGKILLed while writing
+    others = [
+        out / ".rotcli-0badcafe-55-0123456789ab.tmp",  # task 55: perhaps being written by another worker now
+        out / ".rotcli-0badcafe-6-0123456789ab.tmp",
+        out / ".rotcli-feedf00d-5-0123456789ab.tmp",  # task 5 of another batch
+        out / ".rotcli-0123456789ab.tmp",  # a run outside any cluster batch
+    ]
+    for path in [killed, *others]:
+        path.write_bytes(b"half")
+    blob = pickle.dumps((4, [str(out / "a.png"), str(out / "b.png")]))  # tasks 4 and 5
+    results = pickle.loads(run_pickled(str(tmp_path), _write_picture, "0badcafe", blob))
+    assert results == [str(out / "a.png"), str(out / "b.png")]
+    assert (out / "b.png").read_bytes() == b"complete"
+    assert sorted(p for p in out.glob(".rotcli-*")) == sorted(others)
 
 
 def test_python_client_map_of_apply_file_from_the_readme(tmp_path, cluster, monkeypatch):

@@ -21,8 +21,9 @@ What a cluster run relies on, and what it keeps:
 - **Lost workers.** When a worker dies, the scheduler reruns its tasks on
   another one; each output is written through a temporary file and renamed
   (:mod:`rotcli.atomic`), so a destination is always old or complete, and a
-  task that runs twice writes the same bytes twice. A SIGKILLed worker can
-  leave a ``.rotcli-*.tmp`` file behind, as any SIGKILL can.
+  task that runs twice writes the same bytes twice. A worker SIGKILLed
+  while writing leaves a ``.rotcli-<batch>-<task>-*.tmp`` file; the rerun of
+  that task removes it (:class:`rotcli.atomic.task_attempt`).
 - **Bounded connection.** :func:`connect` gives up after ``timeout`` seconds
   with an :class:`~rotcli.errors.OutputError` (exit 4, an environment error).
 
@@ -180,10 +181,9 @@ class DaskExecutor:
             # about 10 ms of scheduling each (400 files of 1 MB: --jobs 2 1.82 s, the cluster 6.14 s)
             size = chunk_size(len(tasks), sum(client.nthreads().values()))
             firsts = range(0, len(tasks), size)
-            task_fn = functools.partial(run_pickled, os.getcwd(), fn)
-            futures = client.map(
-                task_fn, [pickle.dumps(tasks[first : first + size], protocol=5) for first in firsts], pure=False
-            )
+            task_fn = functools.partial(run_pickled, os.getcwd(), fn, os.urandom(4).hex())
+            chunks = [pickle.dumps((first, tasks[first : first + size]), protocol=5) for first in firsts]
+            futures = client.map(task_fn, chunks, pure=False)
             index_of = {future.key: first for first, future in zip(firsts, futures, strict=True)}
             # with_results: results are gathered in batches in the background, not one round trip each
             finished = distributed.as_completed(futures, loop=client.loop, with_results=True, raise_errors=False)
@@ -225,8 +225,19 @@ def chunk_size(count, workers):
 _DIRECTORY_LOCK = threading.Lock()
 
 
-def run_pickled(cwd, fn, blob):
+def run_pickled(cwd, fn, batch, blob):
     """On a worker: unpickle a chunk of tasks, :func:`run_in_directory` each in order, pickle the list of results.
+
+    Parameters
+    ----------
+    cwd : str
+        The submitting process's working directory.
+    fn : callable
+        The task function.
+    batch : str
+        Names the batch (:class:`rotcli.atomic.task_attempt`).
+    blob : bytes
+        The pickled ``(index of the first task, list of tasks)``.
 
     A task that raises ends the chunk with its :class:`~rotcli.ops.run.batch.TaskError`
     (the batch runner raises it in its turn), so the results before it still arrive.
@@ -236,25 +247,39 @@ def run_pickled(cwd, fn, blob):
 
     from rotcli.ops.run.batch import TaskError
 
+    first, tasks = pickle.loads(blob)
     results = []
-    for task in pickle.loads(blob):
+    for index, task in enumerate(tasks, first):
         try:
-            results.append(run_in_directory(cwd, fn, task))
+            results.append(run_in_directory(cwd, fn, task, attempt=(batch, index)))
         except Exception as exc:
             results.append(TaskError(exc, traceback.format_exc()))
             break
     return pickle.dumps(results, protocol=5)
 
 
-def run_in_directory(cwd, fn, task):
+def run_in_directory(cwd, fn, task, *, attempt=None):
     """Run ``fn(task)`` on a worker in the submitting process's working directory.
 
     Paths in the task then mean what they meant where the batch was started
     (given a shared filesystem mounted at the same place); the worker's own
     directory is restored afterwards. Where ``cwd`` does not exist on the
     worker, the task runs where the worker is (absolute paths still work).
+
+    Parameters
+    ----------
+    cwd : str
+    fn : callable
+    task : object
+    attempt : tuple of (str, int), optional
+        ``(batch, task index)``: the task's temporaries are named after them
+        (:class:`rotcli.atomic.task_attempt`).
     """
-    with _DIRECTORY_LOCK:
+    from contextlib import nullcontext
+
+    from rotcli.atomic import task_attempt
+
+    with _DIRECTORY_LOCK, task_attempt(*attempt) if attempt else nullcontext():
         before = os.getcwd()
         try:
             os.chdir(cwd)
