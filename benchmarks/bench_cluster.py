@@ -20,6 +20,11 @@ cluster ≥ 0.8 × pool. Reported apart:
   (``client.map`` + ``as_completed``, the same path as a batch), wall time
   per task on the 2 workers.
 
+- the **CPU time of a rotation inside a worker**: ``time.thread_time()``
+  around ``rotcli.api.apply_file`` of 45 of the files (15 of each kind), run
+  as tasks of a Dask worker and of a ``--jobs`` worker in turn (interleaved
+  rounds); the goal is Dask ≤ 1.1 × the pool.
+
 The outputs of both paths are compared byte for byte after the first round.
 
 Usage: ``python benchmarks/bench_cluster.py [--rounds N] [--files N]`` (default 3 rounds, 400 files).
@@ -75,6 +80,20 @@ def tree(folder):
     return {p.name: p.read_bytes() for p in Path(folder).iterdir() if p.is_file()}
 
 
+def rotation_cpu(path):
+    """Rotate ``path`` into a scratch file; the CPU seconds of this thread that took (run in a worker)."""
+    import tempfile
+
+    from rotcli import api
+
+    out = os.path.join(tempfile.gettempdir(), f"rotcli-bench-cpu-{os.getpid()}{Path(path).suffix}")
+    start = time.thread_time()
+    api.apply_file(path, out, "axis:1,2,3:33")
+    spent = time.thread_time() - start
+    os.unlink(out)
+    return spent
+
+
 def stats(values):
     return f"median {statistics.median(values):.3f}  min {min(values):.3f}  max {max(values):.3f}"
 
@@ -88,6 +107,7 @@ def main(argv=None):
     import dask
     import distributed
 
+    from rotcli.ops.run.batch import ProcessExecutor
     from rotcli.ops.run.cluster import DaskExecutor, connect
 
     rotcli = shutil.which("rotcli", path=os.path.dirname(sys.executable)) or "rotcli"
@@ -126,6 +146,13 @@ def main(argv=None):
             client = connect(address, 5)
             reach.append(time.perf_counter() - start)
             client.close()
+        sample = files[:45]
+        cpu = {"--jobs worker": [], "Dask worker": []}
+        for round_index in range(args.rounds + 1):  # the first round warms both up
+            for name, executor in (("--jobs worker", ProcessExecutor(jobs=2)), ("Dask worker", DaskExecutor(address))):
+                spent = sum(seconds for _, seconds in executor.run(rotation_cpu, sample))
+                if round_index:
+                    cpu[name].append(spent / len(sample) * 1000)
         noop = []
         for _ in range(3):
             start = time.perf_counter()
@@ -151,6 +178,11 @@ def main(argv=None):
         f"{statistics.median(imports['pass']):.3f} s); reaching the scheduler {stats(reach)} s"
     )
     print(f"per-task overhead (no-op tasks through the Dask executor, 2 workers): {stats(noop)} ms")
+    for name, values in cpu.items():
+        print(f"  rotation CPU per file in a {name:<14} {stats(values)} ms (thread_time, {len(sample)} files)")
+    cpu_ratio = statistics.median(cpu["Dask worker"]) / statistics.median(cpu["--jobs worker"])
+    verdict = "met" if cpu_ratio <= 1.1 else "NOT met"
+    print(f"rotation CPU, Dask worker / --jobs worker: {cpu_ratio:.2f} (goal <= 1.1: {verdict})")
     # with every core busy, the cluster's own work (scheduler, worker event loops: the no-op batch)
     # cannot overlap the rotations, so the pool's time plus it bounds the cluster's time from below
     overhead = statistics.median(noop) * args.files / 1000
