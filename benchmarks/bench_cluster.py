@@ -184,11 +184,13 @@ def main(argv=None):
     verdict = "met" if cpu_ratio <= 1.1 else "NOT met"
     print(f"rotation CPU, Dask worker / --jobs worker: {cpu_ratio:.2f} (goal <= 1.1: {verdict})")
     # with every core busy, the cluster's own work (scheduler, worker event loops: the no-op batch)
-    # cannot overlap the rotations, so the pool's time plus it bounds the cluster's time from below
+    # cannot overlap the rotations, and a --scheduler run must import distributed before it can
+    # submit anything, so the pool's time plus both bounds the cluster's time from below
     overhead = statistics.median(noop) * args.files / 1000
     print(
         f"ceiling on this machine: --jobs 2 time / (that + {args.files} no-op tasks' {overhead:.2f} s) = "
-        f"{pool / (pool + overhead):.2f} of the pool's throughput"
+        f"{pool / (pool + overhead):.2f}; with the import of distributed (+{extra_import:.2f} s) as well: "
+        f"{pool / (pool + overhead + extra_import):.2f} of the pool's throughput"
     )
 
 
