@@ -23,7 +23,8 @@ cluster ≥ 0.8 × pool. Reported apart:
 - the **CPU time of a rotation inside a worker**: ``time.thread_time()``
   around ``rotcli.api.apply_file`` of 45 of the files (15 of each kind), run
   as tasks of a Dask worker and of a ``--jobs`` worker in turn (interleaved
-  rounds); the goal is Dask ≤ 1.1 × the pool.
+  rounds, the least time of each file over the rounds); the goal is Dask ≤
+  1.1 × the pool.
 
 The outputs of both paths are compared byte for byte after the first round.
 
@@ -147,12 +148,14 @@ def main(argv=None):
             reach.append(time.perf_counter() - start)
             client.close()
         sample = files[:45]
-        cpu = {"--jobs worker": [], "Dask worker": []}
-        for round_index in range(args.rounds + 1):  # the first round warms both up
+        # per file, the least CPU time over the rounds: what the rotation needs, without the noise of a
+        # busy machine (the sums of whole rounds varied by a quarter here)
+        cpu = {"--jobs worker": [float("inf")] * len(sample), "Dask worker": [float("inf")] * len(sample)}
+        for round_index in range(args.rounds + 3):  # the first round warms both up
             for name, executor in (("--jobs worker", ProcessExecutor(jobs=2)), ("Dask worker", DaskExecutor(address))):
-                spent = sum(seconds for _, seconds in executor.run(rotation_cpu, sample))
-                if round_index:
-                    cpu[name].append(spent / len(sample) * 1000)
+                for index, seconds in executor.run(rotation_cpu, sample):
+                    if round_index:
+                        cpu[name][index] = min(cpu[name][index], seconds)
         noop = []
         for _ in range(3):
             start = time.perf_counter()
@@ -179,8 +182,9 @@ def main(argv=None):
     )
     print(f"per-task overhead (no-op tasks through the Dask executor, 2 workers): {stats(noop)} ms")
     for name, values in cpu.items():
-        print(f"  rotation CPU per file in a {name:<14} {stats(values)} ms (thread_time, {len(sample)} files)")
-    cpu_ratio = statistics.median(cpu["Dask worker"]) / statistics.median(cpu["--jobs worker"])
+        print(f"  rotation CPU per file in a {name:<14} {sum(values) / len(values) * 1000:.2f} ms", end=" ")
+        print(f"(thread_time, least of {args.rounds + 2} rounds per file, {len(sample)} files)")
+    cpu_ratio = sum(cpu["Dask worker"]) / sum(cpu["--jobs worker"])
     verdict = "met" if cpu_ratio <= 1.1 else "NOT met"
     print(f"rotation CPU, Dask worker / --jobs worker: {cpu_ratio:.2f} (goal <= 1.1: {verdict})")
     # with every core busy, the cluster's own work (scheduler, worker event loops: the no-op batch)

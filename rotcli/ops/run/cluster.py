@@ -24,6 +24,10 @@ What a cluster run relies on, and what it keeps:
   task that runs twice writes the same bytes twice. A worker SIGKILLed
   while writing leaves a ``.rotcli-<batch>-<task>-*.tmp`` file; the rerun of
   that task removes it (:class:`rotcli.atomic.task_attempt`).
+- **Worker memory.** Dask's workers start with ``MALLOC_TRIM_THRESHOLD_``
+  set, which made a rotation cost 1.7x its CPU time in a ``--jobs`` worker;
+  a chunk runs with roomier allocator thresholds and gives the memory back
+  when it ends (:mod:`rotcli.ops.run.allocator`).
 - **Bounded connection.** :func:`connect` gives up after ``timeout`` seconds
   with an :class:`~rotcli.errors.OutputError` (exit 4, an environment error).
 
@@ -245,16 +249,18 @@ def run_pickled(cwd, fn, batch, blob):
     import pickle
     import traceback
 
+    from rotcli.ops.run.allocator import roomy_allocator
     from rotcli.ops.run.batch import TaskError
 
     first, tasks = pickle.loads(blob)
     results = []
-    for index, task in enumerate(tasks, first):
-        try:
-            results.append(run_in_directory(cwd, fn, task, attempt=(batch, index)))
-        except Exception as exc:
-            results.append(TaskError(exc, traceback.format_exc()))
-            break
+    with roomy_allocator():
+        for index, task in enumerate(tasks, first):
+            try:
+                results.append(run_in_directory(cwd, fn, task, attempt=(batch, index)))
+            except Exception as exc:
+                results.append(TaskError(exc, traceback.format_exc()))
+                break
     return pickle.dumps(results, protocol=5)
 
 
