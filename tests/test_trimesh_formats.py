@@ -9,6 +9,7 @@ same bytes on every run (trimesh writes random UUIDs and zip times).
 
 import io
 import json
+import os
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -134,3 +135,28 @@ def test_3mf_says_what_it_cannot_carry(tmp_path):
     )
     code, _, err = cli("apply", source, "-r", "x:90", "-o", tmp_path / "t.3mf", "--strict")
     assert code == 3 and "--strict" in err and "OBJ object/group names" in err, err
+
+
+@pytest.mark.parametrize("direction", ["read", "write"])
+def test_3mf_without_lxml_is_one_line_naming_it_not_a_traceback(tmp_path, direction):
+    # an install whose lxml cannot be imported (removed, or a broken wheel): trimesh's 3MF code then
+    # fails with NameError 'etree', which reached users as exit 70
+    blocker = tmp_path / "blocker" / "lxml"
+    blocker.mkdir(parents=True)
+    (blocker / "__init__.py").write_text("raise ImportError('lxml is broken here')\n")
+    if direction == "read":
+        source, target, code = tmp_path / "tetra.3mf", tmp_path / "t.stl", 3
+        source.write_bytes(three_mf())
+    else:
+        source, target, code = tmp_path / "tetra.ply", tmp_path / "t.3mf", 4
+        source.write_bytes(ply())
+    done = subprocess.run(
+        [ROTCLI, "apply", str(source), "-r", "x:90", "-o", str(target)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(tmp_path / "blocker")},
+    )
+    assert done.returncode == code, done.stderr
+    assert done.stderr.count("\n") == 1 and done.stderr.startswith("rotcli: error: ")
+    assert "lxml" in done.stderr and "Traceback" not in done.stderr
+    assert not target.exists()

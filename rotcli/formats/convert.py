@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from rotcli.errors import InputError, RotcliWarning, UsageError
+from rotcli.errors import InputError, OutputError, RotcliWarning, UsageError
 
 #: Output formats this path writes.
 OUTPUT_FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf", "3mf")
@@ -264,6 +264,8 @@ def load_scene(source):
         scene = _stl_scene(source)
         require_finite(source.name, [g.vertices for g in scene.geometry.values()])
         return scene
+    if source.format == "3mf":
+        _require_lxml(InputError, f"{source.name}: cannot read 3MF")
     # glTF URIs are decoded as the native reader does; OBJ's mtllib/map names are plain file names
     gltf = source.format in ("gltf", "glb")
     resolver = (GltfResolver if gltf else FilePathResolver)(str(source.base_dir))
@@ -278,6 +280,14 @@ def load_scene(source):
             raise InputError(f"{source.name}: cannot load as {source.format.upper()}: {detail}") from None
     require_finite(source.name, [g.vertices for g in scene.geometry.values() if hasattr(g, "vertices")])
     return scene
+
+
+def _require_lxml(error, what):
+    """Raise ``error`` saying what needs lxml when it is missing (trimesh's 3MF code then fails with a NameError)."""
+    try:
+        import lxml.etree  # noqa: F401
+    except ImportError as exc:
+        raise error(f"{what}: trimesh's 3MF reader and writer need lxml, which cannot be imported ({exc})") from None
 
 
 def _utf8(source):
@@ -499,6 +509,7 @@ def _export(scene, to_format, output_name):
             files[f"{stem}.mtl"] = mtl
         return text.encode(), files
     if to_format == "3mf":
+        _require_lxml(OutputError, "cannot write 3MF")
         return _stable_3mf(trimesh.exchange.threemf.export_3MF(scene)), {}
     meshes = [g for g in _flat_meshes(scene) if isinstance(g, trimesh.Trimesh)]
     mesh = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
