@@ -284,8 +284,10 @@ def load_scene(source):
 
 def _require_lxml(error, what):
     """Raise ``error`` saying what needs lxml when it is missing (trimesh's 3MF code then fails with a NameError)."""
+    import importlib
+
     try:
-        import lxml.etree  # noqa: F401
+        importlib.import_module("lxml.etree")
     except ImportError as exc:
         raise error(f"{what}: trimesh's 3MF reader and writer need lxml, which cannot be imported ({exc})") from None
 
