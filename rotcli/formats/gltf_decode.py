@@ -14,7 +14,7 @@ import copy
 import numpy as np
 
 from rotcli.errors import InputError
-from rotcli.formats import meshopt
+from rotcli.formats import draco_stream, meshopt
 from rotcli.formats.gltf_accessors import read_accessor
 from rotcli.formats.gltf_document import Document
 from rotcli.formats.gltf_write import build_glb, dump_json
@@ -182,7 +182,6 @@ def _drop_extension(item, names):
 
 
 def _decode_draco(doc, out, prim, where, append):
-    DracoPy = draco_module()
     ext = prim["extensions"][DRACO]
     views = doc.items("bufferViews")
     here = f"{where}.extensions.{DRACO}"
@@ -194,23 +193,27 @@ def _decode_draco(doc, out, prim, where, append):
     view = views[ext["bufferView"]]
     start = view.get("byteOffset", 0)
     stream = bytes(memoryview(doc.buffer(view["buffer"]))[start : start + view["byteLength"]])
-    try:
-        mesh = DracoPy.decode(stream)
-    except Exception as exc:  # DracoPy raises its own types and ValueError for bad streams
-        raise doc.error(where, f"the Draco stream does not decode ({type(exc).__name__}: {exc})") from None
     accessors = out["accessors"]
-    if getattr(mesh, "points", None) is None:
-        raise doc.error(where, "the Draco stream decodes no vertices")
-    points = len(mesh.points)
-    for semantic, unique_id in ids.items():
-        if semantic not in prim.get("attributes", {}):
-            continue
-        attribute = mesh.get_attribute_by_unique_id(unique_id)
+    decoded = [s for s in ids if s in prim.get("attributes", {})]
+    declared = []
+    for semantic in decoded:
+        index = prim["attributes"][semantic]
+        declared.append((semantic, index, accessors[index]["count"], _components(accessors[index])))
+    indices = (prim["indices"], accessors[prim["indices"]]["count"]) if "indices" in prim else None
+    try:
+        header = draco_stream.read_header(stream)
+        budget = draco_stream.check_counts(header, len(stream), declared, indices)
+        points, mesh_faces, attributes = draco_stream.decode(stream, [ids[s] for s in decoded], budget)
+    except InputError as exc:
+        raise doc.error(f"{where} (bufferViews[{ext['bufferView']}])", str(exc)) from None
+    for semantic in decoded:
+        unique_id = ids[semantic]
+        attribute = attributes[unique_id]
         if attribute is None:
             raise doc.error(where, f"the Draco stream has no attribute {unique_id} ({semantic})")
         index = prim["attributes"][semantic]
         acc = accessors[index]
-        values = np.asarray(attribute["data"]).reshape(points, int(attribute["num_components"]))
+        values = np.asarray(attribute[1]).reshape(points, attribute[0])
         if len(values) != acc["count"]:
             raise doc.error(
                 f"{where}.attributes.{semantic}",
@@ -226,9 +229,9 @@ def _decode_draco(doc, out, prim, where, append):
         acc.pop("normalized", None)
         acc.pop("sparse", None)
     if "indices" in prim:
-        if getattr(mesh, "faces", None) is None:
+        if mesh_faces is None:
             raise doc.error(f"{where}.indices", "the Draco stream decodes a point cloud, not triangles")
-        faces = np.ascontiguousarray(mesh.faces, dtype=np.uint32).reshape(-1)
+        faces = np.ascontiguousarray(mesh_faces, dtype=np.uint32).reshape(-1)
         index = prim["indices"]
         if len(faces) != accessors[index]["count"] or (len(faces) and faces.max() >= points):
             raise doc.error(
@@ -247,6 +250,12 @@ def _decode_draco(doc, out, prim, where, append):
         accessors[index].update(bufferView=len(out["bufferViews"]) - 1, byteOffset=0, componentType=_UINT32)
         accessors[index].pop("sparse", None)
     _drop_extension(prim, (DRACO,))
+
+
+def _components(accessor):
+    from rotcli.formats.gltf_accessors import TYPE_SIZES
+
+    return TYPE_SIZES[accessor["type"]]
 
 
 def _index(value, size):
