@@ -156,9 +156,11 @@ def _decode_meshopt(doc, index, view, ext):
             where, f"count {count} × byteStride {stride} is not the bufferView's byteLength {view['byteLength']}"
         )
     # Each mode needs at least this many compressed bytes: a lying count is refused before any allocation.
-    least = {"ATTRIBUTES": count * stride / 64, "TRIANGLES": count / 3, "INDICES": count}.get(mode, 0)
+    least = meshopt.least_size(count, stride, mode)
     if least > length:
-        raise doc.error(where, f"declares {count} elements, more than {length} compressed bytes can hold")
+        raise doc.error(
+            where, f"declares {count} elements, more than {length} compressed bytes can hold (at least {least})"
+        )
     if not 0 <= buffer < len(doc.items("buffers")):
         raise doc.error(where, f"buffer {buffer} does not exist")
     data = doc.buffer(buffer)

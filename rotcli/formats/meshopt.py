@@ -70,6 +70,27 @@ def decode(stream, count, stride, mode, filter_="NONE"):
     return indices.astype("<u2" if stride == 2 else "<u4").tobytes()
 
 
+def least_size(count, stride, mode):
+    """Fewest compressed bytes that can hold ``count`` elements of ``stride`` bytes in ``mode`` (Appendix A).
+
+    An attribute stream has its header byte, then per block of ``count`` and per
+    byte of the element one 2-bit header per group of 16 (all-zero groups need
+    nothing more), then a tail of ``max(stride, 32)`` bytes; a triangle stream one
+    code byte per triangle and a 16-byte tail; an index stream at least one varint
+    byte per index and a 4-byte tail.
+    """
+    if mode == "ATTRIBUTES":
+        block = max(16, min((8192 // max(stride, 1)) & ~15, 256))
+        full, rest = divmod(count, block)
+        heads = full * ((block // 16 + 3) // 4) + ((rest + 15) // 16 + 3) // 4
+        return 1 + stride * heads + max(stride, _TAIL_MIN)
+    if mode == "TRIANGLES":
+        return 1 + count // 3 + 16
+    if mode == "INDICES":
+        return 1 + count + 4
+    return 0
+
+
 def _short():
     return InputError("the compressed stream is truncated")
 
