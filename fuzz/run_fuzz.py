@@ -269,6 +269,80 @@ def _mutate_bytes(rng, data, pool):
 COMPRESSED = ("draco", "meshopt")
 
 
+_DRACO_EXT, _MESHOPT_EXT = "KHR_draco_mesh_compression", "EXT_meshopt_compression"
+#: Counts a lying header or bufferView declares (2^31 vertices among them).
+HUGE_COUNTS = [0, 1, 3, 0xFFFF, 1 << 24, (1 << 31) - 1, 1 << 31, 3 << 30, 0xFFFFFFFF, 1 << 40]
+
+
+def mutate_compressed(rng, data, target):
+    """Mutate one compressed stream of a Draco or meshopt GLB: truncate, flip bits or make it lie.
+
+    The GLB is taken apart and rebuilt around the edited stream, so the mutation
+    reaches the decoder past the container and JSON checks: for Draco, the
+    stream's bytes or its header counts (a varint replaced by a huge count); for
+    meshopt, the stream's bytes or the extension's ``count``, ``byteLength`` and
+    ``byteStride``. ``None`` when ``data`` is not such a GLB.
+    """
+    parts = split_glb(data)
+    if parts is None:
+        return None
+    try:
+        doc = json.loads(parts[0])
+    except ValueError:
+        return None
+    blob = bytearray(parts[1])
+    if target == "draco":
+        refs = [
+            prim["extensions"][_DRACO_EXT]
+            for mesh in doc.get("meshes", [])
+            for prim in mesh.get("primitives", [])
+            if _DRACO_EXT in (prim.get("extensions") or {})
+        ]
+        views = [doc["bufferViews"][ref["bufferView"]] for ref in refs]
+    else:
+        views = [
+            v["extensions"][_MESHOPT_EXT] for v in doc.get("bufferViews", []) if _MESHOPT_EXT in v.get("extensions", {})
+        ]
+    if not views:
+        return None
+    view = rng.choice(views)
+    start, length = view.get("byteOffset", 0), view["byteLength"]
+    stream = bytearray(blob[start : start + length])
+    kind = rng.randrange(4)
+    if kind == 0 and stream:  # truncation
+        stream = stream[: rng.randrange(len(stream))]
+    elif kind == 1 and stream:  # bit flips
+        for _ in range(rng.randint(1, 8)):
+            j = rng.randrange(len(stream))
+            stream[j] ^= 1 << rng.randrange(8)
+    elif kind == 2 and target == "draco" and len(stream) > 13:  # a header count lies
+        j = rng.randrange(11, min(len(stream), 20))
+        stream[j : j + 1] = _varint(rng.choice(HUGE_COUNTS))
+    elif kind == 2:
+        key = rng.choice(("count", "byteLength", "byteStride"))
+        view[key] = rng.choice(HUGE_COUNTS)
+        if key == "count":
+            owner = next(v for v in doc["bufferViews"] if v.get("extensions", {}).get(_MESHOPT_EXT) is view)
+            owner["byteLength"] = view["count"] * view["byteStride"]
+    else:  # interesting values over the stream's bytes
+        stream = bytearray(_mutate_bytes(rng, bytes(stream), [bytes(stream)]))
+    blob += b"\0" * (-len(blob) % 4)
+    view.update(byteOffset=len(blob), byteLength=len(stream))
+    blob += stream
+    if doc.get("buffers"):
+        doc["buffers"][0]["byteLength"] = len(blob)
+    return build_glb(json.dumps(doc).encode(), bytes(blob))
+
+
+def _varint(value):
+    out = bytearray()
+    while True:
+        low, value = value & 0x7F, value >> 7
+        out.append(low | (0x80 if value else 0))
+        if not value:
+            return bytes(out)
+
+
 def exercise_compressed(data, folder):
     """Decode one mutated compressed GLB the ways info, --pivot and --check do; RotcliError is fine."""
     from rotcli.formats import gltf
@@ -467,7 +541,12 @@ def fuzz_target(target, seconds, *, seed=0, slow=10.0, save=True, folder=None, m
             data = payload.encode("utf-8", "surrogatepass")
             call = partial(exercise_spec, payload)
         else:
-            data = mutate(rng, rng.choice(pool), pool, "glb" if target in COMPRESSED else target)
+            seed_data = rng.choice(pool)
+            data = None
+            if target in COMPRESSED and rng.random() < 0.5:
+                data = mutate_compressed(rng, seed_data, target)
+            if data is None:
+                data = mutate(rng, seed_data, pool, "glb" if target in COMPRESSED else target)
             if target in COMPRESSED:
                 call = partial(exercise_compressed, data, folder)
             else:

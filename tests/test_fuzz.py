@@ -16,6 +16,7 @@ whole file runs in about a minute); ``ROTCLI_FUZZ_SEED`` the seed.
 import importlib.util
 import os
 import random
+import time
 
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
@@ -164,4 +165,40 @@ def test_mutated_files_through_the_cli(tmp_path, target, ext):
             assert "Traceback" not in result.stderr and "internal error" not in result.stderr, context
             errors = [line for line in result.stderr.splitlines() if not line.startswith("rotcli: warning: ")]
             assert len(errors) == (result.code != 0), context
+    assert not list(tmp_path.glob(".rotcli-*"))
+
+
+@pytest.mark.parametrize("target", ["draco", "meshopt"])
+def test_mutated_compressed_files_through_the_installed_cli(tmp_path, target):
+    """Truncated, bit-flipped and lying Draco/meshopt streams through ``rotcli info`` and ``apply --check``.
+
+    Each mutant runs in its own process of the installed rotcli: exit 0, 1 or 3
+    (never 70, never a signal), at most one error line, the process tree's peak
+    RSS under :data:`test_hostile_compressed.PEAK_MIB` and each run within its
+    time bound. Mutants are made for ``ROTCLI_FUZZ_SECONDS`` (at least 6).
+    """
+    from test_hostile_compressed import PEAK_MIB, rotcli_measured
+
+    rng = random.Random(SEED + 29)
+    pool = fuzz.seeds(target)
+    deadline = time.monotonic() + SECONDS
+    lied = 0
+    for k in range(40):
+        if k >= 6 and time.monotonic() > deadline:
+            break
+        data = fuzz.mutate_compressed(rng, rng.choice(pool), target)
+        assert data is not None
+        path = tmp_path / f"m{k}.glb"
+        path.write_bytes(data)
+        out = tmp_path / f"o{k}.glb"
+        for argv in (["info", path], ["apply", path, "-r", "x:90", "--check", "-o", out]):
+            code, stderr, peak, seconds = rotcli_measured(*argv, timeout=30)
+            context = f"{argv[0]} of {target} mutant {k}: exit {code}, {peak:.0f} MiB, {seconds:.1f} s\n{stderr}"
+            assert code in (0, 1, 3), context
+            assert "Traceback" not in stderr and "internal error" not in stderr, context
+            errors = [line for line in stderr.splitlines() if not line.startswith("rotcli: warning: ")]
+            assert len(errors) == (code != 0) and all(e.startswith("rotcli: error: ") for e in errors), context
+            assert peak < PEAK_MIB, context
+            lied += code == 3
+    assert lied, "no mutant was refused: the mutations do not reach the decoders"
     assert not list(tmp_path.glob(".rotcli-*"))
