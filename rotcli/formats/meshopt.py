@@ -100,63 +100,92 @@ def _unzigzag8(v):
     return np.where(v & 1, ~(v >> 1), v >> 1).astype(np.uint8)
 
 
+def _sentinels(width):
+    """For each byte value, how many of its ``width``-bit fields hold the all-ones escape code."""
+    values = np.arange(256)
+    mask = (1 << width) - 1
+    return sum(((values >> shift) & mask) == mask for shift in range(0, 8, width)).astype(np.int64)
+
+
+_ESCAPES = {1: _sentinels(2), 2: _sentinels(4)}
+_PACKED = {1: 4, 2: 8}
+
+
 def _attributes(stream, count, stride):
     tail = max(stride, _TAIL_MIN)
     if len(stream) < 1 + tail or stream[0] != 0xA0:
         raise InputError("not an attribute stream (header 0xa0 and tail expected)")
     end = len(stream) - tail
-    last = np.frombuffer(stream, np.uint8, stride, len(stream) - stride).copy()
-    out = np.empty((count, stride), np.uint8)
-    block_max = min((8192 // stride) & ~15, 256)
-    pos = 1
     view = np.frombuffer(stream, np.uint8)
+    last = view[len(stream) - stride :].copy()
+    block_max = min((8192 // stride) & ~15, 256)
+    # Pass 1 (sequential, plain integers): where each group of 16 deltas starts and how it is coded.
+    escapes = {bits: np.concatenate([[0], np.cumsum(table[view])]).tolist() for bits, table in _ESCAPES.items()}
+    kinds, starts = bytearray(), []
+    pos = 1
     for first in range(0, count, block_max):
-        n = min(count - first, block_max)
-        groups = (n + 15) // 16
-        for k in range(stride):
-            head = (groups + 3) // 4
+        groups = (min(count - first, block_max) + 15) // 16
+        head = (groups + 3) // 4
+        for _ in range(stride):
             if pos + head > end:
                 raise _short()
-            header = view[pos : pos + head]
+            header = stream[pos : pos + head]
             pos += head
-            deltas = np.empty(groups * 16, np.uint8)
             for g in range(groups):
-                bits = (int(header[g // 4]) >> (2 * (g % 4))) & 3
-                pos = _group(view, pos, end, bits, deltas[16 * g : 16 * g + 16])
-            values = np.cumsum(_unzigzag8(deltas[:n]), dtype=np.uint64) + int(last[k])
-            out[first : first + n, k] = (values & 0xFF).astype(np.uint8)
-            last[k] = out[first + n - 1, k]
+                bits = (header[g >> 2] >> ((g & 3) << 1)) & 3
+                kinds.append(bits)
+                starts.append(pos)
+                if bits == 3:
+                    pos += 16
+                elif bits:
+                    packed = _PACKED[bits]
+                    table = escapes[bits]
+                    if pos + packed > end:
+                        raise _short()
+                    pos += packed + table[pos + packed] - table[pos]
+                if pos > end:
+                    raise _short()
     if pos != end:
         raise InputError(f"the attribute stream has {end - pos} bytes left over")
-    return out.tobytes()
-
-
-def _group(view, pos, end, bits, target):
-    if bits == 0:
-        target[:] = 0
-        return pos
-    if bits == 3:
-        if pos + 16 > end:
-            raise _short()
-        target[:] = view[pos : pos + 16]
-        return pos + 16
-    width = 2 if bits == 1 else 4
-    size = 16 * width // 8
-    if pos + size > end:
-        raise _short()
-    packed = view[pos : pos + size]
-    pos += size
-    per = 8 // width
-    shifts = np.arange(per - 1, -1, -1, dtype=np.uint8) * width  # most significant first
-    codes = ((packed[:, None] >> shifts[None, :]) & ((1 << width) - 1)).reshape(16)
-    sentinel = (1 << width) - 1
-    extra = np.flatnonzero(codes == sentinel)
-    if pos + len(extra) > end:
-        raise _short()
-    codes = codes.astype(np.uint8)
-    codes[extra] = view[pos : pos + len(extra)]
-    target[:] = codes
-    return pos + len(extra)
+    # Pass 2 (vectorised): the 16 deltas of every group, in stream order.
+    kinds_array = np.frombuffer(bytes(kinds), np.uint8)
+    starts_array = np.asarray(starts, dtype=np.int64)
+    deltas = np.zeros((len(kinds_array), 16), np.uint8)
+    raw = np.flatnonzero(kinds_array == 3)
+    deltas[raw] = view[starts_array[raw, None] + np.arange(16)]
+    for bits, packed in _PACKED.items():
+        rows = np.flatnonzero(kinds_array == bits)
+        if not len(rows):
+            continue
+        width = 2 * bits
+        begin = starts_array[rows]
+        data = view[begin[:, None] + np.arange(packed)]
+        shifts = np.arange(8 // width - 1, -1, -1, dtype=np.uint8) * width  # most significant first
+        codes = ((data[:, :, None] >> shifts) & ((1 << width) - 1)).reshape(len(rows), 16)
+        escaped = codes == (1 << width) - 1
+        rank = np.cumsum(escaped, axis=1) - 1
+        extra = view[np.minimum(begin[:, None] + packed + rank, len(view) - 1)]
+        deltas[rows] = np.where(escaped, extra, codes)
+    # Stream order is block, byte of the element, group: back to element rows and byte columns.
+    full, rest = divmod(count, block_max)
+    per_block = block_max // 16
+    pieces = [
+        deltas[: full * stride * per_block]
+        .reshape(full, stride, per_block, 16)
+        .transpose(0, 2, 3, 1)
+        .reshape(full * block_max, stride)
+    ]
+    if rest:
+        tail_groups = (rest + 15) // 16
+        pieces.append(
+            deltas[full * stride * per_block :]
+            .reshape(stride, tail_groups, 16)
+            .transpose(1, 2, 0)
+            .reshape(-1, stride)[:rest]
+        )
+    ordered = np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
+    values = np.cumsum(_unzigzag8(ordered), axis=0, dtype=np.uint8) + last
+    return values.astype(np.uint8).tobytes()
 
 
 class _Reader:
@@ -190,87 +219,81 @@ def _triangles(stream, count):
     codes = stream[1 : 1 + triangles]
     data = _Reader(stream, 1 + triangles, len(stream) - 16)
     codeaux = stream[len(stream) - 16 :]
-    edges = [(0, 0)] * 16
-    verts = [0] * 16
-    out = np.empty(count, np.uint64)
-    next_, last = 0, 0
-
-    def index():
-        nonlocal last
-        v = data.varint()
-        delta = ~(v >> 1) if v & 1 else v >> 1
-        last = (last + delta) & 0xFFFFFFFF
-        return last
-
-    def push_edge(a, b):
-        edges.insert(0, (a, b))
-        del edges[16:]
-
-    def push_vertex(v):
-        verts.insert(0, v)
-        del verts[16:]
-
-    for t, code in enumerate(codes):
+    # The FIFOs as rings of 16: item k of a FIFO (0 the newest) is ring[(offset - 1 - k) & 15].
+    edge_a, edge_b, verts = [0] * 16, [0] * 16, [0] * 16
+    eo = vo = 0
+    out = []
+    emit = out.extend
+    next_ = last = 0
+    for code in codes:
         hi, lo = code >> 4, code & 15
         if hi < 15:
-            a, b = edges[hi]
+            slot = (eo - 1 - hi) & 15
+            a, b = edge_a[slot], edge_b[slot]
             if lo == 0:
                 c = next_
                 next_ += 1
-                push_vertex(c)
+                verts[vo] = c
+                vo = (vo + 1) & 15
             elif lo < 13:
-                c = verts[lo]
-            elif lo < 15:
-                c = last = (last + (-1 if lo == 13 else 1)) & 0xFFFFFFFF
-                push_vertex(c)
+                c = verts[(vo - 1 - lo) & 15]
             else:
-                c = index()
-                push_vertex(c)
-            push_edge(c, b)
-            push_edge(a, c)
+                if lo < 15:
+                    c = last = (last + (-1 if lo == 13 else 1)) & 0xFFFFFFFF
+                else:
+                    v = data.varint()
+                    c = last = (last + (~(v >> 1) if v & 1 else v >> 1)) & 0xFFFFFFFF
+                verts[vo] = c
+                vo = (vo + 1) & 15
+            edge_a[eo], edge_b[eo] = c, b
+            edge_a[(eo + 1) & 15], edge_b[(eo + 1) & 15] = a, c
+            eo = (eo + 2) & 15
         else:
             if lo < 14:
                 zw = codeaux[lo]
                 a = next_
                 next_ += 1
-                explicit_a = False
             else:
                 zw = data.byte()
                 if zw == 0:
                     next_ = 0
-                explicit_a = lo == 15
-                if explicit_a:
-                    a = index()
+                if lo == 15:
+                    v = data.varint()
+                    a = last = (last + (~(v >> 1) if v & 1 else v >> 1)) & 0xFFFFFFFF
                 else:
                     a = next_
                     next_ += 1
-            z, w = zw >> 4, zw & 15
             found = []
-            for sel in (z, w):
+            for sel in (zw >> 4, zw & 15):
                 if sel == 0:
-                    v = next_
+                    found.append(next_)
+                    found.append(True)
                     next_ += 1
-                    fresh = True
                 elif sel < 15 or lo < 14:
-                    v = verts[sel - 1]
-                    fresh = False
+                    found.append(verts[(vo - sel) & 15])
+                    found.append(False)
                 else:
-                    v = index()
-                    fresh = True
-                found.append((v, fresh))
-            (b, fresh_b), (c, fresh_c) = found
-            push_edge(b, a)
-            push_edge(c, b)
-            push_edge(a, c)
-            push_vertex(a)
+                    v = data.varint()
+                    last = (last + (~(v >> 1) if v & 1 else v >> 1)) & 0xFFFFFFFF
+                    found.append(last)
+                    found.append(True)
+            b, fresh_b, c, fresh_c = found
+            edge_a[eo], edge_b[eo] = b, a
+            edge_a[(eo + 1) & 15], edge_b[(eo + 1) & 15] = c, b
+            edge_a[(eo + 2) & 15], edge_b[(eo + 2) & 15] = a, c
+            eo = (eo + 3) & 15
+            verts[vo] = a
+            vo = (vo + 1) & 15
             if fresh_b:
-                push_vertex(b)
+                verts[vo] = b
+                vo = (vo + 1) & 15
             if fresh_c:
-                push_vertex(c)
-        out[3 * t : 3 * t + 3] = (a, b, c)
+                verts[vo] = c
+                vo = (vo + 1) & 15
+        emit((a, b, c))
     if data.pos != data.end:
         raise InputError(f"the triangle stream has {data.end - data.pos} bytes left over")
-    return out
+    return np.array(out, dtype=np.uint64)
 
 
 def _indices(stream, count):
