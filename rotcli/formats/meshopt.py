@@ -104,7 +104,7 @@ def _sentinels(width):
     """For each byte value, how many of its ``width``-bit fields hold the all-ones escape code."""
     values = np.arange(256)
     mask = (1 << width) - 1
-    return sum(((values >> shift) & mask) == mask for shift in range(0, 8, width)).astype(np.int64)
+    return sum(((values >> shift) & mask) == mask for shift in range(0, 8, width)).astype(np.uint8)
 
 
 _ESCAPES = {1: _sentinels(2), 2: _sentinels(4)}
@@ -119,8 +119,9 @@ def _attributes(stream, count, stride):
     view = np.frombuffer(stream, np.uint8)
     last = view[len(stream) - stride :].copy()
     block_max = min((8192 // stride) & ~15, 256)
-    # Pass 1 (sequential, plain integers): where each group of 16 deltas starts and how it is coded.
-    escapes = {bits: np.concatenate([[0], np.cumsum(table[view])]).tolist() for bits, table in _ESCAPES.items()}
+    # Pass 1 (sequential, plain integers): where each group of 16 deltas starts and how it is coded;
+    # escapes[bits][p] is how many escape codes the packed byte at p holds.
+    escapes = {bits: stream.translate(bytes(table)) for bits, table in _ESCAPES.items()}
     kinds, starts = bytearray(), []
     pos = 1
     for first in range(0, count, block_max):
@@ -142,7 +143,7 @@ def _attributes(stream, count, stride):
                     table = escapes[bits]
                     if pos + packed > end:
                         raise _short()
-                    pos += packed + table[pos + packed] - table[pos]
+                    pos += packed + sum(table[pos : pos + packed])
                 if pos > end:
                     raise _short()
     if pos != end:
