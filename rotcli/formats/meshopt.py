@@ -104,7 +104,8 @@ def _sentinels(width):
     """For each byte value, how many of its ``width``-bit fields hold the all-ones escape code."""
     values = np.arange(256)
     mask = (1 << width) - 1
-    return sum(((values >> shift) & mask) == mask for shift in range(0, 8, width)).astype(np.uint8)
+    fields = np.stack([(values >> shift) & mask for shift in range(0, 8, width)])
+    return (fields == mask).sum(axis=0).astype(np.uint8)
 
 
 _ESCAPES = {1: _sentinels(2), 2: _sentinels(4)}
@@ -223,7 +224,7 @@ def _triangles(stream, count):
     # The FIFOs as rings of 16: item k of a FIFO (0 the newest) is ring[(offset - 1 - k) & 15].
     edge_a, edge_b, verts = [0] * 16, [0] * 16, [0] * 16
     eo = vo = 0
-    out = []
+    out: list[int] = []
     emit = out.extend
     next_ = last = 0
     for code in codes:
