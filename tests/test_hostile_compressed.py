@@ -188,7 +188,6 @@ print(json.dumps([proc.returncode, proc.stderr, peak, time.monotonic() - start])
 def rotcli_measured(*args, timeout=SECONDS):
     """``(exit code, stderr, peak RSS of the rotcli process tree in MiB, seconds)`` of the installed rotcli."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    env.pop("ROTCLI_DRACO_IN_PROCESS", None)
     argv = [sys.executable, "-m", "rotcli", *map(str, args)]
     proc = subprocess.run(
         [sys.executable, "-c", _MEASURE.format(timeout=timeout), *argv],

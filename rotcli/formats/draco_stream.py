@@ -14,6 +14,7 @@ input costs one :class:`rotcli.errors.InputError`, never the process.
 import os
 import pickle
 import sys
+import warnings
 from typing import NamedTuple
 
 from rotcli.errors import InputError
@@ -183,7 +184,7 @@ def decode(stream, unique_ids, declared):
         or time than the limits allow.
     """
     unique_ids = list(unique_ids)
-    if sys.platform != "linux" or os.environ.get("ROTCLI_DRACO_IN_PROCESS"):
+    if sys.platform != "linux":  # RLIMIT_AS is Linux's; elsewhere the checks of check_counts are the bound
         return _decode_here(stream, unique_ids)
     return _decode_in_child(stream, unique_ids, child_limit(declared))
 
@@ -219,7 +220,10 @@ def _decode_in_child(stream, unique_ids, extra):
     limit = _address_space() + extra
     seconds = 30 + len(stream) // (1 << 20) * 10
     read_end, write_end = os.pipe()
-    pid = os.fork()
+    with warnings.catch_warnings():
+        # Python 3.12+ warns about fork with threads alive; the child only decodes and exits
+        warnings.simplefilter("ignore", DeprecationWarning)
+        pid = os.fork()
     if pid == 0:  # the child: decode, send the result or the error, never return into the caller
         status = 0
         try:
