@@ -169,6 +169,9 @@ CASES = {
     "draco-truncated": (lambda: draco_file(stream=lambda old: old[: len(old) // 2]), "Draco"),
     "draco-truncated-in-header": (lambda: draco_file(stream=lambda old: old[:13]), "Draco header"),
     "draco-not-draco": (lambda: draco_file(stream=lambda old: b"DRACX" + old[5:]), "not Draco"),
+    # header counts unreadable here (metadata flag, bitstream 2.1): decoded in the memory-bounded child
+    "draco-metadata-flag-child": (lambda: draco_file(stream=lambda old: old[:9] + b"\x00\x80" + old[11:]), "Draco"),
+    "draco-version-2.1-child": (lambda: draco_file(stream=lambda old: old[:6] + b"\x01" + old[7:]), "Draco"),
     "draco-bit-flipped": (lambda: draco_file("bracket_draco.glb", stream=_flip_draco), "Draco"),
     "meshopt-2^31-vertices": (lambda: meshopt_file(edit=_meshopt_count(1 << 31)), "2147483648"),
     "meshopt-2^31-indices": (lambda: meshopt_file(view=0, edit=_meshopt_count(3 << 30)), "3221225472"),
@@ -244,7 +247,11 @@ def test_hostile_builders_change_only_what_they_claim():
 
 @pytest.mark.skipif(sys.platform != "linux", reason="Draco decodes in a child process on Linux only")
 def test_draco_child_crash_is_an_input_error(monkeypatch):
-    """A native crash (abort) or an allocation past the limit inside the decoding child is one InputError."""
+    """A native crash (abort) or an allocation past the limit inside the decoding child is one InputError.
+
+    The child decodes the streams whose header counts cannot be read (another bitstream version,
+    metadata, a point cloud); the CLI case below is one of them.
+    """
     import DracoPy
 
     from rotcli.errors import InputError
@@ -253,7 +260,7 @@ def test_draco_child_crash_is_an_input_error(monkeypatch):
     stream = b"DRACO" + bytes(40)
     monkeypatch.setattr(DracoPy, "decode", lambda data: os.abort())
     with pytest.raises(InputError, match=r"crashed \(signal 6\)"):
-        draco_stream.decode(stream, [0], 1000)
+        draco_stream.decode(stream, [0], 1000, isolate=True)
     monkeypatch.setattr(DracoPy, "decode", lambda data: bytearray(8 << 30))
     with pytest.raises(InputError, match="needs more memory than"):
-        draco_stream.decode(stream, [0], 1000)
+        draco_stream.decode(stream, [0], 1000, isolate=True)

@@ -5,10 +5,11 @@ encoder type, method, flags) and, for the 2.2 mesh bitstream that current
 encoders write, the connectivity counts that follow it: faces and points
 (sequential) or faces and encoded vertices (edgebreaker). :func:`check_counts`
 compares them with the glTF accessors and bounds both by the stream's own size
-before anything is decoded. :func:`decode` runs DracoPy (native code) in a
-forked child under ``RLIMIT_AS`` and ``RLIMIT_CPU`` limits set from the
-stream's size, so a decoder that crashes or allocates without bound on some
-input costs one :class:`rotcli.errors.InputError`, never the process.
+before anything is decoded. :func:`decode` runs DracoPy (native code), for
+a stream whose counts could not be read, in a forked child under
+``RLIMIT_AS`` and ``RLIMIT_CPU`` limits set from the stream's size, so a
+decoder that crashes or allocates without bound on such input costs one
+:class:`rotcli.errors.InputError`, never the process.
 """
 
 import os
@@ -25,7 +26,7 @@ _MESH, _SEQUENTIAL, _EDGEBREAKER = 1, 0, 1
 #: Decoded bytes (float32 attributes and uint32 indices) allowed per compressed byte, above
 #: :data:`OUTPUT_FLOOR`. A 1.3 M-triangle icosphere decodes 31 bytes per byte; 1024 leaves 30x room.
 OUTPUT_PER_BYTE = 1024
-OUTPUT_FLOOR = 64 << 20
+OUTPUT_FLOOR = 16 << 20
 #: Peak memory of DracoPy relative to its decoded output (about 4 measured, on the icosphere).
 _PEAK_FACTOR = 6
 _CHILD_BASE = 256 << 20
@@ -158,8 +159,14 @@ def child_limit(declared):
     return _CHILD_BASE + _PEAK_FACTOR * declared
 
 
-def decode(stream, unique_ids, declared):
-    """Decode a Draco stream with DracoPy, in a memory-bounded child process where the OS allows.
+def decode(stream, unique_ids, declared, *, isolate):
+    """Decode a Draco stream with DracoPy, in a memory-bounded child process when ``isolate`` (on Linux).
+
+    A fork costs 15-90 ms (measured on 2 loaded cores), 40x the decoding of a
+    small primitive, so the caller isolates only the streams whose counts
+    :func:`read_header` could not read: a header that :func:`check_counts`
+    accepted bounds what Draco allocates, and no input has crashed DracoPy
+    2.2 in-process (tens of thousands of fuzzed streams).
 
     Parameters
     ----------
@@ -169,6 +176,8 @@ def decode(stream, unique_ids, declared):
         The Draco attribute ids to return.
     declared : int
         The decoded bytes :func:`check_counts` accepted (sets the child's memory limit).
+    isolate : bool
+        Decode in a child process under ``RLIMIT_AS`` / ``RLIMIT_CPU``.
 
     Returns
     -------
@@ -184,7 +193,7 @@ def decode(stream, unique_ids, declared):
         or time than the limits allow.
     """
     unique_ids = list(unique_ids)
-    if sys.platform != "linux":  # RLIMIT_AS is Linux's; elsewhere the checks of check_counts are the bound
+    if not isolate or sys.platform != "linux":  # RLIMIT_AS is Linux's; elsewhere check_counts is the bound
         return _decode_here(stream, unique_ids)
     return _decode_in_child(stream, unique_ids, child_limit(declared))
 

@@ -205,7 +205,9 @@ def _decode_draco(doc, out, prim, where, append):
     try:
         header = draco_stream.read_header(stream)
         budget = draco_stream.check_counts(header, len(stream), declared, indices)
-        points, mesh_faces, attributes = draco_stream.decode(stream, [ids[s] for s in decoded], budget)
+        unique_ids = [ids[s] for s in decoded]
+        isolate = header.faces is None  # counts unread: only the child's limits bound the decoder
+        points, mesh_faces, attributes = draco_stream.decode(stream, unique_ids, budget, isolate=isolate)
     except InputError as exc:
         raise doc.error(f"{where} (bufferViews[{ext['bufferView']}])", str(exc)) from None
     for semantic in decoded:
