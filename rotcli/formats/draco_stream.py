@@ -12,6 +12,7 @@ decoder that crashes or allocates without bound on such input costs one
 :class:`rotcli.errors.InputError`, never the process.
 """
 
+import faulthandler
 import os
 import pickle
 import sys
@@ -237,6 +238,10 @@ def _decode_in_child(stream, unique_ids, extra):
         status = 0
         try:
             os.close(read_end)
+            # a native crash's message (or a faulthandler dump) must not add lines to rotcli's one error line
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 2)
+            faulthandler.disable()
             resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
             resource.setrlimit(resource.RLIMIT_CPU, (seconds, seconds + 5))
             try:
