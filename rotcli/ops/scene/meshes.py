@@ -16,7 +16,8 @@ writer bug cannot hide itself by being read back the same wrong way.
 - STL: encoding decided by the size rule (``84 + 50·n == size``, a few
   trailing bytes tolerated, a ``solid`` header does not make a file ASCII);
   binary read with numpy a piece of records at a time (trimesh reads a binary
-  STL with trailing bytes as empty), ASCII through trimesh's parser. One mesh per ``solid``; the triangle
+  STL with trailing bytes as empty); a plain ASCII STL (the form exporters write) in pieces by
+  :mod:`rotcli.ops.scene.plain_stl`, any other through trimesh's parser. One mesh per ``solid``; the triangle
   soup is welded by exactly coincident positions so that topology (closed,
   genus) can be measured.
 - Draco / meshopt compressed and quantized glTF is first rewritten as plain glTF
@@ -45,7 +46,7 @@ from rotcli.errors import InputError
 from rotcli.formats import format_from_name, gltf_decode, read_source
 from rotcli.formats.convert import require_finite, validate
 from rotcli.formats.gltf_skin import skin_points
-from rotcli.ops.scene import plain_obj
+from rotcli.ops.scene import plain_obj, plain_stl
 
 #: glTF extensions whose geometry trimesh cannot decode here.
 COMPRESSION_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression")
@@ -140,7 +141,12 @@ def load(path, fmt=None):
         Missing, unreadable, malformed or unsupported input; one line naming
         the file.
     """
-    loaded = _load_plain_obj(path, fmt) or _load_binary_stl(path, fmt) or _load(read_source(path, fmt))
+    loaded = (
+        _load_plain_obj(path, fmt)
+        or _load_binary_stl(path, fmt)
+        or _load_plain_ascii_stl(path, fmt)
+        or _load(read_source(path, fmt))
+    )
     require_finite(loaded.name, [m.vertices for m in loaded.meshes])
     return loaded
 
@@ -188,6 +194,29 @@ def _load_binary_stl(path, fmt, piece=1 << 18):
     solids = [("", corners)]
     del corners  # so that the corners go once welded
     return LoadedFile(str(path), "stl", "binary", _stl_meshes(solids))
+
+
+def _load_plain_ascii_stl(path, fmt):
+    # A plain ASCII STL (the form exporters write) is read in pieces without trimesh, with the
+    # same result; any other file, or a plain one with a flaw, goes the general way.
+    try:
+        if str(path) == "-" or format_from_name(fmt if fmt is not None else Path(path).name) != "stl":
+            return None
+        if not os.path.isfile(path):
+            return None
+        size = os.path.getsize(path)
+        with open(path, "rb") as handle:
+            header = handle.read(84)
+    except (InputError, OSError):
+        return None  # the general reader says what is wrong
+    if len(header) == 84:
+        count = struct.unpack_from("<I", header, 80)[0]
+        if 84 + 50 * count <= size < 84 + 50 * count + 50:
+            return None  # binary by the size rule
+    solids = plain_stl.read_plain_ascii_stl(path)
+    if solids is None:
+        return None
+    return LoadedFile(str(path), "stl", "ascii", _stl_meshes(solids))
 
 
 def _load(source):

@@ -1,0 +1,202 @@
+"""A streamed reader of *plain* ASCII STL files, for ``info`` and ``apply --check`` on big ones.
+
+trimesh reads an ASCII STL as one string, its lower-cased copy and a list of
+its lines (a 392 MB file peaked near 3 GiB). This reader takes the file one
+piece of whole facets at a time, checks each piece against the facet grammar
+with one regular expression, and parses its numbers with numpy (text mode of
+``np.fromstring``, trimesh's own parser), so that what it holds is the float64
+corners (72 bytes per facet) and one piece of text.
+
+It reads only files of the plain form exporters write: keywords in any case,
+``solid [NAME]`` first (no byte-order mark, nothing before it), then facets
+of seven lines each (``facet normal N N N``, ``outer loop``, three ``vertex X
+Y Z``, ``endloop``, ``endfacet``; blanks and tabs anywhere between words, a
+``\\r`` before each newline allowed), ``endsolid [NAME]``, more solids, and
+nothing but white space after the last (blank lines are allowed after a solid's
+line and before its ``endsolid``, not between facets). Names are printable ASCII without the
+words trimesh's parser splits on (``solid``, ``vertex``, ``normal``,
+``facet``, ``loop``). Every number must be finite. On such a file it gives
+what :func:`rotcli.ops.scene.meshes.load` gets from trimesh (solid names as
+trimesh names them, the corners in file order); anything else (blank lines,
+comments, a duplicate solid name, any other byte) makes it return ``None``,
+and the caller reads the file the general way, with its exact errors: input
+is never judged here.
+"""
+
+import re
+import warnings
+
+import numpy as np
+
+#: Bytes read per piece (whole facets are parsed; the rest waits for the next piece).
+PIECE_BYTES = 1 << 22
+
+_NUMBER = rb"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+_GAP = rb"[ \t]+"
+_BREAK = rb"[ \t]*\r?\n[ \t]*"
+_FACET = re.compile(
+    rb"[ \t]*facet[ \t]+normal"
+    + (_GAP + _NUMBER) * 3
+    + _BREAK
+    + rb"outer[ \t]+loop"
+    + (_BREAK + rb"vertex" + (_GAP + _NUMBER) * 3) * 3
+    + _BREAK
+    + rb"endloop"
+    + _BREAK
+    + rb"endfacet[ \t]*\r?\n"
+)
+_SOLID = re.compile(rb"solid(?:[ \t]+([!-~](?:[ -~]*[!-~])?))?[ \t]*\r?\n")
+_ENDSOLID = re.compile(rb"[ \t]*endsolid(?:[ \t]+[ -~]*)?\r?\n")
+_TRAILER = re.compile(rb"[ \t\r\n]*")
+_WORDS = (b"solid", b"vertex", b"normal", b"facet", b"loop")
+# Keyword letters become blanks; an "e" stays only after a digit or "." (an exponent).
+_LETTERS = bytes.maketrans(b"acdflmnoprtuvx", b" " * 14)
+_E, _DOT, _ZERO, _NINE = ord("e"), ord("."), ord("0"), ord("9")
+
+
+class _NotPlain(Exception):
+    """The file is not of the plain form; read it the general way."""
+
+
+def read_plain_ascii_stl(path):
+    """The solids of a plain ASCII STL file, read in pieces, or ``None``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A regular file that is not a binary STL by the size rule.
+
+    Returns
+    -------
+    list of (str, ndarray (3k, 3) float64) or None
+        Per solid with facets, in file order: its name as trimesh gives it
+        (``geometry_1`` … for an unnamed one) and its corners (views into one
+        array). ``None`` when the file is not plain (see the module
+        docstring) or cannot be read.
+    """
+    try:
+        with open(path, "rb") as handle:
+            if handle.read(5).lower() != b"solid":
+                return None
+            handle.seek(0)
+            facets = sum(piece.lower().count(b"endfacet") for piece in _blocks(handle))
+            handle.seek(0)
+            reader = _Reader(facets)
+            for piece in _blocks(handle):
+                reader.feed(piece)
+            return reader.finish()
+    except (_NotPlain, OSError):
+        return None
+
+
+def _blocks(handle):
+    """The file's bytes in pieces of whole lines (the last one given a newline if it lacks one)."""
+    carry = b""
+    while True:
+        block = handle.read(PIECE_BYTES)
+        if not block:
+            break
+        data = carry + block
+        cut = data.rfind(b"\n") + 1
+        if cut == 0:
+            if len(data) > 4 * PIECE_BYTES:
+                raise _NotPlain  # no line ends (a binary file, "\r" alone): not plain
+            carry = data
+            continue
+        carry = data[cut:]
+        yield data[:cut]
+    if carry:
+        yield carry + b"\n"
+
+
+class _Reader:
+    def __init__(self, facets):
+        self.corners = np.empty((3 * facets, 3), dtype=np.float64)
+        self.at = 0  # facets stored
+        self.solids = []  # [name, first facet, end facet]
+        self.inside = self.done = False
+        self.carry = b""
+
+    def feed(self, data):
+        mixed = self.carry + data if self.carry else data
+        text = mixed.lower()  # trimesh reads keywords in any case, and names as written
+        pos = 0
+        while pos < len(text):
+            if self.done:
+                if _TRAILER.fullmatch(text, pos) is None:
+                    raise _NotPlain
+                break
+            if not self.inside:
+                match = _SOLID.match(text, pos)
+                if match is None:
+                    if _TRAILER.fullmatch(text, pos) is None or not self.solids:
+                        raise _NotPlain
+                    self.done = True
+                    break
+                self._open(mixed[match.start(1) : match.end(1)] if match[1] else b"")
+                pos = match.end()
+                continue
+            end = text.find(b"endsolid", pos)
+            if end < 0:
+                last = text.rfind(b"endfacet", pos)
+                stop = text.find(b"\n", last) + 1 if last >= 0 else pos
+                self._facets(text[pos:stop])
+                pos = stop
+                break
+            start = text.rfind(b"\n", pos, end) + 1 if end > pos else pos
+            self._facets(text[pos : max(start, pos)])
+            match = _ENDSOLID.match(text, max(start, pos))
+            if match is None or any(word in match[0][match[0].index(b"endsolid") + 8 :].lower() for word in _WORDS):
+                raise _NotPlain
+            self.solids[-1][2] = self.at
+            self.inside = False
+            pos = match.end()
+        self.carry = mixed[pos:]
+        if len(self.carry) > 4 * PIECE_BYTES:
+            raise _NotPlain
+
+    def _open(self, name):
+        if any(word in name.lower() for word in _WORDS):
+            raise _NotPlain
+        self.solids.append([name.decode("ascii"), self.at, None])
+        self.inside = True
+
+    def _facets(self, text):
+        # blank lines before the first facet and after the last (trimesh writes one before endsolid)
+        text = text.strip(b" \t\r\n")
+        if not text:
+            return
+        text += b"\n"
+        rest, count = _FACET.subn(b"", text)
+        if rest or self.at + count > len(self.corners) // 3:
+            raise _NotPlain
+        buf = np.frombuffer(text.translate(_LETTERS), dtype=np.uint8)
+        work = buf.copy()
+        es = np.flatnonzero(buf == _E)
+        before = buf[np.maximum(es - 1, 0)]
+        keyword = ~(((before >= _ZERO) & (before <= _NINE)) | (before == _DOT)) | (es == 0)
+        work[es[keyword]] = ord(" ")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                values = np.fromstring(work.tobytes(), dtype=np.float64, sep=" ")
+            except ValueError:  # numpy 2 raises where numpy 1 warned
+                raise _NotPlain from None
+        if len(values) != 12 * count or not np.isfinite(values).all():
+            raise _NotPlain
+        records = values.reshape(count, 4, 3)
+        self.corners[3 * self.at : 3 * (self.at + count)] = records[:, 1:, :].reshape(-1, 3)
+        self.at += count
+
+    def finish(self):
+        if self.inside or self.carry.strip() or self.at != len(self.corners) // 3:
+            raise _NotPlain
+        named: dict[str, np.ndarray] = {}
+        for written, first, end in self.solids:
+            if end == first:
+                continue  # trimesh leaves out a solid without facets
+            name = written or next(f"geometry_{i}" for i in range(1, len(named) + 2) if f"geometry_{i}" not in named)
+            if name in named:
+                raise _NotPlain  # trimesh's renaming of duplicates is its own business
+            named[name] = self.corners[3 * first : 3 * end]
+        return list(named.items())

@@ -1,0 +1,200 @@
+"""Streamed ``info`` and ``--check`` readers (issue 22 item 2) give exactly what the trimesh path gives.
+
+Each streamed reader is compared with the general path it replaces (the
+trimesh reader, reached here by turning the streamed reader off), field by
+field of ``info --json`` and verdict by verdict of ``apply --check``, on the
+corpus, the samples and files made to probe the reader's edges.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from conftest import CORPUS, SAMPLES, corpus_files, run
+from rotcli.core.spec import parse_specs
+from rotcli.errors import CheckFailed, InputError
+from rotcli.ops.inspect.info import file_info
+from rotcli.ops.scene import meshes, plain_stl
+from rotcli.ops.transform.check import verify_rotation
+
+FACET = (
+    "facet normal 0 0 -1\n outer loop\n  vertex 0 0 0\n  vertex 0 1 0\n  vertex 1 0 0\n endloop\nendfacet\n"
+    "facet normal 0 -1 0\n outer loop\n  vertex 0 0 0\n  vertex 1 0 0\n  vertex 0 0 1\n endloop\nendfacet\n"
+    "facet normal -1 0 0\n outer loop\n  vertex 0 0 0\n  vertex 0 0 1\n  vertex 0 1 0\n endloop\nendfacet\n"
+    "facet normal 1 1 1\n outer loop\n  vertex 1 0 0\n  vertex 0 1 0\n  vertex 0 0 1\n endloop\nendfacet\n"
+)
+
+#: Plain ASCII STL files the streamed reader must read (and match trimesh on).
+PLAIN = {
+    "named": "solid tetra\n" + FACET + "endsolid tetra\n",
+    "unnamed": "solid\n" + FACET + "endsolid\n",
+    "unnamed-blank": "solid \n" + FACET + "\nendsolid\n",
+    "crlf": ("solid crlf part\n" + FACET + "endsolid crlf part\n").replace("\n", "\r\n"),
+    "upper": "SOLID Upper\n" + FACET.upper() + "ENDSOLID Upper\n",
+    "tabs": "solid\ttabbed\n" + FACET.replace(" ", "\t").replace("normal\t", "normal \t ") + "endsolid\n",
+    "no-final-newline": "solid x\n" + FACET + "endsolid x",
+    "trailing-space": "solid x  \n" + FACET + "endsolid   \n\n  \n",
+    "two-solids": "solid a\n" + FACET + "endsolid a\nsolid b\n" + FACET.replace("1 0 0", "2 0 0") + "endsolid b\n",
+    "two-unnamed": "solid\n"
+    + FACET
+    + "endsolid\nsolid\n"
+    + FACET.replace("vertex 0 0 0", "vertex 0 0 -1")
+    + "endsolid\n",
+    "empty-solid-first": "solid e\nendsolid e\nsolid f\n" + FACET + "endsolid f\n",
+    "only-empty": "solid e\nendsolid e\n",
+    "numbers": "solid n\n"
+    + FACET.replace("vertex 0 0 0", "vertex -0 +0.0 .0").replace("vertex 1 0 0", "vertex 1.e0 1E-0 -2.5e+3")
+    + "endsolid n\n",
+    "exponents": "solid n\n" + FACET.replace("vertex 0 0 1", "vertex 1e-05 2.5E-7 1.0000000000000002e2") + "endsolid\n",
+    "open": "solid open\n" + "".join(FACET.splitlines(keepends=True)[:21]) + "endsolid\n",
+}
+
+#: ASCII STL files the streamed reader leaves to the general path (which reads them or says why not).
+NOT_PLAIN = {
+    "bom": "\xef\xbb\xbfsolid x\n" + FACET + "endsolid x\n",
+    "leading-blank": "\nsolid x\n" + FACET + "endsolid x\n",
+    "blank-between": "solid x\n" + FACET.replace("endfacet\nfacet", "endfacet\n\nfacet", 1) + "endsolid x\n",
+    "duplicate-names": "solid a\n" + FACET + "endsolid a\nsolid a\n" + FACET + "endsolid a\n",
+    "name-with-vertex": "solid vertex\n" + FACET + "endsolid\n",
+    "name-with-solid": "solid a\n" + FACET + "endsolid solidworks\nsolid b\n" + FACET + "endsolid\n",
+    "latin1-name": "solid caf\xe9\n" + FACET + "endsolid\n",
+    "comment": "solid x\n# made by hand\n" + FACET + "endsolid x\n",
+    "four-numbers": "solid x\n" + FACET.replace("vertex 0 1 0", "vertex 0 1 0 7", 1) + "endsolid x\n",
+    "glued": "solid x\n" + FACET.replace("vertex 0 1 0", "vertex0 1 0", 1) + "endsolid x\n",
+    "letter-in-number": "solid x\n" + FACET.replace("vertex 0 1 0", "vertex 0 1a 0", 1) + "endsolid x\n",
+    "number-split": "solid x\n" + FACET.replace("vertex 0 1 0", "vertex 0 1\n0", 1) + "endsolid x\n",
+    "misspelt": "solid x\n" + FACET.replace("facet normal", "fact normal", 1) + "endsolid x\n",
+    "nan": "solid x\n" + FACET.replace("vertex 0 1 0", "vertex nan 1 0", 1) + "endsolid x\n",
+    "overflow": "solid x\n" + FACET.replace("vertex 0 1 0", "vertex 1e999 1 0", 1) + "endsolid x\n",
+    "no-endsolid": "solid x\n" + FACET,
+    "unterminated": "solid x\n" + FACET[:-10],
+    "after-endsolid": "solid x\n" + FACET + "endsolid x\ngarbage\n",
+    "cr-only": ("solid x\n" + FACET + "endsolid x\n").replace("\n", "\r"),
+}
+
+
+def _general(monkeypatch):
+    """Turn the streamed ASCII STL reader off: :func:`meshes.load` takes today's trimesh path."""
+    monkeypatch.setattr(meshes, "_load_plain_ascii_stl", lambda path, fmt: None)
+
+
+def _both(monkeypatch, function, *args):
+    """``function(*args)`` with the streamed readers, then with the general path: (result, error)."""
+    outcomes = []
+    for general in (False, True):
+        if general:
+            _general(monkeypatch)
+        try:
+            outcomes.append((function(*args), None))
+        except (InputError, CheckFailed) as exc:
+            outcomes.append((getattr(exc, "report", None), str(exc)))
+    return outcomes
+
+
+def _same(a, b):
+    """Exact equality of JSON-able values, floats compared bit for bit (-0.0 is not 0.0)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return a.hex() == b.hex() or (math.isnan(a) and math.isnan(b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list | tuple) and isinstance(b, list | tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return type(a) is type(b) and a == b
+
+
+def _ascii_stls():
+    found = [CORPUS / p for p in corpus_files("stl/*") + corpus_files("broken/stl/*")]
+    return found + sorted(SAMPLES.glob("*.stl"))
+
+
+@pytest.fixture(params=sorted(PLAIN), ids=sorted(PLAIN))
+def plain_file(request, tmp_path):
+    path = tmp_path / f"{request.param}.stl"
+    path.write_bytes(PLAIN[request.param].encode("latin-1"))
+    return path
+
+
+def test_plain_files_are_streamed_with_the_general_paths_result(plain_file, monkeypatch):
+    assert meshes._load_plain_ascii_stl(plain_file, None) is not None
+    (new, _), (old, _) = _both(monkeypatch, file_info, str(plain_file))
+    assert _same(new, old), (new, old)
+
+
+@pytest.mark.parametrize("name", sorted(NOT_PLAIN))
+def test_other_files_go_the_general_way(name, tmp_path, monkeypatch):
+    path = tmp_path / f"{name}.stl"
+    path.write_bytes(NOT_PLAIN[name].encode("latin-1"))
+    assert plain_stl.read_plain_ascii_stl(path) is None
+    new, old = _both(monkeypatch, file_info, str(path))
+    assert new[1] == old[1] and _same(new[0], old[0])
+
+
+@pytest.mark.parametrize("name", sorted(NOT_PLAIN))
+def test_malformed_files_keep_their_cli_error(name, tmp_path):
+    path = tmp_path / f"{name}.stl"
+    path.write_bytes(NOT_PLAIN[name].encode("latin-1"))
+    info, check = run("info", path, "--json"), run("apply", path, "-r", "x:90", "-o", tmp_path / "o.stl", "--check")
+    assert info.code == check.code
+    assert info.code in (0, 3)
+
+
+@pytest.mark.parametrize("path", _ascii_stls(), ids=lambda p: p.name)
+def test_corpus_and_sample_stl_info_is_unchanged(path, monkeypatch):
+    (new, new_error), (old, old_error) = _both(monkeypatch, file_info, str(path))
+    assert new_error == old_error
+    assert _same(new, old), (new, old)
+
+
+@pytest.mark.parametrize("piece", [256, 1000, 4096])
+@pytest.mark.parametrize("path", [p for p in _ascii_stls() if p.read_bytes()[:5].lower() == b"solid"], ids=str)
+def test_any_piece_size_reads_the_same(path, piece, monkeypatch):
+    whole = plain_stl.read_plain_ascii_stl(path)
+    monkeypatch.setattr(plain_stl, "PIECE_BYTES", piece)
+    pieces = plain_stl.read_plain_ascii_stl(path)
+    if whole is None:
+        assert pieces is None
+        return
+    assert [name for name, _ in pieces] == [name for name, _ in whole]
+    for (_, a), (_, b) in zip(pieces, whole, strict=True):
+        assert a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("spec", ["x:90", "axis:1,2,3:37", "mirror:y"])
+@pytest.mark.parametrize("source", ["multibody", "bracket", "two-solids", "crlf"])
+def test_check_verdicts_are_unchanged(source, spec, tmp_path, monkeypatch):
+    if source in PLAIN:
+        path = tmp_path / f"{source}.stl"
+        path.write_bytes(PLAIN[source].encode())
+    elif source == "multibody":
+        path = CORPUS / "stl" / "multibody.stl"
+        if not path.exists():
+            pytest.skip("corpus absent")
+    else:
+        path = SAMPLES / "bracket_ascii.stl"
+    out = tmp_path / "out.stl"
+    result = run("apply", path, "-r", spec, "-o", out)
+    assert result.code == 0, result.stderr
+    assert meshes._load_plain_ascii_stl(out, None) is not None
+    matrix = parse_specs([spec])
+    (new, new_error), (old, old_error) = _both(monkeypatch, verify_rotation, path, out, matrix)
+    assert new_error is None and old_error is None
+    assert _same(new, old), (new, old)
+    # a wrong claim fails the same way on both paths
+    wrong = np.diag([1.0, 1.0, 1.0, 1.0]) if spec != "mirror:y" else parse_specs(["x:90"])
+    monkeypatch.undo()
+    (new, new_error), (old, old_error) = _both(monkeypatch, verify_rotation, path, out, wrong)
+    assert new_error is not None and new_error == old_error
+    assert _same(new, old)
+
+
+def test_cli_json_is_byte_identical(tmp_path, monkeypatch):
+    path = tmp_path / "two.stl"
+    path.write_bytes(PLAIN["two-solids"].encode())
+    streamed = run("info", path, "--json")
+    _general(monkeypatch)
+    general = run("info", path, "--json")
+    assert streamed.code == general.code == 0
+    assert streamed.stdout_bytes == general.stdout_bytes
+    assert [m["name"] for m in json.loads(streamed.stdout)["meshes"]] == ["a", "b"]
