@@ -23,6 +23,7 @@ and the caller reads the file the general way, with its exact errors: input
 is never judged here.
 """
 
+import os
 import re
 import warnings
 
@@ -30,6 +31,8 @@ import numpy as np
 
 #: Bytes read per piece (whole facets are parsed; the rest waits for the next piece).
 PIECE_BYTES = 1 << 22
+#: The fewest bytes a facet takes ("facet normal 0 0 0", "outer loop", ...: seven lines).
+_FACET_BYTES = 86
 
 _NUMBER = rb"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
 _GAP = rb"[ \t]+"
@@ -79,13 +82,11 @@ def read_plain_ascii_stl(path):
             if handle.read(5).lower() != b"solid":
                 return None
             handle.seek(0)
-            facets = sum(piece.lower().count(b"endfacet") for piece in _blocks(handle))
-            handle.seek(0)
-            reader = _Reader(facets)
+            reader = _Reader(os.fstat(handle.fileno()).st_size // _FACET_BYTES + 1)
             for piece in _blocks(handle):
                 reader.feed(piece)
             return reader.finish()
-    except (_NotPlain, OSError):
+    except (_NotPlain, OSError, MemoryError):  # MemoryError: no address space for the room (a huge file)
         return None
 
 
@@ -110,8 +111,10 @@ def _blocks(handle):
 
 
 class _Reader:
-    def __init__(self, facets):
-        self.corners = np.empty((3 * facets, 3), dtype=np.float64)
+    def __init__(self, most):
+        # Room for the most facets the file can hold, without a counting pass: the pages
+        # past the facets read are never written, so they never take memory.
+        self.corners = np.empty((3 * most, 3), dtype=np.float64)
         self.at = 0  # facets stored
         self.solids = []  # [name, first facet, end facet]
         self.inside = self.done = False
@@ -119,7 +122,7 @@ class _Reader:
 
     def feed(self, data):
         mixed = self.carry + data if self.carry else data
-        text = mixed.lower()  # trimesh reads keywords in any case, and names as written
+        text = mixed if mixed.islower() else mixed.lower()  # trimesh reads keywords in any case, names as written
         pos = 0
         while pos < len(text):
             if self.done:
@@ -189,7 +192,7 @@ class _Reader:
         self.at += count
 
     def finish(self):
-        if self.inside or self.carry.strip() or self.at != len(self.corners) // 3:
+        if self.inside or self.carry.strip():
             raise _NotPlain
         named: dict[str, np.ndarray] = {}
         for written, first, end in self.solids:
@@ -198,5 +201,5 @@ class _Reader:
             name = written or next(f"geometry_{i}" for i in range(1, len(named) + 2) if f"geometry_{i}" not in named)
             if name in named:
                 raise _NotPlain  # trimesh's renaming of duplicates is its own business
-            named[name] = self.corners[3 * first : 3 * end]
+            named[name] = self.corners[3 * first : 3 * end]  # views: the unread room stays untouched
         return list(named.items())
