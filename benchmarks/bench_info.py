@@ -1,4 +1,4 @@
-"""``rotcli info`` over 200 small files: one process against 200 processes (issue 22 item 1).
+"""``rotcli info`` over 200 small files (issue 22 item 1), and on big meshes against a plain apply (item 2).
 
 The files are copies of the sample meshes (binary and ASCII STL, OBJ, GLB,
 50 of each) in a temporary folder. Rows: one ``rotcli info FILES... --json``
@@ -7,9 +7,20 @@ processes run one after the other, as a shell loop runs them. Every run is a
 child process timed with ``os.wait4`` (bench_check.measure); the best of
 ``--repeats`` is shown with the load average before the run. Nothing asserts.
 
+``--big KINDS`` measures instead, on the icosphere of gen_meshes.py at
+``--level`` (kinds ``stla,glb,obj,stl``; files in ``$ROTCLI_BENCH_CACHE``),
+``rotcli info IN --json``, ``rotcli apply IN -r x:90 -o OUT --check`` and the
+plain ``rotcli apply IN -r x:90 -o OUT``, interleaved over the repeats: the
+wall time and peak RSS (the child's ``ru_maxrss``) of each, the ratio of
+``info`` (and ``--check``) to the plain apply, and the issue's goals (peak
+MiB per kind, ``info`` at most 1.5x its apply). ``--manifold-max-faces N``
+runs the children with ``ROTCLI_MANIFOLD_MAX_FACES=N`` (0: every mesh on
+the edge-list path, without manifold3d's ~300 bytes per face).
+
 Usage::
 
     python benchmarks/bench_info.py [--files 200] [--repeats 3]
+    python benchmarks/bench_info.py --big stla,glb,obj [--level 8] [--repeats 1] [--manifold-max-faces N]
 """
 
 import argparse
@@ -21,17 +32,27 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_check import measure, rotcli_argv
+import gen_meshes
+from bench_check import SUFFIX, measure, rotcli_argv
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_meshes"
 KINDS = ("bracket.stl", "bracket_ascii.stl", "bracket.obj", "bracket.glb")
+#: The issue's peak-memory goals (MiB) for ``info`` and ``apply --check`` of the level-8 icosphere.
+GOAL_MIB = {"stla": 300, "obj": 300, "glb": 200, "stl": 300}
+#: ``info`` at most this many times the wall time of the plain apply of the same file.
+GOAL_RATIO = 1.5
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--files", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--big", metavar="KINDS", help="measure big icosphere files instead (stla,glb,obj,stl)")
+    parser.add_argument("--level", type=int, default=8, help="icosphere subdivision level of --big (default 8)")
+    parser.add_argument("--manifold-max-faces", type=int, help="ROTCLI_MANIFOLD_MAX_FACES for the children")
     args = parser.parse_args(argv)
+    if args.big:
+        return big_files(args)
     rotcli = rotcli_argv()
     with tempfile.TemporaryDirectory(prefix="bench-info-") as folder:
         files = []
@@ -63,6 +84,53 @@ def main(argv=None):
             f"goal: one process >= 10x faster than {args.files} processes: {goal:.1f}x "
             f"{'PASS' if goal >= 10 else 'FAIL'}"
         )
+
+
+def big_files(args):
+    """The ``--big`` rows: info, apply --check and plain apply of each icosphere file."""
+    import subprocess
+
+    if args.manifold_max_faces is not None:
+        os.environ["ROTCLI_MANIFOLD_MAX_FACES"] = str(args.manifold_max_faces)  # inherited by the children
+    kinds = [k for k in args.big.split(",") if k]
+    folder = gen_meshes.cache_dir()
+    subprocess.run(
+        [sys.executable, gen_meshes.__file__, "--folder", str(folder), "--kinds", ",".join(kinds), str(args.level)],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    rotcli = rotcli_argv()
+    rows: dict[tuple[str, str], list[tuple[float, float]]] = {}
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}  ({os.cpu_count()} CPUs)")
+    for _ in range(args.repeats):
+        for kind in kinds:
+            path = gen_meshes.mesh_path(kind, args.level, folder)
+            out = folder / f"info-bench-out-{kind}{SUFFIX[kind]}"
+            commands = {
+                "apply": ["apply", str(path), "-r", "x:90", "-o", str(out)],
+                "info": ["info", str(path), "--json"],
+                "apply --check": ["apply", str(path), "-r", "x:90", "-o", str(out), "--check"],
+            }
+            for name, command in commands.items():
+                seconds, rss, code, last = measure(rotcli + command, 0, 1800)
+                out.unlink(missing_ok=True)
+                assert code == 0, f"{name} {kind}: exit {code}: {last}"
+                rows.setdefault((kind, name), []).append((seconds, rss))
+    print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if args.manifold_max_faces is not None:
+        print(f"ROTCLI_MANIFOLD_MAX_FACES={args.manifold_max_faces}")
+    print(f"{'input':6} {'command':14} {'best s':>8} {'peak MiB':>9} {'x apply':>8}  goal")
+    for kind in kinds:
+        apply_s = min(s for s, _ in rows[(kind, "apply")])
+        for name in ("apply", "info", "apply --check"):
+            best = min(s for s, _ in rows[(kind, name)])
+            peak = max(r for _, r in rows[(kind, name)])
+            goal = ""
+            if name != "apply":
+                within = peak <= GOAL_MIB[kind] and (name != "info" or best <= GOAL_RATIO * apply_s)
+                goal = f"<= {GOAL_MIB[kind]} MiB" + (f", <= {GOAL_RATIO}x" if name == "info" else "")
+                goal += " PASS" if within else " FAIL"
+            print(f"{kind:6} {name:14} {best:8.2f} {peak:9.0f} {best / apply_s:7.2f}x  {goal}")
 
 
 if __name__ == "__main__":
