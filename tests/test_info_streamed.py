@@ -198,3 +198,31 @@ def test_cli_json_is_byte_identical(tmp_path, monkeypatch):
     assert streamed.code == general.code == 0
     assert streamed.stdout_bytes == general.stdout_bytes
     assert [m["name"] for m in json.loads(streamed.stdout)["meshes"]] == ["a", "b"]
+
+
+def _position_sets():
+    rng = np.random.default_rng(22)
+    grid = rng.integers(-3, 4, size=(5000, 3)).astype(np.float64) * 0.25  # many repeats and ties
+    grid[::7, 1] = -0.0
+    spread = rng.normal(size=(3000, 3))
+    soup = np.repeat(spread, 3, axis=0)[rng.permutation(9000)]
+    sets = {"grid": grid, "soup": soup, "one": spread[:1], "two-equal": np.repeat(spread[:1], 2, axis=0)}
+    for path in _ascii_stls()[:6] + sorted(SAMPLES.glob("*.obj")):
+        try:
+            sets[path.name] = meshes.all_positions(meshes.load(path).meshes)
+        except InputError:
+            continue
+    return sets
+
+
+@pytest.mark.parametrize("name", sorted(_position_sets()))
+@pytest.mark.parametrize("piece", [1, 7, 1 << 20])
+def test_centroid_rows_are_np_unique_rows(name, piece):
+    from rotcli.ops.scene.pivot import distinct_rows, pivot_point
+
+    points = _position_sets()[name]
+    reference = np.unique(points, axis=0)
+    rows = distinct_rows(points, piece)
+    assert np.array_equal(rows, reference)
+    assert rows.mean(axis=0).tobytes() == reference.mean(axis=0).tobytes()
+    assert pivot_point("centroid", points).tobytes() == reference.mean(axis=0).tobytes()

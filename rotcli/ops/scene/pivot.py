@@ -85,7 +85,44 @@ def pivot_point(pivot, positions=None):
     if pivot == "center":
         lo, hi = column_bounds(points)
         return (lo + hi) / 2.0
-    return np.unique(points, axis=0).mean(axis=0)
+    return distinct_rows(points).mean(axis=0)
+
+
+def distinct_rows(points, piece=1 << 20):
+    """The distinct rows of ``points`` in lexicographic order, as ``np.unique(points, axis=0)`` gives them.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 3), float64
+        Finite positions.
+    piece : int
+        Rows compared with their neighbours at a time (bounds the temporaries).
+
+    Returns
+    -------
+    ndarray, shape (k, 3), float64
+        The same rows in the same order as ``np.unique(points, axis=0)``, so
+        that their mean is the same to the bit. Rows that differ only in the
+        sign of a zero are equal to both; of such a run this keeps the first
+        one in the input, where ``np.unique`` keeps whichever its unstable
+        sort puts first (it changes a mean only where a column is all zeros).
+
+    Notes
+    -----
+    ``np.unique`` over rows copies the points twice and sorts them as 24-byte
+    records with a field-by-field comparison; one stable sort of row indices
+    by the three columns (``np.lexsort``) gives the same order, and the runs of
+    equal rows are found by comparing sorted neighbours a piece at a time.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(points) < 2:
+        return points.copy()
+    order = np.lexsort((points[:, 2], points[:, 1], points[:, 0]))
+    keep = np.ones(len(points), dtype=bool)
+    for start in range(1, len(points), piece):
+        rows = points[order[start - 1 : start + piece]]
+        keep[start : start + piece] = (rows[1:] != rows[:-1]).any(axis=1)
+    return points[order[keep]]
 
 
 def needs_positions(pivot):
