@@ -126,6 +126,13 @@ class _RenderCommand(click.Command):
     help="Check and write each baseline under the GL renderer's own name, {stem}.{renderer}.png "
     "(without it, such a file is used when it exists).",
 )
+@click.option(
+    "--hash-library",
+    "hash_path",
+    metavar="FILE.json",
+    help="Check each picture's pixel hash against FILE (as pytest-mpl): an equal hash passes without reading "
+    "a baseline; baselines are read only on a mismatch, for the diff; --update-golden writes hashes into it.",
+)
 @click.option("--report", "report_dir", metavar="DIR", help="Write DIR/index.html and DIR/report.json.")
 @click.option("--junit", "junit_path", metavar="FILE", help="Write JUnit XML, one testcase per picture.")
 @batch_options(
@@ -159,6 +166,7 @@ def command(
     update_scope,
     allow_update_in_ci,
     per_renderer,
+    hash_path,
     report_dir,
     junit_path,
     jobs,
@@ -222,6 +230,8 @@ def command(
     renderer's own baseline, used when it exists (--golden-per-renderer:
     always, created if missing).
     """
+    import os
+
     from rotcli.errors import UsageError
 
     if describe:
@@ -259,11 +269,16 @@ def command(
     update_scope = update_scope or ("failed" if update_flag else None)
     if per_renderer and golden_path is None and golden_dir is None:
         raise UsageError("--golden-per-renderer needs --golden REF or --golden-dir DIR")
-    if update_scope is not None and golden_path is None and golden_dir is None:
-        raise UsageError("--update-golden needs --golden REF or --golden-dir DIR")
+    if update_scope is not None and golden_path is None and golden_dir is None and hash_path is None:
+        raise UsageError("--update-golden needs --golden REF, --golden-dir DIR or --hash-library FILE")
     _check_scope_words(inputs, update_flag)
     checking = golden_path is not None or golden_dir is not None
-    scope = golden.update_scope(update_scope) if checking else None
+    scope = golden.update_scope(update_scope) if checking or hash_path is not None else None
+    hashes = None
+    if hash_path is not None:
+        from rotcli.ops.golden import hash_library
+
+        hashes = hash_library.load(hash_path)
     rotation, pivot_value = _rotation(specs, pivot)
     if batch:
         tasks = plan_batch(list(inputs), out_dir=out_dir, template=template, views=views, golden_dir=golden_dir)
@@ -281,15 +296,17 @@ def command(
         allow_ci_writes=allow_update_in_ci,
         per_renderer=per_renderer,
         remove_stale=batch,
+        hashes=hashes,
+        hash_path=hash_path,
+        hash_root=out_dir if batch else os.path.dirname(os.path.abspath(output)),
     )
     executor = None
     if scheduler is not None:
         from rotcli.ops.run.cluster import cluster_executor
 
         executor = cluster_executor(scheduler, scheduler_timeout, jobs=jobs)
-    import os
-
-    absent = golden_dir if golden_dir is not None and not os.path.isdir(golden_dir) else None
+    # with a hash library a missing baseline is only a missing diff, said in each picture's message
+    absent = golden_dir if golden_dir is not None and hash_path is None and not os.path.isdir(golden_dir) else None
     return _run(
         tasks,
         settings,
@@ -332,6 +349,10 @@ def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None,
         for record in environment_records(tasks[done:], exc, remove_stale=settings.remove_stale):
             record["exit_code"] = exit_code_for(exc)
             records.append(record)
+    if settings.hashes is not None:
+        from rotcli.ops.golden import hash_library
+
+        hash_library.store_entries(settings.hash_path, settings.hashes, records)
     code = render_report.batch_exit_code(records)
     if report_dir is not None or junit_path is not None:
         _write_reports(records, settings, code, report_dir, junit_path)
@@ -376,6 +397,8 @@ def _print_record(record):
         click.echo(f"rotcli: error: {record['message']}", err=True)
     elif status == "warn":
         click.echo(f"rotcli: warning: golden check: {record['message']}", err=True)
+    elif status in ("updated", "created") and record.get("hash"):
+        click.echo(f"rotcli: {record['message']}", err=True)
     elif status in ("updated", "created"):
         click.echo(f"rotcli: {status} golden image {record['golden']}", err=True)
     elif status == "ci-write":

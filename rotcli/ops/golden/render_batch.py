@@ -71,6 +71,10 @@ class RenderSettings:
         Baselines are always the renderer's own (:func:`renderer_baseline`), created if need be.
     remove_stale : bool
         An ``--out-dir`` batch: an input that errors has its earlier run's pictures removed.
+    hashes : dict or None
+        ``--hash-library``: its entries (:func:`rotcli.ops.golden.hash_library.load`), ``None`` without it.
+    hash_path, hash_root : str or None
+        The library file, and the folder its picture names are relative to.
     """
 
     rotation: object = None
@@ -84,6 +88,9 @@ class RenderSettings:
     allow_ci_writes: bool = False
     per_renderer: bool = False
     remove_stale: bool = False
+    hashes: dict | None = None
+    hash_path: str | None = None
+    hash_root: str | None = None
 
 
 @dataclass(frozen=True)
@@ -315,6 +322,10 @@ def _picture(input_path, picture, meshes, matrix, settings):
 
     if picture.golden is not None:
         picture = dataclasses.replace(picture, golden=str(renderer_baseline(picture.golden, settings.per_renderer)))
+    if settings.hashes is not None:
+        from rotcli.ops.golden import hash_library
+
+        return hash_library.check_picture(input_path, picture, meshes, matrix, settings, _draw)
     baseline = _baseline_fields(picture, settings)
     framing = None
     if baseline is not None and settings.scope != "all":
@@ -366,7 +377,10 @@ def renderer_baseline(path, always=False):
 
 
 def _draw(input_path, picture, meshes, matrix, settings, framing):
-    """Render and write ``picture`` with its provenance (``framing``: a recorded camera, or ``None`` to fit one)."""
+    """Render and write ``picture`` with its provenance; return the :class:`~rotcli.ops.render.render.Picture`.
+
+    ``framing``: a recorded camera, or ``None`` to fit one.
+    """
     from rotcli.ops.golden import render_report
     from rotcli.ops.render import provenance, render
 
@@ -392,6 +406,7 @@ def _draw(input_path, picture, meshes, matrix, settings, framing):
         thresholds=thresholds,
     )
     render.write_picture(drawn, picture.output, before_path=picture.before, after_path=picture.after, metadata=metadata)
+    return drawn
 
 
 def _baseline_fields(picture, settings):

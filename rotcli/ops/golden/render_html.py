@@ -161,6 +161,7 @@ def _case(index, record, image_dir):
         lines.append(f'<ul class="warnings">{items}</ul>')
     if record.get("renderer_change") and record["status"] in ("pass", "warn", "updated", "created"):
         lines.append(f'<p class="renderer-change">{_e(record["renderer_change"]["message"])}</p>')
+    lines.append(_hash_line(record))
     lines.append(_numbers(record))
     figures = []
     if record["status"] != "missing" and record.get("golden") and Path(record["golden"]).is_file():
@@ -194,8 +195,19 @@ def _thumbnail(index, record, image_dir):
             f'<a href="{IMAGES}/{_e(name)}"><img src="{IMAGES}/{_e(small)}" width="{width}" '
             f'height="{height}" alt="actual {_e(title)}"></a>'
         )
-    lines.append(f'<span class="status {status}">{status}</span> {_e(title)}</div>')
+    lines.append(f'<span class="status {status}">{status}</span> {_e(title)}{_hash_line(record)}</div>')
     return "\n".join(lines)
+
+
+def _hash_line(record):
+    """``--hash-library``: the picture's hash, the library's, and whether the baseline was read."""
+    block = record.get("hash")
+    if not block:
+        return ""
+    expected = "none" if block["expected"] is None else block["expected"][:16]
+    text = f"hash {block['state']}: {block['sha256'][:16]} (library {expected}, entry {block['key']}"
+    text += ", stored)" if block["stored"] else (", baseline read)" if block["baseline_read"] else ")")
+    return f'<p class="hash" data-state="{_e(block["state"])}">{_e(text)}</p>'
 
 
 def _small_copy(source, stem):

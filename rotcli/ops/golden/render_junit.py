@@ -71,6 +71,12 @@ def junit_tree(records, *, gl_renderer=None, rotcli_version=None):
             ET.SubElement(
                 properties, "property", {"name": "renderer_change", "value": record["renderer_change"]["message"]}
             )
+        if record.get("hash"):
+            found = case.find("properties")
+            properties = ET.SubElement(case, "properties") if found is None else found
+            for name in ("key", "state", "sha256", "expected"):
+                value = record["hash"][name]
+                ET.SubElement(properties, "property", {"name": f"hash_{name}", "value": str(value or "")})
     ET.indent(root)
     return root
 

@@ -37,6 +37,8 @@ and a RECORD is
       "golden_write": null,           # for ci-write: created | updated
       "removed": [],                  # for error: pictures of an earlier run deleted so none is stale
       "renderer_change": null,        # {"baseline", "current", "message"}: the baseline's GL renderer differs
+      "hash": null,                   # --hash-library: {"library", "key", "sha256", "expected",
+                                      # "state": match | differs | absent, "stored", "baseline_read"}
       "seconds": 0.21,                # wall time of this picture (the file's time shared out)
       "warnings": []                  # rotcli: warning lines for this input
     }
@@ -69,6 +71,7 @@ RECORD_KEYS = (
     "golden_write",
     "removed",
     "renderer_change",
+    "hash",
     "seconds",
     "warnings",
 )
@@ -110,14 +113,16 @@ def picture_record(input_path, picture, status, message, result=None):
         "golden_write": None,
         "removed": [],
         "renderer_change": None,
+        "hash": None,
     }
 
 
-def ci_write_record(input_path, picture, result, *, allowed=False):
+def ci_write_record(input_path, picture, result, *, allowed=False, what=None):
     """The record of a baseline written while ``CI`` is set (``result.status`` ``created`` or ``updated``).
 
     It never passes: its status is ``ci-write`` and its exit code 1, or 0 when
-    ``allowed`` (``--allow-update-in-ci``).
+    ``allowed`` (``--allow-update-in-ci``). ``what`` names what was written
+    (default: the golden image).
     """
     import os
 
@@ -127,7 +132,7 @@ def ci_write_record(input_path, picture, result, *, allowed=False):
         else "not a pass: review it and commit it, or run with --allow-update-in-ci"
     )
     message = (
-        f"{result.status} golden image {picture.golden} on CI (CI={os.environ.get('CI', '')}); "
+        f"{result.status} {what or f'golden image {picture.golden}'} on CI (CI={os.environ.get('CI', '')}); "
         f"a baseline written on CI is {hint}"
     )
     record = picture_record(input_path, picture, "ci-write", message, result)
@@ -158,6 +163,7 @@ def error_record(input_path, picture, exc):
         "golden_write": None,
         "removed": [],
         "renderer_change": None,
+        "hash": None,
     }
 
 
