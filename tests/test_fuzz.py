@@ -1,5 +1,8 @@
 """Short fuzzing runs (part of ``make test``; ``make fuzz`` runs the long ones).
 
+- ``render``: every corpus file and a seeded set of small mutants, each in one
+  ``render --out-dir --jobs 2`` batch: one record per input, exit 0 or 3,
+  every error one ``rotcli: error:`` line, never 70 (issue 19, item 7).
 - The spec language: any string given to ``rotcli matrix`` / ``explain`` exits
   0 or 2 with no traceback (hypothesis: arbitrary text and spec-shaped text).
 - The STL, OBJ and GLB readers: seeded mutation fuzzing (bit flips,
@@ -14,14 +17,17 @@ whole file runs in about a minute); ``ROTCLI_FUZZ_SEED`` the seed.
 """
 
 import importlib.util
+import json
 import os
 import random
+import subprocess
+import sys
 import time
 
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from conftest import REPO, run
+from conftest import CORPUS, REPO, corpus_files, run
 
 SECONDS = float(os.environ.get("ROTCLI_FUZZ_SECONDS", "8"))
 SEED = int(os.environ.get("ROTCLI_FUZZ_SEED", "0"))
@@ -202,3 +208,103 @@ def test_mutated_compressed_files_through_the_installed_cli(tmp_path, target):
             lied += code == 3
     assert lied, "no mutant was refused: the mutations do not reach the decoders"
     assert not list(tmp_path.glob(".rotcli-*"))
+
+
+# --------------------------------------------------------------------------- render
+
+#: Mutants per format (stl, obj, glb) for the render target, from seeds of at most RENDER_SEED_BYTES.
+RENDER_MUTANTS = 10
+RENDER_SEED_BYTES = 16 * 1024
+#: What render can draw (ply and gltf+bin as well as the fuzzed formats).
+RENDER_PATTERNS = ("*.stl", "*.STL", "*.obj", "*.glb", "*.gltf", "*.ply")
+
+
+def assert_render_batch(tmp_path, inputs):
+    """Render ``inputs`` in one ``--out-dir --jobs 2`` batch: never 70 or a traceback, one record per input."""
+    out, report = tmp_path / "out", tmp_path / "report"
+    command = [sys.executable, "-m", "rotcli", "render", *map(str, inputs), "--size", "32", "--name",
+               "{index}-{stem}.png", "--out-dir", str(out), "--jobs", "2", "--report", str(report)]  # fmt: skip
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    context = f"exit {result.returncode}\n{result.stderr[-4000:]}"
+    assert result.returncode in (0, 3), context
+    assert "Traceback" not in result.stderr and "internal error" not in result.stderr, context
+    records = json.loads((report / "report.json").read_text())["records"]
+    assert [r["input"] for r in records] == [str(p) for p in inputs], context
+    for record in records:
+        assert record["exit_code"] in (0, 3), record
+        if record["status"] == "rendered":
+            assert os.path.isfile(record["image"]), record
+        else:
+            assert record["status"] == "error" and record["error"] == "InputError", record
+            assert record["image"] is None and "\n" not in record["message"], record
+    lines = [line for line in result.stderr.splitlines() if not line.startswith("rotcli: warning: ")]
+    errors = [f"rotcli: error: {r['message']}" for r in records if r["status"] == "error"]
+    assert lines[:-1] == errors, context  # every error is one line, in input order
+    assert lines[-1].startswith(f"rotcli: {len(inputs)} pictures: "), context
+    return records
+
+
+def test_every_corpus_file_renders_or_is_one_input_error(tmp_path):
+    found = [CORPUS / f for pattern in RENDER_PATTERNS for f in corpus_files(f"**/{pattern}")]
+    if not found:
+        pytest.skip(f"corpus folder {CORPUS} is absent or holds no mesh files")
+    records = assert_render_batch(tmp_path, sorted(set(found)))
+    assert sum(r["status"] == "rendered" for r in records) > len(records) / 2  # not a batch of refusals
+
+
+def test_mutated_small_files_render_or_are_one_input_error(tmp_path):
+    rng = random.Random(SEED + 29)
+    inputs = []
+    for fmt in ("stl", "obj", "glb"):
+        pool = [data for data in fuzz.seeds(fmt) if len(data) <= RENDER_SEED_BYTES]
+        for k in range(RENDER_MUTANTS):
+            path = tmp_path / "mutants" / f"{fmt}{k}.{fmt}"
+            path.parent.mkdir(exist_ok=True)
+            path.write_bytes(fuzz.mutate(rng, rng.choice(pool), pool, fmt))
+            inputs.append(path)
+    assert_render_batch(tmp_path, inputs)
+
+
+# regressions the render target found: pyrender refused the camera (exit 70) or drew an empty picture
+
+
+def _triangle(path, size):
+    path.write_text(f"v 0 0 0\nv {size!r} 0 0\nv 0 {size!r} 0\nf 1 2 3\n")
+    return path
+
+
+@pytest.mark.parametrize("size", [1e-300, 1e-38, 1e300, 1e38])
+def test_render_refuses_geometry_outside_gl_float_range(gl, tmp_path, size):
+    """A triangle 1e-300 across fitted zfar == 0 (pyrender ValueError, exit 70); 1e300 drew only the background."""
+    from conftest import assert_one_error_line
+
+    result = run("render", _triangle(tmp_path / "t.obj", size), "--size", "32", "-o", tmp_path / "t.png")
+    assert_one_error_line(result, 3)
+    assert "outside what OpenGL's 32-bit floats can draw" in result.stderr
+    assert not (tmp_path / "t.png").exists()
+
+
+@pytest.mark.parametrize("size", [3e-38, 1e-3, 1e37])
+def test_render_draws_geometry_inside_gl_float_range(gl, tmp_path, size):
+    from rotcli.ops.render import images
+
+    out = tmp_path / "t.png"
+    result = run("render", _triangle(tmp_path / "t.obj", size), "--size", "32", "--no-labels", "-o", out)
+    assert result.code == 0, result.stderr
+    assert (abs(images.read_rgb(out) - 1.0).sum(axis=-1) > 0.01).sum() > 50  # the triangle, not only background
+
+
+def test_render_refuses_a_recorded_camera_gl_cannot_use(gl, tmp_path):
+    """A hash library (or baseline) camera with zfar 0 made pyrender raise ValueError (exit 70)."""
+    from conftest import assert_one_error_line
+    from rotcli.ops.golden import hash_library
+
+    mesh, library = REPO / "sample_meshes" / "bracket.stl", tmp_path / "hashes.json"
+    picture = ["--size", "32", "-o", tmp_path / "b.png", "--hash-library", library]
+    assert run("render", mesh, *picture, "--update-golden=missing").code == 0
+    entries = hash_library.load(library)
+    entries["b.png"]["camera"]["zfar"] = 0.0
+    library.write_bytes(hash_library.dumps(entries))
+    result = run("render", mesh, *picture)
+    assert_one_error_line(result, 3)
+    assert "with the recorded camera" in result.stderr and "OpenGL cannot use it" in result.stderr

@@ -166,6 +166,36 @@ def parse_colour(text: str | Sequence[float]) -> tuple[float, ...]:
         raise UsageError(f"bad colour {text!r}: expected #rrggbb, #rgb or one of {', '.join(COLOURS)}") from None
 
 
+def _check_camera(source, centre, distance, znear, zfar, radius):
+    """Refuse a camera OpenGL cannot use (pyrender raised ValueError for it, or drew an empty picture).
+
+    GL works in 32-bit floats: a part 1e-300 across fitted a camera with
+    ``zfar == 0`` (pyrender: "zfar must be >0 and >znear"), one 1e300 across
+    drew only the background. ``radius`` is ``None`` for a recorded camera.
+
+    Raises
+    ------
+    InputError
+        The fitted camera (the geometry's size or position) or the recorded one is out of range.
+    """
+    limits = np.finfo(np.float32)
+    reach = float(np.abs(np.asarray(centre, dtype=np.float64)).max()) + distance
+    values = np.array([reach, distance, znear, zfar], dtype=np.float64)
+    # margins measured on llvmpipe: a triangle 1e-38 or 3e37 across drew nothing, 3e-38 and 1e37 drew
+    usable = np.isfinite(values).all() and 0.0 < znear < zfar and 4 * reach < limits.max
+    if usable and zfar - znear > 2 * limits.tiny:
+        return
+    if radius is None:
+        raise InputError(
+            f"cannot render {source} with the recorded camera (distance {distance!r}, znear {znear!r}, "
+            f"zfar {zfar!r}): OpenGL cannot use it"
+        )
+    raise InputError(
+        f"cannot render {source}: its size ({2 * radius:.3g} across, {reach:.3g} from the origin) is outside what "
+        f"OpenGL's 32-bit floats can draw (about {limits.tiny:.1e} to {limits.max:.1e})"
+    )
+
+
 def render_picture(
     meshes,
     matrix=None,
@@ -219,6 +249,8 @@ def render_picture(
     else:
         centre = np.asarray(framing["target"], dtype=np.float64)
         distance, znear, zfar = (float(framing[key]) for key in ("distance", "znear", "zfar"))
+        radius = None
+    _check_camera(source, centre, distance, znear, zfar, radius)
     if matrix is None:
         poses = {"input": np.eye(4)}
     else:
