@@ -90,28 +90,35 @@ def _mtllib_names(argument, folder):
     return [text]
 
 
+def texture_reference(line):
+    """The texture file name of one ``.mtl`` line (``map_Kd -s 1 1 1 tex.png`` -> ``tex.png``), else ``None``.
+
+    ``None`` for a line that is no texture statement (:data:`_MAP_KEYWORDS`)
+    or names no file; options are skipped and the rest of the line, spaces
+    included, is the name.
+    """
+    words = line.strip().split()
+    if len(words) < 2 or words[0].lower() not in _MAP_KEYWORDS:
+        return None
+    k = 1
+    while k < len(words) - 1 and words[k].lower() in _MAP_OPTIONS:
+        limit = _MAP_OPTIONS[words[k].lower()]
+        k += 1
+        taken = 0
+        while taken < limit and k < len(words) - 1 and (taken == 0 or re.fullmatch(NUMBER, words[k])):
+            k += 1
+            taken += 1
+    # the rest of the line is the name (it may hold spaces)
+    rest = line.strip()
+    for word in words[:k]:
+        rest = rest[len(word) :].lstrip()
+    return rest.decode("utf-8", errors="surrogateescape") if rest else None
+
+
 def _texture_names(mtl_bytes):
     """Texture file names referenced by an ``.mtl`` file (options skipped), in order."""
-    names = []
-    for raw in mtl_bytes.split(b"\n"):
-        words = raw.strip().split()
-        if len(words) < 2 or words[0].lower() not in _MAP_KEYWORDS:
-            continue
-        k = 1
-        while k < len(words) - 1 and words[k].lower() in _MAP_OPTIONS:
-            limit = _MAP_OPTIONS[words[k].lower()]
-            k += 1
-            taken = 0
-            while taken < limit and k < len(words) - 1 and (taken == 0 or re.fullmatch(NUMBER, words[k])):
-                k += 1
-                taken += 1
-        # the rest of the line is the name (it may hold spaces)
-        rest = raw.strip()
-        for word in words[:k]:
-            rest = rest[len(word) :].lstrip()
-        if rest:
-            names.append(rest.decode("utf-8", errors="surrogateescape"))
-    return names
+    names = (texture_reference(raw) for raw in mtl_bytes.split(b"\n"))
+    return [name for name in names if name is not None]
 
 
 def companions(source, mtllibs):

@@ -97,8 +97,10 @@ def _checked_format(path):
     validate(source)
     if source.format in ("gltf", "glb"):
         from rotcli.formats import gltf_document
+        from rotcli.ops.render.textures import check_gltf_images
 
-        gltf_document.load(source)  # compressed geometry is decoded later, by _trimesh_file
+        document = gltf_document.load(source)  # compressed geometry is decoded later, by _trimesh_file
+        check_gltf_images(document, str(path))
     return source.format
 
 
@@ -114,13 +116,15 @@ def _resolver(path):
 def _load_scene(trimesh, path):
     """(world-space meshes, number of non-triangle geometries) of a file trimesh reads."""
     from rotcli.ops.render.offscreen import one_line
+    from rotcli.ops.render.textures import untextured_warning
 
     logger = logging.getLogger("trimesh")
     level = logger.level
     # trimesh logs tracebacks for what it recovers from (a missing texture); rotcli reports itself.
     logger.setLevel(logging.CRITICAL + 1)
     try:
-        scene = trimesh.load_scene(**_trimesh_file(path), process=False)
+        arguments = _trimesh_file(path)
+        scene = trimesh.load_scene(**arguments, process=False)
     except FileNotFoundError as exc:
         raise InputError(f"cannot read {path}: a file it refers to is missing: {one_line(exc)}") from exc
     except Exception as exc:  # trimesh raises many types for malformed input
@@ -137,6 +141,7 @@ def _load_scene(trimesh, path):
             continue
         if len(geometry.faces) == 0:
             continue
+        untextured_warning(path, geometry, arguments.get("resolver"))
         world = np.asarray(world, dtype=np.float64)
         if node in skinned:
             meshes.append(_skinned(trimesh, geometry, skinned[node], path))
@@ -199,11 +204,14 @@ def _trimesh_file(path):
     if path.suffix.lower() != ".obj":
         return {"file_obj": str(path), "resolver": _resolver(path)}
     from rotcli.formats.obj_text import utf8_source
+    from rotcli.ops.render.textures import ObjAssets
     from rotcli.ops.scene.meshes import trimesh_file
 
     source = read_source(path)
     text = utf8_source(source)
-    return {**trimesh_file(text, from_bytes=text is not source), "file_type": "obj"}
+    # rotcli finds the materials and textures (Windows paths, letter case, beside the MTL), warning about the rest
+    assets = ObjAssets(path, text.data, str(path))
+    return {**trimesh_file(text, from_bytes=text is not source, resolver=assets), "file_type": "obj"}
 
 
 def _baked(trimesh, geometry, world, path):
