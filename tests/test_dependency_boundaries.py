@@ -355,8 +355,8 @@ def test_a_texture_image_that_cannot_be_decoded_is_left_out_with_a_warning(tmp_p
     code, err, _ = render(tmp_path, source)
     assert code == 0, err
     (line,) = err.splitlines()
-    assert line.startswith(f"rotcli: warning: {source}: a texture image cannot be decoded (")
-    assert line.endswith("drawn without it")
+    assert line.startswith(f"rotcli: warning: {source}: image ")  # named by rotcli.ops.render.textures
+    assert "(images[0]) does not decode: " in line and line.endswith("drawn without it")
 
 
 @pytest.mark.render
@@ -364,8 +364,11 @@ def test_a_texture_image_that_cannot_be_decoded_is_left_out_with_a_warning(tmp_p
 def test_obj_materials_without_texture_coordinates_render(tmp_path, gl, relative):
     from conftest import corpus_path
 
-    code, err, pixels = render(tmp_path, corpus_path(relative))
-    assert code == 0 and err == "", err
+    source = corpus_path(relative)
+    code, err, pixels = render(tmp_path, source)
+    # cube_usemtl.obj's last faces use a material its MTL does not define (rotcli.ops.render.textures says so)
+    undefined = f"rotcli: warning: {source}: material 'mtl3' (usemtl) not defined in 'cube_usemtl.mtl'; "
+    assert code == 0 and err == (undefined + "drawn in the default colour\n" if "usemtl" in relative else ""), err
     assert (np.ptp(pixels.reshape(-1, 3), axis=0) > 0.2).any()
 
 

@@ -221,11 +221,12 @@ def _baked(trimesh, geometry, world, path):
     try:
         mesh = geometry.copy(include_cache=True)
     except Exception as exc:  # trimesh decodes a texture image only now (PIL): a broken one fails here
-        warnings.warn(
-            f"{path}: a texture image cannot be decoded ({one_line(exc) or type(exc).__name__}); drawn without it",
-            RotcliWarning,
-            stacklevel=2,
-        )
+        if path.suffix.lower() not in (".obj", ".gltf", ".glb"):  # those: named by rotcli.ops.render.textures
+            warnings.warn(
+                f"{path}: a texture image cannot be decoded ({one_line(exc) or type(exc).__name__}); drawn without it",
+                RotcliWarning,
+                stacklevel=2,
+            )
         geometry.visual = trimesh.visual.ColorVisuals()
         mesh = geometry.copy(include_cache=True)
     if not np.array_equal(world, np.eye(4)):

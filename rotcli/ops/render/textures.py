@@ -157,8 +157,8 @@ class ObjAssets:
                 (libraries if match.group(1) == b"mtllib" else used).append(text)
         self._material_text, defined, complete = self._libraries(path.parent, libraries)
         missing = sorted({m for m in used if m and m not in defined})
-        if missing and complete:
-            where = ", ".join(_quoted(lib) for lib in libraries) or "no material library (no mtllib line)"
+        if missing and complete and libraries:  # without any mtllib nothing was asked for that is missing
+            where = ", ".join(_quoted(lib) for lib in libraries)
             noun = "material" if len(missing) == 1 else "materials"
             warnings.warn(
                 f"{name}: {noun} {', '.join(_quoted(m) for m in missing)} (usemtl) not defined in {where}; "
