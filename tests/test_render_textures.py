@@ -254,3 +254,41 @@ def _installed(*args):
     """``rotcli ARGS`` as a user runs it (the installed script, a process of its own)."""
     env = {k: v for k, v in os.environ.items() if k != "CI"}
     return subprocess.run([ROTCLI, *map(str, args)], env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_strict_fails_a_picture_with_a_warning_and_passes_a_clean_one(gl, tmp_path):
+    obj = _quad(tmp_path / "asset", "map_Kd tex.png")
+    clean = _quad(tmp_path / "clean", "map_Kd tex.png", texture="tex.png")
+    out, golden, report, junit = (tmp_path / n for n in ("out", "golden", "report", "junit.xml"))
+    common = [*SIZE, "--name", "{parent}.png", "--out-dir", out, "--golden-dir", golden]
+    assert _installed("render", obj, clean, *common, "--update-golden=all").returncode == 0
+    before = (golden / "asset.png").read_bytes()
+
+    lenient = _installed("render", obj, clean, *common, "--report", report)
+    assert lenient.returncode == 0, lenient.stderr
+    strict = _installed(
+        "render", obj, clean, *common, "--update-golden=all", "--strict", "--report", report, "--junit", junit
+    )
+    assert strict.returncode == 1, strict.stderr
+    warning = f"{obj}: texture 'tex.png' (map_Kd in model.mtl) not found"
+    errors = [line for line in strict.stderr.splitlines() if line.startswith("rotcli: error:")]
+    assert len(errors) == 1 and errors[0].startswith(f"rotcli: error: --strict: {warning}"), strict.stderr
+    assert "rotcli: warning:" not in strict.stderr
+    assert (golden / "asset.png").read_bytes() == before  # no baseline is made from a picture that warned
+
+    document = json.loads((report / "report.json").read_text(encoding="utf-8"))
+    by_input = {r["input"]: r for r in document["records"]}
+    assert by_input[str(obj)]["status"] == "fail" and by_input[str(obj)]["exit_code"] == 1
+    assert by_input[str(obj)]["message"].startswith(f"--strict: {warning}")
+    assert by_input[str(clean)]["status"] == "updated"
+    assert document["exit_code"] == 1 and document["totals"]["failed"] == 1
+    failure = _case(ET.parse(junit).getroot(), obj).find("failure")
+    assert failure is not None and failure.get("message").startswith(f"--strict: {warning}")
+    page = (report / "index.html").read_text(encoding="utf-8")
+    assert 'data-status="fail"' in page and "--strict: " in page
+
+    alone = _installed("render", clean, *SIZE, "-o", tmp_path / "clean.png", "--strict")
+    assert alone.returncode == 0 and alone.stderr == ""
+    single = _installed("render", obj, *SIZE, "-o", tmp_path / "asset.png", "--strict")
+    assert single.returncode == 1
+    assert single.stderr.splitlines() == [f"rotcli: error: --strict: {errors[0].split('--strict: ', 1)[1]}"]

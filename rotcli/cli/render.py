@@ -126,6 +126,13 @@ class _RenderCommand(click.Command):
     help="Check and write each baseline under the GL renderer's own name, {stem}.{renderer}.png "
     "(without it, such a file is used when it exists).",
 )
+@click.option(
+    "--strict",
+    is_flag=True,
+    help="A picture with a warning fails (exit 1, 'fail' in the reports, the warning as the reason): a "
+    "material library or texture not found or not decodable, a material not defined, a golden check's "
+    "warning verdict; no baseline is rewritten from an input that warned.",
+)
 @click.option("--report", "report_dir", metavar="DIR", help="Write DIR/index.html and DIR/report.json.")
 @click.option("--junit", "junit_path", metavar="FILE", help="Write JUnit XML, one testcase per picture.")
 @batch_options(
@@ -159,6 +166,7 @@ def command(
     update_scope,
     allow_update_in_ci,
     per_renderer,
+    strict,
     report_dir,
     junit_path,
     jobs,
@@ -192,7 +200,8 @@ def command(
     set, a baseline written by an update is reported as written on CI and
     exits 1 unless --allow-update-in-ci. Exit 0
     when every picture passes (warnings included), 1 on a failure or a
-    missing baseline; an unreadable input is reported and the batch goes on.
+    missing baseline (with --strict, a picture with a warning is a failure);
+    an unreadable input is reported and the batch goes on.
     When problems mix, the batch's code is the same for any input order: 4
     (no OpenGL context, an output that cannot be written) over 3 (an
     unreadable input) over 2 over 1 (a failed check, a missing baseline, a
@@ -200,6 +209,12 @@ def command(
     error record, the reports are still written and the exit code is 4.
     A picture, diff or triptych of an earlier run is removed when its input
     now fails with an error.
+
+    OBJ textures are found as viewers find them (beside the MTL, '\\' as
+    '/', any letter case, after map_Kd options); a material library or
+    texture not found or not decodable, a glTF image that does not decode or
+    a material no library defines is one warning line, naming the file and
+    where it was looked for, and is in every report.
 
     Example:
 
@@ -281,6 +296,7 @@ def command(
         allow_ci_writes=allow_update_in_ci,
         per_renderer=per_renderer,
         remove_stale=batch,
+        strict=strict,
     )
     executor = None
     if scheduler is not None:
@@ -369,9 +385,15 @@ def _run(tasks, settings, jobs, *, batch, report_dir, junit_path, executor=None,
 
 
 def _print_record(record):
-    for message in record.get("warnings", []):
-        click.echo(f"rotcli: warning: {message}", err=True)
+    from rotcli.ops.golden.render_report import STRICT
+
     status = record["status"]
+    warned = record.get("warnings", [])
+    strict = status == "fail" and record["message"].startswith(STRICT)
+    for message in warned:
+        click.echo(f"rotcli: {'error: ' + STRICT if strict else 'warning: '}{message}", err=True)
+    if strict and warned and record["message"].startswith(STRICT + warned[0]):
+        return  # each reason is on a line above
     if status in ("error", "fail", "missing"):
         click.echo(f"rotcli: error: {record['message']}", err=True)
     elif status == "warn":

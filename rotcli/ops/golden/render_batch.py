@@ -71,6 +71,10 @@ class RenderSettings:
         Baselines are always the renderer's own (:func:`renderer_baseline`), created if need be.
     remove_stale : bool
         An ``--out-dir`` batch: an input that errors has its earlier run's pictures removed.
+    strict : bool
+        ``--strict``: a picture that passed with a warning fails
+        (:func:`rotcli.ops.golden.render_report.strict_record`), and no baseline
+        is rewritten from an input its reading warned about.
     """
 
     rotation: object = None
@@ -84,6 +88,7 @@ class RenderSettings:
     allow_ci_writes: bool = False
     per_renderer: bool = False
     remove_stale: bool = False
+    strict: bool = False
 
 
 @dataclass(frozen=True)
@@ -182,6 +187,7 @@ def render_file(task: FileTask, settings: RenderSettings) -> list[RenderRecord]:
         One record per picture (:func:`rotcli.ops.golden.render_report.picture_record`),
         in the task's order, each with a ``warnings`` list of messages.
     """
+    import dataclasses
 
     started = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
@@ -194,6 +200,8 @@ def render_file(task: FileTask, settings: RenderSettings) -> list[RenderRecord]:
         except RotcliError as exc:
             records = [_error_record(task.input, picture, exc, settings.remove_stale) for picture in task.pictures]
         else:
+            if settings.strict and any(issubclass(w.category, RotcliWarning) for w in caught):
+                settings = dataclasses.replace(settings, scope=None)  # a failing picture makes no baseline
             for picture in task.pictures:
                 try:
                     records.append(_picture(task.input, picture, meshes, matrix, settings))
@@ -206,6 +214,10 @@ def render_file(task: FileTask, settings: RenderSettings) -> list[RenderRecord]:
     for i, record in enumerate(records):
         record["seconds"] = round(seconds, 4)
         record["warnings"] = messages if i == 0 else []
+    if settings.strict:
+        from rotcli.ops.golden.render_report import strict_record
+
+        records = [strict_record(record, messages) for record in records]
     return records
 
 

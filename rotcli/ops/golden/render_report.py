@@ -161,6 +161,35 @@ def error_record(input_path, picture, exc):
     }
 
 
+#: How the message of a picture failed by ``render --strict`` begins.
+STRICT = "--strict: "
+
+
+def strict_record(record, warnings):
+    """``record`` as ``render --strict`` judges it: a picture that passed with a warning fails.
+
+    Parameters
+    ----------
+    record : dict
+        A picture's record.
+    warnings : list of str
+        The warnings about its input (its own ``warnings`` may hold them only for the first picture).
+
+    Returns
+    -------
+    dict
+        ``record`` itself when it did not pass or had nothing to warn about, else a copy with status
+        ``fail``, exit code 1 and the message ``--strict: REASON`` (a golden check's warning verdict
+        first, then the first warning; ``(and N more)`` for the others).
+    """
+    reasons = [f"golden check: {record['message']}"] if record["status"] == "warn" else []
+    reasons += warnings
+    if not record["passed"] or not reasons:
+        return record
+    more = f" (and {len(reasons) - 1} more)" if len(reasons) > 1 else ""
+    return {**record, "status": "fail", "passed": False, "exit_code": 1, "message": STRICT + reasons[0] + more}
+
+
 def totals(records):
     """Counts per status (:data:`TOTAL_KEYS`), plus ``pictures`` and ``files``."""
     counts = {"pictures": len(records), "files": len({r["input"] for r in records})}
