@@ -132,7 +132,7 @@ def _load_scene(trimesh, path):
     finally:
         logger.setLevel(level)
     skinned, instanced = _gltf_frames(scene, path)
-    meshes, skipped = [], 0
+    meshes, skipped, checked = [], 0, set()
     for node in scene.graph.nodes_geometry:
         world, name = scene.graph[node]
         geometry = scene.geometry.get(name)
@@ -141,7 +141,9 @@ def _load_scene(trimesh, path):
             continue
         if len(geometry.faces) == 0:
             continue
-        untextured_warning(path, geometry, arguments.get("resolver"))
+        if name not in checked:  # once per geometry, however many nodes place it
+            checked.add(name)
+            untextured_warning(path, geometry, arguments.get("resolver"))
         world = np.asarray(world, dtype=np.float64)
         if node in skinned:
             meshes.append(_skinned(trimesh, geometry, skinned[node], path))
