@@ -199,7 +199,9 @@ def test_every_kind_of_asset_problem_is_named_once(gl, tmp_path):
         "no-library": _quad(tmp_path / "no-library", "map_Kd tex.png", mtllib="gone.mtl"),
         "undefined": _quad(tmp_path / "undefined", "map_Kd tex.png", texture="tex.png", material="other"),
         "broken": _quad(tmp_path / "broken", "map_Kd tex.png"),
+        "outside": _quad(tmp_path / "outside", "map_Kd ../shared/tex.png"),
     }
+    shared = _checker(tmp_path / "shared" / "tex.png")  # rotcli reads nothing outside the input's folder
     (tmp_path / "broken" / "tex.png").write_bytes(b"not a PNG at all")
     (tmp_path / "no-library" / "gone.mtl").unlink()
     expected = {
@@ -207,6 +209,8 @@ def test_every_kind_of_asset_problem_is_named_once(gl, tmp_path):
         "case; its materials are drawn in the default colour",
         "undefined": "material 'other' (usemtl) not defined in 'model.mtl'; drawn in the default colour",
         "broken": "texture 'tex.png' (map_Kd in model.mtl) does not decode: ",
+        "outside": f"texture '../shared/tex.png' (map_Kd in model.mtl) is {shared}, outside the input's folder "
+        f"{tmp_path / 'outside'}: not read; drawn without it",
     }
     for name, obj in cases.items():
         result = run("render", obj, *SIZE, "-o", tmp_path / f"{name}.png")

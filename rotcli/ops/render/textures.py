@@ -31,13 +31,14 @@ _OBJ_MATERIAL_LINE = re.compile(rb"(?m)^[ \t]*(mtllib|usemtl)[ \t]+([^\r\n]*?)[ 
 _TOKEN = "rotcli-texture-{}"
 
 
-def find_file(reference, folder):
+def find_file(reference, folder, base=None):
     """The file ``reference`` names relative to ``folder``, found as viewers find it.
 
     Tried in order: as written; with ``\\`` read as ``/``; each of those with
     every path part matched in any letter case when the exact name is absent;
     then the file name alone in ``folder`` (an absolute path of the machine that
-    exported the file).
+    exported the file). A file outside ``base`` is never taken (as rotcli reads
+    no glTF URI outside the asset's folder).
 
     Parameters
     ----------
@@ -45,11 +46,14 @@ def find_file(reference, folder):
         The name as written in the file (``textures\\Tex.png``).
     folder : pathlib.Path
         The folder of the file that holds the reference.
+    base : pathlib.Path, optional
+        The input's folder (default ``folder``).
 
     Returns
     -------
-    (pathlib.Path or None, list of str)
-        The file found (``None``: none), and the relative forms looked for, for messages.
+    (pathlib.Path or None, list of str, pathlib.Path or None)
+        The file found (``None``: none), the relative forms looked for (for
+        messages), and a file that was found outside ``base`` and left alone.
     """
     forms = [reference]
     if "\\" in reference:
@@ -57,11 +61,15 @@ def find_file(reference, folder):
     alone = PureWindowsPath(reference).name
     if alone and alone not in forms:
         forms.append(alone)
+    fence = Path(os.path.abspath(folder if base is None else base)).resolve()
+    outside = None
     for form in forms:
         found = _lookup(folder, form)
-        if found is not None:
-            return found, forms
-    return None, forms
+        if found is not None and not found.resolve().is_relative_to(fence):
+            outside = outside or found.resolve()
+        elif found is not None:
+            return found, forms, None
+    return None, forms, outside
 
 
 def _lookup(folder, relative):
@@ -167,7 +175,7 @@ class ObjAssets:
                 stacklevel=2,
             )
 
-    def _libraries(self, folder, libraries):
+    def _libraries(self, folder, libraries):  # folder: the OBJ's, which no file read may leave
         """(merged MTL text, material names defined, whether every library was read)."""
         lines: list[bytes] = []
         defined: set[str] = set()
@@ -175,7 +183,17 @@ class ObjAssets:
         for argument in libraries:
             names = [argument] if find_file(argument, folder)[0] is not None else argument.split() or [argument]
             for library in names:
-                found, forms = find_file(library, folder)
+                found, forms, outside = find_file(library, folder)
+                if outside is not None:
+                    complete = False
+                    warnings.warn(
+                        f"{self.name}: material library {_quoted(library)} (mtllib) is {outside}, outside the "
+                        f"input's folder {os.path.abspath(folder)}: not read; its materials are drawn in the "
+                        "default colour",
+                        RotcliWarning,
+                        stacklevel=3,
+                    )
+                    continue
                 if found is None:
                     complete = False
                     warnings.warn(
@@ -196,10 +214,10 @@ class ObjAssets:
                         stacklevel=3,
                     )
                     continue
-                lines += self._material_lines(text, library, found.parent, defined)
+                lines += self._material_lines(text, library, found.parent, folder, defined)
         return b"\n".join(lines), defined, complete
 
-    def _material_lines(self, text, library, folder, defined):
+    def _material_lines(self, text, library, folder, base, defined):
         """The lines of one MTL as trimesh gets them (``map_Kd`` naming a token, or left out)."""
         from rotcli.formats.obj_materials import texture_reference
 
@@ -211,23 +229,30 @@ class ObjAssets:
                 defined.add(b" ".join(words[1:]).decode("utf-8", errors="surrogateescape"))
             elif keyword == b"map_kd":
                 reference = texture_reference(line)
-                token = None if reference is None else self._texture(reference, library, folder)
+                token = None if reference is None else self._texture(reference, library, folder, base)
                 if token is not None:
                     lines.append(f"map_Kd {token}".encode("ascii"))
                 continue
             lines.append(line)
         return lines
 
-    def _texture(self, reference, library, folder):
+    def _texture(self, reference, library, folder, base):
         """The token of a texture found and decoded, else ``None`` with a warning (one per file named)."""
         key = (str(folder), reference)
         if key not in self._found:
-            self._found[key] = self._find_texture(reference, library, folder)
+            self._found[key] = self._find_texture(reference, library, folder, base)
         return self._found[key]
 
-    def _find_texture(self, reference, library, folder):
+    def _find_texture(self, reference, library, folder, base):
         what = f"{self.name}: texture {_quoted(reference)} (map_Kd in {library})"
-        found, forms = find_file(reference, folder)
+        found, forms, outside = find_file(reference, folder, base)
+        if outside is not None:
+            warnings.warn(
+                f"{what} is {outside}, outside the input's folder {os.path.abspath(base)}: not read; drawn without it",
+                RotcliWarning,
+                stacklevel=5,
+            )
+            return None
         if found is None:
             warnings.warn(f"{what} not found; {_looked(folder, forms)}; drawn without it", RotcliWarning, stacklevel=5)
             return None
