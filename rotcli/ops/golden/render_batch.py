@@ -75,6 +75,10 @@ class RenderSettings:
         ``--hash-library``: its entries (:func:`rotcli.ops.golden.hash_library.load`), ``None`` without it.
     hash_path, hash_root : str or None
         The library file, and the folder its picture names are relative to.
+    strict : bool
+        ``--strict``: a picture that passed with a warning fails
+        (:func:`rotcli.ops.golden.render_report.strict_record`), and no baseline
+        is rewritten from an input its reading warned about.
     """
 
     rotation: object = None
@@ -91,6 +95,7 @@ class RenderSettings:
     hashes: dict | None = None
     hash_path: str | None = None
     hash_root: str | None = None
+    strict: bool = False
 
 
 @dataclass(frozen=True)
@@ -189,6 +194,7 @@ def render_file(task: FileTask, settings: RenderSettings) -> list[RenderRecord]:
         One record per picture (:func:`rotcli.ops.golden.render_report.picture_record`),
         in the task's order, each with a ``warnings`` list of messages.
     """
+    import dataclasses
 
     started = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
@@ -201,6 +207,8 @@ def render_file(task: FileTask, settings: RenderSettings) -> list[RenderRecord]:
         except RotcliError as exc:
             records = [_error_record(task.input, picture, exc, settings.remove_stale) for picture in task.pictures]
         else:
+            if settings.strict and any(issubclass(w.category, RotcliWarning) for w in caught):
+                settings = dataclasses.replace(settings, scope=None)  # a failing picture makes no baseline
             for picture in task.pictures:
                 try:
                     records.append(_picture(task.input, picture, meshes, matrix, settings))
@@ -213,6 +221,10 @@ def render_file(task: FileTask, settings: RenderSettings) -> list[RenderRecord]:
     for i, record in enumerate(records):
         record["seconds"] = round(seconds, 4)
         record["warnings"] = messages if i == 0 else []
+    if settings.strict:
+        from rotcli.ops.golden.render_report import strict_record
+
+        records = [strict_record(record, messages) for record in records]
     return records
 
 
