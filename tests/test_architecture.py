@@ -17,7 +17,14 @@ ARCHITECTURE = REPO / "docs" / "ARCHITECTURE.md"
 
 #: The layers, lowest first; a module may import only its own layer and those below.
 #: The ground: what every layer may use and what uses nothing above it.
-GROUND = {"rotcli.errors", "rotcli.records", "rotcli.interrupt", "rotcli.atomic", "rotcli.__version__"}
+GROUND = {
+    "rotcli.errors",
+    "rotcli.records",
+    "rotcli.interrupt",
+    "rotcli.atomic",
+    "rotcli.confined",
+    "rotcli.__version__",
+}
 LAYERS = ["ground", "core", "formats", "ops", "api", "cli", "package"]
 
 
@@ -179,8 +186,9 @@ def test_nothing_but_atomic_writes_a_destination():
     assert not found, "\n".join(found)
 
 
-#: Where a pool worker process ends itself on a termination signal (128 + N, the shell's convention).
-POOL_WORKERS = {"rotcli.ops.run.batch"}
+#: Where a child process ends itself with os._exit: a pool worker on a termination signal (128 + N,
+#: the shell's convention), and the one-shot confined child (rotcli.confined) after its one call.
+POOL_WORKERS = {"rotcli.ops.run.batch", "rotcli.confined"}
 
 
 def test_only_the_cli_talks_to_the_terminal_and_maps_errors_to_exit_codes():

@@ -12,11 +12,7 @@ decoder that crashes or allocates without bound on such input costs one
 :class:`rotcli.errors.InputError`, never the process.
 """
 
-import faulthandler
-import os
-import pickle
 import sys
-import warnings
 from typing import NamedTuple
 
 from rotcli.errors import InputError
@@ -219,55 +215,11 @@ def _decode_here(stream, unique_ids):
     return len(points), faces, attributes
 
 
-def _address_space():
-    with open("/proc/self/statm") as statm:
-        return int(statm.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
-
-
 def _decode_in_child(stream, unique_ids, extra):
-    import resource
+    from rotcli.confined import Confinement, run_confined
 
-    limit = _address_space() + extra
     seconds = 30 + len(stream) // (1 << 20) * 10
-    read_end, write_end = os.pipe()
-    with warnings.catch_warnings():
-        # Python 3.12+ warns about fork with threads alive; the child only decodes and exits
-        warnings.simplefilter("ignore", DeprecationWarning)
-        pid = os.fork()
-    if pid == 0:  # the child: decode, send the result or the error, never return into the caller
-        status = 0
-        try:
-            os.close(read_end)
-            # a native crash's message (or a faulthandler dump) must not add lines to rotcli's one error line
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, 2)
-            faulthandler.disable()
-            resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-            resource.setrlimit(resource.RLIMIT_CPU, (seconds, seconds + 5))
-            try:
-                result = ("ok", _decode_here(stream, unique_ids))
-            except InputError as exc:
-                result = ("error", str(exc))
-            except MemoryError:
-                result = ("error", f"the Draco stream needs more memory than its size allows ({extra >> 20} MiB)")
-            payload = pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL)
-            with os.fdopen(write_end, "wb") as pipe:
-                pipe.write(payload)
-        except BaseException:
-            status = 1
-        finally:
-            os._exit(status)
-    os.close(write_end)
-    with os.fdopen(read_end, "rb") as pipe:
-        payload = pipe.read()
-    _, wait_status = os.waitpid(pid, 0)
-    if os.WIFSIGNALED(wait_status):
-        signal_number = os.WTERMSIG(wait_status)
-        reason = "ran out of time" if signal_number in (9, 24) else f"crashed (signal {signal_number})"
-        raise InputError(f"the Draco decoder {reason} on this stream")
-    if os.WEXITSTATUS(wait_status) or not payload:
-        raise InputError("the Draco decoder failed on this stream (within its memory limit)")
-    kind, value = pickle.loads(payload)
-    if kind == "error":
-        raise InputError(value)
-    return value
+    try:
+        return run_confined(_decode_here, stream, unique_ids, extra_memory=extra, cpu_seconds=seconds)
+    except Confinement as exc:
+        raise InputError(f"the Draco decoder {exc.reason} on this stream") from None
