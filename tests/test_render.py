@@ -225,18 +225,32 @@ def test_no_opengl_exits_4_with_one_hint_line(tmp_path):
     assert not (tmp_path / "x.png").exists()
 
 
+def test_a_malformed_input_exits_3_and_writes_nothing(tmp_path):
+    result = run("render", corpus_path("broken/glb-WrongJsonLength/WrongJsonLength.glb"), "-o", tmp_path / "x.png")
+    assert_one_error_line(result, 3)
+    assert "malformed GLB" in result.stderr
+    assert not (tmp_path / "x.png").exists()
+
+
 @pytest.mark.parametrize(
-    "relative, needle",
+    "relative, only",
     [
-        ("broken/glb-empty_nodes/empty_nodes.glb", "no triangles"),
-        ("broken/glb-WrongJsonLength/WrongJsonLength.glb", "malformed GLB"),
+        ("broken/glb-empty_nodes/empty_nodes.glb", ""),
+        ("broken/stl/stl_empty_bin.stl", ""),
+        ("broken/obj/obj_wireframe.obj", " (only lines or points)"),
     ],
 )
-def test_unrenderable_inputs_exit_3(tmp_path, relative, needle):
-    result = run("render", corpus_path(relative), "-o", tmp_path / "x.png")
-    assert_one_error_line(result, 3)
-    assert needle in result.stderr
-    assert not (tmp_path / "x.png").exists()
+def test_an_empty_scene_is_a_warning_and_a_picture_of_the_background(gl, tmp_path, relative, only):
+    source = corpus_path(relative)
+    out = tmp_path / "x.png"
+    result = run("render", source, "-o", out, "--size", "24", "--view", "front", "--no-labels", "-r", "y:30")
+    assert result.code == 0, result.stderr
+    expected = f"rotcli: warning: {source}: the scene is empty: no triangles to draw{only}; the picture shows "
+    assert result.stderr.splitlines() == [expected + "the background alone"]
+    before, after = _panels(out, 24)
+    assert not _foreground(before).any() and not _foreground(after).any()
+    strict = run("render", source, "-o", tmp_path / "strict.png", "--size", "24", "--strict")
+    assert strict.code == 1 and "the scene is empty" in strict.stderr
 
 
 def test_usage_errors(tmp_path):

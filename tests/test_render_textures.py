@@ -232,6 +232,27 @@ def test_a_gltf_image_that_does_not_decode_is_a_warning(gl, tmp_path):
     ), lines
 
 
+def test_a_missing_gltf_image_is_a_warning_for_render_and_an_error_for_apply(gl, tmp_path):
+    folder = tmp_path / "box"
+    shutil.copytree(corpus_path("gltf/BoxTextured-gltf"), folder)
+    textured, err = _pixels(folder / "BoxTextured.gltf", tmp_path, "textured")
+    assert err == ""
+    (folder / "CesiumLogoFlat.png").rename(folder / "elsewhere.png")
+    plain, err = _pixels(folder / "BoxTextured.gltf", tmp_path, "plain")
+    looked = folder / "CesiumLogoFlat.png"
+    expected = f"rotcli: warning: {folder / 'BoxTextured.gltf'}: image 'CesiumLogoFlat.png' (images[0]) is missing: "
+    assert err.splitlines() == [expected + f"looked for {looked}; drawn without it"]
+    assert np.abs(textured - plain).max() > 0.2  # drawn, without the logo
+    strict = run("render", folder / "BoxTextured.gltf", *SIZE, "-o", tmp_path / "strict.png", "--strict")
+    assert strict.code == 1 and "is missing" in strict.stderr
+    # apply cannot write the asset whole without the image: an error, nothing written
+    rotated = run("apply", "-r", "x:90", folder / "BoxTextured.gltf", "-o", tmp_path / "out" / "r.gltf")
+    assert rotated.code == 3 and rotated.stderr.splitlines() == [
+        f"rotcli: error: {folder / 'BoxTextured.gltf'}: images[0]: referenced file 'CesiumLogoFlat.png' is missing"
+    ]
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
 def test_a_texture_on_faces_without_texture_coordinates_is_a_warning(gl, tmp_path):
     obj = _quad(tmp_path, "map_Kd tex.png", texture="tex.png")
     obj.write_text(obj.read_text().replace("/1 ", " ").replace("/2 ", " ").replace("/3", "").replace("/4", ""))

@@ -139,7 +139,7 @@ def reject_compressed(source):
         )
 
 
-def validate(source):
+def validate(source, *, images_optional=False):
     """Run rotcli's own checks on an input before trimesh reads it.
 
     trimesh trusts much of what it reads: it crashes on node cycles and short
@@ -153,6 +153,8 @@ def validate(source):
     Parameters
     ----------
     source : rotcli.formats.Source
+    images_optional : bool
+        A glTF image whose file is missing is not an error (``render``).
 
     Raises
     ------
@@ -164,7 +166,7 @@ def validate(source):
     if source.format in ("gltf", "glb"):
         from rotcli.formats import gltf_accessors, gltf_document
 
-        document = gltf_document.load(source)
+        document = gltf_document.load(source, images_optional=images_optional)
         if compression(document.json) is None:
             gltf_accessors.check_data(document)
     elif source.format == "obj":

@@ -60,6 +60,9 @@ class Document:
         Buffers with a relative URI: index -> (normalised relative POSIX path, resolved file).
     image_files : dict of int to (str, pathlib.Path)
         Images with a relative URI, likewise.
+    missing_images : dict of int to (str, pathlib.Path)
+        Images whose relative URI names no file, likewise: only ever filled by
+        ``load(..., images_optional=True)``, which draws without them.
     """
 
     def __init__(self, doc, container, name, base_dir):
@@ -71,6 +74,7 @@ class Document:
         self.extra_chunks = []
         self.external = {}
         self.image_files = {}
+        self.missing_images = {}
         self._data = {}
         self._sizes = {}
 
@@ -281,8 +285,8 @@ def uri_path(uri):
         return None
 
 
-def _resolve_uri(doc, uri, where):
-    """(relative POSIX path, resolved path) of an external URI, refusing unsafe ones."""
+def _resolve_uri(doc, uri, where, *, must_exist=True):
+    """(relative POSIX path, resolved path) of an external URI, refusing unsafe (and, by default, missing) ones."""
     rel = uri_path(uri)
     if rel is None:
         raise doc.error(where, f"refusing URI {uri!r}: only data: URIs and relative paths (UTF-8) are allowed")
@@ -293,7 +297,7 @@ def _resolve_uri(doc, uri, where):
     if not target.is_relative_to(base):
         raise doc.error(where, f"refusing URI {uri!r}: it points outside the asset's folder")
     norm = posixpath.normpath(rel)
-    if not target.is_file():
+    if must_exist and not target.is_file():
         raise doc.error(where, f"referenced file {rel!r} is missing")
     return norm, target
 
@@ -309,8 +313,12 @@ def _finite_float(text):
     return value
 
 
-def load(source):
+def load(source, *, images_optional=False):
     """Parse and check a glTF/GLB :class:`rotcli.formats.Source` into a :class:`Document`.
+
+    ``images_optional``: an image whose file is missing goes into
+    :attr:`Document.missing_images` instead of raising (``render`` draws
+    without it and warns; ``apply`` cannot write the asset whole without it).
 
     Raises
     ------
@@ -327,7 +335,7 @@ def load(source):
         json_bytes, bin_chunk, extra = _parse_glb(data, name)
     else:
         container, json_bytes = "gltf", data
-    return _document(json_bytes, container, bin_chunk, extra, name, source.base_dir)
+    return _document(json_bytes, container, bin_chunk, extra, name, source.base_dir, images_optional)
 
 
 def read_json(data, name, fmt=None):
@@ -372,7 +380,7 @@ def _parse_json(json_bytes, name):
     return doc_json
 
 
-def _document(json_bytes, container, bin_chunk, extra, name, base_dir):
+def _document(json_bytes, container, bin_chunk, extra, name, base_dir, images_optional=False):
     """Parse the JSON and check the document (the part of :func:`load` after the container)."""
     doc_json = _parse_json(json_bytes, name)
     doc = Document(doc_json, container, name, base_dir)
@@ -382,13 +390,13 @@ def _document(json_bytes, container, bin_chunk, extra, name, base_dir):
     if not version.startswith("2"):
         raise doc.error("asset.version", f"{version!r} is not glTF 2.0")
     check_types(doc)
-    _load_buffers(doc)
+    _load_buffers(doc, images_optional)
     check_references(doc)
     check_sizes(doc)
     return doc
 
 
-def _load_buffers(doc):
+def _load_buffers(doc, images_optional):
     for i, buf in enumerate(doc.items("buffers")):
         where = f"buffers[{i}]"
         uri = buf.get("uri")
@@ -412,4 +420,5 @@ def _load_buffers(doc):
         if isinstance(uri, str) and uri.startswith("data:"):
             decode_data_uri(doc, uri, f"images[{i}]")
         elif isinstance(uri, str):
-            doc.image_files[i] = _resolve_uri(doc, uri, f"images[{i}]")
+            rel, target = _resolve_uri(doc, uri, f"images[{i}]", must_exist=not images_optional)
+            (doc.image_files if target.is_file() else doc.missing_images)[i] = rel, target

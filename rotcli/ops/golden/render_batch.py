@@ -322,7 +322,10 @@ def _load(path, settings):
     meshes = render.load_meshes(path)
     matrix = None
     if settings.rotation is not None:
-        matrix = about_pivot(settings.rotation, pivot_point(settings.pivot, render.world_positions(meshes)))
+        points = render.world_positions(meshes)
+        # an empty scene has no centre; nothing is drawn, so any pivot draws the same picture
+        pivot = settings.pivot if len(points) else "origin"
+        matrix = about_pivot(settings.rotation, pivot_point(pivot, points))
     return meshes, matrix
 
 

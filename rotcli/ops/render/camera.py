@@ -64,9 +64,12 @@ def fit_sphere(points, matrix=None):
     centre : ndarray, shape (3,)
         Centre of the bounding box of the original and rotated points together.
     radius : float
-        Distance from the centre to the farthest of those points.
+        Distance from the centre to the farthest of those points. No points (an
+        empty scene): the unit sphere about the origin.
     """
     points = np.asarray(points, dtype=np.float64)
+    if len(points) == 0:
+        return np.zeros(3), 1.0
     sets = [points]
     if matrix is not None:
         matrix = np.asarray(matrix, dtype=np.float64)

@@ -33,12 +33,13 @@ def load_meshes(path):
     list of trimesh.Trimesh
         One mesh per scene-graph instance, in the graph's order, vertices in
         world space, with the materials, textures and vertex colours trimesh
-        loaded.
+        loaded; empty (with a warning) for a scene without triangles.
 
     Raises
     ------
     InputError
-        Missing, unreadable or malformed file, or nothing that can be drawn.
+        Missing, unreadable or malformed file, or geometry that cannot be
+        framed (non-finite or coincident vertices).
     """
     import trimesh
 
@@ -52,7 +53,12 @@ def load_meshes(path):
         meshes, skipped = _load_scene(trimesh, path)
     if not meshes:
         only = " (only lines or points)" if skipped else ""
-        raise InputError(f"cannot render {path}: it contains no triangles{only}")
+        warnings.warn(
+            f"{path}: the scene is empty: no triangles to draw{only}; the picture shows the background alone",
+            RotcliWarning,
+            stacklevel=2,
+        )
+        return []
     if skipped:
         warnings.warn(
             f"{path}: {skipped} geometries that are not triangle meshes are not drawn", RotcliWarning, stacklevel=2
@@ -67,7 +73,9 @@ def load_meshes(path):
 
 def world_positions(meshes):
     """All vertex positions of :func:`load_meshes` output, ``ndarray (n, 3)`` float64 (for pivots)."""
-    return np.concatenate([np.asarray(m.vertices, dtype=np.float64) for m in meshes])
+    return np.concatenate(
+        [np.asarray(m.vertices, dtype=np.float64).reshape(-1, 3) for m in meshes] or [np.empty((0, 3))]
+    )
 
 
 def _checked_format(path):
@@ -94,12 +102,13 @@ def _checked_format(path):
             raise InputError(f"{path}: no such file")
         return fmt
     source = read_source(path)
-    validate(source)
+    validate(source, images_optional=True)
     if source.format in ("gltf", "glb"):
         from rotcli.formats import gltf_document
         from rotcli.ops.render.textures import check_gltf_images
 
-        document = gltf_document.load(source)  # compressed geometry is decoded later, by _trimesh_file
+        # compressed geometry is decoded later, by _trimesh_file; a missing image is a warning
+        document = gltf_document.load(source, images_optional=True)
         check_gltf_images(document, str(path))
     return source.format
 

@@ -261,9 +261,11 @@ def render_picture(
     with GL_LOCK:
         renderer = shared_renderer(width, height)
         scene = pyrender.Scene(bg_color=[*colour, 1.0], ambient_light=[camera.AMBIENT] * 3)
-        mesh_node = scene.add(_pyrender_mesh(pyrender, meshes, source))
-        drawn = {name: (mesh_node, pose) for name, pose in poses.items()}
-        if matrix is not None and is_mirror(matrix):
+        drawn = {}
+        if meshes:
+            mesh_node = scene.add(_pyrender_mesh(pyrender, meshes, source))
+            drawn = {name: (mesh_node, pose) for name, pose in poses.items()}
+        if meshes and matrix is not None and is_mirror(matrix):
             # OpenGL keeps counter-clockwise front faces under a node pose with det < 0, so a
             # mirror as a pose shows the inside: draw a copy that trimesh transformed and rewound
             mirrored = [mesh.copy(include_cache=True).apply_transform(poses["after"]) for mesh in meshes]
@@ -284,10 +286,11 @@ def render_picture(
                 for node, light_pose in zip(light_nodes, camera.light_poses(pose), strict=True):
                     scene.set_pose(node, light_pose)
                 for name in columns:
-                    node, node_pose = drawn[name]
-                    for other, _ in drawn.values():
-                        other.mesh.is_visible = other is node
-                    scene.set_pose(node, node_pose)
+                    if name in drawn:  # absent: an empty scene, the background alone
+                        node, node_pose = drawn[name]
+                        for other, _ in drawn.values():
+                            other.mesh.is_visible = other is node
+                        scene.set_pose(node, node_pose)
                     rgb = draw(renderer, scene)
                     if labels:
                         draw_label(rgb, f"{name} {view}", colour)

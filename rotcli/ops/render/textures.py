@@ -293,7 +293,7 @@ def check_gltf_images(document, name):
     Parameters
     ----------
     document : rotcli.formats.gltf_document.Document
-        The checked document (external images exist: a missing one is an error there).
+        The checked document, loaded with ``images_optional=True``.
     name : str
         What warnings call the file.
     """
@@ -304,6 +304,14 @@ def check_gltf_images(document, name):
         if index not in used or not isinstance(image, dict):
             continue
         where = f"images[{index}]"
+        if index in document.missing_images:
+            rel, looked = document.missing_images[index]
+            warnings.warn(
+                f"{name}: image {rel!r} ({where}) is missing: looked for {looked}; drawn without it",
+                RotcliWarning,
+                stacklevel=2,
+            )
+            continue
         if image.get("mimeType") == "image/ktx2":
             label = repr(image.get("uri", f"bufferView {image.get('bufferView')}"))
             warnings.warn(
