@@ -8,6 +8,7 @@ in report.json, text beside the asset in the HTML page (opened in Chromium) and
 the JUnit testcase's ``<system-out>``; ``--strict`` fails such a picture.
 """
 
+import html
 import json
 import os
 import shutil
@@ -192,6 +193,30 @@ def test_a_missing_texture_is_one_warning_in_stderr_report_junit_and_html(
     title, lines, widths = warned[0]
     assert str(obj) in title and lines == [expected]
     assert widths and all(width > 0 for width in widths)  # the picture beside its warning
+
+
+def test_a_missing_gltf_image_and_an_empty_scene_are_warnings_in_every_report(gl, tmp_path):
+    folder = tmp_path / "box"
+    shutil.copytree(corpus_path("gltf/BoxTextured-gltf"), folder)
+    (folder / "CesiumLogoFlat.png").unlink()
+    box, empty = folder / "BoxTextured.gltf", corpus_path("broken/stl/stl_empty_bin.stl")
+    expected = {
+        box: f"{box}: image 'CesiumLogoFlat.png' (images[0]) is missing: looked for {folder / 'CesiumLogoFlat.png'}; "
+        "drawn without it",
+        empty: f"{empty}: the scene is empty: no triangles to draw; the picture shows the background alone",
+    }
+    result, document, junit, report = _batch(tmp_path, [box, empty], "--name", "{stem}.png")
+    assert result.code == 0, result.stderr
+    assert sorted(line for line in result.stderr.splitlines() if "warning" in line) == sorted(
+        f"rotcli: warning: {line}" for line in expected.values()
+    )
+    by_input = {r["input"]: r for r in document["records"]}
+    page = (report / "index.html").read_text(encoding="utf-8")
+    for path, line in expected.items():
+        assert by_input[str(path)]["warnings"] == [line] and by_input[str(path)]["status"] == "rendered"
+        assert _case(junit, path).find("system-out").text == f"warning: {line}"
+        assert html.escape(line) in page
+    assert (tmp_path / "out" / "stl_empty_bin.png").is_file()
 
 
 def test_every_kind_of_asset_problem_is_named_once(gl, tmp_path):
