@@ -182,13 +182,13 @@ def _load_binary_stl(path, fmt, piece=1 << 18):
             count = struct.unpack_from("<I", header, 80)[0]
             if not 84 + 50 * count <= size < 84 + 50 * count + 50:
                 return None
-            corners = np.empty((3 * count, 3), dtype=np.float64)
+            # float32 as stored: welded first, only the distinct positions become float64 (_stl_meshes)
+            corners = np.empty((3 * count, 3), dtype=np.float32)
             for start in range(0, count, piece):
                 records = np.fromfile(handle, dtype=_STL_RECORD, count=min(piece, count - start))
                 if len(records) != min(piece, count - start):
                     return None  # shorter than it was a moment ago: let the general reader say so
-                with np.errstate(invalid="ignore"):  # signalling NaNs; refused by require_finite
-                    corners[3 * start : 3 * (start + len(records))] = records["corners"].reshape(-1, 3)
+                corners[3 * start : 3 * (start + len(records))] = records["corners"].reshape(-1, 3)
     except OSError:
         return None
     solids = [("", corners)]
@@ -373,11 +373,19 @@ def _position_hashes(vertices, piece=1 << 20):
 def _groups(keys):
     # Like np.unique(keys, return_index=True, return_inverse=True), with a stable sort
     # so that each group's first sorted member is its first occurrence.
+    # Temporaries freed as soon as they are used and group numbers in int32 where they fit:
+    # this is the peak of reading a big STL (each n-array is 8 bytes a corner).
     order = np.argsort(keys, kind="stable")
     ordered = keys[order]
-    starts = np.concatenate([[True], ordered[1:] != ordered[:-1]])
-    inverse = np.empty(len(keys), dtype=np.int64)
-    inverse[order] = np.cumsum(starts) - 1
+    starts = np.empty(len(keys), dtype=bool)
+    starts[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
+    del ordered
+    numbers = np.cumsum(starts, dtype=np.int32 if len(keys) < 2**31 else np.int64)
+    numbers -= 1
+    inverse = np.empty(len(keys), dtype=numbers.dtype)
+    inverse[order] = numbers
+    del numbers
     return order[starts], inverse
 
 
@@ -575,8 +583,7 @@ def gltf_mesh_counts(document, mesh_index):
 
 def _load_stl(source, encoding):
     if encoding == "binary":
-        with np.errstate(invalid="ignore"):  # signalling NaNs; refused by require_finite after loading
-            corners = read_stl_binary(source.data).astype(np.float64).reshape(-1, 3)
+        corners = read_stl_binary(source.data).reshape(-1, 3)  # float32: _stl_meshes widens after welding
         solids = [("", corners)]
     else:
         solids = _read_stl_ascii(source)
@@ -584,15 +591,21 @@ def _load_stl(source, encoding):
 
 
 def _stl_meshes(solids):
-    """Welded meshes of ``(name, corners (3k, 3) float64)`` solids (empty ones left out)."""
+    """Welded float64 meshes of ``(name, corners (3k, 3) float32 or float64)`` solids (empty ones left out).
+
+    float32 corners (binary STL) are welded as read: float64 holds every float32 exactly, so the
+    groups are the same, and only the distinct positions are widened.
+    """
     meshes = []
     while solids:
         solid_name, corners = solids.pop(0)
         if len(corners) == 0:
             continue
         faces = np.arange(len(corners), dtype=np.int32 if len(corners) < 2**31 else np.int64).reshape(-1, 3)
-        vertices, faces = weld(corners, faces)
-        del corners
+        with np.errstate(invalid="ignore"):  # signalling NaNs; refused by require_finite after loading
+            vertices, faces = weld(corners, faces)
+            del corners
+            vertices = vertices.astype(np.float64, copy=False)
         meshes.append(WorldMesh(solid_name, None, vertices, faces, welded=True))
     return meshes
 
