@@ -36,7 +36,7 @@ def command(inputs, fmt, as_json, jobs, scheduler, scheduler_timeout):
     distinct vertex positions), and for every mesh whether it is a closed
     oriented 2-manifold, its volume, area and genus, and which judged it
     (topology: manifold3d, or past ROTCLI_MANIFOLD_MAX_FACES faces, default
-    4194304, a sorted edge list that needs a twelfth of the memory). STL
+    524288, a sorted edge list that needs a twelfth of the memory). STL
     triangles are welded at coincident corners first. Draco, meshopt and
     quantized glTF is decoded (Draco needs: pip install 'rotcli[draco]').
 

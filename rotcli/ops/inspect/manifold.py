@@ -27,10 +27,11 @@ from rotcli.ops.inspect import topology
 from rotcli.ops.inspect.manifold_adapter import measure_solid
 from rotcli.ops.scene.meshes import weld
 
-#: Default largest face count analysed by manifold3d: about 1.2 GiB of its structures
-#: at 300 bytes per face, so that ``apply --check`` (two meshes, one at a time, beside
-#: both files' arrays) stays within 3 GiB. ``ROTCLI_MANIFOLD_MAX_FACES`` overrides it.
-MANIFOLD_MAX_FACES = 4_194_304
+#: Default largest face count analysed by manifold3d: about 150 MiB of its structures at
+#: 300 bytes per face. Bigger meshes go to the sorted edge list (24 bytes per face, the same
+#: verdicts: tests/test_manifold.py), so that ``info`` of a 1.3M-face scan stays near 300 MiB
+#: rather than 550 MiB. ``ROTCLI_MANIFOLD_MAX_FACES`` overrides it.
+MANIFOLD_MAX_FACES = 524_288
 #: The two ways :func:`analyse` decides closedness.
 TOPOLOGY_PATHS = ("manifold3d", "edges")
 #: Faces per piece in :func:`surface_measures` (bounds its float64 temporaries).
