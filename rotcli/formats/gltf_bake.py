@@ -28,7 +28,6 @@ import numpy as np
 
 from rotcli.core.bounds import column_bounds
 from rotcli.core.matrix import signed_permutation
-from rotcli.core.quaternion import quaternion_from_matrix, xyzw
 from rotcli.errors import RotcliWarning
 from rotcli.formats.byte_spans import Span, shared_ids
 from rotcli.formats.gltf_accessors import (
@@ -41,11 +40,7 @@ from rotcli.formats.gltf_accessors import (
     strided,
     undecodable,
 )
-from rotcli.formats.gltf_instancing import (
-    EXTENSION,
-    instance_attributes,
-    instance_matrices,
-)
+from rotcli.formats.gltf_instancing import instance_attributes, instance_buffer, turned_instances
 from rotcli.formats.gltf_write import json_number
 
 _BAKED = ("POSITION", "NORMAL", "TANGENT")
@@ -536,7 +531,7 @@ def bake(doc, graph, matrix):
         key = (np.round(local, 12) + 0.0).tobytes()
         groups.setdefault(node["mesh"], {}).setdefault(key, (local, []))[1].append(n)
     baker = _Baker(doc)
-    turned_instances = {n: _turned_instances(doc, n, local) for n, local in instanced.items()}
+    turned_trs = {n: turned_instances(doc, n, local, _NODE_HINT) for n, local in instanced.items()}
     identity_key = np.eye(4).tobytes()
     for m in sorted(groups):
         for key in groups[m]:
@@ -581,9 +576,9 @@ def bake(doc, graph, matrix):
                 meshes.append(mesh)
                 for n in users:
                     nodes[n]["mesh"] = len(meshes) - 1
-    for n, trs in turned_instances.items():
+    for n, trs in turned_trs.items():
         attributes = instance_attributes(nodes[n])
-        hint = _instance_buffer(doc, attributes)
+        hint = instance_buffer(doc, attributes)
         for name, values in zip(("TRANSLATION", "ROTATION", "SCALE"), trs, strict=True):
             view = baker._append(hint, values.astype("<f4").tobytes())
             doc.json["accessors"].append(
@@ -597,45 +592,6 @@ def bake(doc, graph, matrix):
             attributes[name] = len(doc.json["accessors"]) - 1
     baker.write_in_place()
     return {b: buf.pieces() for b, buf in baker.writable.items()}
-
-
-def _turned_instances(doc, n, local):
-    """The TRS of ``local · I_k`` for each instance ``I_k`` of node ``n``: (translations, xyzw rotations, scales).
-
-    Raises
-    ------
-    InputError
-        An instance whose turned transform is no translation·rotation·scale
-        (a shear, from a node world matrix that scales unevenly).
-    """
-    where = f"nodes[{n}].extensions.{EXTENSION}"
-    turned = local @ instance_matrices(doc, n)
-    linear = turned[:, :3, :3]
-    scales = np.linalg.norm(linear, axis=1)  # column norms
-    flip = np.linalg.det(linear) < 0
-    scales[flip, 0] *= -1  # a mirror is a negative scale
-    if not np.all(np.abs(scales) > 0):
-        raise doc.error(where, f"an instance has a zero scale; cannot bake; {_NODE_HINT}")
-    rotations = linear / scales[:, None, :]
-    gram = np.einsum("kji,kjl->kil", rotations, rotations)
-    bad = np.flatnonzero(np.abs(gram - np.eye(3)).max(axis=(1, 2)) > 1e-9)
-    if len(bad):
-        raise doc.error(
-            where,
-            f"instance {bad[0]} rotated is sheared (its node's world transform scales unevenly), "
-            f"which an instance's translation/rotation/scale cannot hold; {_NODE_HINT}",
-        )
-    quaternions = np.array([xyzw(quaternion_from_matrix(r)) for r in rotations])
-    return turned[:, :3, 3], quaternions, scales
-
-
-def _instance_buffer(doc, attributes):
-    """The buffer of a node's instance accessors (new ones go beside them)."""
-    for a in attributes.values():
-        view = doc.items("accessors")[a].get("bufferView")
-        if view is not None:
-            return doc.items("bufferViews")[view]["buffer"]
-    return None
 
 
 def generated_indices(baker, prim, where):

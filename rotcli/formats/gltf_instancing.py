@@ -7,7 +7,7 @@ matrix ``world[node] · T_k · R_k · S_k``.
 
 import numpy as np
 
-from rotcli.core.quaternion import matrix_from_quaternion
+from rotcli.core.quaternion import matrix_from_quaternion, quaternion_from_matrix, xyzw
 from rotcli.formats.gltf_accessors import check_type, read_accessor
 
 EXTENSION = "EXT_mesh_gpu_instancing"
@@ -65,3 +65,44 @@ def instance_matrices(doc, node_index):
     if "TRANSLATION" in values:
         out[:, :3, 3] = values["TRANSLATION"]
     return out
+
+
+def turned_instances(doc, n, local, hint):
+    """The TRS of ``local · I_k`` for each instance ``I_k`` of node ``n``: (translations, xyzw rotations, scales).
+
+    ``local`` (shape (4, 4)) is the node's mesh-space bake; ``hint`` ends each error message.
+
+    Raises
+    ------
+    InputError
+        An instance whose turned transform is no translation·rotation·scale
+        (a shear, from a node world matrix that scales unevenly).
+    """
+    where = f"nodes[{n}].extensions.{EXTENSION}"
+    turned = local @ instance_matrices(doc, n)
+    linear = turned[:, :3, :3]
+    scales = np.linalg.norm(linear, axis=1)  # column norms
+    flip = np.linalg.det(linear) < 0
+    scales[flip, 0] *= -1  # a mirror is a negative scale
+    if not np.all(np.abs(scales) > 0):
+        raise doc.error(where, f"an instance has a zero scale; cannot bake; {hint}")
+    rotations = linear / scales[:, None, :]
+    gram = np.einsum("kji,kjl->kil", rotations, rotations)
+    bad = np.flatnonzero(np.abs(gram - np.eye(3)).max(axis=(1, 2)) > 1e-9)
+    if len(bad):
+        raise doc.error(
+            where,
+            f"instance {bad[0]} rotated is sheared (its node's world transform scales unevenly), "
+            f"which an instance's translation/rotation/scale cannot hold; {hint}",
+        )
+    quaternions = np.array([xyzw(quaternion_from_matrix(r)) for r in rotations])
+    return turned[:, :3, 3], quaternions, scales
+
+
+def instance_buffer(doc, attributes):
+    """The buffer of a node's instance accessors (new ones go beside them)."""
+    for a in attributes.values():
+        view = doc.items("accessors")[a].get("bufferView")
+        if view is not None:
+            return doc.items("bufferViews")[view]["buffer"]
+    return None
