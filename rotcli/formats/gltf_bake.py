@@ -14,7 +14,9 @@ with several different ``L`` is duplicated; byte ranges shared by several
 accessors (writers that deduplicate buffers) are rotated once. A node with
 ``EXT_mesh_gpu_instancing`` keeps its mesh as it is and gets new instance
 accessors holding the TRS of ``L · I_k`` (refused where that is sheared).
-Skins, animated transforms at or above geometry and compressed or quantised
+``KHR_mesh_quantization`` integers are baked as integers of the same type
+(:mod:`rotcli.formats.gltf_requantize`, which also moves the dequantisation
+in the nodes). Skins, animated transforms at or above geometry and compressed
 data cannot be baked and raise :class:`rotcli.errors.InputError` suggesting
 ``--mode node``.
 """
@@ -29,6 +31,7 @@ import numpy as np
 from rotcli.core.bounds import column_bounds
 from rotcli.core.matrix import signed_permutation
 from rotcli.errors import RotcliWarning
+from rotcli.formats import gltf_requantize as requantize
 from rotcli.formats.byte_spans import Span, shared_ids
 from rotcli.formats.gltf_accessors import (
     COMPONENT_DTYPES,
@@ -334,7 +337,12 @@ class _Baker:
             if len(values) % 3:
                 raise self.doc.error(f"accessors[{acc}]", f"{len(values)} triangle indices are not a multiple of 3")
             return _reversed_triangles(values, accessor_layout(self.doc, acc)["dtype"], out=out)
+        entry = self.doc.items("accessors")[acc]
         try:
+            if requantize.quantized(entry):
+                flat = requantize.dequantized(values, entry)
+                flat = _apply(flat, req[0], req[2], out=np.empty(flat.shape))
+                return requantize.store(flat, req[0], entry, accessor_layout(self.doc, acc)["dtype"], out=out)
             return _apply(values, req[0], req[2], out=out)
         except NonFiniteValues as exc:
             kind = req[0].removeprefix("d:")
@@ -367,7 +375,10 @@ class _Baker:
         hint = layout["buffer"]
         if hint is None and "sparse" in doc.items("accessors")[acc]:
             hint = doc.items("bufferViews")[doc.items("accessors")[acc]["sparse"]["values"]["bufferView"]]["buffer"]
-        view = self._append(hint, values.tobytes())
+        data, stride = requantize.padded(values) if req[0] != "INDICES" else (values.tobytes(), None)
+        view = self._append(hint, data)
+        if stride is not None:
+            doc.items("bufferViews")[view]["byteStride"] = stride
         old = doc.items("accessors")[acc]
         # ELEMENT_ARRAY_BUFFER for indices, ARRAY_BUFFER for vertex attribute data
         doc.items("bufferViews")[view]["target"] = 34963 if req[0] == "INDICES" else 34962
@@ -550,6 +561,7 @@ def bake(doc, graph, matrix):
                         for sem in _BAKED:
                             if sem in target:
                                 _check_target(doc, target[sem], f"meshes[{m}].primitives[{p}].targets[{t}].{sem}")
+    groups = requantize.refit(doc, groups, identity_key, _NODE_HINT)
     _keep_claims(doc, baker, groups, identity_key, mirrored)
     for m in sorted(groups):
         ordered = sorted(groups[m].items(), key=lambda kv: kv[0] != identity_key)
@@ -644,12 +656,9 @@ def _check_attribute(doc, prim, sem, where):
 def _check_target(doc, acc, where):
     entry = doc.items("accessors")[acc]
     check_type(doc, acc, "VEC4" if where.endswith("attributes.TANGENT") else "VEC3", where)
-    if entry["componentType"] != FLOAT:
-        raise doc.error(
-            where,
-            f"accessors[{acc}] is quantised (componentType {entry['componentType']}, "
-            f"KHR_mesh_quantization): only FLOAT data can be baked; {_NODE_HINT}",
-        )
+    if requantize.quantized(entry):
+        semantic = where.rsplit(".", 1)[1]
+        requantize.check(doc, acc, semantic if ".attributes." in where else f"target/{semantic}", where, _NODE_HINT)
     for ref in (entry.get("bufferView"), (entry.get("sparse") or {}).get("values", {}).get("bufferView")):
         if ref is not None and "EXT_meshopt_compression" in (doc.items("bufferViews")[ref].get("extensions") or {}):
             raise doc.error(where, f"accessors[{acc}] is meshopt-compressed (EXT_meshopt_compression); {_NODE_HINT}")

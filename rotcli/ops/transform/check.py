@@ -28,7 +28,11 @@ in the order a failure is reported:
     sums with ‖row‖₁ ≤ √3), so 16 leaves a margin of two. Float32 rounding is
     relative to the coordinates' magnitude, not to the mesh's size, which is
     why ``S`` is a magnitude and not the bounding-box diagonal. Text formats
-    written with round-trip formatting are far inside this bound.
+    written with round-trip formatting are far inside this bound. A glTF
+    output whose positions are integers adds one world-space step of its
+    grid (:func:`position_step`): a bake rounds ``M · p`` to it.
+    Draco-compressed glTF (either file) is compared by matched faces, as a
+    cross-format run is: its encoder may reorder and merge vertices.
 ``winding``
     No face's normal points against the expected one (cosine below −0.5;
     slivers too thin for their orientation to survive rounding are skipped),
@@ -90,6 +94,12 @@ POSITION_FACTOR = 16.0 * 2.0**-24
 PIECE_FACES = 1 << 18
 
 _FAMILY = {"glb": "gltf"}
+_DRACO = "KHR_draco_mesh_compression"
+_FLOAT = 5126
+_INTEGER_MAX = {5120: 127, 5121: 255, 5122: 32767, 5123: 65535}
+#: Position bits of the coarsest common Draco encoder default (``draco_encoder -qp 11``):
+#: a Draco stream does not say its quantisation outside its entropy-coded payload.
+DRACO_POSITION_BITS = 11
 #: How a failed ``closed`` test names the judge (see :mod:`rotcli.ops.inspect.manifold`).
 _JUDGE = {"manifold3d": "manifold3d", "edges": "edge list"}
 
@@ -175,24 +185,27 @@ def _check_meshes(before, after, matrix, failures, applied):
     same_family = _FAMILY.get(before.format, before.format) == _FAMILY.get(after.format, after.format)
     # An STL is a triangle soup: its welded vertices are not stored data, so compare facet corners.
     soup = "stl" in (before.format, after.format)
-    if not same_family:
-        # A converter may split, merge and reorder meshes and faces: compare all faces
-        # of each file as one set, matched by position.
+    step = position_step(after.gltf) if after.gltf is not None else 0.0
+    draco = any(_DRACO in _extensions(f.gltf) for f in (before, after) if f.gltf is not None)
+    if not same_family or draco:
+        # A converter (or a Draco encoder) may split, merge and reorder meshes and faces:
+        # compare all faces of each file as one set, matched by position.
         mesh_in, mesh_out = _concatenate(before.meshes), _concatenate(after.meshes)
-        return [_check_pair(0, mesh_in, mesh_out, matrix, "match", failures, applied)]
+        return [_check_pair(0, mesh_in, mesh_out, matrix, "match", failures, applied, step)]
     if len(before.meshes) != len(after.meshes):
         _fail(failures, "counts", f"{len(after.meshes)} meshes, the input has {len(before.meshes)}")
         return []
     mode = "corner" if soup else "index"
     return [
-        _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied)
+        _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied, step)
         for index, (mesh_in, mesh_out) in enumerate(zip(before.meshes, after.meshes, strict=True))
     ]
 
 
-def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
+def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied, step=0.0):
     """Run the tests on one mesh pair; ``mode`` pairs vertices by ``index``, faces by
-    ``corner`` in file order, or faces by ``match``-ing positions in any order."""
+    ``corner`` in file order, or faces by ``match``-ing positions in any order;
+    ``step`` (the output's quantisation step) widens the position tolerance."""
     indexed = mode == "index"
     label = f"mesh {index} ({mesh_out.name})" if mesh_out.name else f"mesh {index}"
     record = {
@@ -224,7 +237,7 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied):
         faces_out = faces_out if order is None else faces_out[order]
     s = linear_scale(matrix)
     scale = max(_magnitude(mesh_in.vertices), _magnitude(mesh_out.vertices), float(np.abs(matrix[:3, 3]).max()))
-    tolerance = POSITION_FACTOR * scale
+    tolerance = POSITION_FACTOR * scale + step
     where = "face {}"
     if indexed:
         errors = _vertex_errors(mesh_out.vertices, expected)
@@ -556,3 +569,40 @@ def _relative(value, reference):
 
 def _fail(failures, test, message):
     failures.setdefault(test, message)
+
+
+def _extensions(document):
+    used = document.get("extensionsUsed")
+    return used if isinstance(used, list) else []
+
+
+def position_step(document):
+    """The largest world-space step of a glTF's integer position grid (0.0 when every position is a float).
+
+    ``KHR_mesh_quantization`` integers step by one (``1 / max`` when
+    normalised) in mesh space; a Draco primitive's positions by its bounding
+    box's longest side over ``2^11 - 1`` (:data:`DRACO_POSITION_BITS`). Each is
+    scaled by the largest column norm of the instance's world matrix.
+
+    Parameters
+    ----------
+    document : dict
+        The glTF JSON.
+
+    Returns
+    -------
+    float
+    """
+    accessors, meshes, step = document.get("accessors", []), document.get("meshes", []), 0.0
+    for _, m, world in mesh_io.gltf_instances(document):
+        stretch = float(np.linalg.norm(world[:3, :3], axis=0).max())
+        for prim in meshes[m].get("primitives", []):
+            position = (prim.get("attributes") or {}).get("POSITION")
+            acc = accessors[position] if position is not None else {}
+            ctype = acc.get("componentType", _FLOAT)
+            if _DRACO in (prim.get("extensions") or {}) and "min" in acc and "max" in acc:
+                side = max(float(hi) - float(lo) for hi, lo in zip(acc["max"], acc["min"], strict=False))
+                step = max(step, stretch * side / (2**DRACO_POSITION_BITS - 1))
+            elif ctype != _FLOAT and ctype in _INTEGER_MAX:
+                step = max(step, stretch / (_INTEGER_MAX[ctype] if acc.get("normalized") else 1.0))
+    return step

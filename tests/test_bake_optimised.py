@@ -1,0 +1,242 @@
+"""``apply --mode bake`` of optimised glTF (issue 20 item 4): the output stays optimised.
+
+Each output is judged independently of rotcli's writer: the Khronos
+glTF-Validator, its size against the input's, its extensions and component
+types, and its world positions decoded twice, by glTF-Transform
+(``dequantize`` / ``copy``, which writes plain floats) and by rotcli's own
+decoder, read here straight from the glTF spec, against ``M ·`` the decoded
+input (scipy builds ``M``; rotcli's core is not the oracle).
+"""
+
+import json
+import shutil
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from conftest import REPO
+from validator import error_codes, validate_many
+
+FIXTURES = REPO / "tests" / "fixtures" / "optimised"
+BASES = ("box", "box_textured", "bracket")
+GLTF_TRANSFORM = REPO / "node_modules" / ".bin" / "gltf-transform"
+QUANTIZATION = "KHR_mesh_quantization"
+DRACO = "KHR_draco_mesh_compression"
+#: spec -> the 4x4 it means, built with scipy (the test oracle)
+ROTATIONS = {
+    "x:90": Rotation.from_euler("x", 90, degrees=True).as_matrix(),
+    "axis:1,2,3:37": Rotation.from_rotvec(np.radians(37) * np.array([1, 2, 3]) / np.sqrt(14)).as_matrix(),
+    "mirror:y": np.diag([1.0, -1.0, 1.0]),
+}
+_DTYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
+_NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
+
+
+def rotcli(*args, env=None):
+    """The installed rotcli in a subprocess (exit codes and stderr as a user sees them)."""
+    return subprocess.run(
+        [sys.executable, "-m", "rotcli", *map(str, args)], capture_output=True, text=True, env=env, timeout=300
+    )
+
+
+def matrix4(spec):
+    out = np.eye(4)
+    out[:3, :3] = ROTATIONS[spec]
+    return out
+
+
+def split_glb(path):
+    data = Path(path).read_bytes()
+    length = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20 : 20 + length])
+    blob = data[28 + length : 28 + length + struct.unpack_from("<I", data, 20 + length)[0]]
+    return doc, blob
+
+
+def write_glb(path, doc, blob):
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    blob = bytes(blob) + b"\0" * (-len(blob) % 4)
+    body = struct.pack("<I4s", len(text), b"JSON") + text + struct.pack("<I4s", len(blob), b"BIN\0") + blob
+    Path(path).write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
+
+
+def _accessor(doc, blob, index):
+    """Accessor ``index`` as float64 (count, ncomp), normalised integers mapped as glTF says."""
+    acc = doc["accessors"][index]
+    dtype, ncomp = np.dtype(_DTYPES[acc["componentType"]]), _NCOMP[acc["type"]]
+    view = doc["bufferViews"][acc["bufferView"]]
+    stride = view.get("byteStride", dtype.itemsize * ncomp)
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    rows = np.ndarray((acc["count"], ncomp), dtype, blob, start, (stride, dtype.itemsize)).astype(np.float64)
+    if acc.get("normalized"):
+        rows = np.maximum(rows / np.iinfo(dtype).max, -1.0)
+    return rows
+
+
+def _local(node):
+    if "matrix" in node:
+        return np.array(node["matrix"], dtype=np.float64).reshape(4, 4).T
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_quat(node.get("rotation", [0, 0, 0, 1])).as_matrix() * node.get("scale", [1, 1, 1])
+    out[:3, 3] = node.get("translation", [0, 0, 0])
+    return out
+
+
+def world(path, semantic="POSITION"):
+    """``[(world (n, 3) array, world matrix), ...]`` per primitive instance of an uncompressed GLB, scene order."""
+    doc, blob = split_glb(path)
+    out = []
+    stack = [(n, np.eye(4)) for n in reversed(doc["scenes"][doc.get("scene", 0)]["nodes"])]
+    while stack:
+        n, parent = stack.pop()
+        node = doc["nodes"][n]
+        matrix = parent @ _local(node)
+        for prim in doc["meshes"][node["mesh"]]["primitives"] if "mesh" in node else []:
+            values = _accessor(doc, blob, prim["attributes"][semantic])[:, :3]
+            if semantic == "POSITION":
+                values = values @ matrix[:3, :3].T + matrix[:3, 3]
+            else:
+                values = values @ np.linalg.inv(matrix[:3, :3])  # the normal matrix, row vectors
+                values /= np.linalg.norm(values, axis=1, keepdims=True)
+            out.append((values, matrix))
+        stack.extend((c, matrix) for c in reversed(node.get("children", [])))
+    return out
+
+
+def decoded_by_gltf_transform(path, tmp_path):
+    """glTF-Transform's plain-float rewrite of ``path`` (``dequantize``; ``copy`` decodes Draco and meshopt)."""
+    if not GLTF_TRANSFORM.exists() or shutil.which("node") is None:
+        pytest.skip("@gltf-transform/cli is not installed (run npm ci)")
+    doc, _ = split_glb(path)
+    command = "dequantize" if QUANTIZATION in doc.get("extensionsUsed", []) else "copy"
+    out = tmp_path / f"{Path(path).stem}_gt_{command}.glb"
+    proc = subprocess.run([str(GLTF_TRANSFORM), command, str(path), str(out)], capture_output=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert not {QUANTIZATION, DRACO} & set(split_glb(out)[0].get("extensionsUsed", []))
+    return out
+
+
+def decoded_by_rotcli(path, tmp_path):
+    from rotcli.formats import gltf_document, read_source
+    from rotcli.formats.gltf_decode import plain_glb
+
+    out = tmp_path / f"{Path(path).stem}_rotcli_plain.glb"
+    out.write_bytes(plain_glb(gltf_document.load(read_source(path))))
+    return out
+
+
+def quantization_step(path):
+    """The largest world-space step of a KHR_mesh_quantization file's POSITION integers."""
+    doc, _ = split_glb(path)
+    step = 0.0
+    stack = [(n, np.eye(4)) for n in doc["scenes"][doc.get("scene", 0)]["nodes"]]
+    while stack:
+        n, parent = stack.pop()
+        matrix = parent @ _local(doc["nodes"][n])
+        for prim in doc["meshes"][doc["nodes"][n]["mesh"]]["primitives"] if "mesh" in doc["nodes"][n] else []:
+            acc = doc["accessors"][prim["attributes"]["POSITION"]]
+            unit = 1 / np.iinfo(_DTYPES[acc["componentType"]]).max if acc.get("normalized") else 1.0
+            step = max(step, unit * float(np.linalg.norm(matrix[:3, :3], axis=0).max()))
+        stack.extend((c, matrix) for c in doc["nodes"][n].get("children", []))
+    return step
+
+
+def assert_positions(got, want, tolerance, ordered=True):
+    """Per-instance world positions equal within ``tolerance`` (max-norm); by index, or as point sets."""
+    assert len(got) == len(want)
+    for (g, _), (w, _) in zip(got, want, strict=True):
+        if ordered:
+            assert g.shape == w.shape
+            error = np.abs(g - w).max()
+        else:
+            error = max(cKDTree(g).query(w, p=np.inf)[0].max(), cKDTree(w).query(g, p=np.inf)[0].max())
+        assert error <= tolerance, (error, tolerance)
+
+
+def turned(instances, spec):
+    m = matrix4(spec)
+    return [(v @ m[:3, :3].T + m[:3, 3], m @ w) for v, w in instances]
+
+
+def attribute_types(doc):
+    return [
+        {
+            sem: (doc["accessors"][a]["componentType"], doc["accessors"][a].get("normalized", False))
+            for sem, a in p["attributes"].items()
+        }
+        for mesh in doc["meshes"]
+        for p in mesh["primitives"]
+    ]
+
+
+# ---------------------------------------------------------------- KHR_mesh_quantization
+
+
+@pytest.mark.parametrize("spec", list(ROTATIONS))
+@pytest.mark.parametrize("base", BASES)
+def test_bake_of_quantized_file_stays_quantized_valid_small_and_within_one_step(tmp_path, base, spec):
+    source = FIXTURES / f"{base}_quantize.glb"
+    out = tmp_path / "out.glb"
+    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
+    assert proc.returncode == 0, proc.stderr
+    report_in, report_out = validate_many([source, out])
+    assert error_codes(report_out) == error_codes(report_in) == {}
+    assert out.stat().st_size <= 1.25 * source.stat().st_size
+    doc_in, doc_out = split_glb(source)[0], split_glb(out)[0]
+    for key in ("extensionsUsed", "extensionsRequired"):
+        assert QUANTIZATION in doc_out[key]
+    assert attribute_types(doc_out) == attribute_types(doc_in)  # same component types and normalized flags
+    step = quantization_step(out)
+    expected = turned(world(decoded_by_gltf_transform(source, tmp_path)), spec)
+    for decoded in (decoded_by_gltf_transform(out, tmp_path), decoded_by_rotcli(out, tmp_path)):
+        assert_positions(world(decoded), expected, step)
+        # the plain original: the input's own quantisation error on top (glTF-Transform's grid is not
+        # centred on the plain values: up to 1.33 of its steps seen, so two)
+        assert_positions(
+            world(decoded), turned(world(FIXTURES / f"{base}_plain.glb"), spec), step + 2 * quantization_step(source)
+        )
+        normals_in = turned(world(decoded_by_gltf_transform(source, tmp_path), "NORMAL"), spec)
+        # unit vectors rounded to 1/32767 twice: well inside 1e-3
+        assert_positions(world(decoded, "NORMAL"), normals_in, 1e-3)
+
+
+def test_bake_of_a_quantized_mesh_drawn_twice_gives_each_node_its_dequantisation(tmp_path):
+    doc, blob = split_glb(FIXTURES / "box_quantize.glb")
+    doc["nodes"].append({"mesh": 0, "translation": [2, 0, 0], "scale": [0.25, 0.25, 0.25]})
+    doc["scenes"][0]["nodes"].append(len(doc["nodes"]) - 1)
+    source, out = tmp_path / "twice.glb", tmp_path / "out.glb"
+    write_glb(source, doc, blob)
+    spec = "axis:1,2,3:37"
+    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
+    assert proc.returncode == 0, proc.stderr
+    report_in, report_out = validate_many([source, out])
+    assert error_codes(report_out) == error_codes(report_in) == {}
+    after = split_glb(out)[0]
+    # two world transforms, two baked meshes, each node with its own new dequantisation
+    assert len(after["meshes"]) == 2 and {n["mesh"] for n in after["nodes"] if "mesh" in n} == {0, 1}
+    expected = turned(world(decoded_by_gltf_transform(source, tmp_path)), spec)
+    assert_positions(world(decoded_by_gltf_transform(out, tmp_path)), expected, quantization_step(out))
+
+
+def test_bake_refuses_a_quantized_mesh_on_a_node_with_children_and_leaves_the_destination(tmp_path):
+    doc, blob = split_glb(FIXTURES / "box_quantize.glb")
+    doc["nodes"].append({"translation": [0, 1, 0]})
+    doc["nodes"][1]["children"] = [len(doc["nodes"]) - 1]
+    source, out = tmp_path / "children.glb", tmp_path / "out" / "out.glb"
+    write_glb(source, doc, blob)
+    out.parent.mkdir()
+    out.write_bytes(b"old")
+    proc = rotcli("apply", source, "-r", "x:90", "--mode", "bake", "-o", out)
+    assert proc.returncode == 3
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rotcli: error: "), lines
+    assert "nodes[1]" in lines[0] and "children" in lines[0] and "--mode node" in lines[0]
+    assert out.read_bytes() == b"old" and [p.name for p in out.parent.iterdir()] == ["out.glb"]
+    assert rotcli("apply", source, "-r", "x:90", "-o", out).returncode == 0  # node mode: the lossless default
