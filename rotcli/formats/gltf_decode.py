@@ -183,7 +183,32 @@ def _drop_extension(item, names):
             del item["extensions"]
 
 
-def _decode_draco(doc, out, prim, where, append):
+def draco_primitive(doc, prim, where):
+    """Decode one Draco-compressed primitive's stream, checked against its accessors.
+
+    Parameters
+    ----------
+    doc : rotcli.formats.gltf_document.Document
+    prim : dict
+        The primitive's JSON (with its ``KHR_draco_mesh_compression`` extension).
+    where : str
+        ``"meshes[m].primitives[p]"``, for messages.
+
+    Returns
+    -------
+    tuple
+        ``(points, faces, values)``: the number of points; the indices as a flat
+        uint32 array (``None`` for a primitive without ``indices``); and
+        ``{semantic: ndarray, shape (points, components)}`` as the stream holds
+        them, for each semantic of the extension's ``attributes`` that the
+        primitive has.
+
+    Raises
+    ------
+    InputError
+        A malformed extension, a stream that does not decode, or counts
+        that disagree with the accessors.
+    """
     ext = prim["extensions"][DRACO]
     views = doc.items("bufferViews")
     here = f"{where}.extensions.{DRACO}"
@@ -195,7 +220,7 @@ def _decode_draco(doc, out, prim, where, append):
     view = views[ext["bufferView"]]
     start = view.get("byteOffset", 0)
     stream = bytes(memoryview(doc.buffer(view["buffer"]))[start : start + view["byteLength"]])
-    accessors = out["accessors"]
+    accessors = doc.items("accessors")
     decoded = [s for s in ids if s in prim.get("attributes", {})]
     declared = []
     for semantic in decoded:
@@ -210,28 +235,21 @@ def _decode_draco(doc, out, prim, where, append):
         points, mesh_faces, attributes = draco_stream.decode(stream, unique_ids, budget, isolate=isolate)
     except InputError as exc:
         raise doc.error(f"{where} (bufferViews[{ext['bufferView']}])", str(exc)) from None
+    values = {}
     for semantic in decoded:
         unique_id = ids[semantic]
         attribute = attributes[unique_id]
         if attribute is None:
             raise doc.error(where, f"the Draco stream has no attribute {unique_id} ({semantic})")
         index = prim["attributes"][semantic]
-        acc = accessors[index]
-        values = np.asarray(attribute[1]).reshape(points, attribute[0])
-        if len(values) != acc["count"]:
+        values[semantic] = np.asarray(attribute[1]).reshape(points, attribute[0])
+        if len(values[semantic]) != accessors[index]["count"]:
             raise doc.error(
                 f"{where}.attributes.{semantic}",
-                f"the Draco stream decodes {len(values)} values, accessors[{index}] declares {acc['count']}",
+                f"the Draco stream decodes {len(values[semantic])} values, accessors[{index}] declares "
+                f"{accessors[index]['count']}",
             )
-        if acc.get("normalized") and acc["componentType"] != _FLOAT:
-            values = np.maximum(values / np.iinfo(_component_dtype(acc["componentType"])).max, -1.0)
-        values = np.ascontiguousarray(values, dtype=np.float32)
-        out["bufferViews"].append(
-            {"buffer": 0, "byteOffset": append(values.tobytes()), "byteLength": values.nbytes, "target": _ARRAY_BUFFER}
-        )
-        acc.update(bufferView=len(out["bufferViews"]) - 1, byteOffset=0, componentType=_FLOAT)
-        acc.pop("normalized", None)
-        acc.pop("sparse", None)
+    faces = None
     if "indices" in prim:
         if mesh_faces is None:
             raise doc.error(f"{where}.indices", "the Draco stream decodes a point cloud, not triangles")
@@ -243,6 +261,28 @@ def _decode_draco(doc, out, prim, where, append):
                 f"the Draco stream decodes {len(faces)} indices below "
                 f"{points}, accessors[{index}] declares {accessors[index]['count']}",
             )
+    return points, faces, values
+
+
+def _decode_draco(doc, out, prim, where, append):
+    _, faces, decoded = draco_primitive(doc, prim, where)
+    accessors = out["accessors"]
+    for semantic, stored in decoded.items():
+        index = prim["attributes"][semantic]
+        acc = accessors[index]
+        if acc.get("normalized") and acc["componentType"] != _FLOAT:
+            values = np.maximum(stored / np.iinfo(_component_dtype(acc["componentType"])).max, -1.0)
+        else:
+            values = stored
+        values = np.ascontiguousarray(values, dtype=np.float32)
+        out["bufferViews"].append(
+            {"buffer": 0, "byteOffset": append(values.tobytes()), "byteLength": values.nbytes, "target": _ARRAY_BUFFER}
+        )
+        acc.update(bufferView=len(out["bufferViews"]) - 1, byteOffset=0, componentType=_FLOAT)
+        acc.pop("normalized", None)
+        acc.pop("sparse", None)
+    if faces is not None:
+        index = prim["indices"]
         out["bufferViews"].append(
             {
                 "buffer": 0,
