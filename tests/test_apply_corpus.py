@@ -36,12 +36,11 @@ NO_TRIANGLES = {
 }
 #: Rotated fine, but the independent reader of --check refuses the input (a 2-vertex face).
 NOT_CHECKABLE = NO_TRIANGLES | {"broken/obj/notenoughindices.obj"}
-#: Bake mode refuses these (skins, animated nodes above geometry, compressed data).
+#: Bake mode refuses these (skins, animated nodes above geometry, meshopt data; Draco is re-encoded).
 UNBAKEABLE = {
     "gltf/Fox-glb/Fox.glb",
     "gltf/SimpleSkin-gltf/SimpleSkin.gltf",
     "gltf/AnimatedCube-gltf/AnimatedCube.gltf",
-    "gltf/Box-Draco-gltf/Box.gltf",
     "gltf/BoxMeshopt-glb/BoxMeshopt.glb",
 }
 COMPRESSED = {"gltf/Box-Draco-gltf/Box.gltf", "gltf/BoxMeshopt-glb/BoxMeshopt.glb"}

@@ -240,3 +240,152 @@ def test_bake_refuses_a_quantized_mesh_on_a_node_with_children_and_leaves_the_de
     assert "nodes[1]" in lines[0] and "children" in lines[0] and "--mode node" in lines[0]
     assert out.read_bytes() == b"old" and [p.name for p in out.parent.iterdir()] == ["out.glb"]
     assert rotcli("apply", source, "-r", "x:90", "-o", out).returncode == 0  # node mode: the lossless default
+
+
+# ---------------------------------------------------------------- KHR_draco_mesh_compression
+
+
+def draco_step(path):
+    """One step of 14-bit quantisation (what bake writes) over each POSITION box's longest side, in world units."""
+    doc, _ = split_glb(path)
+    step = 0.0
+    stack = [(n, np.eye(4)) for n in doc["scenes"][doc.get("scene", 0)]["nodes"]]
+    while stack:
+        n, parent = stack.pop()
+        matrix = parent @ _local(doc["nodes"][n])
+        for prim in doc["meshes"][doc["nodes"][n]["mesh"]]["primitives"] if "mesh" in doc["nodes"][n] else []:
+            acc = doc["accessors"][prim["attributes"]["POSITION"]]
+            side = max(h - lo for h, lo in zip(acc["max"], acc["min"], strict=True))
+            step = max(step, side / (2**14 - 1) * float(np.linalg.norm(matrix[:3, :3], axis=0).max()))
+        stack.extend((c, matrix) for c in doc["nodes"][n].get("children", []))
+    return step
+
+
+def vertex_rows(path, spec=None):
+    """Per instance: each vertex as (world position, world normal, uv) rows, turned by ``spec`` when given."""
+    positions, normals = world(path), world(path, "NORMAL")
+    doc, blob = split_glb(path)
+    uvs = [
+        _accessor(doc, blob, p["attributes"]["TEXCOORD_0"]) if "TEXCOORD_0" in p["attributes"] else np.zeros((0, 2))
+        for n in _scene_nodes(doc)
+        for p in doc["meshes"][doc["nodes"][n]["mesh"]]["primitives"]
+    ]
+    m = matrix4(spec) if spec else np.eye(4)
+    return [
+        (p @ m[:3, :3].T + m[:3, 3], nrm @ m[:3, :3].T, uv if len(uv) else np.zeros((len(p), 0)))
+        for (p, _), (nrm, _), uv in zip(positions, normals, uvs, strict=True)
+    ]
+
+
+def _scene_nodes(doc):
+    out, stack = [], list(reversed(doc["scenes"][doc.get("scene", 0)]["nodes"]))
+    while stack:
+        n = stack.pop()
+        if "mesh" in doc["nodes"][n]:
+            out.append(n)
+        stack.extend(reversed(doc["nodes"][n].get("children", [])))
+    return out
+
+
+def assert_same_vertices(got, want, tolerances):
+    """Every vertex of each side has one on the other within ``tolerances`` (position, normal, uv) at once.
+
+    The Draco encoder may reorder and merge vertices, so the vertices are matched as sets of
+    (position, normal, uv) rows, each part scaled by its tolerance (max-norm).
+    """
+    assert len(got) == len(want)
+    for g, w in zip(got, want, strict=True):
+        scaled = [np.hstack([part / tol for part, tol in zip(side, tolerances, strict=True)]) for side in (g, w)]
+        error = max(
+            cKDTree(scaled[0]).query(scaled[1], p=np.inf)[0].max(),
+            cKDTree(scaled[1]).query(scaled[0], p=np.inf)[0].max(),
+        )
+        assert error <= 1.0, error
+
+
+@pytest.mark.parametrize("spec", list(ROTATIONS))
+@pytest.mark.parametrize("base", BASES)
+def test_bake_of_draco_file_stays_draco_valid_small_and_within_one_step(tmp_path, base, spec):
+    source = FIXTURES / f"{base}_draco.glb"
+    out = tmp_path / "out.glb"
+    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
+    assert proc.returncode == 0, proc.stderr
+    report_in, report_out = validate_many([source, out])
+    assert error_codes(report_out) == error_codes(report_in) == {}
+    assert out.stat().st_size <= 1.25 * source.stat().st_size
+    doc = split_glb(out)[0]
+    for key in ("extensionsUsed", "extensionsRequired"):
+        assert DRACO in doc[key]
+    for mesh in doc["meshes"]:
+        for prim in mesh["primitives"]:
+            assert DRACO in prim["extensions"]
+            assert all("bufferView" not in doc["accessors"][a] for a in prim["attributes"].values())
+    expected = vertex_rows(decoded_by_gltf_transform(source, tmp_path), spec)
+    # positions within one 14-bit step; normals (10 bits, octahedral) and uvs (12 bits) within a few of theirs
+    tolerances = (draco_step(out), 4e-3, 1e-3)
+    for decoded in (decoded_by_gltf_transform(out, tmp_path), decoded_by_rotcli(out, tmp_path)):
+        assert_same_vertices(vertex_rows(decoded), expected, tolerances)
+        faces_in = split_glb(decoded_by_gltf_transform(source, tmp_path))[0]["accessors"][0]["count"]
+        assert split_glb(decoded)[0]["accessors"][0]["count"] == faces_in  # no triangle lost
+
+
+def _without_dracopy(tmp_path):
+    import os
+
+    blocker = tmp_path / "no_draco"
+    blocker.mkdir()
+    (blocker / "DracoPy.py").write_text("raise ImportError('blocked by the test')\n")
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(blocker), *sys.path])}
+
+
+def test_bake_of_draco_without_the_encoder_is_one_line_exit_2_before_writing(tmp_path):
+    env = _without_dracopy(tmp_path)
+    source = FIXTURES / "bracket_draco.glb"
+    folder = tmp_path / "out"
+    folder.mkdir()
+    out = folder / "out.glb"
+    out.write_bytes(b"old")
+    proc = rotcli("apply", source, "-r", "x:90", "--mode", "bake", "-o", out, env=env)
+    assert proc.returncode == 2
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0] == (
+        f"rotcli: error: {source}: meshes[0].primitives[0]: baking a Draco-compressed file needs the Draco "
+        "encoder: pip install 'rotcli[draco]'"
+    )
+    assert out.read_bytes() == b"old" and [p.name for p in folder.iterdir()] == ["out.glb"]
+    proc = rotcli("apply", source, "-r", "x:90", "-o", out, env=env)  # node mode: the lossless default
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_bake_refuses_a_draco_attribute_the_encoder_cannot_write(tmp_path):
+    doc, blob = split_glb(FIXTURES / "box_textured_draco.glb")
+    prim = doc["meshes"][0]["primitives"][0]
+    doc["accessors"].append(dict(doc["accessors"][prim["attributes"]["TEXCOORD_0"]]))
+    prim["attributes"]["TEXCOORD_1"] = len(doc["accessors"]) - 1
+    prim["extensions"][DRACO]["attributes"]["TEXCOORD_1"] = prim["extensions"][DRACO]["attributes"]["TEXCOORD_0"]
+    source, out = tmp_path / "two_uvs.glb", tmp_path / "out.glb"
+    write_glb(source, doc, blob)
+    proc = rotcli("apply", source, "-r", "x:90", "--mode", "bake", "-o", out)
+    assert proc.returncode == 3
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and "TEXCOORD_1" in lines[0] and "--mode node" in lines[0], lines
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["two_uvs.glb"]
+
+
+def test_bake_of_a_draco_mesh_drawn_twice_encodes_each_placement(tmp_path):
+    doc, blob = split_glb(FIXTURES / "bracket_draco.glb")
+    doc["nodes"].append({"mesh": 0, "translation": [0, 4, 0]})
+    doc["scenes"][0]["nodes"].append(len(doc["nodes"]) - 1)
+    source, out = tmp_path / "twice.glb", tmp_path / "out.glb"
+    write_glb(source, doc, blob)
+    spec = "axis:1,2,3:37"
+    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
+    assert proc.returncode == 0, proc.stderr
+    report_in, report_out = validate_many([source, out])
+    assert error_codes(report_out) == error_codes(report_in) == {}
+    after = split_glb(out)[0]
+    streams = {p["extensions"][DRACO]["bufferView"] for m in after["meshes"] for p in m["primitives"]}
+    assert len(after["meshes"]) == 2 and len(streams) == 2
+    expected = vertex_rows(decoded_by_gltf_transform(source, tmp_path), spec)
+    assert_same_vertices(vertex_rows(decoded_by_gltf_transform(out, tmp_path)), expected, (draco_step(out), 4e-3, 1e-3))

@@ -55,7 +55,6 @@ UNBAKEABLE = {
     "gltf/Fox-glb/Fox.glb": "skinned",
     "gltf/SimpleSkin-gltf/SimpleSkin.gltf": "skinned",
     "gltf/AnimatedCube-gltf/AnimatedCube.gltf": "animates the rotation",
-    "gltf/Box-Draco-gltf/Box.gltf": "Draco",
     "gltf/BoxMeshopt-glb/BoxMeshopt.glb": "meshopt",
 }
 COMPRESSED = {"gltf/Box-Draco-gltf/Box.gltf", "gltf/BoxMeshopt-glb/BoxMeshopt.glb"}
@@ -323,7 +322,8 @@ def test_compressed_files_node_mode_keep_bytes():
 
 # ----------------------------------------------------------------- bake mode on the corpus
 
-BAKEABLE = [f for f in GLTF_FILES if f not in UNBAKEABLE]
+# a Draco bake is re-encoded (tests/test_bake_optimised.py): this spec reader reads no Draco
+BAKEABLE = [f for f in GLTF_FILES if f not in UNBAKEABLE and f not in COMPRESSED]
 BAKED_SEMANTICS = ("POSITION", "NORMAL", "TANGENT")
 
 

@@ -16,9 +16,10 @@ accessors (writers that deduplicate buffers) are rotated once. A node with
 accessors holding the TRS of ``L · I_k`` (refused where that is sheared).
 ``KHR_mesh_quantization`` integers are baked as integers of the same type
 (:mod:`rotcli.formats.gltf_requantize`, which also moves the dequantisation
-in the nodes). Skins, animated transforms at or above geometry and compressed
-data cannot be baked and raise :class:`rotcli.errors.InputError` suggesting
-``--mode node``.
+in the nodes), Draco primitives decoded and encoded again
+(:mod:`rotcli.formats.gltf_reencode`). Skins, animated transforms at or above
+geometry and meshopt data cannot be baked and raise
+:class:`rotcli.errors.InputError` suggesting ``--mode node``.
 """
 
 import copy
@@ -31,7 +32,7 @@ import numpy as np
 from rotcli.core.bounds import column_bounds
 from rotcli.core.matrix import signed_permutation
 from rotcli.errors import RotcliWarning
-from rotcli.formats import gltf_requantize as requantize
+from rotcli.formats import gltf_reencode as reencode, gltf_requantize as requantize
 from rotcli.formats.byte_spans import Span, shared_ids
 from rotcli.formats.gltf_accessors import (
     COMPONENT_DTYPES,
@@ -298,6 +299,9 @@ class _Baker:
         self.requests = {}
         self.n_accessors = len(doc.items("accessors"))
         self.n_views = len(doc.items("bufferViews"))
+        self.streams = {}  # Draco bufferView -> its decoded primitive and method (gltf_reencode)
+        self.rewritten = set()  # Draco bufferViews already holding a new stream
+        self.moved = set()  # buffers whose Draco view moved to their end, leaving its old bytes unused
 
     # -- buffers
     def _edited(self, b):
@@ -548,6 +552,9 @@ def bake(doc, graph, matrix):
         for key in groups[m]:
             if key != identity_key:
                 for p, prim in enumerate(meshes[m]["primitives"]):
+                    if reencode.DRACO in (prim.get("extensions") or {}):
+                        reencode.check(doc, prim, f"meshes[{m}].primitives[{p}]", _NODE_HINT)
+                        continue
                     if mirrored and prim.get("mode", 4) in (5, 6):
                         raise doc.error(
                             f"meshes[{m}].primitives[{p}]",
@@ -571,6 +578,9 @@ def bake(doc, graph, matrix):
                 continue
             mesh = meshes[m] if g == 0 else copy.deepcopy(original)
             for p, prim in enumerate(mesh["primitives"]):
+                if reencode.DRACO in (prim.get("extensions") or {}):
+                    reencode.rebake(baker, prim, (key, local), mirrored, f"meshes[{m}].primitives[{p}]", new=g > 0)
+                    continue
                 if mirrored and prim.get("mode", 4) == 4:
                     if "indices" in prim:
                         prim["indices"] = baker.claim(prim["indices"], ("INDICES", key, local))
@@ -603,7 +613,10 @@ def bake(doc, graph, matrix):
             )
             attributes[name] = len(doc.json["accessors"]) - 1
     baker.write_in_place()
-    return {b: buf.pieces() for b, buf in baker.writable.items()}
+    out = {b: buf.pieces() for b, buf in baker.writable.items()}
+    for b in baker.moved:
+        out[b] = [reencode.compacted(doc, b, b"".join(bytes(piece) for piece in out[b]))]
+    return out
 
 
 def generated_indices(baker, prim, where):

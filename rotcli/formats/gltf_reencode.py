@@ -1,0 +1,243 @@
+"""``--mode bake`` of ``KHR_draco_mesh_compression`` primitives: decoded, baked, and encoded again.
+
+Each Draco primitive is decoded (:func:`rotcli.formats.gltf_decode.draco_primitive`,
+the same checked decoder ``info`` and ``--check`` use), its POSITION and
+NORMAL transformed as the bake transforms float accessors, its triangles
+reversed under a mirror, and the result encoded with DracoPy (the
+``rotcli[draco]`` extra, imported only here and only when such a file is
+baked). What the stream says is kept where DracoPy lets it be chosen:
+
+- the method: a sequential stream is written sequentially with every point
+  in place; an edgebreaker stream with edgebreaker at compression level
+  :data:`EDGEBREAKER_LEVEL`, which may reorder and merge points (the
+  accessors' counts follow). A primitive with attributes outside the stream
+  is always written sequentially, so those stay aligned with it.
+- the quantisation: a Draco stream does not state its bits outside its
+  entropy-coded payload, and DracoPy does not report them, so positions get
+  14 bits, normals 10 and texture coordinates 12 (glTF-Transform's defaults,
+  the writer of most such files).
+
+The new stream replaces the old one in its bufferView when it fits (the
+view's byteLength shrinks), moves that view to the buffer's end when it does
+not, and gets a new bufferView where the old stream is still needed (another
+primitive, or an instance left as it was). The extension's ``attributes``
+map is rewritten from the new stream's attribute ids (DracoPy numbers them
+itself), the accessors' counts and bounds from its decoded values.
+
+Refused: a missing encoder (:class:`rotcli.errors.UsageError`, exit 2: it can
+be installed), and, as :class:`rotcli.errors.InputError` (exit 3, the file
+cannot be baked), attributes DracoPy cannot encode (TANGENT, a second UV set,
+colours, joints and weights, custom ones), morph targets, primitives other
+than indexed triangle lists, integer-typed or uncompressed-fallback accessors.
+"""
+
+import copy
+
+import numpy as np
+
+from rotcli.errors import UsageError
+from rotcli.formats.draco_stream import read_header
+from rotcli.formats.gltf_accessors import FLOAT
+from rotcli.formats.gltf_decode import DRACO, DRACO_HINT, draco_module, draco_primitive
+from rotcli.formats.gltf_write import json_number
+
+#: Quantisation bits per attribute: glTF-Transform's defaults (the stream does not state its own).
+POSITION_BITS, NORMAL_BITS, TEXCOORD_BITS = 14, 10, 12
+#: DracoPy's compression level for an edgebreaker input: Draco speed 3, the level whose output
+#: was nearest glTF-Transform's default (speed 5 in its encoder) in size on the test fixtures
+#: (DracoPy's own level 5 wrote 10-20 % more).
+EDGEBREAKER_LEVEL = 7
+#: Draco attribute types (GeometryAttribute::Type) of the semantics DracoPy can encode.
+_TYPES = {0: "POSITION", 1: "NORMAL", 3: "TEXCOORD_0"}
+_SEQUENTIAL = 0
+
+
+def check(doc, prim, where, hint):
+    """Raise unless a Draco primitive can be re-encoded after baking.
+
+    Raises
+    ------
+    InputError
+        The primitive holds what the encoder cannot write (``hint`` ends the message).
+    UsageError
+        DracoPy is not installed.
+    """
+    ext = prim["extensions"][DRACO]
+    ids = ext.get("attributes") if isinstance(ext, dict) else None
+    if not isinstance(ids, dict):
+        raise doc.error(f"{where}.extensions.{DRACO}", "attributes must map semantics to Draco attribute ids")
+    unsupported = sorted(set(ids) - set(_TYPES.values()))
+    if unsupported:
+        raise doc.error(
+            where,
+            f"its Draco stream holds {', '.join(unsupported)}, which the Draco encoder rotcli uses "
+            f"(DracoPy) cannot write back; {hint}",
+        )
+    if prim.get("mode", 4) != 4 or "indices" not in prim:
+        raise doc.error(where, f"is a Draco primitive but not an indexed triangle list; {hint}")
+    if prim.get("targets"):
+        raise doc.error(where, f"is a Draco primitive with morph targets, which DracoPy cannot encode; {hint}")
+    attributes = prim.get("attributes") or {}
+    for semantic in ids:
+        if semantic not in attributes:
+            continue
+        entry = doc.items("accessors")[attributes[semantic]]
+        if entry.get("componentType") != FLOAT or "bufferView" in entry:
+            raise doc.error(
+                f"{where}.attributes.{semantic}",
+                f"accessors[{attributes[semantic]}] of a Draco primitive is "
+                f"{'not FLOAT' if entry.get('componentType') != FLOAT else 'an uncompressed fallback'}, "
+                f"which re-encoding does not keep; {hint}",
+            )
+    if draco_module() is None:
+        raise UsageError(f"{doc.name}: {where}: baking a Draco-compressed file needs the Draco encoder: {DRACO_HINT}")
+
+
+def rebake(baker, prim, requirement, mirrored, where, new):
+    """Bake one Draco primitive: decode, transform, encode, and point it at the new stream.
+
+    Parameters
+    ----------
+    baker : rotcli.formats.gltf_bake._Baker
+        Its document, its ``rotated`` transform of float rows, its edited
+        buffers, and ``streams`` (decoded streams by bufferView, filled here).
+    prim : dict
+        The primitive's JSON, rewritten here.
+    requirement : tuple
+        ``(key, L)``: the mesh-space transform ``L`` (shape (4, 4)) and its key.
+    mirrored : bool
+        The transform mirrors: the triangles are reversed.
+    where : str
+        ``"meshes[m].primitives[p]"``.
+    new : bool
+        ``prim`` belongs to a duplicated mesh: its accessors and stream are new ones.
+    """
+    doc = baker.doc
+    ext = prim["extensions"][DRACO]
+    index = ext["bufferView"]
+    if index not in baker.streams:
+        decoded = draco_primitive(doc, prim, where)  # checks the extension, the view and the header
+        view = doc.items("bufferViews")[index]
+        start = view.get("byteOffset", 0)
+        method = read_header(bytes(memoryview(doc.buffer(view["buffer"]))[start : start + view["byteLength"]])).method
+        baker.streams[index] = (decoded, method)
+    (_, faces, values), method = baker.streams[index]
+    attributes = prim["attributes"]
+    sequential = method == _SEQUENTIAL or bool(set(attributes) - set(ext["attributes"]))
+    key, local = requirement
+    baked = {}
+    for semantic, stored in values.items():
+        rows = np.asarray(stored, dtype=np.float64)
+        if semantic in ("POSITION", "NORMAL"):
+            rows = baker.rotated(attributes[semantic], rows, (semantic, key, local), out=np.empty(rows.shape))
+        baked[semantic] = rows
+    triangles = faces.reshape(-1, 3)
+    if mirrored:
+        triangles = triangles[:, [0, 2, 1]]
+    stream, decoded = _encode(doc, baked, np.ascontiguousarray(triangles), sequential, where)
+    _place(baker, prim, ext, stream, new)
+    ext["attributes"] = {semantic: decoded[semantic][0] for semantic in ext["attributes"]}
+    accessors = doc.json["accessors"]
+    for semantic in values:
+        entry = accessors[attributes[semantic]]
+        if new:
+            entry = copy.deepcopy(entry)
+            accessors.append(entry)
+            attributes[semantic] = len(accessors) - 1
+        rows = decoded[semantic][1]
+        entry["count"] = len(rows)
+        if semantic == "POSITION" or "min" in entry or "max" in entry:
+            entry["min"] = [json_number(v) for v in rows.min(axis=0)]
+            entry["max"] = [json_number(v) for v in rows.max(axis=0)]
+
+
+def _encode(doc, baked, triangles, sequential, where):
+    """The new Draco stream and ``{semantic: (unique id, decoded float32 rows)}`` read back from it."""
+    dracopy = draco_module()
+    if dracopy is None:  # checked before anything was baked; only an uninstall meanwhile gets here
+        raise UsageError(f"{doc.name}: {where}: baking a Draco-compressed file needs the Draco encoder: {DRACO_HINT}")
+    try:
+        stream = dracopy.encode(
+            baked["POSITION"],
+            triangles,
+            quantization_bits=POSITION_BITS,
+            compression_level=0 if sequential else EDGEBREAKER_LEVEL,
+            preserve_order=sequential,
+            normals=baked.get("NORMAL"),
+            normal_quantization_bits=NORMAL_BITS if "NORMAL" in baked else None,
+            tex_coord=baked.get("TEXCOORD_0"),
+            tex_coord_quantization_bits=TEXCOORD_BITS if "TEXCOORD_0" in baked else None,
+        )
+        mesh = dracopy.decode(stream)
+    except Exception as exc:  # DracoPy raises its own types and ValueError
+        raise doc.error(where, f"the Draco encoder failed on the baked data ({type(exc).__name__}: {exc})") from None
+    decoded = {}
+    for attribute in mesh.attributes:
+        semantic = _TYPES.get(int(attribute["attribute_type"]))
+        if semantic in baked:
+            rows = np.asarray(attribute["data"], dtype=np.float32).reshape(-1, int(attribute["num_components"]))
+            decoded[semantic] = (int(attribute["unique_id"]), rows)
+    missing = sorted(set(baked) - set(decoded))
+    if missing:
+        raise doc.error(where, f"the re-encoded Draco stream lacks {', '.join(missing)}")
+    return bytes(stream), decoded
+
+
+def _place(baker, prim, ext, stream, new):
+    """Write ``stream`` where the primitive's old one was, or into a new bufferView where that must stay."""
+    doc = baker.doc
+    index = ext["bufferView"]
+    view = doc.items("bufferViews")[index]
+    users = sum(
+        1
+        for mesh in doc.items("meshes")
+        for p in mesh.get("primitives", [])
+        if ((p.get("extensions") or {}).get(DRACO) or {}).get("bufferView") == index
+    )
+    if new or users > 1 or index in baker.rewritten:
+        ext["bufferView"] = baker._append(view["buffer"], stream)
+        return
+    baker.rewritten.add(index)
+    buffer = baker._edited(view["buffer"])
+    start = view.get("byteOffset", 0)
+    if len(stream) <= view["byteLength"]:
+        region, offset = buffer.region(start, start + view["byteLength"])
+        region[offset : offset + view["byteLength"]] = stream + b"\0" * (view["byteLength"] - len(stream))
+    else:  # the view moves to the buffer's end, and :func:`compacted` drops its old bytes
+        buffer.extend(b"\0" * (-len(buffer) % 4))
+        start = len(buffer)
+        buffer.extend(stream)
+        doc.items("buffers")[view["buffer"]]["byteLength"] = len(buffer)
+        baker.moved.add(view["buffer"])
+    view.update(byteOffset=start, byteLength=len(stream))
+
+
+def compacted(doc, b, data):
+    """Buffer ``b``'s content (``data``) with only its bufferViews' bytes, in order, each 4-byte aligned.
+
+    The views' offsets (and the buffer's byteLength) are updated: the bytes a
+    moved Draco stream left behind, and padding between views, are dropped.
+    Overlapping views keep sharing their bytes.
+
+    Returns
+    -------
+    bytes
+    """
+    views = sorted(
+        (v.get("byteOffset", 0), v.get("byteOffset", 0) + v["byteLength"], i)
+        for i, v in enumerate(doc.items("bufferViews"))
+        if v["buffer"] == b
+    )
+    out = bytearray()
+    run_start = run_end = run_new = None
+    for start, end, i in views:
+        if run_end is None or start >= run_end:  # a new run of (possibly overlapping) views
+            out.extend(b"\0" * (-len(out) % 4))
+            run_start, run_end, run_new = start, end, len(out)
+            out.extend(data[start:end])
+        elif end > run_end:
+            out.extend(data[run_end:end])
+            run_end = end
+        doc.items("bufferViews")[i]["byteOffset"] = run_new + start - run_start
+    doc.items("buffers")[b]["byteLength"] = len(out)
+    return bytes(out)
