@@ -389,3 +389,20 @@ def test_bake_of_a_draco_mesh_drawn_twice_encodes_each_placement(tmp_path):
     assert len(after["meshes"]) == 2 and len(streams) == 2
     expected = vertex_rows(decoded_by_gltf_transform(source, tmp_path), spec)
     assert_same_vertices(vertex_rows(decoded_by_gltf_transform(out, tmp_path)), expected, (draco_step(out), 4e-3, 1e-3))
+
+
+# ---------------------------------------------------------------- EXT_meshopt_compression
+
+
+@pytest.mark.parametrize("name", ["bracket_meshopt.glb", "morph_cube_meshopt.glb"])
+def test_bake_of_meshopt_says_there_is_no_encoder_in_one_line_exit_2_before_writing(tmp_path, name):
+    source = FIXTURES / name
+    out = tmp_path / "out.glb"
+    out.write_bytes(b"old")
+    proc = rotcli("apply", source, "-r", "x:90", "--mode", "bake", "-o", out)
+    assert proc.returncode == 2
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"rotcli: error: {source}: "), lines
+    assert "EXT_meshopt_compression" in lines[0] and "needs a meshopt encoder" in lines[0]
+    assert "--mode node" in lines[0]
+    assert out.read_bytes() == b"old" and [p.name for p in tmp_path.iterdir()] == ["out.glb"]

@@ -19,7 +19,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from conftest import CORPUS, corpus_files, corpus_path
-from rotcli.errors import InputError, RotcliWarning
+from rotcli.errors import InputError, RotcliWarning, UsageError
 from rotcli.formats import Source, gltf, read_source
 from validator import error_codes, validate_many
 
@@ -55,8 +55,9 @@ UNBAKEABLE = {
     "gltf/Fox-glb/Fox.glb": "skinned",
     "gltf/SimpleSkin-gltf/SimpleSkin.gltf": "skinned",
     "gltf/AnimatedCube-gltf/AnimatedCube.gltf": "animates the rotation",
-    "gltf/BoxMeshopt-glb/BoxMeshopt.glb": "meshopt",
 }
+#: No meshopt encoder: a bake of these is a usage error (exit 2), as a missing Draco encoder is.
+NO_ENCODER = {"gltf/BoxMeshopt-glb/BoxMeshopt.glb": "meshopt"}
 COMPRESSED = {"gltf/Box-Draco-gltf/Box.gltf", "gltf/BoxMeshopt-glb/BoxMeshopt.glb"}
 
 
@@ -324,6 +325,7 @@ def test_compressed_files_node_mode_keep_bytes():
 
 # a Draco bake is re-encoded (tests/test_bake_optimised.py): this spec reader reads no Draco
 BAKEABLE = [f for f in GLTF_FILES if f not in UNBAKEABLE and f not in COMPRESSED]
+UNBAKED = UNBAKEABLE.keys() | NO_ENCODER.keys()
 BAKED_SEMANTICS = ("POSITION", "NORMAL", "TANGENT")
 
 
@@ -426,12 +428,13 @@ def test_bake_duplicates_mesh_shared_by_different_transforms():
     assert after.json["buffers"][0]["uri"] == "TextureTransformTest_0.bin"
 
 
-@pytest.mark.parametrize("rel", sorted(UNBAKEABLE))
+@pytest.mark.parametrize("rel", sorted(UNBAKED))
 def test_bake_refusals_suggest_node_mode(rel):
-    with pytest.raises(InputError) as info:
+    with pytest.raises(InputError if rel in UNBAKEABLE else UsageError) as info:
         _rotate(rel, X90, "bake")
     message = str(info.value)
-    assert "--mode node" in message and UNBAKEABLE[rel] in message and str(CORPUS / rel) in message
+    reason = UNBAKEABLE[rel] if rel in UNBAKEABLE else NO_ENCODER[rel]
+    assert "--mode node" in message and reason in message and str(CORPUS / rel) in message
     assert "\n" not in message
 
 
@@ -732,7 +735,7 @@ def test_validator_reports_no_new_errors(tmp_path):
     jobs = []
     for i, rel in enumerate(GLTF_FILES):
         for mode in ("node", "bake"):
-            if mode == "bake" and rel in UNBAKEABLE:
+            if mode == "bake" and rel in UNBAKED:
                 continue
             result = _rotate(rel, MATRICES["random"], mode, output_name="out" + Path(rel).suffix)
             jobs.append((rel, mode, _write(result, tmp_path / f"{i}-{mode}", "out" + Path(rel).suffix)))
@@ -746,7 +749,7 @@ def test_validator_reports_no_new_errors(tmp_path):
         if new:
             problems.append((rel, mode, dict(new), [m for m in report["issues"]["messages"] if m["severity"] == 0][:3]))
     assert not problems
-    assert len(jobs) == 2 * len(GLTF_FILES) - len(UNBAKEABLE)
+    assert len(jobs) == 2 * len(GLTF_FILES) - len(UNBAKED)
 
 
 def _split(src):

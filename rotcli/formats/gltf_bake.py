@@ -18,8 +18,9 @@ accessors holding the TRS of ``L · I_k`` (refused where that is sheared).
 (:mod:`rotcli.formats.gltf_requantize`, which also moves the dequantisation
 in the nodes), Draco primitives decoded and encoded again
 (:mod:`rotcli.formats.gltf_reencode`). Skins, animated transforms at or above
-geometry and meshopt data cannot be baked and raise
-:class:`rotcli.errors.InputError` suggesting ``--mode node``.
+geometry cannot be baked and raise :class:`rotcli.errors.InputError`
+suggesting ``--mode node``; meshopt data, which rotcli has no encoder for,
+raises :class:`rotcli.errors.UsageError` (exit 2, as a missing Draco encoder).
 """
 
 import copy
@@ -31,7 +32,7 @@ import numpy as np
 
 from rotcli.core.bounds import column_bounds
 from rotcli.core.matrix import signed_permutation
-from rotcli.errors import RotcliWarning
+from rotcli.errors import RotcliWarning, UsageError
 from rotcli.formats import gltf_reencode as reencode, gltf_requantize as requantize
 from rotcli.formats.byte_spans import Span, shared_ids
 from rotcli.formats.gltf_accessors import (
@@ -659,10 +660,13 @@ def _keep_claims(doc, baker, groups, identity_key, mirrored):
             baker.claim(skin["inverseBindMatrices"], ("keep", None))
 
 
+_NO_MESHOPT = f"baking it needs a meshopt encoder, which rotcli does not have; {_NODE_HINT}"
+
+
 def _check_attribute(doc, prim, sem, where):
-    reason = undecodable(doc, prim, sem, where)
+    reason = undecodable(doc, prim, sem, where)  # Draco primitives are gltf_reencode's: only meshopt is left
     if reason:
-        raise doc.error("", f"{reason}: baking needs the raw vertex data; {_NODE_HINT}")
+        raise UsageError(f"{doc.name}: {reason}: {_NO_MESHOPT}")
     _check_target(doc, prim["attributes"][sem], f"{where}.attributes.{sem}")
 
 
@@ -674,4 +678,6 @@ def _check_target(doc, acc, where):
         requantize.check(doc, acc, semantic if ".attributes." in where else f"target/{semantic}", where, _NODE_HINT)
     for ref in (entry.get("bufferView"), (entry.get("sparse") or {}).get("values", {}).get("bufferView")):
         if ref is not None and "EXT_meshopt_compression" in (doc.items("bufferViews")[ref].get("extensions") or {}):
-            raise doc.error(where, f"accessors[{acc}] is meshopt-compressed (EXT_meshopt_compression); {_NODE_HINT}")
+            raise UsageError(
+                f"{doc.name}: {where}: accessors[{acc}] is meshopt-compressed (EXT_meshopt_compression): {_NO_MESHOPT}"
+            )
