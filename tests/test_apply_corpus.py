@@ -36,15 +36,12 @@ NO_TRIANGLES = {
 }
 #: Rotated fine, but the independent reader of --check refuses the input (a 2-vertex face).
 NOT_CHECKABLE = NO_TRIANGLES | {"broken/obj/notenoughindices.obj"}
-#: Bake mode refuses these (skins, animated nodes above geometry: exit 3; meshopt data, which rotcli
-#: has no encoder for: exit 2). Draco is re-encoded.
+#: Bake mode refuses these (skins, animated nodes above geometry). Draco and meshopt are re-encoded.
 UNBAKEABLE = {
     "gltf/Fox-glb/Fox.glb",
     "gltf/SimpleSkin-gltf/SimpleSkin.gltf",
     "gltf/AnimatedCube-gltf/AnimatedCube.gltf",
-    "gltf/BoxMeshopt-glb/BoxMeshopt.glb",
 }
-NO_ENCODER = {"gltf/BoxMeshopt-glb/BoxMeshopt.glb"}
 COMPRESSED = {"gltf/Box-Draco-gltf/Box.gltf", "gltf/BoxMeshopt-glb/BoxMeshopt.glb"}
 
 
@@ -89,7 +86,7 @@ def test_corpus_file(tmp_path, rel, target, mode, spec):
     args = ["apply", src, *SPECS[spec], "-o", out] + (["--mode", mode] if mode else [])
     if expected_failure(rel, suffix, target, mode):
         result = run(*args)
-        assert_one_error_line(result, 2 if mode == "bake" and rel in NO_ENCODER and rel not in BROKEN else 3)
+        assert_one_error_line(result, 3)
         assert not out.exists()
         assert not out.parent.exists() or not any(out.parent.iterdir())
         return

@@ -393,16 +393,60 @@ def test_bake_of_a_draco_mesh_drawn_twice_encodes_each_placement(tmp_path):
 
 # ---------------------------------------------------------------- EXT_meshopt_compression
 
+MESHOPT = "EXT_meshopt_compression"
 
-@pytest.mark.parametrize("name", ["bracket_meshopt.glb", "morph_cube_meshopt.glb"])
-def test_bake_of_meshopt_says_there_is_no_encoder_in_one_line_exit_2_before_writing(tmp_path, name):
-    source = FIXTURES / name
+
+def _streams(path):
+    """{view index: (mode, compressed bytes)} of a GLB's meshopt views."""
+    doc, blob = split_glb(path)
+    out = {}
+    for v, view in enumerate(doc["bufferViews"]):
+        ext = (view.get("extensions") or {}).get(MESHOPT)
+        if ext:
+            start = ext.get("byteOffset", 0)
+            out[v] = (ext["mode"], blob[start : start + ext["byteLength"]])
+    return out
+
+
+@pytest.mark.parametrize("spec", list(ROTATIONS))
+@pytest.mark.parametrize("base", BASES)
+def test_bake_of_meshopt_file_stays_compressed_valid_small_and_within_one_step(tmp_path, base, spec):
+    source = FIXTURES / f"{base}_meshopt.glb"
     out = tmp_path / "out.glb"
-    out.write_bytes(b"old")
-    proc = rotcli("apply", source, "-r", "x:90", "--mode", "bake", "-o", out)
-    assert proc.returncode == 2
+    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
+    assert proc.returncode == 0, proc.stderr
+    report_in, report_out = validate_many([source, out])
+    assert error_codes(report_out) == error_codes(report_in) == {}
+    assert out.stat().st_size <= 1.25 * source.stat().st_size
+    doc_in, doc_out = split_glb(source)[0], split_glb(out)[0]
+    for key in ("extensionsUsed", "extensionsRequired"):
+        assert MESHOPT in doc_out[key] and QUANTIZATION in doc_out[key]
+    streams_in, streams_out = _streams(source), _streams(out)
+    assert streams_out.keys() == streams_in.keys()  # every compressed view still compressed
+    texcoords = {
+        doc_in["accessors"][p["attributes"]["TEXCOORD_0"]]["bufferView"]
+        for m in doc_in["meshes"]
+        for p in m["primitives"]
+        if "TEXCOORD_0" in p["attributes"]
+    }
+    for v in texcoords & streams_in.keys():
+        assert streams_out[v] == streams_in[v]  # what the bake does not change keeps its compressed bytes
+    assert attribute_types(doc_out) == attribute_types(doc_in)
+    step = quantization_step(out)
+    expected = turned(world(decoded_by_gltf_transform(source, tmp_path)), spec)
+    for decoded in (decoded_by_gltf_transform(out, tmp_path), decoded_by_rotcli(out, tmp_path)):
+        assert_positions(world(decoded), expected, step)
+        normals = turned(world(decoded_by_gltf_transform(source, tmp_path), "NORMAL"), spec)
+        assert_positions(world(decoded, "NORMAL"), normals, 2e-2)  # 8-bit octahedral normals, rounded again
+
+
+def test_bake_of_a_meshopt_gltf_with_buffer_files_is_refused_in_one_line(tmp_path):
+    gltf_file = tmp_path / "in" / "box.gltf"
+    assert rotcli("apply", FIXTURES / "box_meshopt.glb", "-r", "x:0", "-o", gltf_file).returncode == 0
+    out = tmp_path / "out" / "out.gltf"
+    proc = rotcli("apply", gltf_file, "-r", "x:90", "--mode", "bake", "-o", out)
+    assert proc.returncode == 3
     lines = proc.stderr.splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"rotcli: error: {source}: "), lines
-    assert "EXT_meshopt_compression" in lines[0] and "needs a meshopt encoder" in lines[0]
-    assert "--mode node" in lines[0]
-    assert out.read_bytes() == b"old" and [p.name for p in tmp_path.iterdir()] == ["out.glb"]
+    assert len(lines) == 1 and lines[0].startswith(f"rotcli: error: {gltf_file}: "), lines
+    assert MESHOPT in lines[0] and "write the file as .glb first" in lines[0] and "--mode node" in lines[0]
+    assert not out.parent.exists() or not any(out.parent.iterdir())

@@ -19,7 +19,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from conftest import CORPUS, corpus_files, corpus_path
-from rotcli.errors import InputError, RotcliWarning, UsageError
+from rotcli.errors import InputError, RotcliWarning
 from rotcli.formats import Source, gltf, read_source
 from validator import error_codes, validate_many
 
@@ -56,8 +56,6 @@ UNBAKEABLE = {
     "gltf/SimpleSkin-gltf/SimpleSkin.gltf": "skinned",
     "gltf/AnimatedCube-gltf/AnimatedCube.gltf": "animates the rotation",
 }
-#: No meshopt encoder: a bake of these is a usage error (exit 2), as a missing Draco encoder is.
-NO_ENCODER = {"gltf/BoxMeshopt-glb/BoxMeshopt.glb": "meshopt"}
 COMPRESSED = {"gltf/Box-Draco-gltf/Box.gltf", "gltf/BoxMeshopt-glb/BoxMeshopt.glb"}
 
 
@@ -323,9 +321,8 @@ def test_compressed_files_node_mode_keep_bytes():
 
 # ----------------------------------------------------------------- bake mode on the corpus
 
-# a Draco bake is re-encoded (tests/test_bake_optimised.py): this spec reader reads no Draco
+# a Draco or meshopt bake is re-encoded (tests/test_bake_optimised.py): this spec reader decodes neither
 BAKEABLE = [f for f in GLTF_FILES if f not in UNBAKEABLE and f not in COMPRESSED]
-UNBAKED = UNBAKEABLE.keys() | NO_ENCODER.keys()
 BAKED_SEMANTICS = ("POSITION", "NORMAL", "TANGENT")
 
 
@@ -428,13 +425,12 @@ def test_bake_duplicates_mesh_shared_by_different_transforms():
     assert after.json["buffers"][0]["uri"] == "TextureTransformTest_0.bin"
 
 
-@pytest.mark.parametrize("rel", sorted(UNBAKED))
+@pytest.mark.parametrize("rel", sorted(UNBAKEABLE))
 def test_bake_refusals_suggest_node_mode(rel):
-    with pytest.raises(InputError if rel in UNBAKEABLE else UsageError) as info:
+    with pytest.raises(InputError) as info:
         _rotate(rel, X90, "bake")
     message = str(info.value)
-    reason = UNBAKEABLE[rel] if rel in UNBAKEABLE else NO_ENCODER[rel]
-    assert "--mode node" in message and reason in message and str(CORPUS / rel) in message
+    assert "--mode node" in message and UNBAKEABLE[rel] in message and str(CORPUS / rel) in message
     assert "\n" not in message
 
 
@@ -735,7 +731,7 @@ def test_validator_reports_no_new_errors(tmp_path):
     jobs = []
     for i, rel in enumerate(GLTF_FILES):
         for mode in ("node", "bake"):
-            if mode == "bake" and rel in UNBAKED:
+            if mode == "bake" and rel in UNBAKEABLE:
                 continue
             result = _rotate(rel, MATRICES["random"], mode, output_name="out" + Path(rel).suffix)
             jobs.append((rel, mode, _write(result, tmp_path / f"{i}-{mode}", "out" + Path(rel).suffix)))
@@ -749,7 +745,7 @@ def test_validator_reports_no_new_errors(tmp_path):
         if new:
             problems.append((rel, mode, dict(new), [m for m in report["issues"]["messages"] if m["severity"] == 0][:3]))
     assert not problems
-    assert len(jobs) == 2 * len(GLTF_FILES) - len(UNBAKED)
+    assert len(jobs) == 2 * len(GLTF_FILES) - len(UNBAKEABLE)
 
 
 def _split(src):

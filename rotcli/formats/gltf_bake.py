@@ -19,8 +19,9 @@ accessors holding the TRS of ``L · I_k`` (refused where that is sheared).
 in the nodes), Draco primitives decoded and encoded again
 (:mod:`rotcli.formats.gltf_reencode`). Skins, animated transforms at or above
 geometry cannot be baked and raise :class:`rotcli.errors.InputError`
-suggesting ``--mode node``; meshopt data, which rotcli has no encoder for,
-raises :class:`rotcli.errors.UsageError` (exit 2, as a missing Draco encoder).
+suggesting ``--mode node``. A GLB's ``EXT_meshopt_compression`` views are
+decoded before the bake and encoded again after it
+(:mod:`rotcli.formats.gltf_meshopt_bake`); a ``.gltf``'s are refused.
 """
 
 import copy
@@ -32,8 +33,8 @@ import numpy as np
 
 from rotcli.core.bounds import column_bounds
 from rotcli.core.matrix import signed_permutation
-from rotcli.errors import RotcliWarning, UsageError
-from rotcli.formats import gltf_reencode as reencode, gltf_requantize as requantize
+from rotcli.errors import RotcliWarning
+from rotcli.formats import gltf_meshopt_bake as meshopt_bake, gltf_reencode as reencode, gltf_requantize as requantize
 from rotcli.formats.byte_spans import Span, shared_ids
 from rotcli.formats.gltf_accessors import (
     COMPONENT_DTYPES,
@@ -513,6 +514,7 @@ def bake(doc, graph, matrix):
         The new content of each changed buffer, by buffer index, as pieces in
         order (views of the unchanged bytes and copies of the rewritten ones).
     """
+    unpacked = meshopt_bake.unpack(doc)
     nodes, meshes = doc.items("nodes"), doc.items("meshes")
     reachable = set(graph.descendants([r for roots in graph.wrapped_roots(doc) for r in roots]))
     instances = [n for n in range(len(nodes)) if "mesh" in nodes[n] and n in reachable]
@@ -617,7 +619,7 @@ def bake(doc, graph, matrix):
     out = {b: buf.pieces() for b, buf in baker.writable.items()}
     for b in baker.moved:
         out[b] = [reencode.compacted(doc, b, b"".join(bytes(piece) for piece in out[b]))]
-    return out
+    return out if unpacked is None else meshopt_bake.pack(doc, unpacked, out)
 
 
 def generated_indices(baker, prim, where):
@@ -660,13 +662,13 @@ def _keep_claims(doc, baker, groups, identity_key, mirrored):
             baker.claim(skin["inverseBindMatrices"], ("keep", None))
 
 
-_NO_MESHOPT = f"baking it needs a meshopt encoder, which rotcli does not have; {_NODE_HINT}"
+_NO_MESHOPT = f"bake re-encodes meshopt data in a GLB only: write the file as .glb first, or {_NODE_HINT}"
 
 
 def _check_attribute(doc, prim, sem, where):
-    reason = undecodable(doc, prim, sem, where)  # Draco primitives are gltf_reencode's: only meshopt is left
+    reason = undecodable(doc, prim, sem, where)  # Draco is gltf_reencode's, a GLB's meshopt was unpacked
     if reason:
-        raise UsageError(f"{doc.name}: {reason}: {_NO_MESHOPT}")
+        raise doc.error("", f"{reason} in a .gltf: {_NO_MESHOPT}")
     _check_target(doc, prim["attributes"][sem], f"{where}.attributes.{sem}")
 
 
@@ -678,6 +680,6 @@ def _check_target(doc, acc, where):
         requantize.check(doc, acc, semantic if ".attributes." in where else f"target/{semantic}", where, _NODE_HINT)
     for ref in (entry.get("bufferView"), (entry.get("sparse") or {}).get("values", {}).get("bufferView")):
         if ref is not None and "EXT_meshopt_compression" in (doc.items("bufferViews")[ref].get("extensions") or {}):
-            raise UsageError(
-                f"{doc.name}: {where}: accessors[{acc}] is meshopt-compressed (EXT_meshopt_compression): {_NO_MESHOPT}"
+            raise doc.error(
+                where, f"accessors[{acc}] is meshopt-compressed (EXT_meshopt_compression) in a .gltf: {_NO_MESHOPT}"
             )

@@ -100,7 +100,7 @@ def plain_glb(doc):
     for v, view in enumerate(out.get("bufferViews", [])):
         compressed = next((view["extensions"][e] for e in MESHOPT if e in (view.get("extensions") or {})), None)
         if compressed is not None:
-            view["byteOffset"] = append(_decode_meshopt(doc, v, view, compressed))
+            view["byteOffset"] = append(meshopt_view(doc, v, view, compressed))
         else:
             data = doc.buffer(view["buffer"])
             start = view.get("byteOffset", 0)
@@ -141,7 +141,8 @@ def _undecodable(doc):
     return found
 
 
-def _decode_meshopt(doc, index, view, ext):
+def meshopt_view(doc, index, view, ext):
+    """The decoded bytes (``count · byteStride``) of meshopt-compressed ``bufferViews[index]`` (its ``ext``)."""
     where = f"bufferViews[{index}].extensions.EXT_meshopt_compression"
     try:
         count, stride, length = int(ext["count"]), int(ext["byteStride"]), int(ext["byteLength"])

@@ -38,7 +38,7 @@ import numpy as np
 from rotcli.errors import UsageError
 from rotcli.formats.draco_stream import read_header
 from rotcli.formats.gltf_accessors import FLOAT
-from rotcli.formats.gltf_decode import DRACO, DRACO_HINT, draco_module, draco_primitive
+from rotcli.formats.gltf_decode import DRACO, DRACO_HINT, MESHOPT, draco_module, draco_primitive
 from rotcli.formats.gltf_write import json_number
 
 #: Quantisation bits per attribute: glTF-Transform's defaults (the stream does not state its own).
@@ -213,31 +213,37 @@ def _place(baker, prim, ext, stream, new):
 
 
 def compacted(doc, b, data):
-    """Buffer ``b``'s content (``data``) with only its bufferViews' bytes, in order, each 4-byte aligned.
+    """Buffer ``b``'s content (``data``) with only the bytes its users reference, in order, each 4-byte aligned.
 
-    The views' offsets (and the buffer's byteLength) are updated: the bytes a
-    moved Draco stream left behind, and padding between views, are dropped.
-    Overlapping views keep sharing their bytes.
+    The users are its bufferViews and the ``EXT_meshopt_compression`` streams
+    it holds; their offsets (and the buffer's byteLength) are updated: the
+    bytes a moved stream left behind, and padding between ranges, are
+    dropped. Overlapping ranges keep sharing their bytes.
 
     Returns
     -------
     bytes
     """
-    views = sorted(
-        (v.get("byteOffset", 0), v.get("byteOffset", 0) + v["byteLength"], i)
-        for i, v in enumerate(doc.items("bufferViews"))
-        if v["buffer"] == b
-    )
+    ranges = []
+    for view in doc.items("bufferViews"):
+        if view["buffer"] == b:
+            ranges.append((view.get("byteOffset", 0), view["byteLength"], view))
+        for name in MESHOPT:
+            ext = (view.get("extensions") or {}).get(name)
+            if isinstance(ext, dict) and ext.get("buffer") == b:
+                ranges.append((ext.get("byteOffset", 0), ext["byteLength"], ext))
+    ranges.sort(key=lambda r: r[0])
     out = bytearray()
-    run_start = run_end = run_new = None
-    for start, end, i in views:
-        if run_end is None or start >= run_end:  # a new run of (possibly overlapping) views
+    run_start = run_end = run_new = 0
+    for i, (start, length, user) in enumerate(ranges):
+        end = start + length
+        if i == 0 or start >= run_end:  # a new run of (possibly overlapping) ranges
             out.extend(b"\0" * (-len(out) % 4))
             run_start, run_end, run_new = start, end, len(out)
             out.extend(data[start:end])
         elif end > run_end:
             out.extend(data[run_end:end])
             run_end = end
-        doc.items("bufferViews")[i]["byteOffset"] = run_new + start - run_start
+        user["byteOffset"] = run_new + start - run_start
     doc.items("buffers")[b]["byteLength"] = len(out)
     return bytes(out)
