@@ -207,8 +207,9 @@ def test_bake_of_quantized_file_stays_quantized_valid_small_and_within_one_step(
         assert_positions(world(decoded, "NORMAL"), normals_in, 1e-3)
 
 
-def test_bake_of_a_quantized_mesh_drawn_twice_gives_each_node_its_dequantisation(tmp_path):
-    doc, blob = split_glb(FIXTURES / "box_quantize.glb")
+@pytest.mark.parametrize("variant", ["quantize", "meshopt"])
+def test_bake_of_a_quantized_mesh_drawn_twice_gives_each_node_its_dequantisation(tmp_path, variant):
+    doc, blob = split_glb(FIXTURES / f"box_{variant}.glb")
     doc["nodes"].append({"mesh": 0, "translation": [2, 0, 0], "scale": [0.25, 0.25, 0.25]})
     doc["scenes"][0]["nodes"].append(len(doc["nodes"]) - 1)
     source, out = tmp_path / "twice.glb", tmp_path / "out.glb"
