@@ -451,3 +451,36 @@ def test_bake_of_a_meshopt_gltf_with_buffer_files_is_refused_in_one_line(tmp_pat
     assert len(lines) == 1 and lines[0].startswith(f"rotcli: error: {gltf_file}: "), lines
     assert MESHOPT in lines[0] and "write the file as .glb first" in lines[0] and "--mode node" in lines[0]
     assert not out.parent.exists() or not any(out.parent.iterdir())
+
+
+def _target_deltas(path):
+    """Per primitive instance and morph target: its world-space POSITION deltas (the world matrix's linear part)."""
+    doc, blob = split_glb(path)
+    deltas = []
+    for node, (_, matrix) in zip(_scene_nodes(doc), world(path), strict=True):  # one primitive per mesh here
+        for target in doc["meshes"][doc["nodes"][node]["mesh"]]["primitives"][0].get("targets", []):
+            deltas.append((_accessor(doc, blob, target["POSITION"]) @ matrix[:3, :3].T, matrix))
+    return deltas
+
+
+@pytest.mark.parametrize("spec", list(ROTATIONS))
+def test_bake_of_quantized_morph_targets_and_tangents_in_a_meshopt_file(tmp_path, spec):
+    source = FIXTURES / "morph_cube_meshopt.glb"
+    out = tmp_path / "out.glb"
+    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
+    assert proc.returncode == 0, proc.stderr
+    report_in, report_out = validate_many([source, out])
+    assert error_codes(report_out) == error_codes(report_in) == {}
+    assert out.stat().st_size <= 1.25 * source.stat().st_size
+    assert attribute_types(split_glb(out)[0]) == attribute_types(split_glb(source)[0])
+    before, after = decoded_by_gltf_transform(source, tmp_path), decoded_by_gltf_transform(out, tmp_path)
+    step = quantization_step(out)
+    assert_positions(world(after), turned(world(before), spec), step)
+    m = matrix4(spec)
+    want = [(d @ m[:3, :3].T, w) for d, w in _target_deltas(before)]
+    assert_positions(_target_deltas(after), want, step)  # deltas are rounded once, to the output's step
+    doc_in, blob_in = split_glb(before)
+    doc_out, blob_out = split_glb(after)
+    w_in = _accessor(doc_in, blob_in, doc_in["meshes"][0]["primitives"][0]["attributes"]["TANGENT"])[:, 3]
+    w_out = _accessor(doc_out, blob_out, doc_out["meshes"][0]["primitives"][0]["attributes"]["TANGENT"])[:, 3]
+    assert np.array_equal(w_out, -w_in if spec.startswith("mirror") else w_in)

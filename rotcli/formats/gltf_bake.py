@@ -350,6 +350,10 @@ class _Baker:
                 flat = _apply(flat, req[0], req[2], out=np.empty(flat.shape))
                 return requantize.store(flat, req[0], entry, accessor_layout(self.doc, acc)["dtype"], out=out)
             return _apply(values, req[0], req[2], out=out)
+        except requantize.Overflow as exc:
+            what = f"accessors[{acc}] ({req[0].removeprefix('d:')} morph-target delta)"
+            problem = f"element {exc.row} no longer fits its quantised type once transformed"
+            raise self.doc.error(what, f"{problem}; {_NODE_HINT}") from None
         except NonFiniteValues as exc:
             kind = req[0].removeprefix("d:")
             what = f"accessors[{acc}] ({kind}{' morph-target delta' if req[0].startswith('d:') else ''})"

@@ -14,10 +14,12 @@ keeps 14-bit gltfpack data 14-bit). ``D`` is uniform, so normals and tangents
 need no correction for it: they are rotated, renormalised and rounded to the
 same normalised type (:func:`store`).
 
-What cannot be done right is refused (:class:`rotcli.errors.InputError`):
-quantised data in a file that does not declare the extension, a quantised
-morph target, and a quantised mesh drawn by a node with children (``D`` would
-move them).
+Quantised morph-target deltas take the linear part of ``D^-1 L`` and are
+rounded to their type, neither renormalised nor refitted. What cannot be
+done right is refused (:class:`rotcli.errors.InputError`): quantised data in
+a file that does not declare the extension, a delta that no longer fits its
+type once rotated, and a quantised mesh drawn by a node with children (``D``
+would move them).
 """
 
 import numpy as np
@@ -32,7 +34,18 @@ _ALLOWED = {
     "POSITION": {5120: False, 5121: False, 5122: False, 5123: False},
     "NORMAL": {5120: True, 5122: True},
     "TANGENT": {5120: True, 5122: True},
+    "target/POSITION": {5120: False, 5122: False},
+    "target/NORMAL": {5120: True, 5122: True},
+    "target/TANGENT": {5120: True, 5122: True},
 }
+
+
+class Overflow(ValueError):
+    """A baked morph-target delta no longer fits its integer type (its first element at fault: ``row``)."""
+
+    def __init__(self, row):
+        super().__init__(row)
+        self.row = row
 
 
 def quantized(entry):
@@ -51,10 +64,6 @@ def check(doc, acc, semantic, where, hint):
         raise doc.error(
             where,
             f"accessors[{acc}] is quantised (componentType {ctype}) but the file does not declare {EXTENSION}; {hint}",
-        )
-    if "/" in semantic:  # a morph target's delta
-        raise doc.error(
-            where, f"accessors[{acc}] is a quantised morph-target delta, which baking does not re-quantise; {hint}"
         )
     needs_normalized = _ALLOWED[semantic].get(ctype)
     if needs_normalized is None or (needs_normalized and not entry.get("normalized")):
@@ -86,7 +95,9 @@ def store(values, kind, entry, dtype, out=None):
     values : ndarray, shape (count, ncomp), float64
         Baked values; NORMAL and TANGENT xyz are renormalised here (TANGENT w kept).
     kind : str
-        ``"POSITION"``, ``"NORMAL"`` or ``"TANGENT"``.
+        ``"POSITION"``, ``"NORMAL"`` or ``"TANGENT"``, or a morph-target delta of one
+        (``"d:POSITION"``, …): deltas are neither renormalised nor fitted, so
+        they may leave the type's range.
     entry : dict
         The accessor's JSON (``normalized``).
     dtype : numpy.dtype
@@ -97,6 +108,11 @@ def store(values, kind, entry, dtype, out=None):
     Returns
     -------
     ndarray, shape (count, ncomp), of ``dtype``
+
+    Raises
+    ------
+    Overflow
+        A rounded value lies outside the type's range.
     """
     values = np.array(values, dtype=np.float64)
     if kind in ("NORMAL", "TANGENT"):
@@ -106,7 +122,11 @@ def store(values, kind, entry, dtype, out=None):
     if entry.get("normalized"):
         values *= info.max
     low = -info.max if (entry.get("normalized") and info.min < 0) else info.min
-    rounded = np.clip(np.rint(values), low, info.max).astype(dtype)
+    rounded = np.rint(values)
+    outside = ~((rounded >= low) & (rounded <= info.max)).all(axis=1)
+    if outside.any():
+        raise Overflow(int(np.argmax(outside)))
+    rounded = rounded.astype(dtype)
     if out is None:
         return rounded
     out[...] = rounded
@@ -194,10 +214,10 @@ def refit(doc, groups, identity_key, hint):
                         f"baking must put in this node would move them; {hint}",
                     )
             with np.errstate(all="ignore"):  # non-finite data is the bake's error to report, later
-                xyz = [read_accessor(doc, p["attributes"]["POSITION"]) @ local[:3, :3].T + local[:3, 3] for p in prims]
+                xyz, floor = _shapes(doc, prims, local)
             lo = np.min([x.min(axis=0) for x in xyz if len(x)] or [np.zeros(3)], axis=0)
             hi = np.max([x.max(axis=0) for x in xyz if len(x)] or [np.zeros(3)], axis=0)
-            h = float((hi - lo).max()) / (high - low)
+            h = max(float((hi - lo).max()) / (high - low), floor)
             if not h > 0 or not np.isfinite(h):
                 h = 1.0
             c = (lo + hi) / 2 - h * (low + high) / 2
@@ -209,6 +229,35 @@ def refit(doc, groups, identity_key, hint):
             new_key = (np.round(turned, 12) + 0.0).tobytes()
             out[m].setdefault(new_key, (turned, []))[1].extend(users)
     return out
+
+
+def _shapes(doc, prims, local):
+    """Mesh-space points the new dequantisation must hold, and the least scale the deltas allow.
+
+    Returns
+    -------
+    tuple
+        A list of (n, 3) arrays: each primitive's positions under ``local`` and
+        each of its morph targets' shapes (positions plus deltas, as
+        glTF-Transform's volume holds them); and the smallest ``h`` for which
+        every quantised POSITION delta, divided by ``h``, fits its type.
+    """
+    accessors = doc.items("accessors")
+    shapes, floor = [], 0.0
+    for prim in prims:
+        base = read_accessor(doc, prim["attributes"]["POSITION"]) @ local[:3, :3].T + local[:3, 3]
+        shapes.append(base)
+        for target in prim.get("targets", []):
+            if "POSITION" not in target:
+                continue
+            delta = read_accessor(doc, target["POSITION"]) @ local[:3, :3].T
+            if delta.shape == base.shape:
+                shapes.append(base + delta)
+            entry = accessors[target["POSITION"]]
+            if quantized(entry) and delta.size:
+                top = 1.0 if entry.get("normalized") else float(np.iinfo(COMPONENT_DTYPES[entry["componentType"]]).max)
+                floor = max(floor, float(np.abs(delta).max()) / top)
+    return shapes, floor
 
 
 def _multiply(node, dequantize):

@@ -489,8 +489,8 @@ def _check_tangents(before, after, folder_in, folder_out, matrix, failures, appl
     vertex is the input's times ``sign(det M)`` (bake negates w under a mirror; node mode puts the
     mirror in ``W`` instead)."""
     try:
-        signs_in = mesh_io.gltf_tangent_signs(before, folder_in)
-        signs_out = mesh_io.gltf_tangent_signs(after, folder_out)
+        signs_in = mesh_io.gltf_tangent_signs(_plain(before), folder_in)
+        signs_out = mesh_io.gltf_tangent_signs(_plain(after), folder_out)
     except (KeyError, IndexError, TypeError, ValueError, OSError):
         return  # a layout the plain tangent reader cannot follow: the test is reported skipped
     if not signs_in:
@@ -511,6 +511,19 @@ def _check_tangents(before, after, folder_in, folder_out, matrix, failures, appl
                 f"{int(wrong[0])} is wrong ({len(wrong)} vertices in all; expected {expected})",
             )
             return
+
+
+def _plain(loaded):
+    """A glTF whose buffers the plain tangent reader cannot read (meshopt, Draco, integers) as its decoded GLB."""
+    from rotcli.formats import Source
+    from rotcli.formats.gltf_decode import needs_decoding
+
+    if not needs_decoding(loaded.gltf):
+        return loaded
+    source = mesh_io.decoded_source(Source(loaded.data, Path(loaded.name), loaded.format))
+    return mesh_io.LoadedFile(
+        loaded.name, "glb", "binary", [], mesh_io.read_gltf_json(source.data, loaded.name, "glb"), (), source.data
+    )
 
 
 def _summary(records):
