@@ -629,6 +629,8 @@ def bake(doc, graph, matrix):
 def generated_indices(baker, prim, where):
     """A new index accessor listing a non-indexed triangle list's vertices as ``(0, 2, 1), (3, 5, 4), …``."""
     doc = baker.doc
+    if "POSITION" not in (prim.get("attributes") or {}):
+        raise doc.error(where, "a triangle list without POSITION has no vertices to index")
     position = accessor_layout(doc, prim["attributes"]["POSITION"])
     count = position["count"]
     if count % 3:

@@ -107,9 +107,9 @@ def pack(doc, state, changed):
         b = int(ext["buffer"])
         if b not in homes:
             homes[b] = bytearray(b"".join(bytes(p) for p in changed[b]) if b in changed else doc.buffer(b))
-        home, start = homes[b], int(ext.get("byteOffset", 0))
-        if len(stream) <= ext["byteLength"]:
-            home[start : start + ext["byteLength"]] = stream + bytes(ext["byteLength"] - len(stream))
+        home, start, length = homes[b], int(ext.get("byteOffset", 0)), int(ext["byteLength"])
+        if len(stream) <= length:
+            home[start : start + length] = stream + bytes(length - len(stream))
         else:
             home.extend(b"\0" * (-len(home) % 4))
             start = len(home)

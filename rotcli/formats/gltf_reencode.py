@@ -37,7 +37,7 @@ import numpy as np
 
 from rotcli.errors import UsageError
 from rotcli.formats.draco_stream import read_header
-from rotcli.formats.gltf_accessors import FLOAT
+from rotcli.formats.gltf_accessors import FLOAT, check_type
 from rotcli.formats.gltf_decode import DRACO, DRACO_HINT, MESHOPT, draco_module, draco_primitive
 from rotcli.formats.gltf_write import json_number
 
@@ -64,8 +64,12 @@ def check(doc, prim, where, hint):
     """
     ext = prim["extensions"][DRACO]
     ids = ext.get("attributes") if isinstance(ext, dict) else None
-    if not isinstance(ids, dict):
-        raise doc.error(f"{where}.extensions.{DRACO}", "attributes must map semantics to Draco attribute ids")
+    if not isinstance(ids, dict) or not isinstance(ext.get("bufferView"), int):
+        raise doc.error(f"{where}.extensions.{DRACO}", "needs a bufferView and attributes mapping semantics to ids")
+    if "POSITION" not in ids or "POSITION" not in (prim.get("attributes") or {}):
+        raise doc.error(
+            where, f"is a Draco primitive without a compressed POSITION, which bake cannot re-encode; {hint}"
+        )
     unsupported = sorted(set(ids) - set(_TYPES.values()))
     if unsupported:
         raise doc.error(
@@ -81,6 +85,7 @@ def check(doc, prim, where, hint):
     for semantic in ids:
         if semantic not in attributes:
             continue
+        check_type(doc, attributes[semantic], "VEC2" if semantic == "TEXCOORD_0" else "VEC3", f"{where}.{semantic}")
         entry = doc.items("accessors")[attributes[semantic]]
         if entry.get("componentType") != FLOAT or "bufferView" in entry:
             raise doc.error(
@@ -122,6 +127,8 @@ def rebake(baker, prim, requirement, mirrored, where, new):
         method = read_header(bytes(memoryview(doc.buffer(view["buffer"]))[start : start + view["byteLength"]])).method
         baker.streams[index] = (decoded, method)
     (_, faces, values), method = baker.streams[index]
+    if len(faces) % 3 or any(v.shape[1] != (2 if s == "TEXCOORD_0" else 3) for s, v in values.items()):
+        raise doc.error(where, "its Draco stream decodes to other shapes than triangles of its accessors' types")
     attributes = prim["attributes"]
     sequential = method == _SEQUENTIAL or bool(set(attributes) - set(ext["attributes"]))
     key, local = requirement
@@ -136,7 +143,8 @@ def rebake(baker, prim, requirement, mirrored, where, new):
         triangles = triangles[:, [0, 2, 1]]
     stream, decoded = _encode(doc, baked, np.ascontiguousarray(triangles), sequential, where)
     _place(baker, prim, ext, stream, new)
-    ext["attributes"] = {semantic: decoded[semantic][0] for semantic in ext["attributes"]}
+    # ids of semantics the primitive lacks name nothing: they are not kept
+    ext["attributes"] = {semantic: decoded[semantic][0] for semantic in ext["attributes"] if semantic in decoded}
     accessors = doc.json["accessors"]
     for semantic in values:
         entry = accessors[attributes[semantic]]
@@ -156,6 +164,9 @@ def _encode(doc, baked, triangles, sequential, where):
     dracopy = draco_module()
     if dracopy is None:  # checked before anything was baked; only an uninstall meanwhile gets here
         raise UsageError(f"{doc.name}: {where}: baking a Draco-compressed file needs the Draco encoder: {DRACO_HINT}")
+    if len(triangles) and _all_degenerate(baked["POSITION"], triangles):
+        # refused here: DracoPy would print its own complaint on stderr before failing
+        raise doc.error(where, "every triangle is degenerate at 14-bit quantisation, which the Draco encoder refuses")
     try:
         stream = dracopy.encode(
             baked["POSITION"],
@@ -171,6 +182,13 @@ def _encode(doc, baked, triangles, sequential, where):
         mesh = dracopy.decode(stream)
     except Exception as exc:  # DracoPy raises its own types and ValueError
         raise doc.error(where, f"the Draco encoder failed on the baked data ({type(exc).__name__}: {exc})") from None
+    kept = len(np.asarray(mesh.faces).reshape(-1, 3)) if getattr(mesh, "faces", None) is not None else 0
+    if kept != len(triangles):
+        raise doc.error(
+            where,
+            f"the Draco encoder kept {kept} of its {len(triangles)} triangles (it drops those its quantisation "
+            "makes degenerate); use --mode node, which keeps the data untouched",
+        )
     decoded = {}
     for attribute in mesh.attributes:
         semantic = _TYPES.get(int(attribute["attribute_type"]))
@@ -181,6 +199,23 @@ def _encode(doc, baked, triangles, sequential, where):
     if missing:
         raise doc.error(where, f"the re-encoded Draco stream lacks {', '.join(missing)}")
     return bytes(stream), decoded
+
+
+def _all_degenerate(positions, triangles):
+    """Whether every triangle has two corners on one point of Draco's grid (14 bits over the longest side).
+
+    Draco holds positions as float32, so corners equal in float32 are one point too.
+    """
+    positions = positions.astype(np.float32).astype(np.float64)
+    lo, hi = positions.min(axis=0), positions.max(axis=0)
+    side = float((hi - lo).max())
+    cells = np.floor((positions - lo) * ((2**POSITION_BITS - 1) / side) + 0.5) if side > 0 else np.zeros_like(positions)
+    corners, exact = cells[triangles], positions[triangles]  # (n, 3 corners, 3)
+    same = [
+        (corners[:, i] == corners[:, j]).all(axis=1) | (exact[:, i] == exact[:, j]).all(axis=1)
+        for i, j in ((0, 1), (1, 2), (0, 2))
+    ]
+    return bool((same[0] | same[1] | same[2]).all())
 
 
 def _place(baker, prim, ext, stream, new):
@@ -231,7 +266,8 @@ def compacted(doc, b, data):
         for name in MESHOPT:
             ext = (view.get("extensions") or {}).get(name)
             if isinstance(ext, dict) and ext.get("buffer") == b:
-                ranges.append((ext.get("byteOffset", 0), ext["byteLength"], ext))
+                # meshopt_view decoded every such stream, so these read as integers
+                ranges.append((int(ext.get("byteOffset", 0)), int(ext["byteLength"]), ext))
     ranges.sort(key=lambda r: r[0])
     out = bytearray()
     run_start = run_end = run_new = 0

@@ -221,6 +221,8 @@ def refit(doc, groups, identity_key, hint):
             if not h > 0 or not np.isfinite(h):
                 h = 1.0
             c = (lo + hi) / 2 - h * (low + high) / 2
+            if not (1e-30 < h < 1e30 and np.isfinite(c).all()):
+                raise doc.error(f"meshes[{m}]", f"its quantised positions span no usable range once baked; {hint}")
             dequantize = np.diag([h, h, h, 1.0])
             dequantize[:3, 3] = c
             for n in users:
