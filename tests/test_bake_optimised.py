@@ -484,3 +484,110 @@ def test_bake_of_quantized_morph_targets_and_tangents_in_a_meshopt_file(tmp_path
     w_in = _accessor(doc_in, blob_in, doc_in["meshes"][0]["primitives"][0]["attributes"]["TANGENT"])[:, 3]
     w_out = _accessor(doc_out, blob_out, doc_out["meshes"][0]["primitives"][0]["attributes"]["TANGENT"])[:, 3]
     assert np.array_equal(w_out, -w_in if spec.startswith("mirror") else w_in)
+
+
+def _gltfpack_style(path, out):
+    """``path`` (a plain GLB of one mesh) with 14-bit UNSIGNED_SHORT positions, not normalised, as gltfpack
+    writes them: the dequantisation (offset, uniform scale) in the node's ``matrix``."""
+    doc, blob = split_glb(path)
+    prim = doc["meshes"][0]["primitives"][0]
+    positions = _accessor(doc, blob, prim["attributes"]["POSITION"])
+    low, side = positions.min(axis=0), float(np.ptp(positions, axis=0).max())
+    ints = np.rint((positions - low) / side * 16383).astype("<u2")
+    rows = np.zeros((len(ints), 4), "<u2")
+    rows[:, :3] = ints
+    data = bytes(blob) + b"\0" * (-len(blob) % 4)
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": len(data), "byteLength": rows.nbytes, "byteStride": 8})
+    data += rows.tobytes()
+    doc["accessors"].append(
+        {
+            "bufferView": len(doc["bufferViews"]) - 1,
+            "componentType": 5123,
+            "count": len(ints),
+            "type": "VEC3",
+            "min": ints.min(axis=0).tolist(),
+            "max": ints.max(axis=0).tolist(),
+        }
+    )
+    prim["attributes"]["POSITION"] = len(doc["accessors"]) - 1
+    dequantize = np.diag([side / 16383] * 3 + [1.0])
+    dequantize[:3, 3] = low
+    node = next(n for n in doc["nodes"] if n.get("mesh") == 0)
+    node["matrix"] = (_local(node) @ dequantize).T.reshape(16).tolist()
+    for key in ("translation", "rotation", "scale"):
+        node.pop(key, None)
+    doc["buffers"][0]["byteLength"] = len(data)
+    for key in ("extensionsUsed", "extensionsRequired"):
+        doc[key] = [*doc.get(key, []), QUANTIZATION]
+    write_glb(out, doc, data)
+
+
+def test_bake_keeps_14_bit_unnormalised_positions_and_a_matrix_node(tmp_path):
+    source, out = tmp_path / "packed.glb", tmp_path / "out.glb"
+    _gltfpack_style(FIXTURES / "bracket_plain.glb", source)
+    spec = "axis:1,2,3:37"
+    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
+    assert proc.returncode == 0, proc.stderr
+    report_in, report_out = validate_many([source, out])
+    assert error_codes(report_out) == error_codes(report_in) == {}
+    doc, blob = split_glb(out)
+    acc = doc["accessors"][doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"]]
+    assert acc["componentType"] == 5123 and not acc.get("normalized")
+    ints = _accessor(doc, blob, doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"])
+    assert ints.min() == 0 and ints.max() == 16383  # the same 14 bits, filled again
+    assert [acc["min"], acc["max"]] == [ints.min(axis=0).tolist(), ints.max(axis=0).tolist()]
+    assert "matrix" in next(n for n in doc["nodes"] if n.get("mesh") == 0)
+    step = max(float(np.linalg.norm(w[:3, :3], axis=0).max()) for _, w in world(out))
+    assert_positions(world(out), turned(world(source), spec), step)
+
+
+def test_check_of_a_quantised_bake_still_fails_a_rotation_off_by_two_degrees(tmp_path):
+    from rotcli.core.spec import parse_specs
+    from rotcli.errors import CheckFailed
+    from rotcli.ops.transform.check import verify_rotation
+
+    source, out = FIXTURES / "bracket_quantize.glb", tmp_path / "out.glb"
+    assert rotcli("apply", source, "-r", "z:30", "--mode", "bake", "-o", out).returncode == 0
+    assert verify_rotation(source, out, parse_specs(["z:30"]))["passed"]
+    with pytest.raises(CheckFailed, match="positions"):
+        verify_rotation(source, out, parse_specs(["z:32"]))
+
+
+def test_bake_of_a_sequential_draco_stream_stays_sequential_with_every_vertex_in_place(tmp_path):
+    dracopy = pytest.importorskip("DracoPy")
+    doc, blob = split_glb(FIXTURES / "bracket_draco.glb")
+    prim = doc["meshes"][0]["primitives"][0]
+    view = doc["bufferViews"][prim["extensions"][DRACO]["bufferView"]]
+    mesh = dracopy.decode(bytes(blob[view["byteOffset"] : view["byteOffset"] + view["byteLength"]]))
+    stream = dracopy.encode(
+        np.asarray(mesh.points, dtype=np.float64),
+        np.asarray(mesh.faces),
+        compression_level=0,
+        preserve_order=True,
+        normals=np.asarray(mesh.normals, dtype=np.float64),
+        tex_coord=np.asarray(mesh.tex_coord, dtype=np.float64),
+    )
+    types = {0: "POSITION", 1: "NORMAL", 3: "TEXCOORD_0"}
+    prim["extensions"][DRACO]["attributes"] = {
+        types[a["attribute_type"]]: a["unique_id"] for a in dracopy.decode(stream).attributes
+    }
+    data = bytes(blob) + b"\0" * (-len(blob) % 4)
+    view.update(byteOffset=len(data), byteLength=len(stream))
+    data += stream
+    doc["buffers"][0]["byteLength"] = len(data)
+    source, out = tmp_path / "sequential.glb", tmp_path / "out.glb"
+    write_glb(source, doc, data)
+    spec = "axis:1,2,3:37"
+    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
+    assert proc.returncode == 0, proc.stderr
+    after, blob_out = split_glb(out)
+    view_out = after["bufferViews"][after["meshes"][0]["primitives"][0]["extensions"][DRACO]["bufferView"]]
+    assert blob_out[view_out["byteOffset"] + 8] == 0  # the method byte: sequential
+    assert [a["count"] for a in after["accessors"]] == [a["count"] for a in doc["accessors"]]
+    # every vertex in place: compared by index, not as sets
+    tolerance = draco_step(out)
+    assert_positions(
+        world(decoded_by_gltf_transform(out, tmp_path)),
+        turned(world(decoded_by_gltf_transform(source, tmp_path)), spec),
+        tolerance,
+    )
