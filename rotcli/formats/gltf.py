@@ -15,9 +15,13 @@ Two modes:
     stay unchanged: a mesh drawn by a node with world matrix ``N`` gets
     ``L = N^-1 M N``. A mesh (or accessor) needed with several different ``L``
     is duplicated; GPU instances (``EXT_mesh_gpu_instancing``) get their
-    TRS turned by ``L`` instead. Skins, animated transforms at or above
-    geometry and compressed or quantised geometry cannot be baked: they raise
-    :class:`rotcli.errors.InputError` suggesting ``--mode node``. The baking
+    TRS turned by ``L`` instead. Optimised files stay optimised, within one
+    quantisation step: ``KHR_mesh_quantization`` integers are rounded back to
+    their type, their dequantising nodes refitted (the one node change a bake
+    makes); Draco primitives and a GLB's meshopt views are decoded, baked and
+    encoded again. Skins and animated transforms at or above geometry cannot
+    be baked: they raise :class:`rotcli.errors.InputError` suggesting
+    ``--mode node``; so does what the re-encoders cannot write. The baking
     itself lives in :mod:`rotcli.formats.gltf_bake`; the container, accessors
     and checks in :mod:`rotcli.formats.gltf_document`.
 
