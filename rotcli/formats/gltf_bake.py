@@ -14,9 +14,14 @@ with several different ``L`` is duplicated; byte ranges shared by several
 accessors (writers that deduplicate buffers) are rotated once. A node with
 ``EXT_mesh_gpu_instancing`` keeps its mesh as it is and gets new instance
 accessors holding the TRS of ``L · I_k`` (refused where that is sheared).
-Skins, animated transforms at or above geometry and compressed or quantised
-data cannot be baked and raise :class:`rotcli.errors.InputError` suggesting
-``--mode node``.
+``KHR_mesh_quantization`` integers are baked as integers of the same type
+(:mod:`rotcli.formats.gltf_requantize`, which also moves the dequantisation
+in the nodes), Draco primitives decoded and encoded again
+(:mod:`rotcli.formats.gltf_reencode`). Skins, animated transforms at or above
+geometry cannot be baked and raise :class:`rotcli.errors.InputError`
+suggesting ``--mode node``. A GLB's ``EXT_meshopt_compression`` views are
+decoded before the bake and encoded again after it
+(:mod:`rotcli.formats.gltf_meshopt_bake`); a ``.gltf``'s are refused.
 """
 
 import copy
@@ -28,8 +33,8 @@ import numpy as np
 
 from rotcli.core.bounds import column_bounds
 from rotcli.core.matrix import signed_permutation
-from rotcli.core.quaternion import quaternion_from_matrix, xyzw
 from rotcli.errors import RotcliWarning
+from rotcli.formats import gltf_meshopt_bake as meshopt_bake, gltf_reencode as reencode, gltf_requantize as requantize
 from rotcli.formats.byte_spans import Span, shared_ids
 from rotcli.formats.gltf_accessors import (
     COMPONENT_DTYPES,
@@ -41,11 +46,7 @@ from rotcli.formats.gltf_accessors import (
     strided,
     undecodable,
 )
-from rotcli.formats.gltf_instancing import (
-    EXTENSION,
-    instance_attributes,
-    instance_matrices,
-)
+from rotcli.formats.gltf_instancing import instance_attributes, instance_buffer, turned_instances
 from rotcli.formats.gltf_write import json_number
 
 _BAKED = ("POSITION", "NORMAL", "TANGENT")
@@ -300,6 +301,9 @@ class _Baker:
         self.requests = {}
         self.n_accessors = len(doc.items("accessors"))
         self.n_views = len(doc.items("bufferViews"))
+        self.streams = {}  # Draco bufferView -> its decoded primitive and method (gltf_reencode)
+        self.rewritten = set()  # Draco bufferViews already holding a new stream
+        self.moved = set()  # buffers whose Draco view moved to their end, leaving its old bytes unused
 
     # -- buffers
     def _edited(self, b):
@@ -339,8 +343,17 @@ class _Baker:
             if len(values) % 3:
                 raise self.doc.error(f"accessors[{acc}]", f"{len(values)} triangle indices are not a multiple of 3")
             return _reversed_triangles(values, accessor_layout(self.doc, acc)["dtype"], out=out)
+        entry = self.doc.items("accessors")[acc]
         try:
+            if requantize.quantized(entry):
+                flat = requantize.dequantized(values, entry)
+                flat = _apply(flat, req[0], req[2], out=np.empty(flat.shape))
+                return requantize.store(flat, req[0], entry, accessor_layout(self.doc, acc)["dtype"], out=out)
             return _apply(values, req[0], req[2], out=out)
+        except requantize.Overflow as exc:
+            what = f"accessors[{acc}] ({req[0].removeprefix('d:')} morph-target delta)"
+            problem = f"element {exc.row} no longer fits its quantised type once transformed"
+            raise self.doc.error(what, f"{problem}; {_NODE_HINT}") from None
         except NonFiniteValues as exc:
             kind = req[0].removeprefix("d:")
             what = f"accessors[{acc}] ({kind}{' morph-target delta' if req[0].startswith('d:') else ''})"
@@ -372,7 +385,10 @@ class _Baker:
         hint = layout["buffer"]
         if hint is None and "sparse" in doc.items("accessors")[acc]:
             hint = doc.items("bufferViews")[doc.items("accessors")[acc]["sparse"]["values"]["bufferView"]]["buffer"]
-        view = self._append(hint, values.tobytes())
+        data, stride = requantize.padded(values) if req[0] != "INDICES" else (values.tobytes(), None)
+        view = self._append(hint, data)
+        if stride is not None:
+            doc.items("bufferViews")[view]["byteStride"] = stride
         old = doc.items("accessors")[acc]
         # ELEMENT_ARRAY_BUFFER for indices, ARRAY_BUFFER for vertex attribute data
         doc.items("bufferViews")[view]["target"] = 34963 if req[0] == "INDICES" else 34962
@@ -502,6 +518,7 @@ def bake(doc, graph, matrix):
         The new content of each changed buffer, by buffer index, as pieces in
         order (views of the unchanged bytes and copies of the rewritten ones).
     """
+    unpacked = meshopt_bake.unpack(doc)
     nodes, meshes = doc.items("nodes"), doc.items("meshes")
     reachable = set(graph.descendants([r for roots in graph.wrapped_roots(doc) for r in roots]))
     instances = [n for n in range(len(nodes)) if "mesh" in nodes[n] and n in reachable]
@@ -536,12 +553,15 @@ def bake(doc, graph, matrix):
         key = (np.round(local, 12) + 0.0).tobytes()
         groups.setdefault(node["mesh"], {}).setdefault(key, (local, []))[1].append(n)
     baker = _Baker(doc)
-    turned_instances = {n: _turned_instances(doc, n, local) for n, local in instanced.items()}
+    turned_trs = {n: turned_instances(doc, n, local, _NODE_HINT) for n, local in instanced.items()}
     identity_key = np.eye(4).tobytes()
     for m in sorted(groups):
         for key in groups[m]:
             if key != identity_key:
                 for p, prim in enumerate(meshes[m]["primitives"]):
+                    if reencode.DRACO in (prim.get("extensions") or {}):
+                        reencode.check(doc, prim, f"meshes[{m}].primitives[{p}]", _NODE_HINT)
+                        continue
                     if mirrored and prim.get("mode", 4) in (5, 6):
                         raise doc.error(
                             f"meshes[{m}].primitives[{p}]",
@@ -555,6 +575,7 @@ def bake(doc, graph, matrix):
                         for sem in _BAKED:
                             if sem in target:
                                 _check_target(doc, target[sem], f"meshes[{m}].primitives[{p}].targets[{t}].{sem}")
+    groups = requantize.refit(doc, groups, identity_key, _NODE_HINT)
     _keep_claims(doc, baker, groups, identity_key, mirrored)
     for m in sorted(groups):
         ordered = sorted(groups[m].items(), key=lambda kv: kv[0] != identity_key)
@@ -564,6 +585,9 @@ def bake(doc, graph, matrix):
                 continue
             mesh = meshes[m] if g == 0 else copy.deepcopy(original)
             for p, prim in enumerate(mesh["primitives"]):
+                if reencode.DRACO in (prim.get("extensions") or {}):
+                    reencode.rebake(baker, prim, (key, local), mirrored, f"meshes[{m}].primitives[{p}]", new=g > 0)
+                    continue
                 if mirrored and prim.get("mode", 4) == 4:
                     if "indices" in prim:
                         prim["indices"] = baker.claim(prim["indices"], ("INDICES", key, local))
@@ -581,9 +605,9 @@ def bake(doc, graph, matrix):
                 meshes.append(mesh)
                 for n in users:
                     nodes[n]["mesh"] = len(meshes) - 1
-    for n, trs in turned_instances.items():
+    for n, trs in turned_trs.items():
         attributes = instance_attributes(nodes[n])
-        hint = _instance_buffer(doc, attributes)
+        hint = instance_buffer(doc, attributes)
         for name, values in zip(("TRANSLATION", "ROTATION", "SCALE"), trs, strict=True):
             view = baker._append(hint, values.astype("<f4").tobytes())
             doc.json["accessors"].append(
@@ -596,51 +620,17 @@ def bake(doc, graph, matrix):
             )
             attributes[name] = len(doc.json["accessors"]) - 1
     baker.write_in_place()
-    return {b: buf.pieces() for b, buf in baker.writable.items()}
-
-
-def _turned_instances(doc, n, local):
-    """The TRS of ``local · I_k`` for each instance ``I_k`` of node ``n``: (translations, xyzw rotations, scales).
-
-    Raises
-    ------
-    InputError
-        An instance whose turned transform is no translation·rotation·scale
-        (a shear, from a node world matrix that scales unevenly).
-    """
-    where = f"nodes[{n}].extensions.{EXTENSION}"
-    turned = local @ instance_matrices(doc, n)
-    linear = turned[:, :3, :3]
-    scales = np.linalg.norm(linear, axis=1)  # column norms
-    flip = np.linalg.det(linear) < 0
-    scales[flip, 0] *= -1  # a mirror is a negative scale
-    if not np.all(np.abs(scales) > 0):
-        raise doc.error(where, f"an instance has a zero scale; cannot bake; {_NODE_HINT}")
-    rotations = linear / scales[:, None, :]
-    gram = np.einsum("kji,kjl->kil", rotations, rotations)
-    bad = np.flatnonzero(np.abs(gram - np.eye(3)).max(axis=(1, 2)) > 1e-9)
-    if len(bad):
-        raise doc.error(
-            where,
-            f"instance {bad[0]} rotated is sheared (its node's world transform scales unevenly), "
-            f"which an instance's translation/rotation/scale cannot hold; {_NODE_HINT}",
-        )
-    quaternions = np.array([xyzw(quaternion_from_matrix(r)) for r in rotations])
-    return turned[:, :3, 3], quaternions, scales
-
-
-def _instance_buffer(doc, attributes):
-    """The buffer of a node's instance accessors (new ones go beside them)."""
-    for a in attributes.values():
-        view = doc.items("accessors")[a].get("bufferView")
-        if view is not None:
-            return doc.items("bufferViews")[view]["buffer"]
-    return None
+    out = {b: buf.pieces() for b, buf in baker.writable.items()}
+    for b in baker.moved:
+        out[b] = [reencode.compacted(doc, b, b"".join(bytes(piece) for piece in out[b]))]
+    return out if unpacked is None else meshopt_bake.pack(doc, unpacked, out)
 
 
 def generated_indices(baker, prim, where):
     """A new index accessor listing a non-indexed triangle list's vertices as ``(0, 2, 1), (3, 5, 4), …``."""
     doc = baker.doc
+    if "POSITION" not in (prim.get("attributes") or {}):
+        raise doc.error(where, "a triangle list without POSITION has no vertices to index")
     position = accessor_layout(doc, prim["attributes"]["POSITION"])
     count = position["count"]
     if count % 3:
@@ -678,22 +668,24 @@ def _keep_claims(doc, baker, groups, identity_key, mirrored):
             baker.claim(skin["inverseBindMatrices"], ("keep", None))
 
 
+_NO_MESHOPT = f"bake re-encodes meshopt data in a GLB only: write the file as .glb first, or {_NODE_HINT}"
+
+
 def _check_attribute(doc, prim, sem, where):
-    reason = undecodable(doc, prim, sem, where)
+    reason = undecodable(doc, prim, sem, where)  # Draco is gltf_reencode's, a GLB's meshopt was unpacked
     if reason:
-        raise doc.error("", f"{reason}: baking needs the raw vertex data; {_NODE_HINT}")
+        raise doc.error("", f"{reason} in a .gltf: {_NO_MESHOPT}")
     _check_target(doc, prim["attributes"][sem], f"{where}.attributes.{sem}")
 
 
 def _check_target(doc, acc, where):
     entry = doc.items("accessors")[acc]
     check_type(doc, acc, "VEC4" if where.endswith("attributes.TANGENT") else "VEC3", where)
-    if entry["componentType"] != FLOAT:
-        raise doc.error(
-            where,
-            f"accessors[{acc}] is quantised (componentType {entry['componentType']}, "
-            f"KHR_mesh_quantization): only FLOAT data can be baked; {_NODE_HINT}",
-        )
+    if requantize.quantized(entry):
+        semantic = where.rsplit(".", 1)[1]
+        requantize.check(doc, acc, semantic if ".attributes." in where else f"target/{semantic}", where, _NODE_HINT)
     for ref in (entry.get("bufferView"), (entry.get("sparse") or {}).get("values", {}).get("bufferView")):
         if ref is not None and "EXT_meshopt_compression" in (doc.items("bufferViews")[ref].get("extensions") or {}):
-            raise doc.error(where, f"accessors[{acc}] is meshopt-compressed (EXT_meshopt_compression); {_NODE_HINT}")
+            raise doc.error(
+                where, f"accessors[{acc}] is meshopt-compressed (EXT_meshopt_compression) in a .gltf: {_NO_MESHOPT}"
+            )
