@@ -242,6 +242,16 @@ HOSTILE = {
         "i.gltf",
         lambda: gltf_bytes(gltf_json(extra=_set(["meshes", 0, "primitives", 0, "attributes", "POSITION"], 5))),
     ),
+    "gltf-skin-inverse-bind-matrices-out-of-range": (
+        "k.gltf",
+        lambda: gltf_bytes(
+            gltf_json(
+                extra=lambda d: (
+                    d.update(skins=[{"joints": [0], "inverseBindMatrices": 99}]) or d["nodes"][0].update(skin=0)
+                )
+            )
+        ),
+    ),
     "gltf-node-cycle": (
         "c.gltf",
         lambda: gltf_bytes(gltf_json(extra=_nodes([{"children": [1]}, {"children": [0], "mesh": 0}]))),

@@ -204,6 +204,8 @@ def check_references(doc):
     for s, skin in enumerate(doc.items("skins")):
         for k, j in enumerate(skin.get("joints", [])):
             checked_index(doc, j, "nodes", f"skins[{s}].joints[{k}]")
+        if "inverseBindMatrices" in skin:
+            checked_index(doc, skin["inverseBindMatrices"], "accessors", f"skins[{s}].inverseBindMatrices")
     for a, anim in enumerate(doc.items("animations")):
         for c, chan in enumerate(anim.get("channels", [])):
             node = (chan.get("target") or {}).get("node")
