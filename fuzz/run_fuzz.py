@@ -344,15 +344,21 @@ def _varint(value):
 
 
 def exercise_compressed(data, folder):
-    """Decode one mutated compressed GLB the ways info, --pivot and --check do; RotcliError is fine."""
+    """Decode one mutated compressed GLB the ways info, --pivot and --check do, and bake it (decoded,
+    rotated and encoded again); RotcliError is fine."""
     from rotcli.formats import gltf
     from rotcli.ops.scene import meshes
 
     path = Path(folder) / "fuzz.glb"
     path.write_bytes(data)
+    steps = (
+        lambda: gltf.world_positions(Source(data, path, "glb")),
+        lambda: meshes.load(path),
+        lambda: gltf.rotate(Source(data, path, "glb"), MATRIX, mode="bake", output_name="o.glb"),
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for step in (lambda: gltf.world_positions(Source(data, path, "glb")), lambda: meshes.load(path)):
+        for step in steps:
             try:
                 step()
             except RotcliError:

@@ -12,8 +12,14 @@ limits are Linux's); the caller decides what to do elsewhere.
 
 This is not a worker pool (:mod:`rotcli.ops.run.batch` holds the only one):
 one child, one call, no signals forwarded, no temporaries.
+
+:func:`native_stderr_silenced` is the in-process half of the same rule: native
+code that reports a failure on file descriptor 2 itself (DracoPy's encoder
+prints ``Draco encoding error: ...`` before it raises) writes nowhere while it
+runs, so the error line rotcli prints stays the only one.
 """
 
+import contextlib
 import os
 import pickle
 import warnings
@@ -106,3 +112,22 @@ def _address_space():
     """This process's virtual memory size in bytes (Linux)."""
     with open("/proc/self/statm") as statm:
         return int(statm.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+
+
+@contextlib.contextmanager
+def native_stderr_silenced():
+    """While the block runs, file descriptor 2 is ``/dev/null`` (restored after, whatever happens).
+
+    For short native calls only: it is process-wide, so anything else writing to
+    stderr meanwhile is lost too (what the CLI wrote before is out already:
+    ``click.echo`` flushes each message).
+    """
+    saved = os.dup(2)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)

@@ -374,6 +374,33 @@ def test_bake_refuses_a_draco_attribute_the_encoder_cannot_write(tmp_path):
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["two_uvs.glb"]
 
 
+def test_bake_of_a_draco_stream_that_decodes_to_nan_is_one_line_and_no_encoder_noise(tmp_path):
+    # tests/fixtures/draco_nan_texcoord.glb: a fuzz mutant of box_textured_draco.glb whose TEXCOORD_0
+    # decodes to NaN; DracoPy's encoder printed "Draco encoding error: ..." on stderr before raising
+    source, out = FIXTURES.parent / "draco_nan_texcoord.glb", tmp_path / "out.glb"
+    proc = rotcli("apply", source, "-r", "x:90", "--mode", "bake", "-o", out)
+    assert proc.returncode == 3
+    expected = (
+        f"rotcli: error: {source}: meshes[0].primitives[0]: its decoded TEXCOORD_0 holds NaN or infinite values, "
+        "which the Draco encoder cannot write; use --mode node, which keeps the data untouched"
+    )
+    assert proc.stderr.splitlines() == [expected]
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_native_stderr_is_silenced_only_inside_the_block():
+    code = (
+        "import os, sys\n"
+        "from rotcli.confined import native_stderr_silenced\n"
+        "sys.stderr.write('before ')\n"
+        "with native_stderr_silenced():\n"
+        "    os.write(2, b'native noise ')\n"
+        "os.write(2, b'after')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stderr == "before after"
+
+
 def test_bake_of_a_draco_mesh_drawn_twice_encodes_each_placement(tmp_path):
     doc, blob = split_glb(FIXTURES / "bracket_draco.glb")
     doc["nodes"].append({"mesh": 0, "translation": [0, 4, 0]})

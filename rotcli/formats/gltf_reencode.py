@@ -35,6 +35,7 @@ import copy
 
 import numpy as np
 
+from rotcli.confined import native_stderr_silenced
 from rotcli.errors import UsageError
 from rotcli.formats.draco_stream import read_header
 from rotcli.formats.gltf_accessors import FLOAT, check_type
@@ -167,18 +168,26 @@ def _encode(doc, baked, triangles, sequential, where):
     if len(triangles) and _all_degenerate(baked["POSITION"], triangles):
         # refused here: DracoPy would print its own complaint on stderr before failing
         raise doc.error(where, "every triangle is degenerate at 14-bit quantisation, which the Draco encoder refuses")
+    for semantic, rows in baked.items():
+        if not np.isfinite(rows).all():  # a stream whose decoded values are NaN: the encoder cannot write them
+            raise doc.error(
+                where,
+                f"its decoded {semantic} holds NaN or infinite values, which the Draco encoder cannot write; "
+                "use --mode node, which keeps the data untouched",
+            )
     try:
-        stream = dracopy.encode(
-            baked["POSITION"],
-            triangles,
-            quantization_bits=POSITION_BITS,
-            compression_level=0 if sequential else EDGEBREAKER_LEVEL,
-            preserve_order=sequential,
-            normals=baked.get("NORMAL"),
-            normal_quantization_bits=NORMAL_BITS if "NORMAL" in baked else None,
-            tex_coord=baked.get("TEXCOORD_0"),
-            tex_coord_quantization_bits=TEXCOORD_BITS if "TEXCOORD_0" in baked else None,
-        )
+        with native_stderr_silenced():  # DracoPy prints its own complaint before raising
+            stream = dracopy.encode(
+                baked["POSITION"],
+                triangles,
+                quantization_bits=POSITION_BITS,
+                compression_level=0 if sequential else EDGEBREAKER_LEVEL,
+                preserve_order=sequential,
+                normals=baked.get("NORMAL"),
+                normal_quantization_bits=NORMAL_BITS if "NORMAL" in baked else None,
+                tex_coord=baked.get("TEXCOORD_0"),
+                tex_coord_quantization_bits=TEXCOORD_BITS if "TEXCOORD_0" in baked else None,
+            )
         mesh = dracopy.decode(stream)
     except Exception as exc:  # DracoPy raises its own types and ValueError
         raise doc.error(where, f"the Draco encoder failed on the baked data ({type(exc).__name__}: {exc})") from None
