@@ -176,6 +176,21 @@ def attribute_types(doc):
     ]
 
 
+def bake_checked(tmp_path, source, spec, extensions):
+    """``apply -r SPEC --mode bake --check`` of ``source``; the output (path, JSON) once it is validator-clean as
+    the input, at most 1.25x its size and still declaring ``extensions`` (used and required)."""
+    out = tmp_path / "out.glb"
+    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
+    assert proc.returncode == 0, proc.stderr
+    report_in, report_out = validate_many([source, out])
+    assert error_codes(report_out) == error_codes(report_in) == {}
+    assert out.stat().st_size <= 1.25 * source.stat().st_size
+    doc = split_glb(out)[0]
+    for key in ("extensionsUsed", "extensionsRequired"):
+        assert all(extension in doc[key] for extension in extensions)
+    return out, doc
+
+
 # ---------------------------------------------------------------- KHR_mesh_quantization
 
 
@@ -183,15 +198,8 @@ def attribute_types(doc):
 @pytest.mark.parametrize("base", BASES)
 def test_bake_of_quantized_file_stays_quantized_valid_small_and_within_one_step(tmp_path, base, spec):
     source = FIXTURES / f"{base}_quantize.glb"
-    out = tmp_path / "out.glb"
-    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
-    assert proc.returncode == 0, proc.stderr
-    report_in, report_out = validate_many([source, out])
-    assert error_codes(report_out) == error_codes(report_in) == {}
-    assert out.stat().st_size <= 1.25 * source.stat().st_size
-    doc_in, doc_out = split_glb(source)[0], split_glb(out)[0]
-    for key in ("extensionsUsed", "extensionsRequired"):
-        assert QUANTIZATION in doc_out[key]
+    out, doc_out = bake_checked(tmp_path, source, spec, [QUANTIZATION])
+    doc_in = split_glb(source)[0]
     assert attribute_types(doc_out) == attribute_types(doc_in)  # same component types and normalized flags
     step = quantization_step(out)
     expected = turned(world(decoded_by_gltf_transform(source, tmp_path)), spec)
@@ -308,15 +316,7 @@ def assert_same_vertices(got, want, tolerances):
 @pytest.mark.parametrize("base", BASES)
 def test_bake_of_draco_file_stays_draco_valid_small_and_within_one_step(tmp_path, base, spec):
     source = FIXTURES / f"{base}_draco.glb"
-    out = tmp_path / "out.glb"
-    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
-    assert proc.returncode == 0, proc.stderr
-    report_in, report_out = validate_many([source, out])
-    assert error_codes(report_out) == error_codes(report_in) == {}
-    assert out.stat().st_size <= 1.25 * source.stat().st_size
-    doc = split_glb(out)[0]
-    for key in ("extensionsUsed", "extensionsRequired"):
-        assert DRACO in doc[key]
+    out, doc = bake_checked(tmp_path, source, spec, [DRACO])
     for mesh in doc["meshes"]:
         for prim in mesh["primitives"]:
             assert DRACO in prim["extensions"]
@@ -440,15 +440,8 @@ def _streams(path):
 @pytest.mark.parametrize("base", BASES)
 def test_bake_of_meshopt_file_stays_compressed_valid_small_and_within_one_step(tmp_path, base, spec):
     source = FIXTURES / f"{base}_meshopt.glb"
-    out = tmp_path / "out.glb"
-    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
-    assert proc.returncode == 0, proc.stderr
-    report_in, report_out = validate_many([source, out])
-    assert error_codes(report_out) == error_codes(report_in) == {}
-    assert out.stat().st_size <= 1.25 * source.stat().st_size
-    doc_in, doc_out = split_glb(source)[0], split_glb(out)[0]
-    for key in ("extensionsUsed", "extensionsRequired"):
-        assert MESHOPT in doc_out[key] and QUANTIZATION in doc_out[key]
+    out, doc_out = bake_checked(tmp_path, source, spec, [MESHOPT, QUANTIZATION])
+    doc_in = split_glb(source)[0]
     streams_in, streams_out = _streams(source), _streams(out)
     assert streams_out.keys() == streams_in.keys()  # every compressed view still compressed
     texcoords = {
