@@ -23,7 +23,7 @@ SUBSET=(
     tests/test_info.py tests/test_check.py tests/test_apply_corpus.py tests/test_render.py
     tests/test_manifold.py tests/test_manifold_adapter.py tests/test_dependency_boundaries.py
     tests/test_hostile.py tests/test_api.py tests/test_textnum.py tests/test_compare.py
-    tests/test_trimesh_formats.py tests/test_doctor.py
+    tests/test_trimesh_formats.py tests/test_doctor.py tests/test_gltf_scene.py
 )
 #: What the set's install line shows (the run-time dependencies and the test tools that matter).
 SHOWN="numpy trimesh manifold3d openimageio pyrender pyopengl click orjson lxml scipy pytest hypothesis dask"

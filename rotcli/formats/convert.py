@@ -156,6 +156,11 @@ def validate(source, *, images_optional=False):
     images_optional : bool
         A glTF image whose file is missing is not an error (``render``).
 
+    Returns
+    -------
+    rotcli.formats.gltf_document.Document or None
+        The checked document of a glTF/GLB (``None`` for other formats).
+
     Raises
     ------
     InputError
@@ -169,10 +174,12 @@ def validate(source, *, images_optional=False):
         document = gltf_document.load(source, images_optional=images_optional)
         if compression(document.json) is None:
             gltf_accessors.check_data(document)
-    elif source.format == "obj":
+        return document
+    if source.format == "obj":
         from rotcli.formats import obj
 
         _check_obj_faces(_utf8(source), len(obj.world_positions(source)))
+    return None
 
 
 _OBJ_FACE = re.compile(rb"(?m)^[ \t]*f[ \t]+([^\r\n#]*)")

@@ -16,8 +16,8 @@ Schema (every key always present; numbers are float64, non-finite ones become
   primitive placed by a node, an OBJ object, an STL solid); ``counts.meshes``
   is the number of glTF meshes in the JSON (for other formats, the number of
   rows) and ``counts.instances`` the number of rows.
-- ``vertices`` are the vertices as stored (glTF/OBJ as trimesh loads them,
-  split along seams); an STL has no shared vertices, so its count is the
+- ``vertices`` are the vertices as stored (a glTF primitive's POSITION count,
+  an OBJ's as trimesh loads it, split along seams); an STL has no shared vertices, so its count is the
   distinct corner positions. ``faces`` are triangles.
 - Bounds are world space; ``center`` is the bounding-box centre and
   ``centroid`` the mean of the distinct positions
@@ -46,7 +46,7 @@ import numpy as np
 from rotcli.core.bounds import column_bounds
 from rotcli.errors import InputError
 from rotcli.ops.inspect.manifold import analyse
-from rotcli.ops.scene import meshes as mesh_io
+from rotcli.ops.scene import gltf_scene, meshes as mesh_io
 from rotcli.ops.scene.pivot import pivot_point
 
 COUNT_KEYS = ("vertices", "faces", "meshes", "instances", "nodes", "materials", "textures", "animations", "skins")
@@ -150,8 +150,8 @@ def _compressed_rows(loaded):
     document = loaded.gltf
     rows = []
     try:
-        for node_index, mesh_index, _ in mesh_io.gltf_instances(document):
-            vertices, faces = mesh_io.gltf_mesh_counts(document, mesh_index)
+        for node_index, mesh_index, _ in gltf_scene.gltf_instances(document):
+            vertices, faces = gltf_scene.gltf_mesh_counts(document, mesh_index)
             node = document["nodes"][node_index]
             rows.append(
                 {

@@ -164,12 +164,12 @@ def _load_scene(trimesh, path):
 
 
 def _gltf_frames(scene, path):
-    """The skinned and the GPU-instanced frames of a glTF/GLB file (:mod:`rotcli.ops.scene.meshes`).
+    """The skinned and the GPU-instanced frames of a glTF/GLB file (:mod:`rotcli.ops.render.gltf_frames`).
 
     ``({}, {})`` for other formats.
     """
     from rotcli.formats import format_from_name, read_source
-    from rotcli.ops.scene.meshes import gltf_instanced_frames, gltf_skinned_frames
+    from rotcli.ops.render.gltf_frames import gltf_instanced_frames, gltf_skinned_frames
 
     try:
         fmt = format_from_name(path.name)

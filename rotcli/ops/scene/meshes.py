@@ -1,14 +1,17 @@
-"""Read any supported mesh file into world-space triangle meshes, through trimesh.
+"""Read any supported mesh file into world-space triangle meshes, through rotcli's own readers or trimesh.
 
 This is the *independent* reader used by ``rotcli info`` and ``apply --check``:
 it shares no code with the native writers in :mod:`rotcli.formats`, so a
 writer bug cannot hide itself by being read back the same wrong way.
 
-- glTF/GLB, OBJ, PLY, …: ``trimesh.load_scene(..., process=False)``; one
+- glTF/GLB: read from the accessors by :mod:`rotcli.ops.scene.gltf_scene`
+  (no trimesh): one :class:`WorldMesh` per placement of a triangle primitive
+  in the default scene, named and ordered as trimesh's loader did.
+- OBJ, PLY, …: ``trimesh.load_scene(..., process=False)``; one
   :class:`WorldMesh` per instance of a triangle geometry in the scene graph
-  (a glTF mesh primitive placed by a node, an OBJ object), in the graph's
-  order, with the node's world transform applied here (never ``force='mesh'``,
-  which drops normals, and nothing that makes trimesh recompute normals).
+  (an OBJ object), in the graph's order, with the node's world transform
+  applied here (never ``force='mesh'``, which drops normals, and nothing that
+  makes trimesh recompute normals).
 - Plain OBJ files (``v``/``vn``/``vt``/``f`` lines only, the form big scans
   take) are read in pieces by :mod:`rotcli.ops.scene.plain_obj`, with the result
   trimesh would give and a fraction of its memory; every other OBJ goes
@@ -21,8 +24,7 @@ writer bug cannot hide itself by being read back the same wrong way.
   soup is welded by exactly coincident positions so that topology (closed,
   genus) can be measured.
 - Draco / meshopt compressed and quantized glTF is first rewritten as plain glTF
-  by :mod:`rotcli.formats.gltf_decode` (trimesh alone yields zeros for Draco and
-  reads normalised integers raw). Where a decoder is missing,
+  by :mod:`rotcli.formats.gltf_decode`. Where a decoder is missing,
   :attr:`LoadedFile.undecoded` names the primitives, :attr:`LoadedFile.compressed`
   the extensions, and :attr:`LoadedFile.meshes` is empty.
 
@@ -45,8 +47,7 @@ import numpy as np
 from rotcli.errors import InputError
 from rotcli.formats import format_from_name, gltf_decode, read_source
 from rotcli.formats.convert import require_finite, validate
-from rotcli.formats.gltf_skin import skin_points
-from rotcli.ops.scene import plain_obj, plain_stl
+from rotcli.ops.scene import gltf_scene, plain_obj, plain_stl
 
 #: glTF extensions whose geometry trimesh cannot decode here.
 COMPRESSION_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression")
@@ -228,21 +229,21 @@ def _load(source):
         meshes = _load_stl(source, encoding)
         return LoadedFile(name, "stl", encoding, meshes, data=data)
     if source.format in ("gltf", "glb"):
-        document = read_gltf_json(data, name, source.format)
-        validate(source)
+        doc = validate(source)
+        document = doc.json
         encoding = "binary" if data[:4] == _GLB_MAGIC else "json"
         used = {str(e) for key in ("extensionsUsed", "extensionsRequired") for e in _list(document.get(key))}
         compressed = tuple(ext for ext in COMPRESSION_EXTENSIONS if ext in used)
         undecoded = []
         if gltf_decode.needs_decoding(document):
             try:
-                meshes = _load_trimesh(decoded_source(source), from_bytes=True)
+                meshes = _load_gltf(decoded_source(source))
                 compressed = ()
             except gltf_decode.Undecoded as exc:
                 meshes, undecoded = [], exc.primitives
                 compressed = compressed or (gltf_decode.QUANTIZATION,)
         else:
-            meshes = [] if compressed else _load_trimesh(source)
+            meshes = [] if compressed else _load_gltf(source, doc)
         return LoadedFile(name, source.format, encoding, meshes, document, compressed, data, undecoded)
     if source.format == "obj":
         from rotcli.formats.obj_text import text_encoding, utf8_source
@@ -432,155 +433,6 @@ def read_gltf_json(data, name="<gltf>", fmt=None):
     return read_json(data, name, fmt)
 
 
-def gltf_instances(document):
-    """Mesh instances of a glTF document's default scene, from the JSON alone.
-
-    Used where the geometry cannot be decoded (compressed): counts come from
-    the accessors and placements from the node transforms.
-
-    Parameters
-    ----------
-    document : dict
-        The glTF JSON.
-
-    Returns
-    -------
-    list of tuple (int, int, ndarray (4, 4) float64)
-        ``(node index, mesh index, world matrix)`` in depth-first scene order.
-    """
-    nodes = document.get("nodes", [])
-    scenes = document.get("scenes", [])
-    if scenes:
-        roots = scenes[document.get("scene", 0)].get("nodes", [])
-    else:
-        children = {c for node in nodes for c in node.get("children", [])}
-        roots = [i for i in range(len(nodes)) if i not in children]
-    found = []
-    stack = [(i, np.eye(4)) for i in reversed(roots)]
-    while stack:
-        index, parent = stack.pop()
-        node = nodes[index]
-        world = parent @ node_matrix(node)
-        if "mesh" in node:
-            found.append((index, node["mesh"], world))
-        stack.extend((c, world) for c in reversed(node.get("children", [])))
-    return found
-
-
-def node_matrix(node):
-    """The local 4x4 transform of a glTF node (``matrix`` or translation·rotation·scale)."""
-    if "matrix" in node:
-        return np.asarray(node["matrix"], dtype=np.float64).reshape(4, 4).T
-    x, y, z, w = node.get("rotation", (0.0, 0.0, 0.0, 1.0))
-    rotation = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    matrix = np.eye(4)
-    matrix[:3, :3] = rotation * np.asarray(node.get("scale", (1.0, 1.0, 1.0)), dtype=np.float64)
-    matrix[:3, 3] = node.get("translation", (0.0, 0.0, 0.0))
-    return matrix
-
-
-#: glTF componentType -> numpy dtype (little-endian), for :func:`gltf_tangent_signs`.
-_COMPONENT_DTYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
-
-
-def gltf_tangent_signs(loaded, folder):
-    """The TANGENT w (bitangent sign) of every triangle primitive of every mesh instance.
-
-    Read from the JSON and the buffers directly (trimesh drops tangents), so
-    ``--check`` can verify the handedness a mirror must flip.
-
-    Parameters
-    ----------
-    loaded : LoadedFile
-        A glTF/GLB file read by :func:`load`.
-    folder : pathlib.Path
-        Where its external buffers are.
-
-    Returns
-    -------
-    list of tuple (int, int, float, ndarray (n,) float64)
-        ``(node, primitive, sign of det(world), sign of w per vertex)`` in
-        depth-first scene order, for primitives that have a TANGENT.
-
-    Raises
-    ------
-    KeyError, IndexError, ValueError, OSError
-        For references this plain reader cannot follow.
-    """
-    import base64
-
-    from rotcli.formats.gltf_document import uri_path
-
-    doc = loaded.gltf
-    buffers = {}
-
-    def buffer(index):
-        if index not in buffers:
-            uri = doc["buffers"][index].get("uri")
-            if uri is None:
-                length = struct.unpack_from("<I", loaded.data, 12)[0]
-                buffers[index] = loaded.data[28 + length :]
-            elif uri.startswith("data:"):
-                buffers[index] = base64.b64decode(uri.split(",", 1)[1])
-            else:
-                buffers[index] = (folder / uri_path(uri)).read_bytes()
-        return buffers[index]
-
-    def column(index, k):
-        acc = doc["accessors"][index]
-        dtype, width = np.dtype(_COMPONENT_DTYPES[acc["componentType"]]), 4
-        values = np.zeros(acc["count"])
-        if "bufferView" in acc:
-            view = doc["bufferViews"][acc["bufferView"]]
-            stride = view.get("byteStride", dtype.itemsize * width)
-            start = view.get("byteOffset", 0) + acc.get("byteOffset", 0) + k * dtype.itemsize
-            values = np.ndarray((acc["count"],), dtype, buffer(view["buffer"]), start, (stride,)).astype(np.float64)
-        sparse = acc.get("sparse")
-        if sparse:
-            ind, val = sparse["indices"], sparse["values"]
-            iv, vv = doc["bufferViews"][ind["bufferView"]], doc["bufferViews"][val["bufferView"]]
-            rows = np.frombuffer(
-                buffer(iv["buffer"]),
-                _COMPONENT_DTYPES[ind["componentType"]],
-                sparse["count"],
-                iv.get("byteOffset", 0) + ind.get("byteOffset", 0),
-            )
-            packed = np.frombuffer(
-                buffer(vv["buffer"]), dtype, sparse["count"] * width, vv.get("byteOffset", 0) + val.get("byteOffset", 0)
-            )
-            values[rows.astype(np.int64)] = packed.reshape(-1, width)[:, k]
-        return values
-
-    found = []
-    for node, mesh, world in gltf_instances(doc):
-        handedness = float(np.sign(np.linalg.det(world[:3, :3])))
-        for p, primitive in enumerate(doc["meshes"][mesh].get("primitives", [])):
-            tangent = primitive.get("attributes", {}).get("TANGENT")
-            if tangent is not None and primitive.get("mode", 4) in (4, 5, 6):
-                found.append((node, p, handedness, np.sign(column(tangent, 3))))
-    return found
-
-
-def gltf_mesh_counts(document, mesh_index):
-    """``(vertices, faces)`` of a glTF mesh from its accessors' counts (triangle primitives only)."""
-    accessors = document.get("accessors", [])
-    vertices = faces = 0
-    for primitive in document["meshes"][mesh_index].get("primitives", []):
-        if primitive.get("mode", 4) != 4 or "POSITION" not in primitive.get("attributes", {}):
-            continue
-        count = accessors[primitive["attributes"]["POSITION"]]["count"]
-        vertices += count
-        corners = accessors[primitive["indices"]]["count"] if "indices" in primitive else count
-        faces += corners // 3
-    return vertices, faces
-
-
 def _load_stl(source, encoding):
     if encoding == "binary":
         corners = read_stl_binary(source.data).reshape(-1, 3)  # float32: _stl_meshes widens after welding
@@ -637,23 +489,27 @@ def _read_stl_ascii(source):
     return solids
 
 
+def _load_gltf(source, doc=None):
+    # The native reader (gltf_scene), with skinned and GPU-instanced nodes posed as viewers draw them.
+    from rotcli.formats.gltf import node_instances, skinned_primitives
+    from rotcli.formats.gltf_instancing import EXTENSION
+
+    if doc is None:
+        doc = validate(source)
+    skinned = skinned_primitives(source) if doc.items("skins") else {}
+    instanced = node_instances(source) if EXTENSION in _list(doc.json.get("extensionsUsed")) else {}
+    return [WorldMesh(*placed) for placed in gltf_scene.world_meshes(doc, skinned, instanced)]
+
+
 def _load_trimesh(source, from_bytes=False):
+    # OBJ, PLY and the other formats trimesh reads (glTF has its own reader, gltf_scene).
     import trimesh
 
-    file_type, resolver = source.format, None
-    if source.format in ("gltf", "glb"):
-        from rotcli.formats.gltf_resolver import GltfResolver
-
-        file_type = "glb" if source.data[:4] == _GLB_MAGIC else "gltf"
-        resolver = GltfResolver(source.base_dir)  # URIs decoded as the native reader does
     try:
         with _quiet_trimesh():
-            scene = trimesh.load_scene(**trimesh_file(source, from_bytes, resolver), file_type=file_type, process=False)
+            scene = trimesh.load_scene(**trimesh_file(source, from_bytes), file_type=source.format, process=False)
     except Exception as exc:
         raise InputError(f"{source.name}: cannot read {source.format.upper()}: {_one_line(exc)}") from None
-    gltf = source.format in ("gltf", "glb")
-    skinned = gltf_skinned_frames(scene, source) if gltf else {}
-    instanced = gltf_instanced_frames(scene, source) if gltf else {}
     meshes = []
     for node in scene.graph.nodes_geometry:
         transform, geometry_name = scene.graph[node]
@@ -664,104 +520,11 @@ def _load_trimesh(source, from_bytes=False):
         faces = np.asarray(geometry.faces, dtype=np.int64).reshape(-1, 3)
         if len(faces) == 0:
             continue
-        transform = np.asarray(transform, dtype=np.float64)
-        if node in skinned:
-            placed = [(skin_points(skinned[node], vertices), skinned[node].mean(axis=0))]  # the mean: handedness
-        else:
-            placed = [
-                (vertices @ t[:3, :3].T + t[:3, 3], t)
-                for t in ([transform] if node not in instanced else transform @ instanced[node])
-            ]
-        for world, t in placed:
-            # A mirroring node turns the front faces inside out (glTF §3.7.4): restore outward winding.
-            kept = faces[:, [0, 2, 1]] if np.linalg.det(t[:3, :3]) < 0 else faces
-            meshes.append(WorldMesh(str(geometry_name), _node_name(scene, node), world, kept))
+        t = np.asarray(transform, dtype=np.float64)
+        # A mirroring node turns the front faces inside out: restore outward winding.
+        kept = faces[:, [0, 2, 1]] if np.linalg.det(t[:3, :3]) < 0 else faces
+        meshes.append(WorldMesh(str(geometry_name), _node_name(scene, node), vertices @ t[:3, :3].T + t[:3, 3], kept))
     return meshes
-
-
-def gltf_skinned_frames(scene, source):
-    """The per-vertex skinning matrices of trimesh's frames that draw a skinned glTF primitive.
-
-    trimesh places a skinned mesh by its node's transform, which glTF says
-    is ignored (the joints pose it): these matrices
-    (:func:`rotcli.formats.gltf.skinned_primitives`) put it where viewers draw it.
-
-    Parameters
-    ----------
-    scene : trimesh.Scene
-        ``source`` as ``trimesh.load_scene`` read it.
-    source : rotcli.formats.Source
-        A glTF/GLB file.
-
-    Returns
-    -------
-    dict of str to ndarray (n, 4, 4) float64
-        Frame name (of ``scene.graph.nodes_geometry``) -> one matrix per vertex of its geometry.
-    """
-    from rotcli.formats.gltf import skinned_primitives
-
-    if not read_gltf_json(source.data, source.name, source.format).get("skins"):
-        return {}
-    skinned = skinned_primitives(source)
-    if not skinned:
-        return {}
-    out = {}
-    for frame, n in _frame_nodes(scene, source).items():
-        if n not in skinned:
-            continue
-        # The primitive is found by its positions (trimesh keeps them as stored).
-        vertices = np.asarray(scene.geometry[scene.graph[frame][1]].vertices, dtype=np.float64)
-        for _, positions, blend in skinned[n]:
-            if positions.shape == vertices.shape and np.array_equal(positions, vertices):
-                out[frame] = blend
-                break
-    return out
-
-
-def gltf_instanced_frames(scene, source):
-    """The ``EXT_mesh_gpu_instancing`` instances of trimesh's frames (trimesh draws each node once).
-
-    Parameters
-    ----------
-    scene : trimesh.Scene
-        ``source`` as ``trimesh.load_scene`` read it.
-    source : rotcli.formats.Source
-        A glTF/GLB file.
-
-    Returns
-    -------
-    dict of str to ndarray (k, 4, 4) float64
-        Frame name -> the local matrices of its node's instances: instance
-        ``i`` is drawn with ``frame transform @ matrices[i]``.
-    """
-    from rotcli.formats.gltf import node_instances
-    from rotcli.formats.gltf_instancing import EXTENSION
-
-    if EXTENSION not in _list(read_gltf_json(source.data, source.name, source.format).get("extensionsUsed")):
-        return {}
-    instanced = node_instances(source)
-    if not instanced:
-        return {}
-    return {frame: instanced[n] for frame, n in _frame_nodes(scene, source).items() if n in instanced}
-
-
-def _frame_nodes(scene, source):
-    """Geometry frame of ``scene.graph.nodes_geometry`` -> the glTF node index that placed it."""
-    from trimesh.util import unique_name
-
-    # trimesh names a node's frame as below (its glTF loader); a node with several primitives gets
-    # one child frame per primitive.
-    index: dict[str, int] = {}
-    counts: dict[str | None, int] = {}
-    for i, node in enumerate(read_gltf_json(source.data, source.name, source.format).get("nodes", [])):
-        index[unique_name(node.get("name", str(i)), index, counts=counts)] = i
-    parents = scene.graph.transforms.parents
-    out = {}
-    for frame in scene.graph.nodes_geometry:
-        n = index.get(frame, index.get(parents.get(frame)))
-        if n is not None:
-            out[frame] = n
-    return out
 
 
 def decoded_source(source):

@@ -1,8 +1,8 @@
 """``apply --check``: re-read a written file and verify it is the input rotated by M.
 
-Both files are read with :func:`rotcli.ops.scene.meshes.load` (trimesh, plus a
-numpy binary-STL reader), never with the native writers' code in
-:mod:`rotcli.formats`. Files of one format family are compared mesh by mesh
+Both files are read with :func:`rotcli.ops.scene.meshes.load` (rotcli's own
+readers of glTF, STL and plain OBJ, trimesh for the rest), never with the
+native writers' code in :mod:`rotcli.formats`. Files of one format family are compared mesh by mesh
 in file order (the native writers keep meshes, vertices and faces in place).
 A cross-format run goes through a converter that may split, merge and reorder
 meshes, vertices and faces, so all faces of each file are compared as one set,
@@ -82,7 +82,7 @@ import numpy as np
 from rotcli.core.matrix import is_mirror, linear_scale
 from rotcli.errors import CheckFailed
 from rotcli.ops.inspect.manifold import analyse, surface_measures
-from rotcli.ops.scene import meshes as mesh_io
+from rotcli.ops.scene import gltf_scene, meshes as mesh_io
 
 #: Test names in the order a failure is reported.
 TESTS = ("counts", "positions", "winding", "closed", "volume", "area", "faces", "tangents")
@@ -489,8 +489,8 @@ def _check_tangents(before, after, folder_in, folder_out, matrix, failures, appl
     vertex is the input's times ``sign(det M)`` (bake negates w under a mirror; node mode puts the
     mirror in ``W`` instead)."""
     try:
-        signs_in = mesh_io.gltf_tangent_signs(_plain(before), folder_in)
-        signs_out = mesh_io.gltf_tangent_signs(_plain(after), folder_out)
+        signs_in = gltf_scene.gltf_tangent_signs(_plain(before), folder_in)
+        signs_out = gltf_scene.gltf_tangent_signs(_plain(after), folder_out)
     except (KeyError, IndexError, TypeError, ValueError, OSError):
         return  # a layout the plain tangent reader cannot follow: the test is reported skipped
     if not signs_in:
@@ -607,7 +607,7 @@ def position_step(document):
     float
     """
     accessors, meshes, step = document.get("accessors", []), document.get("meshes", []), 0.0
-    for _, m, world in mesh_io.gltf_instances(document):
+    for _, m, world in gltf_scene.gltf_instances(document):
         stretch = float(np.linalg.norm(world[:3, :3], axis=0).max())
         for prim in meshes[m].get("primitives", []):
             position = (prim.get("attributes") or {}).get("POSITION")
