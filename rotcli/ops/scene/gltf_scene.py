@@ -68,7 +68,7 @@ def world_meshes(doc, skinned=None, instanced=None):
 
     Returns
     -------
-    list of tuple (str, str, ndarray (n, 3) float64, ndarray (m, 3) int64)
+    list of tuple (str, str, ndarray (n, 3) float64, ndarray (m, 3) int32 or int64)
         ``(geometry name, node name, world positions, faces)`` for each
         placement of a primitive with triangles.
 
@@ -114,8 +114,8 @@ def primitive_triangles(doc, prim, where):
     -------
     vertices : ndarray, shape (n, 3), float64
         POSITION as stored (float32 widened exactly; sparse applied).
-    faces : ndarray, shape (m, 3), int64
-        The strip's triangles every other one reversed, as OpenGL draws them.
+    faces : ndarray, shape (m, 3), int32 (int64 past 2**31 vertices)
+        A strip's triangles every other one reversed, as OpenGL draws them.
 
     Raises
     ------
@@ -128,7 +128,10 @@ def primitive_triangles(doc, prim, where):
     vertices = read_accessor(doc, attributes["POSITION"])
     if vertices.shape[1] != 3:
         raise doc.error(f"{where}.attributes.POSITION", f"has {vertices.shape[1]} components, expected 3")
-    corners = _indices(doc, prim["indices"]) if "indices" in prim else np.arange(len(vertices), dtype=np.int64)
+    if "indices" in prim:
+        corners = _indices(doc, prim["indices"], len(vertices))
+    else:
+        corners = np.arange(len(vertices), dtype=np.int32 if len(vertices) < 2**31 else np.int64)
     if prim.get("mode", TRIANGLES) == TRIANGLE_STRIP:
         if len(corners) < 3:
             return vertices, np.zeros((0, 3), dtype=np.int64)
@@ -140,12 +143,14 @@ def primitive_triangles(doc, prim, where):
     return vertices, corners.reshape(-1, 3)
 
 
-def _indices(doc, index):
-    # The indices as int64, straight from the buffer (not through float64, as read_accessor gives them).
+def _indices(doc, index, vertices):
+    # The indices straight from the buffer (not through float64, as read_accessor gives them), in
+    # int32 where the vertices allow: half the memory of int64 on a big mesh.
+    dtype = np.int32 if vertices < 2**31 else np.int64
     layout = accessor_layout(doc, index)
     if layout["buffer"] is None or sparse_parts(doc, index) is not None:
-        return read_accessor(doc, index).astype(np.int64).ravel()
-    return strided(doc.buffer(layout["buffer"]), layout).astype(np.int64).ravel()
+        return read_accessor(doc, index).astype(dtype).ravel()
+    return strided(doc.buffer(layout["buffer"]), layout).astype(dtype).ravel()
 
 
 def scene_order(document):
@@ -377,6 +382,15 @@ def gltf_tangent_signs(loaded, folder):
             if tangent is not None and primitive.get("mode", 4) in (4, 5, 6):
                 found.append((node, p, handedness, np.sign(column(tangent, 3))))
     return found
+
+
+def has_tangents(document):
+    """Whether any primitive of the glTF JSON ``document`` has a TANGENT attribute."""
+    return any(
+        "TANGENT" in (prim.get("attributes") or {})
+        for mesh in document.get("meshes", [])
+        for prim in mesh.get("primitives", [])
+    )
 
 
 def gltf_mesh_counts(document, mesh_index):

@@ -106,7 +106,8 @@ class LoadedFile:
     compressed : tuple of str
         Compression extensions used by a glTF (geometry then not decoded).
     data : bytes
-        The main file's bytes (an OBJ's text in UTF-8, without a byte-order mark).
+        The main file's bytes (an OBJ's text in UTF-8, without a byte-order mark); for a
+        glTF only when it has TANGENT attributes, else empty.
     undecoded : list of str
         glTF primitives whose geometry could not be decoded, each with the reason
         (a missing decoder); then ``meshes`` is empty and ``compressed`` is set.
@@ -244,7 +245,9 @@ def _load(source):
                 compressed = compressed or (gltf_decode.QUANTIZATION,)
         else:
             meshes = [] if compressed else _load_gltf(source, doc)
-        return LoadedFile(name, source.format, encoding, meshes, document, compressed, data, undecoded)
+        # The bytes stay only for --check's TANGENT reader: a big GLB's buffers are not held twice.
+        kept = data if gltf_scene.has_tangents(document) else b""
+        return LoadedFile(name, source.format, encoding, meshes, document, compressed, kept, undecoded)
     if source.format == "obj":
         from rotcli.formats.obj_text import text_encoding, utf8_source
 

@@ -91,7 +91,7 @@ RELATIVE = 1e-6
 #: Position tolerance as a multiple of the largest coordinate magnitude (see module docstring).
 POSITION_FACTOR = 16.0 * 2.0**-24
 #: Faces compared per piece (bounds the (k, 3, 3) float64 corner temporaries).
-PIECE_FACES = 1 << 18
+PIECE_FACES = 1 << 16
 
 _FAMILY = {"glb": "gltf"}
 _DRACO = "KHR_draco_mesh_compression"
@@ -518,8 +518,8 @@ def _plain(loaded):
     from rotcli.formats import Source
     from rotcli.formats.gltf_decode import needs_decoding
 
-    if not needs_decoding(loaded.gltf):
-        return loaded
+    if not needs_decoding(loaded.gltf) or not gltf_scene.has_tangents(loaded.gltf):
+        return loaded  # (without tangents there is nothing to decode, and the loader kept no bytes)
     source = mesh_io.decoded_source(Source(loaded.data, Path(loaded.name), loaded.format))
     return mesh_io.LoadedFile(
         loaded.name, "glb", "binary", [], mesh_io.read_gltf_json(source.data, loaded.name, "glb"), (), source.data
