@@ -150,15 +150,19 @@ def test_corpus_and_sample_stl_info_is_unchanged(path, monkeypatch):
 @pytest.mark.parametrize("piece", [256, 1000, 4096])
 @pytest.mark.parametrize("path", [p for p in _ascii_stls() if p.read_bytes()[:5].lower() == b"solid"], ids=str)
 def test_any_piece_size_reads_the_same(path, piece, monkeypatch):
+    # each piece's corners are welded as it is read: the corners, and the welded mesh, are the same
     whole = plain_stl.read_plain_ascii_stl(path)
+    whole_meshes = meshes._load_plain_ascii_stl(path, None)
     monkeypatch.setattr(plain_stl, "PIECE_BYTES", piece)
     pieces = plain_stl.read_plain_ascii_stl(path)
     if whole is None:
         assert pieces is None
         return
-    assert [name for name, _ in pieces] == [name for name, _ in whole]
-    for (_, a), (_, b) in zip(pieces, whole, strict=True):
-        assert a.tobytes() == b.tobytes()
+    assert [name for name, _, _ in pieces] == [name for name, _, _ in whole]
+    for (_, a, f), (_, b, g) in zip(pieces, whole, strict=True):
+        assert a[f].tobytes() == b[g].tobytes()
+    for a, b in zip(meshes._load_plain_ascii_stl(path, None).meshes, whole_meshes.meshes, strict=True):
+        assert a.name == b.name and a.vertices.tobytes() == b.vertices.tobytes() and np.array_equal(a.faces, b.faces)
 
 
 @pytest.mark.parametrize("spec", ["x:90", "axis:1,2,3:37", "mirror:y"])

@@ -6,7 +6,8 @@ import pytest
 from conftest import corpus_path
 from rotcli.ops.inspect import manifold, topology
 from rotcli.ops.inspect.manifold import analyse, count_components, surface_measures
-from rotcli.ops.scene import meshes
+from rotcli.ops.scene import meshes, weld as weld_module
+from rotcli.ops.scene.weld import weld
 
 
 def box(size=(1.0, 2.0, 3.0), offset=(0.0, 0.0, 0.0)):
@@ -315,8 +316,8 @@ def test_weld_survives_hash_collisions(monkeypatch):
     # Every position hashing alike must not merge distinct points: the exact fallback takes over.
     vertices, faces = box()
     soup = vertices[faces].reshape(-1, 3)
-    expected = meshes.weld(soup, np.arange(len(soup)).reshape(-1, 3))
-    monkeypatch.setattr(meshes, "hash_rows", lambda bits: np.zeros(len(bits), dtype=np.uint64))
-    welded, refaced = meshes.weld(soup, np.arange(len(soup)).reshape(-1, 3))
+    expected = weld(soup, np.arange(len(soup)).reshape(-1, 3))
+    monkeypatch.setattr(weld_module, "hash_rows", lambda bits: np.zeros(len(bits), dtype=np.uint64))
+    welded, refaced = weld(soup, np.arange(len(soup)).reshape(-1, 3))
     assert np.array_equal(welded, expected[0]) and np.array_equal(refaced, expected[1])
     assert len(welded) == 8

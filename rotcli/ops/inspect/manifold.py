@@ -25,7 +25,7 @@ import numpy as np
 
 from rotcli.ops.inspect import topology
 from rotcli.ops.inspect.manifold_adapter import measure_solid
-from rotcli.ops.scene.meshes import weld
+from rotcli.ops.scene.weld import weld
 
 #: Default largest face count analysed by manifold3d: about 150 MiB of its structures at
 #: 300 bytes per face. Bigger meshes go to the sorted edge list (24 bytes per face, the same

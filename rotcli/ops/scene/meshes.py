@@ -48,6 +48,7 @@ from rotcli.errors import InputError
 from rotcli.formats import format_from_name, gltf_decode, read_source
 from rotcli.formats.convert import require_finite, validate
 from rotcli.ops.scene import gltf_scene, plain_obj, plain_stl
+from rotcli.ops.scene.weld import PieceWelder, weld
 
 #: glTF extensions whose geometry trimesh cannot decode here.
 COMPRESSION_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression")
@@ -168,13 +169,15 @@ def _load_plain_obj(path, fmt):
 
 
 def _load_binary_stl(path, fmt, piece=1 << 18):
-    # A binary STL file is read a piece of records at a time into the float64 corners,
-    # without holding its bytes (50 per facet) beside them; anything else goes the general way.
+    # A binary STL file is read a piece of records at a time, each piece's corners welded as
+    # read (float32 as stored: only the distinct positions become float64, in _stl_meshes),
+    # without holding its bytes (50 per facet) or all its corners; anything else goes the general way.
     try:
         if str(path) == "-" or format_from_name(fmt if fmt is not None else Path(path).name) != "stl":
             return None
     except InputError:
         return None  # the general reader says what is wrong with the name
+    welder = PieceWelder()
     try:
         with open(path, "rb") as handle:
             size = os.fstat(handle.fileno()).st_size
@@ -184,18 +187,16 @@ def _load_binary_stl(path, fmt, piece=1 << 18):
             count = struct.unpack_from("<I", header, 80)[0]
             if not 84 + 50 * count <= size < 84 + 50 * count + 50:
                 return None
-            # float32 as stored: welded first, only the distinct positions become float64 (_stl_meshes)
-            corners = np.empty((3 * count, 3), dtype=np.float32)
             for start in range(0, count, piece):
                 records = np.fromfile(handle, dtype=_STL_RECORD, count=min(piece, count - start))
                 if len(records) != min(piece, count - start):
                     return None  # shorter than it was a moment ago: let the general reader say so
-                corners[3 * start : 3 * (start + len(records))] = records["corners"].reshape(-1, 3)
+                with np.errstate(invalid="ignore"):  # signalling NaNs; refused by require_finite after loading
+                    welder.add(records["corners"].reshape(-1, 3))
     except OSError:
         return None
-    solids = [("", corners)]
-    del corners  # so that the corners go once welded
-    return LoadedFile(str(path), "stl", "binary", _stl_meshes(solids))
+    points, triangles = welder.result()
+    return LoadedFile(str(path), "stl", "binary", _stl_meshes([("", points, triangles)]))
 
 
 def _load_plain_ascii_stl(path, fmt):
@@ -309,105 +310,6 @@ def read_stl_binary(data):
     return records["corners"]
 
 
-def weld(vertices, faces):
-    """Merge exactly coincident positions, keeping first-occurrence order.
-
-    First-occurrence order (not sorted order) makes the welded vertex ``i`` of
-    a rotated copy correspond to the welded vertex ``i`` of the original.
-
-    Parameters
-    ----------
-    vertices : ndarray, shape (n, 3)
-    faces : ndarray, shape (m, 3), int
-
-    Returns
-    -------
-    vertices : ndarray, shape (k, 3), same dtype
-        Distinct positions, ``k <= n``.
-    faces : ndarray, shape (m, 3), int
-        Faces re-indexed into them, of the input's integer type (the input
-        array itself when no vertex merges).
-    """
-    vertices = np.asarray(vertices)
-    faces = np.asarray(faces).reshape(-1, 3)
-    if not np.issubdtype(faces.dtype, np.integer):
-        faces = faces.astype(np.int64)
-    if len(vertices) == 0:
-        return vertices.reshape(0, 3), faces
-    # Sorting one 64-bit hash is ~5x faster than sorting 24-byte rows; a collision
-    # would merge distinct points, so the result is verified and redone exactly if so.
-    first, inverse = _groups(_position_hashes(vertices))
-    if len(first) == len(vertices):
-        # Nothing to merge (no two hashes equal, so no collision either): the faces stand.
-        return vertices, faces
-    if not _same_positions(vertices, first, inverse):
-        keys = _position_bits(vertices).view(np.dtype((np.void, 24))).ravel()
-        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-        inverse = inverse.ravel()
-    order = np.argsort(first, kind="stable")
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    return vertices[first[order]], rank[inverse].astype(faces.dtype, copy=False)[faces]
-
-
-def _position_bits(vertices):
-    # Bit patterns, with -0.0 folded into 0.0 so that equal numbers weld.
-    return np.ascontiguousarray(vertices + 0.0, dtype=np.float64).view(np.uint64).reshape(-1, 3)
-
-
-def _same_positions(vertices, first, inverse, piece=1 << 20):
-    # Every vertex has the bits of the first vertex of its group (no hash collision merged
-    # two points), checked a piece at a time instead of on two (n, 3) copies.
-    representatives = _position_bits(vertices[first])
-    for start in range(0, len(vertices), piece):
-        window = slice(start, start + piece)
-        if not np.array_equal(representatives[inverse[window]], _position_bits(vertices[window])):
-            return False
-    return True
-
-
-def _position_hashes(vertices, piece=1 << 20):
-    # hash_rows of _position_bits, a piece at a time: 8 bytes per vertex, not 32.
-    hashes = np.empty(len(vertices), dtype=np.uint64)
-    for start in range(0, len(vertices), piece):
-        hashes[start : start + piece] = hash_rows(_position_bits(vertices[start : start + piece]))
-    return hashes
-
-
-def _groups(keys):
-    # Like np.unique(keys, return_index=True, return_inverse=True), with a stable sort
-    # so that each group's first sorted member is its first occurrence.
-    # Temporaries freed as soon as they are used and group numbers in int32 where they fit:
-    # this is the peak of reading a big STL (each n-array is 8 bytes a corner).
-    order = np.argsort(keys, kind="stable")
-    ordered = keys[order]
-    starts = np.empty(len(keys), dtype=bool)
-    starts[:1] = True
-    np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
-    del ordered
-    numbers = np.cumsum(starts, dtype=np.int32 if len(keys) < 2**31 else np.int64)
-    numbers -= 1
-    inverse = np.empty(len(keys), dtype=numbers.dtype)
-    inverse[order] = numbers
-    del numbers
-    return order[starts], inverse
-
-
-def hash_rows(bits):
-    """A 64-bit hash of each row of a (n, 3) uint64 array (equal rows, equal hashes).
-
-    splitmix64's finaliser chained over the three columns (uint64 arithmetic wraps).
-    """
-
-    def mix(x):
-        x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        return x ^ (x >> np.uint64(31))
-
-    with np.errstate(over="ignore"):
-        return mix(mix(mix(bits[:, 0]) ^ bits[:, 1]) ^ bits[:, 2])
-
-
 def all_positions(meshes):
     """World-space positions of all meshes stacked, shape (n, 3) float64 (read-only use).
 
@@ -439,27 +341,29 @@ def read_gltf_json(data, name="<gltf>", fmt=None):
 def _load_stl(source, encoding):
     if encoding == "binary":
         corners = read_stl_binary(source.data).reshape(-1, 3)  # float32: _stl_meshes widens after welding
-        solids = [("", corners)]
+        solids = [("", corners, None)]
     else:
         solids = _read_stl_ascii(source)
     return _stl_meshes(solids)
 
 
 def _stl_meshes(solids):
-    """Welded float64 meshes of ``(name, corners (3k, 3) float32 or float64)`` solids (empty ones left out).
+    """Welded float64 meshes of ``(name, points (n, 3), triangles (k, 3) or None)`` solids (empty ones left out).
 
-    float32 corners (binary STL) are welded as read: float64 holds every float32 exactly, so the
-    groups are the same, and only the distinct positions are widened.
+    ``points[triangles]`` are the facets' corners (``triangles`` ``None``: ``points`` are the
+    corners themselves, three a facet). float32 points (binary STL) are welded as read: float64
+    holds every float32 exactly, so the groups are the same, and only the distinct positions are widened.
     """
     meshes = []
     while solids:
-        solid_name, corners = solids.pop(0)
-        if len(corners) == 0:
+        solid_name, points, faces = solids.pop(0)
+        if len(points) == 0:
             continue
-        faces = np.arange(len(corners), dtype=np.int32 if len(corners) < 2**31 else np.int64).reshape(-1, 3)
+        if faces is None:
+            faces = np.arange(len(points), dtype=np.int32 if len(points) < 2**31 else np.int64).reshape(-1, 3)
         with np.errstate(invalid="ignore"):  # signalling NaNs; refused by require_finite after loading
-            vertices, faces = weld(corners, faces)
-            del corners
+            vertices, faces = weld(points, faces)
+            del points
             vertices = vertices.astype(np.float64, copy=False)
         meshes.append(WorldMesh(solid_name, None, vertices, faces, welded=True))
     return meshes
@@ -488,7 +392,7 @@ def _read_stl_ascii(source):
     solids = []
     for solid_name, part in parts.items():
         corners = np.asarray(part["vertices"], dtype=np.float64).reshape(-1, 3)
-        solids.append((str(part.get("metadata", {}).get("name", solid_name)), corners))
+        solids.append((str(part.get("metadata", {}).get("name", solid_name)), corners, None))
     return solids
 
 

@@ -4,8 +4,11 @@ trimesh reads an ASCII STL as one string, its lower-cased copy and a list of
 its lines (a 392 MB file peaked near 3 GiB). This reader takes the file one
 piece of whole facets at a time, checks each piece against the facet grammar
 with one regular expression, and parses its numbers with numpy (text mode of
-``np.fromstring``, trimesh's own parser), so that what it holds is the float64
-corners (72 bytes per facet) and one piece of text.
+``np.fromstring``, trimesh's own parser), and welds each piece's corners as it
+goes (:func:`rotcli.ops.scene.weld.weld`), so that what it holds is one piece
+of text and the piece-wise distinct points (about 24 bytes per vertex, not 72
+per facet) with their triangles; welding those again gives exactly the mesh
+that welding all corners at once gives.
 
 It reads only files of the plain form exporters write: keywords in any case,
 ``solid [NAME]`` first (no byte-order mark, nothing before it), then facets
@@ -23,16 +26,15 @@ and the caller reads the file the general way, with its exact errors: input
 is never judged here.
 """
 
-import os
 import re
 import warnings
 
 import numpy as np
 
+from rotcli.ops.scene.weld import PieceWelder
+
 #: Bytes read per piece (whole facets are parsed; the rest waits for the next piece).
 PIECE_BYTES = 1 << 22
-#: The fewest bytes a facet takes ("facet normal 0 0 0", "outer loop", ...: seven lines).
-_FACET_BYTES = 86
 
 _NUMBER = rb"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
 _GAP = rb"[ \t]+"
@@ -71,22 +73,24 @@ def read_plain_ascii_stl(path):
 
     Returns
     -------
-    list of (str, ndarray (3k, 3) float64) or None
+    list of (str, ndarray (n, 3) float64, ndarray (k, 3) int32 or int64) or None
         Per solid with facets, in file order: its name as trimesh gives it
-        (``geometry_1`` … for an unnamed one) and its corners (views into one
-        array). ``None`` when the file is not plain (see the module
-        docstring) or cannot be read.
+        (``geometry_1`` … for an unnamed one), points and triangles whose
+        corners, ``points[triangles]``, are the facets' corners in file order
+        (each piece's corners welded: points repeat only across pieces).
+        ``None`` when the file is not plain (see the module docstring) or
+        cannot be read.
     """
     try:
         with open(path, "rb") as handle:
             if handle.read(5).lower() != b"solid":
                 return None
             handle.seek(0)
-            reader = _Reader(os.fstat(handle.fileno()).st_size // _FACET_BYTES + 1)
+            reader = _Reader()
             for piece in _blocks(handle):
                 reader.feed(piece)
             return reader.finish()
-    except (_NotPlain, OSError, MemoryError):  # MemoryError: no address space for the room (a huge file)
+    except (_NotPlain, OSError):
         return None
 
 
@@ -111,12 +115,8 @@ def _blocks(handle):
 
 
 class _Reader:
-    def __init__(self, most):
-        # Room for the most facets the file can hold, without a counting pass: the pages
-        # past the facets read are never written, so they never take memory.
-        self.corners = np.empty((3 * most, 3), dtype=np.float64)
-        self.at = 0  # facets stored
-        self.solids = []  # [name, first facet, end facet]
+    def __init__(self):
+        self.solids = []  # [name, PieceWelder of its facets' corners]
         self.inside = self.done = False
         self.carry = b""
 
@@ -151,7 +151,6 @@ class _Reader:
             match = _ENDSOLID.match(text, max(start, pos))
             if match is None or any(word in match[0][match[0].index(b"endsolid") + 8 :].lower() for word in _WORDS):
                 raise _NotPlain
-            self.solids[-1][2] = self.at
             self.inside = False
             pos = match.end()
         self.carry = mixed[pos:]
@@ -161,7 +160,7 @@ class _Reader:
     def _open(self, name):
         if any(word in name.lower() for word in _WORDS):
             raise _NotPlain
-        self.solids.append([name.decode("ascii"), self.at, None])
+        self.solids.append([name.decode("ascii"), PieceWelder()])
         self.inside = True
 
     def _facets(self, text):
@@ -171,7 +170,7 @@ class _Reader:
             return
         text += b"\n"
         rest, count = _FACET.subn(b"", text)
-        if rest or self.at + count > len(self.corners) // 3:
+        if rest:
             raise _NotPlain
         buf = np.frombuffer(text.translate(_LETTERS), dtype=np.uint8)
         work = buf.copy()
@@ -187,19 +186,18 @@ class _Reader:
                 raise _NotPlain from None
         if len(values) != 12 * count or not np.isfinite(values).all():
             raise _NotPlain
-        records = values.reshape(count, 4, 3)
-        self.corners[3 * self.at : 3 * (self.at + count)] = records[:, 1:, :].reshape(-1, 3)
-        self.at += count
+        self.solids[-1][1].add(values.reshape(count, 4, 3)[:, 1:, :].reshape(-1, 3))
 
     def finish(self):
         if self.inside or self.carry.strip():
             raise _NotPlain
-        named: dict[str, np.ndarray] = {}
-        for written, first, end in self.solids:
-            if end == first:
+        named: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        while self.solids:
+            written, welder = self.solids.pop(0)
+            if not len(welder):
                 continue  # trimesh leaves out a solid without facets
             name = written or next(f"geometry_{i}" for i in range(1, len(named) + 2) if f"geometry_{i}" not in named)
             if name in named:
                 raise _NotPlain  # trimesh's renaming of duplicates is its own business
-            named[name] = self.corners[3 * first : 3 * end]  # views: the unread room stays untouched
-        return list(named.items())
+            named[name] = welder.result()
+        return [(name, points, triangles) for name, (points, triangles) in named.items()]

@@ -83,6 +83,7 @@ from rotcli.core.matrix import is_mirror, linear_scale
 from rotcli.errors import CheckFailed
 from rotcli.ops.inspect.manifold import analyse, surface_measures
 from rotcli.ops.scene import gltf_scene, meshes as mesh_io
+from rotcli.ops.scene.weld import hash_rows
 
 #: Test names in the order a failure is reported.
 TESTS = ("counts", "positions", "winding", "closed", "volume", "area", "faces", "tangents")
@@ -446,7 +447,7 @@ def _match_faces(want, got, tolerance):
     cell = 4.0 * tolerance if tolerance > 0 else 1.0
     cells_want = np.floor(want.mean(axis=1) / cell).astype(np.int64)
     cells_got = np.floor(got.mean(axis=1) / cell).astype(np.int64)
-    keys = mesh_io.hash_rows(cells_got.view(np.uint64))
+    keys = hash_rows(cells_got.view(np.uint64))
     order = np.argsort(keys, kind="stable")
     keys = keys[order]
     offsets = sorted(itertools.product((-1, 0, 1), repeat=3), key=lambda o: o != (0, 0, 0))
@@ -455,7 +456,7 @@ def _match_faces(want, got, tolerance):
         rows = np.flatnonzero(found < 0)
         if not len(rows):
             break
-        query = mesh_io.hash_rows(np.ascontiguousarray(cells_want[rows] + offset).view(np.uint64))
+        query = hash_rows(np.ascontiguousarray(cells_want[rows] + offset).view(np.uint64))
         low, high = np.searchsorted(keys, query, "left"), np.searchsorted(keys, query, "right")
         for k in range(int((high - low).max(initial=0))):
             take = (high - low > k) & (found[rows] < 0)

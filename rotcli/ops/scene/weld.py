@@ -1,0 +1,145 @@
+"""Welding a triangle soup: exactly coincident positions merged, in first-occurrence order.
+
+An STL stores each facet's corners apart; topology (closed, genus) and the
+centroid of distinct points need them merged. :func:`weld` sorts one 64-bit
+hash per position (:func:`hash_rows`) instead of 24-byte rows, verifies that
+no collision merged distinct points (and redoes the grouping exactly if one
+did), and keeps the order in which positions first occur, so that welding a
+rotated copy numbers its vertices as the original's.
+"""
+
+import numpy as np
+
+
+def weld(vertices, faces):
+    """Merge exactly coincident positions, keeping first-occurrence order.
+
+    First-occurrence order (not sorted order) makes the welded vertex ``i`` of
+    a rotated copy correspond to the welded vertex ``i`` of the original.
+
+    Parameters
+    ----------
+    vertices : ndarray, shape (n, 3)
+    faces : ndarray, shape (m, 3), int
+
+    Returns
+    -------
+    vertices : ndarray, shape (k, 3), same dtype
+        Distinct positions, ``k <= n``.
+    faces : ndarray, shape (m, 3), int
+        Faces re-indexed into them, of the input's integer type (the input
+        array itself when no vertex merges).
+    """
+    vertices = np.asarray(vertices)
+    faces = np.asarray(faces).reshape(-1, 3)
+    if not np.issubdtype(faces.dtype, np.integer):
+        faces = faces.astype(np.int64)
+    if len(vertices) == 0:
+        return vertices.reshape(0, 3), faces
+    # Sorting one 64-bit hash is ~5x faster than sorting 24-byte rows; a collision
+    # would merge distinct points, so the result is verified and redone exactly if so.
+    first, inverse = _groups(_position_hashes(vertices))
+    if len(first) == len(vertices):
+        # Nothing to merge (no two hashes equal, so no collision either): the faces stand.
+        return vertices, faces
+    if not _same_positions(vertices, first, inverse):
+        keys = _position_bits(vertices).view(np.dtype((np.void, 24))).ravel()
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return vertices[first[order]], rank[inverse].astype(faces.dtype, copy=False)[faces]
+
+
+def _position_bits(vertices):
+    # Bit patterns, with -0.0 folded into 0.0 so that equal numbers weld.
+    return np.ascontiguousarray(vertices + 0.0, dtype=np.float64).view(np.uint64).reshape(-1, 3)
+
+
+def _same_positions(vertices, first, inverse, piece=1 << 20):
+    # Every vertex has the bits of the first vertex of its group (no hash collision merged
+    # two points), checked a piece at a time instead of on two (n, 3) copies.
+    representatives = _position_bits(vertices[first])
+    for start in range(0, len(vertices), piece):
+        window = slice(start, start + piece)
+        if not np.array_equal(representatives[inverse[window]], _position_bits(vertices[window])):
+            return False
+    return True
+
+
+def _position_hashes(vertices, piece=1 << 20):
+    # hash_rows of _position_bits, a piece at a time: 8 bytes per vertex, not 32.
+    hashes = np.empty(len(vertices), dtype=np.uint64)
+    for start in range(0, len(vertices), piece):
+        hashes[start : start + piece] = hash_rows(_position_bits(vertices[start : start + piece]))
+    return hashes
+
+
+def _groups(keys):
+    # Like np.unique(keys, return_index=True, return_inverse=True), with a stable sort
+    # so that each group's first sorted member is its first occurrence.
+    # Temporaries freed as soon as they are used and group numbers in int32 where they fit:
+    # this is the peak of reading a big STL (each n-array is 8 bytes a corner).
+    order = np.argsort(keys, kind="stable")
+    ordered = keys[order]
+    starts = np.empty(len(keys), dtype=bool)
+    starts[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
+    del ordered
+    numbers = np.cumsum(starts, dtype=np.int32 if len(keys) < 2**31 else np.int64)
+    numbers -= 1
+    inverse = np.empty(len(keys), dtype=numbers.dtype)
+    inverse[order] = numbers
+    del numbers
+    return order[starts], inverse
+
+
+def hash_rows(bits):
+    """A 64-bit hash of each row of a (n, 3) uint64 array (equal rows, equal hashes).
+
+    splitmix64's finaliser chained over the three columns (uint64 arithmetic wraps).
+    """
+
+    def mix(x):
+        x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        return x ^ (x >> np.uint64(31))
+
+    with np.errstate(over="ignore"):
+        return mix(mix(mix(bits[:, 0]) ^ bits[:, 1]) ^ bits[:, 2])
+
+
+class PieceWelder:
+    """A triangle soup welded a piece of corners at a time, for readers that stream a file.
+
+    Each piece is welded on its own (:func:`weld`), so what is held is the
+    pieces' distinct points, which repeat only where a position occurs in
+    several pieces; :func:`weld` of :meth:`result` then gives exactly what
+    welding all the corners at once gives (first occurrences keep their order
+    across pieces).
+    """
+
+    def __init__(self):
+        self._points, self._triangles, self._count = [], [], 0
+
+    def __len__(self):
+        """Points held so far."""
+        return self._count
+
+    def add(self, corners):
+        """Weld one piece: ``corners`` (3k, 3), three per facet in file order."""
+        points, triangles = weld(corners, np.arange(len(corners), dtype=np.int32).reshape(-1, 3))
+        if self._count + len(points) >= 2**31:
+            triangles = triangles.astype(np.int64)
+        self._points.append(points)
+        self._triangles.append(triangles + self._count)
+        self._count += len(points)
+
+    def result(self):
+        """``(points (n, 3), triangles (k, 3))`` with ``points[triangles]`` the corners added; the pieces are let go."""
+        if not self._points:
+            return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int32)
+        points, triangles = np.concatenate(self._points), np.concatenate(self._triangles)
+        self._points, self._triangles = [], []
+        return points, triangles
