@@ -103,7 +103,7 @@ def analyse(vertices, faces, *, welded=False, path=None):
         return _result(False, None, None, None, None, "VertexOutOfBounds", 0, path)
     if not welded:
         vertices, faces = weld(vertices, faces)
-    signed_volume, area, _ = surface_measures(vertices, faces)
+    signed_volume, area, _ = surface_measures(vertices, faces, perimeter=False)
     components = count_components(faces)
     if len(faces) == 0:
         return _result(False, None, 0.0, 0.0, None, "NoError", 0, path)
@@ -141,13 +141,16 @@ def _genus(faces, vertex_count, components):
     return int(components - euler // 2)
 
 
-def surface_measures(vertices, faces):
+def surface_measures(vertices, faces, *, perimeter=True):
     """Signed volume, area and total edge length of a triangle mesh, in float64.
 
     Parameters
     ----------
     vertices : array_like, shape (n, 3)
     faces : array_like, shape (m, 3), int
+    perimeter : bool, optional
+        Measure the total edge length (``False``: 0.0 is returned for it, a
+        third of the work saved where only volume and area are wanted).
 
     Returns
     -------
@@ -166,14 +169,15 @@ def surface_measures(vertices, faces):
         return 0.0, 0.0, 0.0
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     origin = vertices[_used(faces, len(vertices))].mean(axis=0)
-    signed_volume = area = perimeter = 0.0
+    signed_volume = area = edges = 0.0
     for start in range(0, len(faces), PIECE_FACES):
         piece = faces[start : start + PIECE_FACES]
         p0, p1, p2 = (vertices[piece[:, i]] - origin for i in range(3))
         signed_volume += float(np.einsum("ij,ij->", p0, np.cross(p1, p2)) / 6.0)
         area += float(np.linalg.norm(np.cross(p1 - p0, p2 - p0), axis=1).sum() / 2.0)
-        perimeter += float(sum(np.linalg.norm(b - a, axis=1).sum() for a, b in ((p0, p1), (p1, p2), (p2, p0))))
-    return signed_volume, area, perimeter
+        if perimeter:
+            edges += float(sum(np.linalg.norm(b - a, axis=1).sum() for a, b in ((p0, p1), (p1, p2), (p2, p0))))
+    return signed_volume, area, edges
 
 
 def count_components(faces):
