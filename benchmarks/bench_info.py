@@ -15,7 +15,11 @@ wall time and peak RSS (the child's ``ru_maxrss``) of each, the ratio of
 ``info`` (and ``--check``) to the plain apply, and the issue's goals (peak
 MiB per kind, ``info`` at most 1.5x its apply). ``--manifold-max-faces N``
 runs the children with ``ROTCLI_MANIFOLD_MAX_FACES=N`` (0: every mesh on
-the edge-list path, without manifold3d's ~300 bytes per face).
+the edge-list path, without manifold3d's ~300 bytes per face). The
+``(analysis)`` row is the floor under ``info``'s time: what it computes that
+an apply does not (topology, volume and area of each mesh, the centroid of
+the distinct points), timed in a child on the mesh already read; where that
+alone passes 1.5x the apply, the 1.5x goal sits below the floor.
 
 Usage::
 
@@ -116,21 +120,50 @@ def big_files(args):
                 out.unlink(missing_ok=True)
                 assert code == 0, f"{name} {kind}: exit {code}: {last}"
                 rows.setdefault((kind, name), []).append((seconds, rss))
+            rows.setdefault((kind, "(analysis)"), []).append((_analysis_seconds(path), 0.0))
     print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     if args.manifold_max_faces is not None:
         print(f"ROTCLI_MANIFOLD_MAX_FACES={args.manifold_max_faces}")
     print(f"{'input':6} {'command':14} {'best s':>8} {'peak MiB':>9} {'x apply':>8}  goal")
     for kind in kinds:
         apply_s = min(s for s, _ in rows[(kind, "apply")])
-        for name in ("apply", "info", "apply --check"):
+        for name in ("apply", "info", "apply --check", "(analysis)"):
             best = min(s for s, _ in rows[(kind, name)])
             peak = max(r for _, r in rows[(kind, name)])
             goal = ""
+            if name == "(analysis)":
+                goal = "floor of info: " + ("below 1.5x" if best <= GOAL_RATIO * apply_s else "above 1.5x on its own")
+                print(f"{kind:6} {name:14} {best:8.2f} {'':>9} {best / apply_s:7.2f}x  {goal}")
+                continue
             if name != "apply":
                 within = peak <= GOAL_MIB[kind] and (name != "info" or best <= GOAL_RATIO * apply_s)
                 goal = f"<= {GOAL_MIB[kind]} MiB" + (f", <= {GOAL_RATIO}x" if name == "info" else "")
                 goal += " PASS" if within else " FAIL"
             print(f"{kind:6} {name:14} {best:8.2f} {peak:9.0f} {best / apply_s:7.2f}x  {goal}")
+
+
+#: Times, in a child, what info must compute beyond reading the mesh: the topology and measures of each
+#: mesh (rotcli.ops.inspect.manifold.analyse) and the centroid of the distinct points.
+_ANALYSIS = """
+import sys, time
+from rotcli.ops.inspect.manifold import analyse
+from rotcli.ops.scene import meshes
+from rotcli.ops.scene.pivot import pivot_point
+loaded = meshes.load(sys.argv[1])
+start = time.perf_counter()
+for mesh in loaded.meshes:
+    analyse(mesh.vertices, mesh.faces, welded=mesh.welded)
+pivot_point("centroid", meshes.all_positions(loaded.meshes))
+print(time.perf_counter() - start)
+"""
+
+
+def _analysis_seconds(path):
+    """Seconds ``info`` spends on topology, measures and the centroid of ``path`` (the mesh already read)."""
+    import subprocess
+
+    done = subprocess.run([sys.executable, "-c", _ANALYSIS, str(path)], check=True, capture_output=True, text=True)
+    return float(done.stdout.split()[-1])
 
 
 if __name__ == "__main__":
