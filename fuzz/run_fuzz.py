@@ -16,12 +16,12 @@ Targets
     splices of two seeds; GLB also by edits of its JSON chunk with the
     container rebuilt, so the mutation reaches past the size checks. Each input
     goes through the native reader (``world_positions``, ``rotate`` in every
-    mode) and the independent reader used by ``info``/``--check``
-    (:func:`rotcli.formats.convert.validate`).
+    mode), the checks before trimesh (:func:`rotcli.formats.convert.validate`)
+    and the independent reader behind ``info``/``--check`` (``file_info``).
 ``draco``, ``meshopt``
     The Draco and meshopt GLB fixtures of ``tests/fixtures/optimised/`` mutated
-    as ``glb``, decoded by ``world_positions`` (``--pivot``) and the trimesh
-    reader behind ``info``/``--check`` (:mod:`rotcli.formats.gltf_decode`).
+    as ``glb``, decoded by ``world_positions`` (``--pivot``) and the reader
+    behind ``info``/``--check`` (:mod:`rotcli.formats.gltf_decode`), and baked.
 ``spec``
     Random strings mixing spec keywords, numbers, units, separators and any
     character, through :func:`rotcli.core.spec.parse_specs`.
@@ -407,6 +407,18 @@ def _steps(fmt, module, source, convert):
             lambda: _bounds(_stream(module, source).extreme_positions()),
         )
     yield lambda: convert.validate(source)
+    yield lambda: _info(source)
+
+
+def _info(source):
+    # What info and --check read: rotcli's own glTF and STL readers, welding, topology (a file: they read paths).
+    from rotcli.ops.inspect.info import file_info
+
+    source.path.write_bytes(source.data)
+    try:
+        file_info(source.path)
+    finally:
+        source.path.unlink()
 
 
 #: Pieces of the OBJ stream per input while fuzzing: a mutant spans several, at random places.

@@ -252,6 +252,10 @@ HOSTILE = {
             )
         ),
     ),
+    "gltf-image-buffer-view-out-of-range": (
+        "v.gltf",
+        lambda: gltf_bytes(gltf_json(images=[{"bufferView": 4294967295, "mimeType": "image/png"}])),
+    ),
     "gltf-node-cycle": (
         "c.gltf",
         lambda: gltf_bytes(gltf_json(extra=_nodes([{"children": [1]}, {"children": [0], "mesh": 0}]))),

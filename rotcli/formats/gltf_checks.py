@@ -160,7 +160,7 @@ def _check_node_transform(doc, n, node):
 
 
 def check_references(doc):
-    """Every index the scene graph and the meshes use is in range."""
+    """Every index the scene graph, the meshes, skins, animations and embedded images use is in range."""
     if "scene" in doc.json:
         checked_index(doc, doc.json["scene"], "scenes", "scene")
     for s, scene in enumerate(doc.items("scenes")):
@@ -211,6 +211,9 @@ def check_references(doc):
             node = (chan.get("target") or {}).get("node")
             if node is not None:
                 checked_index(doc, node, "nodes", f"animations[{a}].channels[{c}].target.node")
+    for i, image in enumerate(doc.items("images")):
+        if "bufferView" in image:
+            checked_index(doc, image["bufferView"], "bufferViews", f"images[{i}].bufferView")
 
 
 def _check_acyclic(doc, parents):
