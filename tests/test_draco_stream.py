@@ -123,13 +123,26 @@ def test_dracopy_streams_parse_to_the_bits_they_were_encoded_with(level):
     assert seen == expected
 
 
-def test_tagged_symbols_of_20_bit_positions_and_unstated_counts_of_seam_attributes_are_read_to_their_end():
-    # 20-bit delta residuals exceed the raw scheme's 18 bits: the tagged scheme, whose rANS tags are
+def test_tagged_symbols_of_20_bit_positions_and_unstated_counts_of_seam_attributes_are_read_to_their_end(
+    monkeypatch,
+):
+    # 20-bit residuals may exceed the raw scheme's 18 bits: the tagged scheme, whose rANS tags are
     # decoded; with seams the normals and uvs have per-corner decoders whose value count is unstated
+    calls = []
+    skip = draco_stream._skip_symbols
+
+    def spy(r, values, components, bound, what):
+        calls.append((what, r.data[r.pos] == draco_stream._TAGGED, values is None))
+        return skip(r, values, components, bound, what)
+
+    monkeypatch.setattr(draco_stream, "_skip_symbols", spy)
     rng = np.random.default_rng(20)
     for level in (0, 3, 8):
-        stream = encode(surface(rng, 30, seams=True), (20, 14, 16), level)
-        assert sorted(a.quantization.bits for a in parsed(stream)) == [14, 16, 20]
+        for bits in ((20, 14, 16), (11, 8, 10)):
+            stream = encode(surface(rng, 30, seams=True), bits, level)
+            assert sorted(a.quantization.bits for a in parsed(stream)) == sorted(bits)
+    values = [(tagged, unstated) for what, tagged, unstated in calls if what == "attribute values"]
+    assert {(True, False), (True, True), (False, True)} <= set(values)
 
 
 @pytest.mark.parametrize("name", sorted(GLTF_TRANSFORM_BITS))

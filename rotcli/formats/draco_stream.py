@@ -415,6 +415,8 @@ def _sequential_connectivity(r):
     faces, points = r.varint("connectivity"), r.varint("connectivity")
     if faces > 0xFFFFFFFF // 3 or faces > (len(r.data) - r.pos) // 3:
         raise InputError(f"the Draco stream declares {faces} triangles, more than it can hold")
+    if 4 * points > output_bound(len(r.data)):  # bounds the values parsed one by one (tagged symbols)
+        raise InputError(f"the Draco stream declares {points} points, more than its {len(r.data)} bytes can hold")
     coding = r.u8("connectivity")
     if coding == 0:
         _skip_symbols(r, 3 * faces, 1, 3 * faces, "indices")
@@ -439,6 +441,8 @@ def _edgebreaker_connectivity(r):
     vertices, faces = r.varint("connectivity"), r.varint("connectivity")
     if faces > 0xFFFFFFFF // 3 or vertices > 3 * faces:
         raise InputError(f"the Draco stream declares {vertices} vertices in {faces} triangles")
+    if 12 * faces > output_bound(len(r.data)):  # bounds the values parsed one by one (tagged symbols)
+        raise InputError(f"the Draco stream declares {faces} triangles, more than its {len(r.data)} bytes can hold")
     attribute_data = r.u8("connectivity")
     symbols = r.varint("connectivity")
     if not symbols <= faces <= symbols + symbols // 3:
@@ -634,26 +638,35 @@ def _ans_start(data, base, what, *, four_bytes=True):
 
 
 def _read_table(r, precision, what):
-    """A rANS symbol coder's probability table, checked to sum to ``precision``."""
+    """A rANS symbol coder's probability table: ``{symbol: probability}`` of its non-zero entries.
+
+    Checked to sum to ``precision`` (empty for an empty alphabet); zero runs
+    are counted, not stored, so the table costs at most ``precision`` entries.
+    """
     symbols = r.varint(what)
     if symbols // 64 > len(r.data) - r.pos:
         raise InputError(f"the Draco stream's {what} declare an impossible alphabet")
-    probabilities: list[int] = []
-    while len(probabilities) < symbols:
+    table: dict[int, int] = {}
+    symbol = total = 0
+    while symbol < symbols:
         token = r.u8(what)
         if token & 3 == 3:  # a run of zero probabilities
-            run = (token >> 2) + 1
-            if len(probabilities) + run > symbols:
+            symbol += (token >> 2) + 1
+            if symbol > symbols:
                 raise InputError(f"the Draco stream's {what} hold a malformed probability table")
-            probabilities.extend([0] * run)
-        else:
-            probability = token >> 2
-            for b in range(token & 3):
-                probability |= r.u8(what) << (8 * (b + 1) - 2)
-            probabilities.append(probability)
-    if symbols and sum(probabilities) != precision:
+            continue
+        probability = token >> 2
+        for b in range(token & 3):
+            probability |= r.u8(what) << (8 * (b + 1) - 2)
+        total += probability
+        if total > precision:
+            raise InputError(f"the Draco stream's {what} hold probabilities above their precision")
+        if probability:
+            table[symbol] = probability
+        symbol += 1
+    if symbols and total != precision:
         raise InputError(f"the Draco stream's {what} hold a probability table that does not sum to its precision")
-    return probabilities
+    return table
 
 
 def _skip_symbols(r, values, components, bound, what):
@@ -680,30 +693,31 @@ def _skip_symbols(r, values, components, bound, what):
         raise InputError(f"the Draco stream's {what} use an unknown symbol coding ({scheme})")
     precision = 1 << 12  # tags are at most 5-bit symbols: 12 bits of rANS precision
     table = _read_table(r, precision, what)
-    if not table or any(table[33:]):
+    if not table or max(table) > 32:
         raise InputError(f"the Draco stream's {what} have an empty alphabet or tags longer than 32 bits")
     data = r.take(r.varint(what, 10), what)
     offset, state = _ans_start(data, 4 * precision, what)
     entries = None if values is None else values // components
-    certain = [tag for tag, p in enumerate(table) if p == precision]
-    if certain and entries is None:  # the rANS state never moves: the stream does not tell its length
-        if certain[0]:
+    certain = [tag for tag, p in table.items() if p == precision]
+    if certain:  # one tag has every probability: the rANS state never moves
+        if entries is None and certain[0]:
             raise InputError(f"the Draco stream's {what} do not state how many values they hold")
-        return None
+        r.take((certain[0] * (entries or 0) * components + 7) // 8, what)
+        return values
     lookup = bytearray()
-    cumulative = []
+    cumulative = [0] * 33
     total = 0
-    for tag, p in enumerate(table):
-        cumulative.append(total)
-        lookup.extend(bytes([tag]) * p)
-        total += p
+    for tag in range(33):
+        cumulative[tag] = total
+        lookup.extend(bytes([tag]) * table.get(tag, 0))
+        total += table.get(tag, 0)
     base, bits, decoded = 4 * precision, 0, 0
     limit = entries if entries is not None else bound // components
     while decoded < limit:
         while state < base and offset > 0:
             offset -= 1
             state = state * 256 + data[offset]
-        if entries is None and state < base:
+        if state < base:  # never so in an encoder's output: every byte read, and the state below its range
             raise InputError(f"the Draco stream's {what} hold a malformed rANS stream")
         tag = lookup[state & (precision - 1)]
         state = (state >> 12) * table[tag] + (state & (precision - 1)) - cumulative[tag]
