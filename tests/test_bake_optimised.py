@@ -254,8 +254,9 @@ def test_bake_refuses_a_quantized_mesh_on_a_node_with_children_and_leaves_the_de
 # ---------------------------------------------------------------- KHR_draco_mesh_compression
 
 
-def draco_step(path):
-    """One step of 14-bit quantisation (what bake writes) over each POSITION box's longest side, in world units."""
+def draco_step(path, bits=14):
+    """One step of ``bits``-bit quantisation (what bake writes for a stream at glTF-Transform's default)
+    over each POSITION box's longest side, in world units."""
     doc, _ = split_glb(path)
     step = 0.0
     stack = [(n, np.eye(4)) for n in doc["scenes"][doc.get("scene", 0)]["nodes"]]
@@ -265,7 +266,7 @@ def draco_step(path):
         for prim in doc["meshes"][doc["nodes"][n]["mesh"]]["primitives"] if "mesh" in doc["nodes"][n] else []:
             acc = doc["accessors"][prim["attributes"]["POSITION"]]
             side = max(h - lo for h, lo in zip(acc["max"], acc["min"], strict=True))
-            step = max(step, side / (2**14 - 1) * float(np.linalg.norm(matrix[:3, :3], axis=0).max()))
+            step = max(step, side / (2**bits - 1) * float(np.linalg.norm(matrix[:3, :3], axis=0).max()))
         stack.extend((c, matrix) for c in doc["nodes"][n].get("children", []))
     return step
 
@@ -328,6 +329,122 @@ def test_bake_of_draco_file_stays_draco_valid_small_and_within_one_step(tmp_path
         assert_same_vertices(vertex_rows(decoded), expected, tolerances)
         faces_in = split_glb(decoded_by_gltf_transform(source, tmp_path))[0]["accessors"][0]["count"]
         assert split_glb(decoded)[0]["accessors"][0]["count"] == faces_in  # no triangle lost
+
+
+def draco_streams(path):
+    """``[(attributes map, stream bytes), ...]`` of a GLB's Draco primitives."""
+    doc, blob = split_glb(path)
+    out = []
+    for mesh in doc["meshes"]:
+        for prim in mesh["primitives"]:
+            ext = prim["extensions"][DRACO]
+            view = doc["bufferViews"][ext["bufferView"]]
+            start = view.get("byteOffset", 0)
+            out.append((ext["attributes"], bytes(blob[start : start + view["byteLength"]])))
+    return out
+
+
+def stated_bits(path):
+    """Per Draco primitive: ``{semantic: bits}`` as its stream states them (rotcli's bitstream parser)."""
+    from rotcli.formats.draco_stream import read_quantization
+
+    out = []
+    for ids, stream in draco_streams(path):
+        by_id = {a.unique_id: a.quantization.bits for a in read_quantization(stream)}
+        out.append({semantic: by_id[i] for semantic, i in ids.items()})
+    return out
+
+
+#: glTF-Transform fixtures at other bits than its defaults (tests/fixtures/make_optimised.sh):
+#: (positions, normals, texcoords) and how their streams are coded
+OTHER_BITS = {
+    "bracket_draco_q11.glb": (11, 8, 10),  # edgebreaker, standard traversal
+    "bracket_draco_fast_q16.glb": (16, 12, 9),  # edgebreaker at encode speed 7
+    "box_textured_draco_sequential_q9.glb": (9, 6, 14),  # sequential
+}
+
+
+@pytest.mark.parametrize("spec", list(ROTATIONS))
+@pytest.mark.parametrize("name", sorted(OTHER_BITS))
+def test_bake_of_draco_file_keeps_its_own_quantisation_bits(tmp_path, name, spec):
+    source = FIXTURES / name
+    positions, normals, texcoords = OTHER_BITS[name]
+    want = {"POSITION": positions, "NORMAL": normals, "TEXCOORD_0": texcoords}
+    assert stated_bits(source) == [want]  # the fixture is what the test says it is
+    # --check (in bake_checked) judges the output on its stream's own grid: at 9 bits the 11 bits
+    # check.py assumes for an unparsed stream would fail it
+    out, _ = bake_checked(tmp_path, source, spec, [DRACO])
+    assert stated_bits(out) == [want]
+    expected = vertex_rows(decoded_by_gltf_transform(source, tmp_path), spec)
+    # positions within one step of the kept bits; normals and uvs within a few of theirs
+    tolerances = (draco_step(out, positions), 8 / (2**normals - 1), 4 / (2**texcoords - 1))
+    for decoded in (decoded_by_gltf_transform(out, tmp_path), decoded_by_rotcli(out, tmp_path)):
+        assert_same_vertices(vertex_rows(decoded), expected, tolerances)
+    if positions < 14:  # fewer bits than the defaults: the stream is smaller than one at 14/10/12 would be
+        sequential = draco_streams(source)[0][1][8] == 0
+        kept = draco_streams(out)[0][1]
+        assert len(kept) < len(_encoded_at_default_bits(kept, sequential))
+
+
+def _encoded_at_default_bits(stream, sequential):
+    from rotcli.formats.gltf_reencode import EDGEBREAKER_LEVEL
+
+    dracopy = pytest.importorskip("DracoPy")
+    mesh = dracopy.decode(stream)
+    return dracopy.encode(
+        np.asarray(mesh.points, dtype=np.float64),
+        np.asarray(mesh.faces),
+        quantization_bits=14,
+        compression_level=0 if sequential else EDGEBREAKER_LEVEL,
+        preserve_order=sequential,
+        normals=np.asarray(mesh.normals, dtype=np.float64),
+        normal_quantization_bits=10,
+        tex_coord=np.asarray(mesh.tex_coord, dtype=np.float64),
+        tex_coord_quantization_bits=12,
+    )
+
+
+def test_check_of_a_9_bit_draco_bake_still_fails_a_rotation_off_by_two_degrees(tmp_path):
+    from rotcli.core.spec import parse_specs
+    from rotcli.errors import CheckFailed
+    from rotcli.ops.transform.check import verify_rotation
+
+    source, out = FIXTURES / "box_textured_draco_sequential_q9.glb", tmp_path / "out.glb"
+    assert rotcli("apply", source, "-r", "z:30", "--mode", "bake", "-o", out).returncode == 0
+    assert verify_rotation(source, out, parse_specs(["z:30"]))["passed"]
+    with pytest.raises(CheckFailed, match="positions"):
+        verify_rotation(source, out, parse_specs(["z:32"]))
+
+
+def test_the_bits_to_encode_with_fall_back_to_the_defaults_only_where_the_stream_states_none():
+    from rotcli.formats.gltf_reencode import DEFAULT_BITS, stream_bits
+
+    dracopy = pytest.importorskip("DracoPy")
+    ids, stream = draco_streams(FIXTURES / "bracket_draco_q11.glb")[0]
+    assert stream_bits(stream, ids) == {"POSITION": 11, "NORMAL": 8, "TEXCOORD_0": 10}
+    # a stream the parser refuses (here: another bitstream version) keeps every default
+    assert (
+        stream_bits(stream[:6] + b"\x01" + stream[7:], ids)
+        == DEFAULT_BITS
+        == {
+            "POSITION": 14,
+            "NORMAL": 10,
+            "TEXCOORD_0": 12,
+        }
+    )
+    # an unquantised attribute (DracoPy without texcoord bits) gets its default, the others their own
+    mesh = dracopy.decode(stream)
+    unquantised = dracopy.encode(
+        np.asarray(mesh.points, dtype=np.float64),
+        np.asarray(mesh.faces),
+        quantization_bits=9,
+        normals=np.asarray(mesh.normals, dtype=np.float64),
+        normal_quantization_bits=7,
+        tex_coord=np.asarray(mesh.tex_coord, dtype=np.float64),
+    )
+    types = {0: "POSITION", 1: "NORMAL", 3: "TEXCOORD_0"}
+    ids = {types[a["attribute_type"]]: a["unique_id"] for a in dracopy.decode(unquantised).attributes}
+    assert stream_bits(unquantised, ids) == {"POSITION": 9, "NORMAL": 7, "TEXCOORD_0": 12}
 
 
 def _without_dracopy(tmp_path):

@@ -301,7 +301,7 @@ class _Baker:
         self.requests = {}
         self.n_accessors = len(doc.items("accessors"))
         self.n_views = len(doc.items("bufferViews"))
-        self.streams = {}  # Draco bufferView -> its decoded primitive and method (gltf_reencode)
+        self.streams = {}  # Draco bufferView -> its decoded primitive, method and bits (gltf_reencode)
         self.rewritten = set()  # Draco bufferViews already holding a new stream
         self.moved = set()  # buffers whose Draco view moved to their end, leaving its old bytes unused
 

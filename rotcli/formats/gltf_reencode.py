@@ -12,10 +12,12 @@ baked). What the stream says is kept where DracoPy lets it be chosen:
   :data:`EDGEBREAKER_LEVEL`, which may reorder and merge points (the
   accessors' counts follow). A primitive with attributes outside the stream
   is always written sequentially, so those stay aligned with it.
-- the quantisation: a Draco stream does not state its bits outside its
-  entropy-coded payload, and DracoPy does not report them, so positions get
-  14 bits, normals 10 and texture coordinates 12 (glTF-Transform's defaults,
-  the writer of most such files).
+- the quantisation: each attribute is encoded with the bits its input
+  stream states (:func:`rotcli.formats.draco_stream.read_quantization` parses
+  them out of the bitstream; DracoPy does not report them). Where the stream
+  states none (an unquantised attribute) or cannot be parsed, positions get
+  14 bits, normals 10 and texture coordinates 12 (:data:`DEFAULT_BITS`:
+  glTF-Transform's defaults, the writer of most such files).
 
 The new stream replaces the old one in its bufferView when it fits (the
 view's byteLength shrinks), moves that view to the buffer's end when it does
@@ -36,14 +38,18 @@ import copy
 import numpy as np
 
 from rotcli.confined import native_stderr_silenced
-from rotcli.errors import UsageError
-from rotcli.formats.draco_stream import read_header
+from rotcli.errors import InputError, UsageError
+from rotcli.formats.draco_stream import read_header, read_quantization
 from rotcli.formats.gltf_accessors import FLOAT, check_type
 from rotcli.formats.gltf_decode import DRACO, DRACO_HINT, MESHOPT, draco_module, draco_primitive
 from rotcli.formats.gltf_write import json_number
 
-#: Quantisation bits per attribute: glTF-Transform's defaults (the stream does not state its own).
+#: Quantisation bits per attribute where the input stream states none or cannot be parsed:
+#: glTF-Transform's defaults.
 POSITION_BITS, NORMAL_BITS, TEXCOORD_BITS = 14, 10, 12
+DEFAULT_BITS = {"POSITION": POSITION_BITS, "NORMAL": NORMAL_BITS, "TEXCOORD_0": TEXCOORD_BITS}
+#: The Draco transform whose bits each semantic's encoder option sets (normals: octahedral).
+_TRANSFORMS = {"POSITION": "quantization", "NORMAL": "octahedron", "TEXCOORD_0": "quantization"}
 #: DracoPy's compression level for an edgebreaker input: Draco speed 3, the level whose output
 #: was nearest glTF-Transform's default (speed 5 in its encoder) in size on the test fixtures
 #: (DracoPy's own level 5 wrote 10-20 % more).
@@ -125,9 +131,9 @@ def rebake(baker, prim, requirement, mirrored, where, new):
         decoded = draco_primitive(doc, prim, where)  # checks the extension, the view and the header
         view = doc.items("bufferViews")[index]
         start = view.get("byteOffset", 0)
-        method = read_header(bytes(memoryview(doc.buffer(view["buffer"]))[start : start + view["byteLength"]])).method
-        baker.streams[index] = (decoded, method)
-    (_, faces, values), method = baker.streams[index]
+        stream = bytes(memoryview(doc.buffer(view["buffer"]))[start : start + view["byteLength"]])
+        baker.streams[index] = (decoded, read_header(stream).method, stream_bits(stream, ext["attributes"]))
+    (_, faces, values), method, bits = baker.streams[index]
     if len(faces) % 3 or any(v.shape[1] != (2 if s == "TEXCOORD_0" else 3) for s, v in values.items()):
         raise doc.error(where, "its Draco stream decodes to other shapes than triangles of its accessors' types")
     attributes = prim["attributes"]
@@ -142,7 +148,7 @@ def rebake(baker, prim, requirement, mirrored, where, new):
     triangles = faces.reshape(-1, 3)
     if mirrored:
         triangles = triangles[:, [0, 2, 1]]
-    stream, decoded = _encode(doc, baked, np.ascontiguousarray(triangles), sequential, where)
+    stream, decoded = _encode(doc, baked, np.ascontiguousarray(triangles), sequential, bits, where)
     _place(baker, prim, ext, stream, new)
     # ids of semantics the primitive lacks name nothing: they are not kept
     ext["attributes"] = {semantic: decoded[semantic][0] for semantic in ext["attributes"] if semantic in decoded}
@@ -160,14 +166,45 @@ def rebake(baker, prim, requirement, mirrored, where, new):
             entry["max"] = [json_number(v) for v in rows.max(axis=0)]
 
 
-def _encode(doc, baked, triangles, sequential, where):
+def stream_bits(stream, ids):
+    """The quantisation bits to encode each semantic with: the input stream's own, else :data:`DEFAULT_BITS`.
+
+    Parameters
+    ----------
+    stream : bytes
+        The input Draco stream.
+    ids : dict
+        The extension's ``attributes``: semantic to the stream's attribute id.
+
+    Returns
+    -------
+    dict
+        ``{"POSITION": bits, "NORMAL": bits, "TEXCOORD_0": bits}``.
+    """
+    bits = dict(DEFAULT_BITS)
+    try:
+        attributes = read_quantization(stream)
+    except InputError:  # decoded fine but not parsed here (another version, a count it does not state)
+        return bits
+    stated = {a.unique_id: a.quantization for a in attributes}
+    for semantic, unique_id in ids.items():
+        quantization = stated.get(unique_id) if isinstance(unique_id, int) else None
+        if semantic in bits and quantization is not None and quantization.transform == _TRANSFORMS[semantic]:
+            bits[semantic] = quantization.bits
+    return bits
+
+
+def _encode(doc, baked, triangles, sequential, bits, where):
     """The new Draco stream and ``{semantic: (unique id, decoded float32 rows)}`` read back from it."""
     dracopy = draco_module()
     if dracopy is None:  # checked before anything was baked; only an uninstall meanwhile gets here
         raise UsageError(f"{doc.name}: {where}: baking a Draco-compressed file needs the Draco encoder: {DRACO_HINT}")
-    if len(triangles) and _all_degenerate(baked["POSITION"], triangles):
+    if len(triangles) and _all_degenerate(baked["POSITION"], triangles, bits["POSITION"]):
         # refused here: DracoPy would print its own complaint on stderr before failing
-        raise doc.error(where, "every triangle is degenerate at 14-bit quantisation, which the Draco encoder refuses")
+        raise doc.error(
+            where,
+            f"every triangle is degenerate at {bits['POSITION']}-bit quantisation, which the Draco encoder refuses",
+        )
     for semantic, rows in baked.items():
         if not np.isfinite(rows).all():  # a stream whose decoded values are NaN: the encoder cannot write them
             raise doc.error(
@@ -180,13 +217,13 @@ def _encode(doc, baked, triangles, sequential, where):
             stream = dracopy.encode(
                 baked["POSITION"],
                 triangles,
-                quantization_bits=POSITION_BITS,
+                quantization_bits=bits["POSITION"],
                 compression_level=0 if sequential else EDGEBREAKER_LEVEL,
                 preserve_order=sequential,
                 normals=baked.get("NORMAL"),
-                normal_quantization_bits=NORMAL_BITS if "NORMAL" in baked else None,
+                normal_quantization_bits=bits["NORMAL"] if "NORMAL" in baked else None,
                 tex_coord=baked.get("TEXCOORD_0"),
-                tex_coord_quantization_bits=TEXCOORD_BITS if "TEXCOORD_0" in baked else None,
+                tex_coord_quantization_bits=bits["TEXCOORD_0"] if "TEXCOORD_0" in baked else None,
             )
         mesh = dracopy.decode(stream)
     except Exception as exc:  # DracoPy raises its own types and ValueError
@@ -210,15 +247,15 @@ def _encode(doc, baked, triangles, sequential, where):
     return bytes(stream), decoded
 
 
-def _all_degenerate(positions, triangles):
-    """Whether every triangle has two corners on one point of Draco's grid (14 bits over the longest side).
+def _all_degenerate(positions, triangles, bits):
+    """Whether every triangle has two corners on one point of Draco's grid (``bits`` over the longest side).
 
     Draco holds positions as float32, so corners equal in float32 are one point too.
     """
     positions = positions.astype(np.float32).astype(np.float64)
     lo, hi = positions.min(axis=0), positions.max(axis=0)
     side = float((hi - lo).max())
-    cells = np.floor((positions - lo) * ((2**POSITION_BITS - 1) / side) + 0.5) if side > 0 else np.zeros_like(positions)
+    cells = np.floor((positions - lo) * ((2**bits - 1) / side) + 0.5) if side > 0 else np.zeros_like(positions)
     corners, exact = cells[triangles], positions[triangles]  # (n, 3 corners, 3)
     same = [
         (corners[:, i] == corners[:, j]).all(axis=1) | (exact[:, i] == exact[:, j]).all(axis=1)

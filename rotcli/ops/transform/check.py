@@ -97,8 +97,9 @@ _FAMILY = {"glb": "gltf"}
 _DRACO = "KHR_draco_mesh_compression"
 _FLOAT = 5126
 _INTEGER_MAX = {5120: 127, 5121: 255, 5122: 32767, 5123: 65535}
-#: Position bits of the coarsest common Draco encoder default (``draco_encoder -qp 11``):
-#: a Draco stream does not say its quantisation outside its entropy-coded payload.
+#: Position bits assumed for a Draco stream whose quantisation cannot be parsed
+#: (:func:`rotcli.formats.draco_stream.read_quantization`): the coarsest common encoder
+#: default (``draco_encoder -qp 11``).
 DRACO_POSITION_BITS = 11
 #: How a failed ``closed`` test names the judge (see :mod:`rotcli.ops.inspect.manifold`).
 _JUDGE = {"manifold3d": "manifold3d", "edges": "edge list"}
@@ -185,7 +186,7 @@ def _check_meshes(before, after, matrix, failures, applied):
     same_family = _FAMILY.get(before.format, before.format) == _FAMILY.get(after.format, after.format)
     # An STL is a triangle soup: its welded vertices are not stored data, so compare facet corners.
     soup = "stl" in (before.format, after.format)
-    step = position_step(after.gltf) if after.gltf is not None else 0.0
+    step = position_step(after.gltf, draco_steps(after)) if after.gltf is not None else 0.0
     draco = any(_DRACO in _extensions(f.gltf) for f in (before, after) if f.gltf is not None)
     if not same_family or draco:
         # A converter (or a Draco encoder) may split, merge and reorder meshes and faces:
@@ -589,11 +590,60 @@ def _extensions(document):
     return used if isinstance(used, list) else []
 
 
-def position_step(document):
+def draco_steps(loaded):
+    """Mesh-space position steps of a glTF's Draco streams, as the streams state them.
+
+    A stream's POSITION quantisation (range over ``2^bits - 1``) is parsed
+    from its bitstream; a stream that cannot be parsed is left out
+    (:func:`position_step` then assumes :data:`DRACO_POSITION_BITS`).
+
+    Parameters
+    ----------
+    loaded : rotcli.ops.scene.meshes.LoadedFile
+        A glTF or GLB.
+
+    Returns
+    -------
+    dict
+        ``{bufferView index: step}``.
+    """
+    if loaded.gltf is None or _DRACO not in _extensions(loaded.gltf):
+        return {}
+    from rotcli.errors import RotcliError
+    from rotcli.formats import Source, gltf_document
+    from rotcli.formats.draco_stream import read_quantization
+
+    try:
+        doc = gltf_document.load(Source(loaded.data, Path(loaded.name), loaded.format))
+    except RotcliError:
+        return {}
+    steps = {}
+    for mesh in doc.items("meshes"):
+        for prim in mesh.get("primitives", []):
+            ext = (prim.get("extensions") or {}).get(_DRACO) or {}
+            index, ids = ext.get("bufferView"), ext.get("attributes") or {}
+            if not isinstance(index, int) or index in steps or "POSITION" not in ids:
+                continue
+            try:
+                view = doc.items("bufferViews")[index]
+                start = view.get("byteOffset", 0)
+                stream = bytes(memoryview(doc.buffer(view["buffer"]))[start : start + view["byteLength"]])
+                attributes = read_quantization(stream)
+            except (RotcliError, LookupError, TypeError):
+                continue
+            for attribute in attributes:
+                q = attribute.quantization
+                if attribute.unique_id == ids["POSITION"] and q is not None and q.transform == "quantization":
+                    steps[index] = q.range / (2**q.bits - 1)
+    return steps
+
+
+def position_step(document, draco=None):
     """The largest world-space step of a glTF's integer position grid (0.0 when every position is a float).
 
     ``KHR_mesh_quantization`` integers step by one (``1 / max`` when
-    normalised) in mesh space; a Draco primitive's positions by its bounding
+    normalised) in mesh space; a Draco primitive's positions by the step its
+    stream states (``draco``, from :func:`draco_steps`), else by its bounding
     box's longest side over ``2^11 - 1`` (:data:`DRACO_POSITION_BITS`). Each is
     scaled by the largest column norm of the instance's world matrix.
 
@@ -601,6 +651,8 @@ def position_step(document):
     ----------
     document : dict
         The glTF JSON.
+    draco : dict, optional
+        ``{bufferView index: mesh-space step}`` of the Draco streams whose quantisation was parsed.
 
     Returns
     -------
@@ -613,7 +665,11 @@ def position_step(document):
             position = (prim.get("attributes") or {}).get("POSITION")
             acc = accessors[position] if position is not None else {}
             ctype = acc.get("componentType", _FLOAT)
-            if _DRACO in (prim.get("extensions") or {}) and "min" in acc and "max" in acc:
+            ext = (prim.get("extensions") or {}).get(_DRACO)
+            stated = (draco or {}).get(ext.get("bufferView")) if isinstance(ext, dict) else None
+            if stated is not None:
+                step = max(step, stretch * stated)
+            elif ext is not None and "min" in acc and "max" in acc:
                 side = max(float(hi) - float(lo) for hi, lo in zip(acc["max"], acc["min"], strict=False))
                 step = max(step, stretch * side / (2**DRACO_POSITION_BITS - 1))
             elif ctype != _FLOAT and ctype in _INTEGER_MAX:
