@@ -417,7 +417,7 @@ def test_check_of_a_9_bit_draco_bake_still_fails_a_rotation_off_by_two_degrees(t
 
 
 def test_the_bits_to_encode_with_fall_back_to_the_defaults_only_where_the_stream_states_none():
-    from rotcli.formats.gltf_reencode import DEFAULT_BITS, stream_bits
+    from rotcli.formats.gltf_reencode import DEFAULT_BITS, MAX_BITS, stream_bits
 
     dracopy = pytest.importorskip("DracoPy")
     ids, stream = draco_streams(FIXTURES / "bracket_draco_q11.glb")[0]
@@ -445,6 +445,18 @@ def test_the_bits_to_encode_with_fall_back_to_the_defaults_only_where_the_stream
     types = {0: "POSITION", 1: "NORMAL", 3: "TEXCOORD_0"}
     ids = {types[a["attribute_type"]]: a["unique_id"] for a in dracopy.decode(unquantised).attributes}
     assert stream_bits(unquantised, ids) == {"POSITION": 9, "NORMAL": 7, "TEXCOORD_0": 12}
+    # more than MAX_BITS (a stream may state 30, which DracoPy takes seconds to encode): MAX_BITS
+    fine = dracopy.encode(
+        np.asarray(mesh.points, dtype=np.float64),
+        np.asarray(mesh.faces),
+        quantization_bits=22,
+        normals=np.asarray(mesh.normals, dtype=np.float64),
+        normal_quantization_bits=21,
+        tex_coord=np.asarray(mesh.tex_coord, dtype=np.float64),
+        tex_coord_quantization_bits=20,
+    )
+    ids = {types[a["attribute_type"]]: a["unique_id"] for a in dracopy.decode(fine).attributes}
+    assert MAX_BITS == 20 and stream_bits(fine, ids) == {"POSITION": 20, "NORMAL": 20, "TEXCOORD_0": 20}
 
 
 def _without_dracopy(tmp_path):

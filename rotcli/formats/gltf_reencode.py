@@ -17,7 +17,8 @@ baked). What the stream says is kept where DracoPy lets it be chosen:
   them out of the bitstream; DracoPy does not report them). Where the stream
   states none (an unquantised attribute) or cannot be parsed, positions get
   14 bits, normals 10 and texture coordinates 12 (:data:`DEFAULT_BITS`:
-  glTF-Transform's defaults, the writer of most such files).
+  glTF-Transform's defaults, the writer of most such files). Stated bits
+  above :data:`MAX_BITS` are written at that many.
 
 The new stream replaces the old one in its bufferView when it fits (the
 view's byteLength shrinks), moves that view to the buffer's end when it does
@@ -48,6 +49,10 @@ from rotcli.formats.gltf_write import json_number
 #: glTF-Transform's defaults.
 POSITION_BITS, NORMAL_BITS, TEXCOORD_BITS = 14, 10, 12
 DEFAULT_BITS = {"POSITION": POSITION_BITS, "NORMAL": NORMAL_BITS, "TEXCOORD_0": TEXCOORD_BITS}
+#: Most bits an attribute is encoded with: DracoPy's encoder spends time growing as 2^bits whatever the
+#: mesh (measured on 24 vertices: 5 ms at 20 bits, 0.5 s at 26, 10 s at 30), and an untrusted stream may
+#: state 30. glTF-Transform writes at most 16.
+MAX_BITS = 20
 #: The Draco transform whose bits each semantic's encoder option sets (normals: octahedral).
 _TRANSFORMS = {"POSITION": "quantization", "NORMAL": "octahedron", "TEXCOORD_0": "quantization"}
 #: DracoPy's compression level for an edgebreaker input: Draco speed 3, the level whose output
@@ -167,7 +172,8 @@ def rebake(baker, prim, requirement, mirrored, where, new):
 
 
 def stream_bits(stream, ids):
-    """The quantisation bits to encode each semantic with: the input stream's own, else :data:`DEFAULT_BITS`.
+    """The quantisation bits to encode each semantic with: the input stream's own (at most :data:`MAX_BITS`),
+    else :data:`DEFAULT_BITS`.
 
     Parameters
     ----------
@@ -190,7 +196,7 @@ def stream_bits(stream, ids):
     for semantic, unique_id in ids.items():
         quantization = stated.get(unique_id) if isinstance(unique_id, int) else None
         if semantic in bits and quantization is not None and quantization.transform == _TRANSFORMS[semantic]:
-            bits[semantic] = quantization.bits
+            bits[semantic] = min(quantization.bits, MAX_BITS)
     return bits
 
 
