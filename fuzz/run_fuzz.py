@@ -21,7 +21,9 @@ Targets
 ``draco``, ``meshopt``
     The Draco and meshopt GLB fixtures of ``tests/fixtures/optimised/`` mutated
     as ``glb``, decoded by ``world_positions`` (``--pivot``) and the trimesh
-    reader behind ``info``/``--check`` (:mod:`rotcli.formats.gltf_decode`).
+    reader behind ``info``/``--check`` (:mod:`rotcli.formats.gltf_decode`),
+    baked, and each Draco stream parsed for its quantisation
+    (:func:`rotcli.formats.draco_stream.read_quantization`).
 ``spec``
     Random strings mixing spec keywords, numbers, units, separators and any
     character, through :func:`rotcli.core.spec.parse_specs`.
@@ -144,8 +146,9 @@ def _generated_seeds(fmt):
 
 def seeds(fmt):
     """Seed inputs for a format: generated files, sample meshes and small corpus files."""
-    if fmt in COMPRESSED:
-        return [p.read_bytes() for p in sorted((REPO / "tests" / "fixtures" / "optimised").glob(f"*_{fmt}.glb"))]
+    if fmt in COMPRESSED:  # Draco also at other bits, methods and speeds (*_draco_q11.glb, ...)
+        pattern = "*_draco*.glb" if fmt == "draco" else f"*_{fmt}.glb"
+        return [p.read_bytes() for p in sorted((REPO / "tests" / "fixtures" / "optimised").glob(pattern))]
     found = list(_generated_seeds(fmt))
     patterns = {"stl": ("*.stl", "*.STL"), "obj": ("*.obj",), "glb": ("*.glb",)}[fmt]
     for folder in (REPO / "sample_meshes", CORPUS):
@@ -334,6 +337,29 @@ def mutate_compressed(rng, data, target):
     return build_glb(json.dumps(doc).encode(), bytes(blob))
 
 
+def _draco_streams(data):
+    """The bytes of each Draco bufferView a GLB names (what its JSON and BIN chunk let be found)."""
+    parts = split_glb(data)
+    try:
+        doc = json.loads(parts[0]) if parts else {}
+        views = {
+            prim["extensions"][_DRACO_EXT]["bufferView"]
+            for mesh in doc.get("meshes", [])
+            for prim in mesh.get("primitives", [])
+            if _DRACO_EXT in (prim.get("extensions") or {})
+        }
+        found = [doc["bufferViews"][v] for v in sorted(views)]
+        return [parts[1][v.get("byteOffset", 0) : v.get("byteOffset", 0) + v["byteLength"]] for v in found]
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError):  # a JSON the mutation broke
+        return []
+
+
+def _parse_quantization(stream):
+    from rotcli.formats.draco_stream import read_quantization
+
+    read_quantization(bytes(stream))
+
+
 def _varint(value):
     out = bytearray()
     while True:
@@ -344,8 +370,9 @@ def _varint(value):
 
 
 def exercise_compressed(data, folder):
-    """Decode one mutated compressed GLB the ways info, --pivot and --check do, and bake it (decoded,
-    rotated and encoded again); RotcliError is fine."""
+    """Decode one mutated compressed GLB the ways info, --pivot and --check do, bake it (decoded,
+    rotated and encoded again) and parse its Draco streams' quantisation (also those DracoPy refuses,
+    which the bake never parses); RotcliError is fine."""
     from rotcli.formats import gltf
     from rotcli.ops.scene import meshes
 
@@ -355,6 +382,7 @@ def exercise_compressed(data, folder):
         lambda: gltf.world_positions(Source(data, path, "glb")),
         lambda: meshes.load(path),
         lambda: gltf.rotate(Source(data, path, "glb"), MATRIX, mode="bake", output_name="o.glb"),
+        *(partial(_parse_quantization, stream) for stream in _draco_streams(data)),
     )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
