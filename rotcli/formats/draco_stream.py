@@ -679,6 +679,8 @@ def _skip_symbols(r, values, components, bound, what):
     encoder started it, unless one tag has every probability), at most
     ``bound`` values.
     """
+    if values == 0:  # Draco reads nothing, not even the scheme, for no values
+        return 0
     scheme = r.u8(what)
     if scheme == _RAW:
         bits = r.u8(what)
