@@ -177,6 +177,27 @@ def _assert_on_the_stated_grid(stream, ids, attributes):
     assert cells.min() > -0.5 and cells.max() < 2**q.bits - 0.5
 
 
+@pytest.mark.parametrize("level", [0, 3, 8])
+def test_a_stream_with_metadata_parses_past_it(level):
+    rng = np.random.default_rng(level)
+    points, faces, normals, uvs = surface(rng, 30, seams=False)
+    stream = dracopy.encode(
+        points,
+        faces,
+        quantization_bits=13,
+        compression_level=level,
+        preserve_order=level == 0,
+        create_metadata=True,
+        normals=normals,
+        normal_quantization_bits=9,
+        tex_coord=uvs,
+        tex_coord_quantization_bits=11,
+    )
+    assert int.from_bytes(stream[9:11], "little") & 0x8000  # the metadata flag
+    got = {a.attribute_type: a.quantization.bits for a in parsed(stream)}
+    assert got == {0: 13, 1: 9, 3: 11}
+
+
 def test_other_geometries_and_versions_are_input_errors():
     rng = np.random.default_rng(0)
     cloud = dracopy.encode(rng.random((50, 3)).astype(np.float32))
