@@ -108,7 +108,8 @@ class LoadedFile:
         Compression extensions used by a glTF (geometry then not decoded).
     data : bytes
         The main file's bytes (an OBJ's text in UTF-8, without a byte-order mark); for a
-        glTF only when it has TANGENT attributes, else empty.
+        glTF only when it has TANGENT attributes or Draco streams, which ``--check`` reads
+        again, else empty.
     undecoded : list of str
         glTF primitives whose geometry could not be decoded, each with the reason
         (a missing decoder); then ``meshes`` is empty and ``compressed`` is set.
@@ -246,8 +247,10 @@ def _load(source):
                 compressed = compressed or (gltf_decode.QUANTIZATION,)
         else:
             meshes = [] if compressed else _load_gltf(source, doc)
-        # The bytes stay only for --check's TANGENT reader: a big GLB's buffers are not held twice.
-        kept = data if gltf_scene.has_tangents(document) else b""
+        # The bytes stay only where --check reads them again (its TANGENT reader, the Draco streams'
+        # stated steps): a big GLB's buffers are not held beside its arrays.
+        rereads = gltf_scene.has_tangents(document) or "KHR_draco_mesh_compression" in used
+        kept = data if rereads else b""
         return LoadedFile(name, source.format, encoding, meshes, document, compressed, kept, undecoded)
     if source.format == "obj":
         from rotcli.formats.obj_text import text_encoding, utf8_source
