@@ -590,16 +590,50 @@ def test_bake_of_meshopt_file_stays_compressed_valid_small_and_within_one_step(t
         assert_positions(world(decoded, "NORMAL"), normals, 2e-2)  # 8-bit octahedral normals, rounded again
 
 
-def test_bake_of_a_meshopt_gltf_with_buffer_files_is_refused_in_one_line(tmp_path):
-    gltf_file = tmp_path / "in" / "box.gltf"
-    assert rotcli("apply", FIXTURES / "box_meshopt.glb", "-r", "x:0", "-o", gltf_file).returncode == 0
+def _as(path, suffix, tmp_path):
+    """``path`` rewritten as ``suffix`` (``.gltf`` with its buffers in files, or ``.glb``) by node mode with the
+    identity, which copies every buffer byte for byte (glTF-Transform's ``copy`` drops meshopt without its encoder)."""
+    out = tmp_path / f"{Path(path).stem}_as{suffix}" / f"{Path(path).stem}{suffix}"
+    proc = rotcli("apply", path, "-r", "x:0", "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def _files_size(gltf_file):
+    """Bytes of a .gltf and every file beside it (its buffers)."""
+    return sum(p.stat().st_size for p in Path(gltf_file).parent.iterdir())
+
+
+@pytest.mark.parametrize("shared", [False, True], ids=["one-placement", "mesh-shared-by-two-placements"])
+@pytest.mark.parametrize("base", BASES)
+def test_bake_of_a_meshopt_gltf_with_buffer_files_stays_compressed(tmp_path, base, shared):
+    """A .gltf whose meshopt streams live in a .bin is baked as the GLB is: compressed, valid, within one step."""
+    glb = FIXTURES / f"{base}_meshopt.glb"
+    if shared:  # a second placement of the first mesh, turned: the bake must duplicate it into new views
+        doc, blob = split_glb(glb)
+        mesh = next(node["mesh"] for node in doc["nodes"] if "mesh" in node)
+        doc["nodes"].append({"mesh": mesh, "rotation": [0, 0, 0.38268343, 0.92387953], "translation": [3, 0, 0]})
+        doc["scenes"][doc.get("scene", 0)]["nodes"].append(len(doc["nodes"]) - 1)
+        glb = tmp_path / f"{base}_shared.glb"
+        write_glb(glb, doc, blob)
+    source = _as(glb, ".gltf", tmp_path)
+    assert MESHOPT in json.loads(source.read_text())["extensionsRequired"]
+    spec = "axis:1,2,3:37"
     out = tmp_path / "out" / "out.gltf"
-    proc = rotcli("apply", gltf_file, "-r", "x:90", "--mode", "bake", "-o", out)
-    assert proc.returncode == 3
-    lines = proc.stderr.splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"rotcli: error: {gltf_file}: "), lines
-    assert MESHOPT in lines[0] and "write the file as .glb first" in lines[0] and "--mode node" in lines[0]
-    assert not out.parent.exists() or not any(out.parent.iterdir())
+    proc = rotcli("apply", source, "-r", spec, "--mode", "bake", "-o", out, "--check")
+    assert proc.returncode == 0, proc.stderr
+    report_in, report_out = validate_many([source, out])
+    assert error_codes(report_out) == error_codes(report_in) == {}
+    if not shared:  # a duplicated mesh is written plain beside the streams: more bytes, as in a GLB
+        assert _files_size(out) <= 1.25 * _files_size(source)
+    doc_in, doc_out = json.loads(source.read_text()), json.loads(out.read_text())
+    assert MESHOPT in doc_out["extensionsRequired"]
+    compressed = [v for v, view in enumerate(doc_in["bufferViews"]) if MESHOPT in (view.get("extensions") or {})]
+    assert all(MESHOPT in (doc_out["bufferViews"][v].get("extensions") or {}) for v in compressed)
+    assert len(doc_out["meshes"]) == len(doc_in["meshes"]) + shared  # the shared mesh duplicated, not moved
+    expected = turned(world(decoded_by_gltf_transform(glb, tmp_path)), spec)
+    out_glb = _as(out, ".glb", tmp_path)
+    assert_positions(world(decoded_by_gltf_transform(out_glb, tmp_path)), expected, quantization_step(out_glb))
 
 
 def _target_deltas(path):

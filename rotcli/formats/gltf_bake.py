@@ -19,9 +19,9 @@ accessors holding the TRS of ``L · I_k`` (refused where that is sheared).
 in the nodes), Draco primitives decoded and encoded again
 (:mod:`rotcli.formats.gltf_reencode`). Skins, animated transforms at or above
 geometry cannot be baked and raise :class:`rotcli.errors.InputError`
-suggesting ``--mode node``. A GLB's ``EXT_meshopt_compression`` views are
-decoded before the bake and encoded again after it
-(:mod:`rotcli.formats.gltf_meshopt_bake`); a ``.gltf``'s are refused.
+suggesting ``--mode node``. ``EXT_meshopt_compression`` views (of a GLB or
+a ``.gltf``) are decoded before the bake and encoded again after it
+(:mod:`rotcli.formats.gltf_meshopt_bake`).
 """
 
 import copy
@@ -304,6 +304,7 @@ class _Baker:
         self.streams = {}  # Draco bufferView -> its decoded primitive, method and bits (gltf_reencode)
         self.rewritten = set()  # Draco bufferViews already holding a new stream
         self.moved = set()  # buffers whose Draco view moved to their end, leaving its old bytes unused
+        self.scratch = None  # the temporary buffer of unpacked meshopt views (gltf_meshopt_bake)
 
     # -- buffers
     def _edited(self, b):
@@ -317,6 +318,8 @@ class _Baker:
         buffers = doc.json.setdefault("buffers", [])
         if doc.container == "glb" and doc.bin_chunk is not None and buffers and "uri" not in buffers[0]:
             b = 0
+        elif hint is not None and hint == self.scratch:
+            b = meshopt_bake.home_buffer(doc)  # the temporary buffer of unpacked meshopt views goes away
         elif hint is not None:
             b = hint
         else:
@@ -553,6 +556,7 @@ def bake(doc, graph, matrix):
         key = (np.round(local, 12) + 0.0).tobytes()
         groups.setdefault(node["mesh"], {}).setdefault(key, (local, []))[1].append(n)
     baker = _Baker(doc)
+    baker.scratch = None if unpacked is None else len(doc.json["buffers"]) - 1
     turned_trs = {n: turned_instances(doc, n, local, _NODE_HINT) for n, local in instanced.items()}
     identity_key = np.eye(4).tobytes()
     for m in sorted(groups):
@@ -668,13 +672,12 @@ def _keep_claims(doc, baker, groups, identity_key, mirrored):
             baker.claim(skin["inverseBindMatrices"], ("keep", None))
 
 
-_NO_MESHOPT = f"bake re-encodes meshopt data in a GLB only: write the file as .glb first, or {_NODE_HINT}"
-
-
 def _check_attribute(doc, prim, sem, where):
-    reason = undecodable(doc, prim, sem, where)  # Draco is gltf_reencode's, a GLB's meshopt was unpacked
+    # Draco is gltf_reencode's and meshopt views were unpacked (gltf_meshopt_bake): what is still
+    # compressed here is a view unpack did not decode, which the bake cannot rewrite.
+    reason = undecodable(doc, prim, sem, where)
     if reason:
-        raise doc.error("", f"{reason} in a .gltf: {_NO_MESHOPT}")
+        raise doc.error("", f"{reason}: the bake cannot rewrite it; {_NODE_HINT}")
     _check_target(doc, prim["attributes"][sem], f"{where}.attributes.{sem}")
 
 
@@ -687,5 +690,7 @@ def _check_target(doc, acc, where):
     for ref in (entry.get("bufferView"), (entry.get("sparse") or {}).get("values", {}).get("bufferView")):
         if ref is not None and "EXT_meshopt_compression" in (doc.items("bufferViews")[ref].get("extensions") or {}):
             raise doc.error(
-                where, f"accessors[{acc}] is meshopt-compressed (EXT_meshopt_compression) in a .gltf: {_NO_MESHOPT}"
+                where,
+                f"accessors[{acc}] is meshopt-compressed (EXT_meshopt_compression) and was not decoded: "
+                f"the bake cannot rewrite it; {_NODE_HINT}",
             )

@@ -1,4 +1,4 @@
-"""``--mode bake`` of ``EXT_meshopt_compression`` GLBs: buffer views decoded for the bake, encoded again after.
+"""``--mode bake`` of ``EXT_meshopt_compression`` files: buffer views decoded for the bake, encoded again after.
 
 :func:`unpack` decodes every meshopt-compressed bufferView
 (:func:`rotcli.formats.gltf_decode.meshopt_view`, the decoder ``info`` and
@@ -15,8 +15,10 @@ generated indices) are plain, which a meshopt file may hold beside compressed
 ones. The fallback buffer is not touched: a view's decoded size does not
 change.
 
-A ``.gltf`` (buffers in files) is not unpacked, and its bake stays refused:
-new views would land in the temporary buffer.
+The temporary buffer is the last one while the bake runs; views the bake
+adds beside an unpacked one go into :func:`home_buffer` instead, the buffer
+the compressed streams live in (a GLB's into its BIN chunk), so a ``.gltf``
+with its buffers in files is baked as a GLB is.
 """
 
 import copy
@@ -34,14 +36,13 @@ def _extension(view):
 
 
 def unpack(doc):
-    """Decode a GLB's meshopt views into a temporary last buffer.
+    """Decode a file's meshopt views into a temporary last buffer.
 
     Returns
     -------
     list or None
         ``(view index, its original JSON, decoded bytes)`` per unpacked view, for
-        :func:`pack`; ``None`` (nothing changed) for a ``.gltf`` or a file without
-        meshopt views.
+        :func:`pack`; ``None`` (nothing changed) for a file without meshopt views.
 
     Raises
     ------
@@ -49,7 +50,7 @@ def unpack(doc):
         A compressed view that does not decode.
     """
     views = doc.items("bufferViews")
-    if doc.container != "glb" or not any(_extension(view)[0] for view in views):
+    if not any(_extension(view)[0] for view in views):
         return None
     target = len(doc.json["buffers"])
     blob, state = bytearray(), []
@@ -69,6 +70,24 @@ def unpack(doc):
     doc._data[target] = bytes(blob)
     doc._sizes[target] = len(blob)
     return state
+
+
+def home_buffer(doc):
+    """Where new views go that would otherwise join the temporary buffer: the first buffer with data.
+
+    That is the buffer the compressed streams live in, in glTF-Transform's and
+    gltfpack's files (the fallback buffer has no data).
+
+    Raises
+    ------
+    InputError
+        No buffer but the temporary one has data.
+    """
+    temporary = len(doc.json["buffers"]) - 1
+    for b in range(temporary):
+        if doc.buffer_size(b) is not None:
+            return b
+    raise doc.error("buffers", "no buffer holds data, so the baked meshopt data has nowhere to go")
 
 
 def pack(doc, state, changed):
