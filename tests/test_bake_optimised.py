@@ -404,18 +404,6 @@ def _encoded_at_default_bits(stream, sequential):
     )
 
 
-def test_check_of_a_9_bit_draco_bake_still_fails_a_rotation_off_by_two_degrees(tmp_path):
-    from rotcli.core.spec import parse_specs
-    from rotcli.errors import CheckFailed
-    from rotcli.ops.transform.check import verify_rotation
-
-    source, out = FIXTURES / "box_textured_draco_sequential_q9.glb", tmp_path / "out.glb"
-    assert rotcli("apply", source, "-r", "z:30", "--mode", "bake", "-o", out).returncode == 0
-    assert verify_rotation(source, out, parse_specs(["z:30"]))["passed"]
-    with pytest.raises(CheckFailed, match="positions"):
-        verify_rotation(source, out, parse_specs(["z:32"]))
-
-
 def test_the_bits_to_encode_with_fall_back_to_the_defaults_only_where_the_stream_states_none():
     from rotcli.formats.gltf_reencode import DEFAULT_BITS, MAX_BITS, stream_bits
 
@@ -724,12 +712,14 @@ def test_bake_keeps_14_bit_unnormalised_positions_and_a_matrix_node(tmp_path):
     assert_positions(world(out), turned(world(source), spec), step)
 
 
-def test_check_of_a_quantised_bake_still_fails_a_rotation_off_by_two_degrees(tmp_path):
+@pytest.mark.parametrize("name", ["bracket_quantize.glb", "box_textured_draco_sequential_q9.glb"])
+def test_check_of_a_quantised_bake_still_fails_a_rotation_off_by_two_degrees(tmp_path, name):
+    # the tolerance of one grid step (a 9-bit Draco grid is coarse) must not hide a wrong rotation
     from rotcli.core.spec import parse_specs
     from rotcli.errors import CheckFailed
     from rotcli.ops.transform.check import verify_rotation
 
-    source, out = FIXTURES / "bracket_quantize.glb", tmp_path / "out.glb"
+    source, out = FIXTURES / name, tmp_path / "out.glb"
     assert rotcli("apply", source, "-r", "z:30", "--mode", "bake", "-o", out).returncode == 0
     assert verify_rotation(source, out, parse_specs(["z:30"]))["passed"]
     with pytest.raises(CheckFailed, match="positions"):
