@@ -23,7 +23,7 @@ Targets
     as ``glb``, decoded by ``world_positions`` (``--pivot``) and the reader
     behind ``info``/``--check`` (:mod:`rotcli.formats.gltf_decode`), baked,
     and each Draco stream parsed for its quantisation
-    (:func:`rotcli.formats.draco_stream.read_quantization`).
+    (:func:`rotcli.formats.draco_bitstream.read_quantization`).
 ``spec``
     Random strings mixing spec keywords, numbers, units, separators and any
     character, through :func:`rotcli.core.spec.parse_specs`.
@@ -355,7 +355,7 @@ def _draco_streams(data):
 
 
 def _parse_quantization(stream):
-    from rotcli.formats.draco_stream import read_quantization
+    from rotcli.formats.draco_bitstream import read_quantization
 
     read_quantization(bytes(stream))
 

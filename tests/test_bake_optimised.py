@@ -346,7 +346,7 @@ def draco_streams(path):
 
 def stated_bits(path):
     """Per Draco primitive: ``{semantic: bits}`` as its stream states them (rotcli's bitstream parser)."""
-    from rotcli.formats.draco_stream import read_quantization
+    from rotcli.formats.draco_bitstream import read_quantization
 
     out = []
     for ids, stream in draco_streams(path):

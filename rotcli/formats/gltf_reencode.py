@@ -13,7 +13,7 @@ baked). What the stream says is kept where DracoPy lets it be chosen:
   accessors' counts follow). A primitive with attributes outside the stream
   is always written sequentially, so those stay aligned with it.
 - the quantisation: each attribute is encoded with the bits its input
-  stream states (:func:`rotcli.formats.draco_stream.read_quantization` parses
+  stream states (:func:`rotcli.formats.draco_bitstream.read_quantization` parses
   them out of the bitstream; DracoPy does not report them). Where the stream
   states none (an unquantised attribute) or cannot be parsed, positions get
   14 bits, normals 10 and texture coordinates 12 (:data:`DEFAULT_BITS`:
@@ -40,7 +40,8 @@ import numpy as np
 
 from rotcli.confined import native_stderr_silenced
 from rotcli.errors import InputError, UsageError
-from rotcli.formats.draco_stream import read_header, read_quantization
+from rotcli.formats.draco_bitstream import read_quantization
+from rotcli.formats.draco_stream import read_header
 from rotcli.formats.gltf_accessors import FLOAT, check_type
 from rotcli.formats.gltf_decode import DRACO, DRACO_HINT, MESHOPT, draco_module, draco_primitive
 from rotcli.formats.gltf_write import json_number

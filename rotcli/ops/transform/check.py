@@ -99,7 +99,7 @@ _DRACO = "KHR_draco_mesh_compression"
 _FLOAT = 5126
 _INTEGER_MAX = {5120: 127, 5121: 255, 5122: 32767, 5123: 65535}
 #: Position bits assumed for a Draco stream whose quantisation cannot be parsed
-#: (:func:`rotcli.formats.draco_stream.read_quantization`): the coarsest common encoder
+#: (:func:`rotcli.formats.draco_bitstream.read_quantization`): the coarsest common encoder
 #: default (``draco_encoder -qp 11``).
 DRACO_POSITION_BITS = 11
 #: How a failed ``closed`` test names the judge (see :mod:`rotcli.ops.inspect.manifold`).
@@ -612,7 +612,7 @@ def draco_steps(loaded):
         return {}
     from rotcli.errors import RotcliError
     from rotcli.formats import Source, gltf_document
-    from rotcli.formats.draco_stream import read_quantization
+    from rotcli.formats.draco_bitstream import read_quantization
 
     try:
         doc = gltf_document.load(Source(loaded.data, Path(loaded.name), loaded.format))

@@ -1,4 +1,4 @@
-"""rotcli.formats.draco_stream.read_quantization: each attribute's quantisation bits, parsed from the bitstream.
+"""rotcli.formats.draco_bitstream.read_quantization: each attribute's quantisation bits, parsed from the bitstream.
 
 The oracle is the encoder: streams written by DracoPy at the bits asked for
 (sequential, edgebreaker standard and valence traversal, with and without
@@ -17,8 +17,8 @@ import pytest
 
 from conftest import REPO, corpus_path
 from rotcli.errors import InputError
-from rotcli.formats import draco_stream
-from rotcli.formats.draco_stream import Quantization, read_quantization
+from rotcli.formats import draco_bitstream
+from rotcli.formats.draco_bitstream import Quantization, read_quantization
 
 dracopy = pytest.importorskip("DracoPy", reason="the rotcli[draco] extra is not installed")
 
@@ -60,7 +60,7 @@ def bits_by_semantic(ids, attributes):
 
 def parsed(stream):
     """The attributes, once the parse is seen to end exactly at the stream's end."""
-    attributes, end = draco_stream._parse(stream)
+    attributes, end = draco_bitstream._parse(stream)
     assert end == len(stream)
     assert read_quantization(stream) == attributes
     return attributes
@@ -129,13 +129,13 @@ def test_tagged_symbols_of_20_bit_positions_and_unstated_counts_of_seam_attribut
     # 20-bit residuals may exceed the raw scheme's 18 bits: the tagged scheme, whose rANS tags are
     # decoded; with seams the normals and uvs have per-corner decoders whose value count is unstated
     calls = []
-    skip = draco_stream._skip_symbols
+    skip = draco_bitstream._skip_symbols
 
     def spy(r, values, components, bound, what):
-        calls.append((what, r.data[r.pos] == draco_stream._TAGGED, values is None))
+        calls.append((what, r.data[r.pos] == draco_bitstream._TAGGED, values is None))
         return skip(r, values, components, bound, what)
 
-    monkeypatch.setattr(draco_stream, "_skip_symbols", spy)
+    monkeypatch.setattr(draco_bitstream, "_skip_symbols", spy)
     rng = np.random.default_rng(20)
     for level in (0, 3, 8):
         for bits in ((20, 14, 16), (11, 8, 10)):
