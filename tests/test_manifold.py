@@ -5,7 +5,7 @@ import pytest
 
 from conftest import corpus_path
 from rotcli.ops.inspect import manifold, topology
-from rotcli.ops.inspect.manifold import analyse, count_components, surface_measures
+from rotcli.ops.inspect.manifold import analyse, surface_measures
 from rotcli.ops.scene import meshes, weld as weld_module
 from rotcli.ops.scene.weld import weld
 
@@ -138,10 +138,13 @@ def test_surface_measures_do_not_change_with_translation_and_rotation_for_open_m
     assert surface_measures(*box())[2] == pytest.approx(4 * (2 * (1 + 2 + 3) + diagonals))
 
 
-def test_count_components_on_chains_of_pieces():
+def test_components_on_chains_of_pieces():
     faces = np.array([[0, 1, 2], [2, 3, 4], [10, 11, 12], [20, 21, 22], [22, 23, 20]])
-    assert count_components(faces) == 3
-    assert count_components(np.zeros((0, 3), dtype=int)) == 0
+    assert topology.edge_topology(faces, 24)[1] == 3
+    assert topology.edge_topology(np.zeros((0, 3), dtype=int), 0) == (False, 0)
+    # Degenerate triangles have no half-edges to pair but connect their vertices; a point is a piece.
+    degenerate = np.array([[0, 0, 1], [1, 2, 3], [5, 5, 5], [7, 8, 7]])
+    assert topology.edge_topology(degenerate, 9) == (False, 3)
 
 
 @pytest.mark.parametrize("relative, genus", [("stl/cylinder.stl", 0), ("stl/round.stl", 1), ("obj/quadknot.obj", 1)])
@@ -279,18 +282,18 @@ def test_edge_list_built_in_pieces_sees_twins_across_pieces(monkeypatch):
     # Pieces of 5 faces: most half-edges find their twin in another piece.
     monkeypatch.setattr(topology, "PIECE_FACES", 5)
     vertices, faces = torus(rings=6, sides=5)
-    assert topology.is_closed(faces, len(vertices))
-    assert not topology.is_closed(faces[:-1], len(vertices))
+    assert topology.edge_topology(faces, len(vertices)) == (True, 1)
+    assert topology.edge_topology(faces[:-1], len(vertices)) == (False, 1)
     faces = faces.copy()
     faces[7] = faces[7][::-1]
-    assert not topology.is_closed(faces, len(vertices))
+    assert topology.edge_topology(faces, len(vertices)) == (False, 1)
 
 
 def test_edge_list_pairs_an_edge_four_faces_share_as_manifold3d_does():
     # A box with a folded pair on one face: the face's edges are walked twice each way.
     vertices, faces = box()
     folded = np.concatenate([faces, faces[:1], faces[:1, ::-1]])
-    assert topology.is_closed(folded, len(vertices))
+    assert topology.edge_topology(folded, len(vertices)) == (True, 1)
     # Both call it closed; manifold3d's area leaves out the collapsed fold, numpy's counts it.
     assert analyse(vertices, folded, path="manifold3d")["closed"] and analyse(vertices, folded, path="edges")["closed"]
 

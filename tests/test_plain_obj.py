@@ -9,7 +9,8 @@ import pytest
 from conftest import corpus_path
 from rotcli.errors import InputError
 from rotcli.formats import read_source
-from rotcli.ops.scene import meshes, plain_obj
+from rotcli.ops.scene import meshes, plain_obj, weld as weld_module
+from rotcli.ops.scene.weld import weld
 from test_manifold import torus
 
 
@@ -44,7 +45,19 @@ def assert_same_as_trimesh(path):
     assert np.array_equal(faces, mesh.faces)
     (loaded,) = meshes.load(path).meshes
     assert (loaded.name, loaded.node) == (mesh.name, mesh.node)
+    assert_welded_read_is_the_weld(path, vertices, faces)
     return vertices, faces
+
+
+def assert_welded_read_is_the_weld(path, vertices, faces):
+    """The read that welds as it goes gives exactly ``weld`` of the plain read, and the stored count."""
+    points, welded_faces, stored = plain_obj.read_plain_obj(path, welded=True)
+    want_points, want_faces = weld(vertices, faces)
+    assert points.tobytes() == want_points.tobytes()
+    assert np.array_equal(welded_faces, want_faces) and welded_faces.dtype == faces.dtype
+    assert stored == len(vertices)
+    (mesh,) = meshes.load(path, welded=True).meshes
+    assert mesh.welded and mesh.vertex_count == len(vertices) and len(mesh.vertices) == len(points)
 
 
 @pytest.mark.parametrize("form", ["{v}", "{v}/{t}", "{v}//{n}", "{v}/{t}/{n}"])
@@ -61,6 +74,28 @@ def test_unreferenced_vertices_are_dropped_as_trimesh_drops_them(tmp_path):
     path = write_obj(tmp_path / "t.obj", vertices, faces[faces.max(axis=1) < 30], "{v}//{n}")
     got, _ = assert_same_as_trimesh(path)
     assert len(got) < len(vertices)
+
+
+@pytest.mark.parametrize("piece", [64, 1 << 22])
+def test_coincident_copies_weld_as_they_are_read(tmp_path, monkeypatch, piece):
+    # Three copies of a torus on the same positions, the last one's first vertices unreferenced: the
+    # welded read holds one copy's points, numbered by their first referenced occurrence.
+    vertices, faces = torus(rings=9, sides=5)
+    copies = np.concatenate([vertices] * 3)
+    kept = np.concatenate([faces, faces + len(vertices), (faces + 2 * len(vertices))[faces.min(axis=1) >= 4]])
+    path = write_obj(tmp_path / "x3.obj", copies, kept, "{v}//{n}")
+    monkeypatch.setattr(plain_obj, "PIECE_BYTES", piece)
+    plain, plain_faces = plain_obj.read_plain_obj(path)
+    assert_welded_read_is_the_weld(path, plain, plain_faces)
+    assert len(plain_obj.read_plain_obj(path, welded=True)[0]) == len(vertices)
+
+
+def test_a_hash_collision_falls_back_to_the_exact_weld(tmp_path, monkeypatch):
+    vertices, faces = torus(rings=6, sides=4)
+    path = write_obj(tmp_path / "t.obj", np.concatenate([vertices] * 2), np.concatenate([faces, faces + 24]))
+    plain, plain_faces = plain_obj.read_plain_obj(path)
+    monkeypatch.setattr(weld_module, "hash_rows", lambda bits: np.zeros(len(bits), dtype=np.uint64))
+    assert_welded_read_is_the_weld(path, plain, plain_faces)
 
 
 def test_three_texture_coordinates_and_no_normals(tmp_path):

@@ -89,7 +89,7 @@ def file_info(path: str, fmt: str | None = None) -> dict[str, Any]:
     InputError
         Missing, unreadable, malformed or unsupported input.
     """
-    loaded = mesh_io.load(path, fmt)
+    loaded = mesh_io.load(path, fmt, welded=True)
     counts = dict.fromkeys(COUNT_KEYS, 0)
     if loaded.compressed:
         rows = _compressed_rows(loaded)
@@ -133,7 +133,7 @@ def _mesh_row(mesh):
     return {
         "name": mesh.name,
         "node": mesh.node,
-        "vertices": len(mesh.vertices),
+        "vertices": mesh.vertex_count,
         "faces": len(mesh.faces),
         "closed": bool(result["closed"]),
         "volume": _float(result["volume"]),

@@ -36,6 +36,8 @@ MANIFOLD_MAX_FACES = 524_288
 TOPOLOGY_PATHS = ("manifold3d", "edges")
 #: Faces per piece in :func:`surface_measures` (bounds its float64 temporaries).
 PIECE_FACES = 1 << 18
+#: Largest copy of the positions :func:`surface_measures` makes to measure them from their mean once.
+CENTRED_BYTES = 1 << 26
 
 
 def manifold_face_limit():
@@ -104,18 +106,18 @@ def analyse(vertices, faces, *, welded=False, path=None):
     if not welded:
         vertices, faces = weld(vertices, faces)
     signed_volume, area, _ = surface_measures(vertices, faces, perimeter=False)
-    components = count_components(faces)
     if len(faces) == 0:
         return _result(False, None, 0.0, 0.0, None, "NoError", 0, path)
+    closed_by_edges, components = topology.edge_topology(faces, len(vertices))
     if path == "edges":
-        return _analyse_edges(vertices, faces, signed_volume, area, components, path)
+        return _analyse_edges(vertices, faces, signed_volume, area, components, path, closed_by_edges)
     status, volume, _ = measure_solid(vertices, faces)
     if (status == "NoError" and volume is None) or (status == "NonFiniteVertex" and np.isfinite(vertices).all()):
         # What manifold3d cannot judge from float32 positions: 2.x and 3.x build an empty solid from
         # some closed meshes that 4.x keeps (a flat box, a vertex far beyond the others), and a
         # coordinate past float32's range (3.4e38) becomes infinite. The edge rule judges those,
         # so that every version gives the same verdict.
-        return _analyse_edges(vertices, faces, signed_volume, area, components, path)
+        return _analyse_edges(vertices, faces, signed_volume, area, components, path, closed_by_edges)
     if volume is None:
         return _result(False, None, signed_volume, area, None, status, components, path)
     # manifold3d only judges: its own measures come from float32 positions (2.x also sums in
@@ -125,10 +127,10 @@ def analyse(vertices, faces, *, welded=False, path=None):
     )
 
 
-def _analyse_edges(vertices, faces, signed_volume, area, components, path):
+def _analyse_edges(vertices, faces, signed_volume, area, components, path, closed):
     if not np.isfinite(vertices).all():
         return _result(False, None, signed_volume, area, None, "NonFiniteVertex", components, path)
-    if not topology.is_closed(faces, len(vertices)):
+    if not closed:
         return _result(False, None, signed_volume, area, None, "NotManifold", components, path)
     genus = _genus(faces, len(vertices), components)
     return _result(True, signed_volume, signed_volume, area, genus, "NoError", components, path)
@@ -169,82 +171,33 @@ def surface_measures(vertices, faces, *, perimeter=True):
         return 0.0, 0.0, 0.0
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     origin = vertices[_used(faces, len(vertices))].mean(axis=0)
+    # Measured from the origin once where that copy is small; else a piece of corners at a time.
+    centred = len(vertices) * 24 <= CENTRED_BYTES
+    points = vertices - origin if centred else vertices
     signed_volume = area = edges = 0.0
     for start in range(0, len(faces), PIECE_FACES):
         piece = faces[start : start + PIECE_FACES]
-        p0, p1, p2 = (vertices[piece[:, i]] - origin for i in range(3))
-        signed_volume += float(np.einsum("ij,ij->", p0, np.cross(p1, p2)) / 6.0)
-        area += float(np.linalg.norm(np.cross(p1 - p0, p2 - p0), axis=1).sum() / 2.0)
+        p0, p1, p2 = (np.take(points, piece[:, i], axis=0) for i in range(3))
+        if not centred:
+            p0 -= origin
+            p1 -= origin
+            p2 -= origin
+        signed_volume += float(np.einsum("ij,ij->", p0, _cross(p1, p2)) / 6.0)
+        area += float(np.linalg.norm(_cross(p1 - p0, p2 - p0), axis=1).sum() / 2.0)
         if perimeter:
             edges += float(sum(np.linalg.norm(b - a, axis=1).sum() for a, b in ((p0, p1), (p1, p2), (p2, p0))))
     return signed_volume, area, edges
 
 
-def count_components(faces):
-    """Number of edge-connected pieces of a triangle mesh (isolated vertices not counted).
-
-    Parameters
-    ----------
-    faces : array_like, shape (m, 3), int
-
-    Returns
-    -------
-    int
-
-    Notes
-    -----
-    Union-find in rounds: every edge that joins two trees hooks the larger
-    root onto the smaller one, then pointers jump to the roots, until every
-    edge joins two vertices of one tree (a few rounds even on large meshes).
-    Trees only ever merge, so an edge found inside one tree is dropped for
-    good: the first rounds take the edges from the faces a piece at a time,
-    and the ones still joining two trees are kept once they are few. Peak
-    memory is the parent array and a piece of temporaries, not the 2·m edges.
-    """
-    faces = np.asarray(faces).reshape(-1, 3)
-    if len(faces) == 0:
-        return 0
-    used = _used(faces, int(faces.max()) + 1)
-    # int32 where it fits: this runs on the biggest meshes.
-    index = np.int32 if len(used) < 2**31 else np.int64
-    local = None if used.all() else np.cumsum(used, dtype=index) - 1
-    parent = np.arange(int(np.count_nonzero(used)), dtype=index)
-
-    def face_edges():
-        for start in range(0, len(faces), PIECE_FACES):
-            piece = faces[start : start + PIECE_FACES]
-            piece = (local[piece] if local is not None else piece).astype(index, copy=False)
-            yield piece[:, [0, 1]].ravel(), piece[:, [1, 2]].ravel()
-
-    edges = None  # the edges still joining two trees, once few enough to hold
-    while True:
-        hooked = parent.copy()
-        kept: list[tuple[np.ndarray, np.ndarray]] | None = []
-        kept_size, joined = 0, False
-        for a, b in face_edges() if edges is None else [edges]:
-            ra, rb = parent[a], parent[b]
-            differ = ra != rb
-            if not differ.any():
-                continue
-            joined = True
-            np.minimum.at(hooked, np.maximum(ra, rb)[differ], np.minimum(ra, rb)[differ])
-            if kept is not None:
-                kept_size += int(np.count_nonzero(differ))
-                kept = kept + [(a[differ], b[differ])] if kept_size <= len(faces) // 2 else None
-        if not joined:
-            break
-        parent = hooked
-        del hooked
-        while True:
-            jumped = parent[parent]
-            if np.array_equal(jumped, parent):
-                break
-            parent = jumped
-        if kept is not None:
-            edges = (np.concatenate([k[0] for k in kept]), np.concatenate([k[1] for k in kept])) if kept else None
-            if edges is None:
-                break
-    return len(np.unique(parent))
+def _cross(a, b):
+    """``np.cross`` of two (k, 3) float64 arrays, the same products and differences without its overhead (2.5x)."""
+    out = np.empty_like(a)
+    product = np.empty(len(a), dtype=a.dtype)
+    for column, (j, k) in enumerate(((1, 2), (2, 0), (0, 1))):
+        np.multiply(a[:, j], b[:, k], out=out[:, column])
+        np.multiply(a[:, k], b[:, j], out=product)
+        out[:, column] -= product
+    return out
 
 
 def _used(faces, count):

@@ -77,7 +77,12 @@ class WorldMesh:
         outside (flipped here when the node transform mirrors); int64, or
         int32 from the plain-OBJ reader.
     welded : bool
-        Exactly coincident vertices are already merged (STL).
+        Exactly coincident vertices are already merged (STL, and a plain OBJ
+        read by ``load(..., welded=True)``).
+    stored_vertices : int or None
+        The number of vertices as the file stores them, where ``vertices``
+        were welded as the file was read and that number differs from their
+        own (``None``: ``len(vertices)``).
     """
 
     name: str
@@ -85,6 +90,12 @@ class WorldMesh:
     vertices: np.ndarray
     faces: np.ndarray
     welded: bool = False
+    stored_vertices: int | None = None
+
+    @property
+    def vertex_count(self):
+        """Vertices as stored (for an STL, which stores none, its distinct corners)."""
+        return len(self.vertices) if self.stored_vertices is None else self.stored_vertices
 
 
 @dataclass
@@ -125,7 +136,7 @@ class LoadedFile:
     undecoded: list = field(default_factory=list)
 
 
-def load(path, fmt=None):
+def load(path, fmt=None, *, welded=False):
     """Read a mesh file into world-space triangle meshes.
 
     Parameters
@@ -134,6 +145,11 @@ def load(path, fmt=None):
         The file (companions such as ``.bin``, ``.mtl`` resolve beside it).
     fmt : str, optional
         Format name overriding the extension.
+    welded : bool, optional
+        A plain OBJ's coincident vertices are merged as it is read, so that
+        only its distinct points are held (``info``, which measures the
+        welded surface and reports :attr:`WorldMesh.vertex_count`); other
+        formats are read as without it.
 
     Returns
     -------
@@ -146,7 +162,7 @@ def load(path, fmt=None):
         the file.
     """
     loaded = (
-        _load_plain_obj(path, fmt)
+        _load_plain_obj(path, fmt, welded)
         or _load_binary_stl(path, fmt)
         or _load_plain_ascii_stl(path, fmt)
         or _load(read_source(path, fmt))
@@ -155,18 +171,21 @@ def load(path, fmt=None):
     return loaded
 
 
-def _load_plain_obj(path, fmt):
+def _load_plain_obj(path, fmt, welded):
     # A plain OBJ (the form big scans take) is read in pieces without trimesh, with the
     # same result; any other file, or a plain one with a flaw, goes the general way.
     if not plain_obj.is_candidate(path, fmt):
         return None
-    found = plain_obj.read_plain_obj(path)
+    found = plain_obj.read_plain_obj(path, welded=welded)
     if found is None:
         return None
-    vertices, faces = found
-    name = str(path)
     label = Path(path).name
-    return LoadedFile(name, "obj", "ascii", [WorldMesh(label, label, vertices, faces)])
+    if welded:
+        points, faces, stored = found
+        mesh = WorldMesh(label, label, points, faces, welded=True, stored_vertices=stored)
+    else:
+        mesh = WorldMesh(label, label, *found)
+    return LoadedFile(str(path), "obj", "ascii", [mesh])
 
 
 def _load_binary_stl(path, fmt, piece=1 << 18):

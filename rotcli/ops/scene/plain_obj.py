@@ -29,9 +29,13 @@ from pathlib import Path
 
 import numpy as np
 
+from rotcli.ops.scene.weld import StreamWelder, WeldCollision, weld
+
 #: Bytes read per piece (whole lines; a longer line is read whole): 4 MiB keeps the
 #: per-piece temporaries (masks, copies, parsed numbers) near 60 MiB.
 PIECE_BYTES = 1 << 22
+#: Triangles renumbered at a time after a welded read (bounds the temporaries).
+PIECE_FACES = 1 << 20
 
 _SPACE, _TAB, _CR, _LF = b" \t\r\n"
 _SLASH, _ZERO, _NINE = ord("/"), ord("0"), ord("9")
@@ -43,38 +47,56 @@ class _NotPlain(Exception):
     """The file is not of the plain form; read it the general way."""
 
 
-def read_plain_obj(path):
+def read_plain_obj(path, *, welded=False):
     """Positions and triangles of a plain OBJ file, read in pieces, or ``None``.
 
     Parameters
     ----------
     path : str or os.PathLike
         A regular file.
+    welded : bool, optional
+        Merge exactly coincident positions as they are read
+        (:class:`rotcli.ops.scene.weld.StreamWelder`), so that what is held is
+        the distinct points and the triangles: a file of coincident copies
+        (or a mesh split along seams) costs one copy of its positions.
 
     Returns
     -------
-    tuple (vertices, faces) or None
+    tuple (vertices, faces) or (points, faces, stored) or None
         ``vertices`` ndarray (n, 3) float64, the referenced ``v`` positions in
         file order; ``faces`` ndarray (m, 3) int32 (int64 past 2³¹ vertices),
-        zero-based, in file order. ``None`` when the file is not plain (see
+        zero-based, in file order. With ``welded``, ``points`` and ``faces``
+        are exactly what :func:`rotcli.ops.scene.weld.weld` of those gives,
+        and ``stored`` is ``n``. ``None`` when the file is not plain (see
         the module docstring) or cannot be opened: the caller's general
         reader then reports what is wrong.
     """
     try:
-        with open(path, "rb") as handle:
-            # A first pass counts the v and f lines (bytes.count, cheap) so that the arrays
-            # are allocated once at their final size, never grown or joined.
-            counts = [0, 0]
-            for piece in _pieces(handle):
-                counts[0] += piece.count(b"\nv ") + piece.startswith(b"v ")
-                counts[1] += piece.count(b"\nf ") + piece.startswith(b"f ")
-            handle.seek(0)
-            reader = _Reader(*counts)
-            for piece in _pieces(handle):
-                reader.piece(piece)
-            return reader.finish()
+        if welded:
+            try:
+                return _read(path, StreamWelder())
+            except WeldCollision:
+                found = _read(path, None)
+                return (*weld(*found), len(found[0]))
+        return _read(path, None)
     except (_NotPlain, OSError):
         return None
+
+
+def _read(path, welder):
+    # The two passes over the file; raises _NotPlain or OSError.
+    with open(path, "rb") as handle:
+        # A first pass counts the v and f lines (bytes.count, cheap) so that the arrays
+        # are allocated once at their final size, never grown or joined.
+        counts = [0, 0]
+        for piece in _pieces(handle):
+            counts[0] += piece.count(b"\nv ") + piece.startswith(b"v ")
+            counts[1] += piece.count(b"\nf ") + piece.startswith(b"f ")
+        handle.seek(0)
+        reader = _Reader(counts[0], counts[1], welder)
+        for piece in _pieces(handle):
+            reader.piece(piece)
+        return reader.finish()
 
 
 def _pieces(handle):
@@ -96,11 +118,16 @@ def _pieces(handle):
 
 
 class _Reader:
-    def __init__(self, vertex_count, face_count):
+    def __init__(self, vertex_count, face_count, welder):
         if not vertex_count or not face_count:
             raise _NotPlain
         self.index = np.int32 if vertex_count < 2**31 else np.int64
-        self.vertices = np.empty((vertex_count, 3), dtype=np.float64)
+        self.vertex_count = vertex_count
+        self.welder = welder
+        if welder is None:
+            self.vertices = np.empty((vertex_count, 3), dtype=np.float64)
+        else:
+            self.numbers = np.empty(vertex_count, dtype=self.index)  # v line -> its distinct point
         self.faces = np.empty((face_count, 3), dtype=self.index)
         self.vertex_at = self.face_at = 0
         self.face_form = None  # signature of the first f line
@@ -129,9 +156,14 @@ class _Reader:
                     raise _NotPlain
                 values = _numbers(buf, per_byte == kind, starts[lines], len(name), np.float64, width)
                 if kind == _KIND_V:
-                    if not np.isfinite(values).all() or self.vertex_at + len(values) > len(self.vertices):
+                    if not np.isfinite(values).all() or self.vertex_at + len(values) > self.vertex_count:
                         raise _NotPlain
-                    self.vertices[self.vertex_at : self.vertex_at + len(values)] = values
+                    values += 0.0  # -0.0 becomes 0.0, as the general path's world transform makes it
+                    stored = slice(self.vertex_at, self.vertex_at + len(values))
+                    if self.welder is None:
+                        self.vertices[stored] = values
+                    else:
+                        self.numbers[stored] = self.welder.add(values)
                     self.vertex_at += len(values)
         lines = kinds == _KIND_VT
         if lines.any():
@@ -174,7 +206,7 @@ class _Reader:
         if (corners < 1).any():
             raise _NotPlain
         vertex = corners[:, :, 0] - 1
-        if vertex.max() >= len(self.vertices) or self.face_at + len(vertex) > len(self.faces):
+        if vertex.max() >= self.vertex_count or self.face_at + len(vertex) > len(self.faces):
             raise _NotPlain
         self.faces[self.face_at : self.face_at + len(vertex)] = vertex
         self.face_at += len(vertex)
@@ -184,7 +216,7 @@ class _Reader:
     def _pair(self, vertex, others):
         # trimesh splits a vertex used with two different vt/vn indices: not plain.
         if self.pairs is None:
-            self.pairs = [np.full(len(self.vertices), -1, dtype=self.index) for _ in range(others.shape[1])]
+            self.pairs = [np.full(self.vertex_count, -1, dtype=self.index) for _ in range(others.shape[1])]
         if (others >= np.iinfo(self.index).max).any():
             raise _NotPlain
         for column, table in enumerate(self.pairs):
@@ -195,19 +227,46 @@ class _Reader:
                 raise _NotPlain
 
     def finish(self):
-        if self.vertex_at != len(self.vertices) or self.face_at != len(self.faces):
+        if self.vertex_at != self.vertex_count or self.face_at != len(self.faces):
             raise _NotPlain
-        vertices, faces = self.vertices, self.faces
-        del self.vertices, self.faces  # so that vertices[used] below frees the full array
         self.pairs = None
-        vertices += 0.0  # -0.0 becomes 0.0, as the general path's world transform makes it
-        used = np.zeros(len(vertices), dtype=bool)
+        faces = self.faces
+        del self.faces
+        used = np.zeros(self.vertex_count, dtype=bool)
         used[faces.ravel()] = True
+        if self.welder is None:
+            vertices = self.vertices
+            del self.vertices  # so that vertices[used] below frees the full array
+            if not used.all():
+                # trimesh keeps only referenced vertices, in file order.
+                faces = (np.cumsum(used, dtype=self.index) - 1)[faces]
+                vertices = vertices[used]
+            return vertices, faces
+        numbers, points = self.numbers, self.welder.points()
+        del self.numbers
         if not used.all():
-            # trimesh keeps only referenced vertices, in file order.
-            faces = (np.cumsum(used, dtype=self.index) - 1)[faces]
-            vertices = vertices[used]
-        return vertices, faces
+            numbers, points = _referenced(numbers, points, used)
+        for start in range(0, len(faces), PIECE_FACES):
+            faces[start : start + PIECE_FACES] = numbers[faces[start : start + PIECE_FACES]]
+        return points, faces, int(np.count_nonzero(used))
+
+
+def _referenced(numbers, points, used, piece=1 << 20):
+    """Renumber the distinct points by their first *referenced* occurrence, dropping the others.
+
+    What welding only the referenced vertices (trimesh keeps no others) gives:
+    an unreferenced ``v`` line neither adds a point nor moves one forward.
+    """
+    first = np.full(len(points), len(numbers), dtype=np.int64)
+    for start in range(0, len(numbers), piece):
+        window = slice(start, start + piece)
+        lines = np.flatnonzero(used[window])
+        np.minimum.at(first, numbers[window][lines], lines + start)
+    kept = int(np.count_nonzero(first < len(numbers)))
+    order = np.argsort(first, kind="stable")[:kept]
+    rank = np.full(len(points), -1, dtype=numbers.dtype)
+    rank[order] = np.arange(kept, dtype=numbers.dtype)
+    return rank[numbers], points[order]
 
 
 def _line_kinds(buf, starts, ends):

@@ -143,3 +143,101 @@ class PieceWelder:
         points, triangles = np.concatenate(self._points), np.concatenate(self._triangles)
         self._points, self._triangles = [], []
         return points, triangles
+
+
+class WeldCollision(Exception):
+    """Two distinct positions share a 64-bit hash: :class:`StreamWelder` cannot number them apart."""
+
+
+class StreamWelder:
+    """Positions welded as they stream in, against every distinct position seen so far.
+
+    Each distinct position is held once (24 bytes, plus 12 for its hash and
+    number), so that a file whose copies of a mesh coincide costs one copy.
+    The numbers are what :func:`weld` of all the positions at once gives: a
+    position's first occurrence gets the next number, a repeat the number of
+    its first occurrence. The hashes of the distinct positions are kept in a
+    few sorted runs whose sizes shrink geometrically (each new piece's run is
+    merged into the last one while that is not more than twice its size), so
+    that a lookup costs a few binary searches and the merges linear time in all.
+    """
+
+    def __init__(self):
+        self._points = np.empty((0, 3), dtype=np.float64)
+        self._count = 0
+        self._runs: list[tuple[np.ndarray, np.ndarray]] = []  # (sorted hashes, their numbers)
+
+    def __len__(self):
+        """Distinct positions so far."""
+        return self._count
+
+    def add(self, positions):
+        """Number one piece of positions.
+
+        Parameters
+        ----------
+        positions : ndarray, shape (n, 3), float64
+
+        Returns
+        -------
+        ndarray, shape (n,), int64
+            The number of each position's distinct point (:meth:`points` row).
+
+        Raises
+        ------
+        WeldCollision
+            Two distinct positions hash alike (about one chance in 2⁶⁴ per pair);
+            the caller welds another way (:func:`weld`, which checks and redoes).
+        """
+        bits = _position_bits(positions)
+        hashes = hash_rows(bits)
+        # Sorted queries: numpy's binary search starts each one where the last ended (4x faster).
+        order = np.argsort(hashes)
+        ordered = hashes[order]
+        found = np.full(len(positions), -1, dtype=np.int64)
+        for run_hashes, run_numbers in self._runs:
+            at = np.minimum(np.searchsorted(run_hashes, ordered), len(run_hashes) - 1)
+            hit = run_hashes[at] == ordered
+            found[hit] = run_numbers[at[hit]]
+        numbers = np.empty_like(found)
+        numbers[order] = found
+        del order, ordered, found
+        seen = numbers >= 0
+        if seen.any() and not np.array_equal(_position_bits(self._points[numbers[seen]]), bits[seen]):
+            raise WeldCollision
+        fresh = np.flatnonzero(~seen)
+        if len(fresh):
+            first, inverse = _groups(hashes[fresh])
+            if not np.array_equal(bits[fresh[first]][inverse], bits[fresh]):
+                raise WeldCollision
+            rank = np.empty(len(first), dtype=np.int64)
+            rank[np.argsort(first, kind="stable")] = np.arange(self._count, self._count + len(first))
+            numbers[fresh] = rank[inverse]
+            self._append(positions[fresh[np.sort(first)]])
+            self._runs.append((hashes[fresh[first]], rank))  # _groups gives first in hash order
+            while len(self._runs) > 1 and len(self._runs[-2][0]) <= 2 * len(self._runs[-1][0]):
+                self._merge(2)
+        elif len(self._runs) > 1:
+            self._merge(len(self._runs))  # nothing new (a repeated copy): one run, one search
+        return numbers
+
+    def _merge(self, count):
+        # The last ``count`` runs become one; runs are sorted, so timsort merges them in linear time.
+        runs, self._runs = self._runs[-count:], self._runs[:-count]
+        merged = np.concatenate([hashes for hashes, _ in runs])
+        order = np.argsort(merged, kind="stable")
+        self._runs.append((merged[order], np.concatenate([numbers for _, numbers in runs])[order]))
+
+    def _append(self, points):
+        # Capacity doubles, so that appending costs linear time in all.
+        end = self._count + len(points)
+        if end > len(self._points):
+            grown = np.empty((max(end, 2 * len(self._points), 1024), 3), dtype=np.float64)
+            grown[: self._count] = self._points[: self._count]
+            self._points = grown
+        self._points[self._count : end] = points
+        self._count = end
+
+    def points(self):
+        """The distinct positions, ``(k, 3)`` float64, by number (as first given, ``-0.0`` kept)."""
+        return self._points[: self._count].copy()
