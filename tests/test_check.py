@@ -308,6 +308,45 @@ def test_obj_dropped_face_fails_counts(tmp_path):
     assert_fails(source, output, M, "counts")
 
 
+def _coincident_copies(tmp_path):
+    """An OBJ of three tori on the same positions (read as one copy's points and a map), rotated by M."""
+    from test_manifold import torus
+    from test_plain_obj import write_obj
+
+    vertices, faces = torus(rings=9, sides=5)
+    copies = np.concatenate([faces + k * len(vertices) for k in range(3)])
+    source = write_obj(tmp_path / "x3.obj", np.concatenate([vertices] * 3), copies, "{v}//{n}")
+    output = tmp_path / "x3-out.obj"
+    output.write_bytes(rotate_obj(source.read_bytes(), M))
+    return source, output, len(vertices)
+
+
+def test_obj_of_coincident_copies_is_checked_per_stored_vertex(tmp_path):
+    source, output, count = _coincident_copies(tmp_path)
+    (record,) = verify_rotation(source, output, M)["meshes"]
+    assert record["vertices"] == [3 * count, 3 * count]  # as stored, not the distinct points
+    assert record["closed_before"] and record["closed_after"]
+    # A vertex of the second copy moved: named by its stored index, though its twin is in place.
+    _edit_obj_line(output, b"v", count + 4, lambda line: b"v 0.5 0.5 0.5")
+    error = assert_fails(source, output, M, "positions")
+    assert f"vertex {count + 4} " in str(error)
+
+
+def test_obj_face_pointing_at_a_coincident_twin_fails_faces(tmp_path):
+    # The same positions, another stored vertex: the geometry is intact, the indices are not.
+    source, output, count = _coincident_copies(tmp_path)
+    _edit_obj_line(
+        output,
+        b"f",
+        0,
+        lambda line: (
+            b"f " + b" ".join(b"//".join([str(int(i) + count).encode()] * 2) for i in re.findall(rb"(\d+)//", line))
+        ),
+    )
+    error = assert_fails(source, output, M, "faces")
+    assert error.report["failed"] == ["faces"]
+
+
 # --- damaged glTF/GLB -----------------------------------------------------------------
 
 

@@ -49,15 +49,24 @@ def assert_same_as_trimesh(path):
     return vertices, faces
 
 
-def assert_welded_read_is_the_weld(path, vertices, faces):
-    """The read that welds as it goes gives exactly ``weld`` of the plain read, and the stored count."""
-    points, welded_faces, stored = plain_obj.read_plain_obj(path, welded=True)
+def assert_welded_read_is_the_weld(path, vertices, faces, collision=False):
+    """The read that welds as it goes holds the distinct points and which one each vertex is:
+    exactly ``weld`` of the plain read once the faces are renumbered."""
+    points, numbers, stored_faces = plain_obj.read_plain_obj(path, welded=True)
+    assert np.array_equal(stored_faces, faces) and stored_faces.dtype == faces.dtype
     want_points, want_faces = weld(vertices, faces)
-    assert points.tobytes() == want_points.tobytes()
-    assert np.array_equal(welded_faces, want_faces) and welded_faces.dtype == faces.dtype
-    assert stored == len(vertices)
+    if collision:
+        assert numbers is None and points.tobytes() == vertices.tobytes()
+    else:
+        assert points[numbers].tobytes() == vertices.tobytes()
+        assert points.tobytes() == want_points.tobytes()
+        assert np.array_equal(numbers[faces], want_faces) and numbers.dtype == faces.dtype
     (mesh,) = meshes.load(path, welded=True).meshes
-    assert mesh.welded and mesh.vertex_count == len(vertices) and len(mesh.vertices) == len(points)
+    assert mesh.vertex_count == len(vertices) and not mesh.welded
+    mesh.weld_faces()
+    assert mesh.vertex_count == len(vertices) and mesh.vertex_map is None
+    if not collision:
+        assert mesh.welded and np.array_equal(mesh.faces, want_faces)
 
 
 @pytest.mark.parametrize("form", ["{v}", "{v}/{t}", "{v}//{n}", "{v}/{t}/{n}"])
@@ -87,15 +96,15 @@ def test_coincident_copies_weld_as_they_are_read(tmp_path, monkeypatch, piece):
     monkeypatch.setattr(plain_obj, "PIECE_BYTES", piece)
     plain, plain_faces = plain_obj.read_plain_obj(path)
     assert_welded_read_is_the_weld(path, plain, plain_faces)
-    assert len(plain_obj.read_plain_obj(path, welded=True)[0]) == len(vertices)
+    assert len(plain_obj.read_plain_obj(path, welded=True)[0]) == len(vertices)  # one copy's points
 
 
-def test_a_hash_collision_falls_back_to_the_exact_weld(tmp_path, monkeypatch):
+def test_a_hash_collision_falls_back_to_the_read_as_stored(tmp_path, monkeypatch):
     vertices, faces = torus(rings=6, sides=4)
     path = write_obj(tmp_path / "t.obj", np.concatenate([vertices] * 2), np.concatenate([faces, faces + 24]))
     plain, plain_faces = plain_obj.read_plain_obj(path)
     monkeypatch.setattr(weld_module, "hash_rows", lambda bits: np.zeros(len(bits), dtype=np.uint64))
-    assert_welded_read_is_the_weld(path, plain, plain_faces)
+    assert_welded_read_is_the_weld(path, plain, plain_faces, collision=True)
 
 
 def test_three_texture_coordinates_and_no_normals(tmp_path):

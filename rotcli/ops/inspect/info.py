@@ -129,6 +129,7 @@ def file_info(path: str, fmt: str | None = None) -> dict[str, Any]:
 
 
 def _mesh_row(mesh):
+    mesh.weld_faces()
     result = analyse(mesh.vertices, mesh.faces, welded=mesh.welded)
     return {
         "name": mesh.name,

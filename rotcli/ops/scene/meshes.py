@@ -77,12 +77,16 @@ class WorldMesh:
         outside (flipped here when the node transform mirrors); int64, or
         int32 from the plain-OBJ reader.
     welded : bool
-        Exactly coincident vertices are already merged (STL, and a plain OBJ
-        read by ``load(..., welded=True)``).
+        Exactly coincident vertices are already merged (STL, and a mesh
+        after :meth:`weld_faces`).
+    vertex_map : ndarray, shape (n,), int, or None
+        Set where the file was read with ``load(..., welded=True)`` (a plain
+        OBJ): ``vertices`` are then the distinct positions, stored vertex
+        ``i`` is ``vertices[vertex_map[i]]`` and ``faces`` index the stored
+        vertices, so that what is held is the distinct points, one index a
+        stored vertex and the faces (not 24 bytes a stored vertex).
     stored_vertices : int or None
-        The number of vertices as the file stores them, where ``vertices``
-        were welded as the file was read and that number differs from their
-        own (``None``: ``len(vertices)``).
+        The stored vertex count once :meth:`weld_faces` has dropped the map.
     """
 
     name: str
@@ -90,12 +94,27 @@ class WorldMesh:
     vertices: np.ndarray
     faces: np.ndarray
     welded: bool = False
+    vertex_map: np.ndarray | None = None
     stored_vertices: int | None = None
 
     @property
     def vertex_count(self):
         """Vertices as stored (for an STL, which stores none, its distinct corners)."""
+        if self.vertex_map is not None:
+            return len(self.vertex_map)
         return len(self.vertices) if self.stored_vertices is None else self.stored_vertices
+
+    def weld_faces(self, piece=1 << 20):
+        """Renumber :attr:`faces` in place into the distinct :attr:`vertices` and drop :attr:`vertex_map`.
+
+        Afterwards the mesh is :attr:`welded` (what :func:`rotcli.ops.scene.weld.weld`
+        of the stored vertices gives); a mesh without a map is left as it is.
+        """
+        if self.vertex_map is None:
+            return
+        for start in range(0, len(self.faces), piece):
+            self.faces[start : start + piece] = self.vertex_map[self.faces[start : start + piece]]
+        self.stored_vertices, self.vertex_map, self.welded = len(self.vertex_map), None, True
 
 
 @dataclass
@@ -147,9 +166,9 @@ def load(path, fmt=None, *, welded=False):
         Format name overriding the extension.
     welded : bool, optional
         A plain OBJ's coincident vertices are merged as it is read, so that
-        only its distinct points are held (``info``, which measures the
-        welded surface and reports :attr:`WorldMesh.vertex_count`); other
-        formats are read as without it.
+        only its distinct points are held (:attr:`WorldMesh.vertex_map`;
+        ``info`` and ``apply --check`` of big scans); other formats are read
+        as without it.
 
     Returns
     -------
@@ -181,8 +200,8 @@ def _load_plain_obj(path, fmt, welded):
         return None
     label = Path(path).name
     if welded:
-        points, faces, stored = found
-        mesh = WorldMesh(label, label, points, faces, welded=True, stored_vertices=stored)
+        points, numbers, faces = found
+        mesh = WorldMesh(label, label, points, faces, vertex_map=numbers)
     else:
         mesh = WorldMesh(label, label, *found)
     return LoadedFile(str(path), "obj", "ascii", [mesh])

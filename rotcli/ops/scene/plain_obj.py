@@ -29,13 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from rotcli.ops.scene.weld import StreamWelder, WeldCollision, weld
+from rotcli.ops.scene.weld import StreamWelder, WeldCollision
 
 #: Bytes read per piece (whole lines; a longer line is read whole): 4 MiB keeps the
 #: per-piece temporaries (masks, copies, parsed numbers) near 60 MiB.
 PIECE_BYTES = 1 << 22
-#: Triangles renumbered at a time after a welded read (bounds the temporaries).
-PIECE_FACES = 1 << 20
 
 _SPACE, _TAB, _CR, _LF = b" \t\r\n"
 _SLASH, _ZERO, _NINE = ord("/"), ord("0"), ord("9")
@@ -62,22 +60,27 @@ def read_plain_obj(path, *, welded=False):
 
     Returns
     -------
-    tuple (vertices, faces) or (points, faces, stored) or None
+    tuple (vertices, faces) or (points, numbers, faces) or None
         ``vertices`` ndarray (n, 3) float64, the referenced ``v`` positions in
         file order; ``faces`` ndarray (m, 3) int32 (int64 past 2³¹ vertices),
-        zero-based, in file order. With ``welded``, ``points`` and ``faces``
-        are exactly what :func:`rotcli.ops.scene.weld.weld` of those gives,
-        and ``stored`` is ``n``. ``None`` when the file is not plain (see
-        the module docstring) or cannot be opened: the caller's general
-        reader then reports what is wrong.
+        zero-based, in file order. With ``welded``, ``points`` (k, 3) are the
+        distinct positions and ``numbers`` (n,) of the faces' index type
+        says which one each vertex is (``vertices == points[numbers]``):
+        ``points`` and ``numbers[faces]`` are exactly what
+        :func:`rotcli.ops.scene.weld.weld` of ``vertices, faces`` gives.
+        ``numbers`` is ``None`` (and ``points`` the vertices as stored) in
+        the one case the streamed weld cannot number (two positions sharing a
+        64-bit hash). ``None`` when the file is not plain (see the module
+        docstring) or cannot be opened: the caller's general reader then
+        reports what is wrong.
     """
     try:
         if welded:
             try:
                 return _read(path, StreamWelder())
             except WeldCollision:
-                found = _read(path, None)
-                return (*weld(*found), len(found[0]))
+                vertices, faces = _read(path, None)
+                return vertices, None, faces  # read as stored; the caller's analysis welds it
         return _read(path, None)
     except (_NotPlain, OSError):
         return None
@@ -234,25 +237,23 @@ class _Reader:
         del self.faces
         used = np.zeros(self.vertex_count, dtype=bool)
         used[faces.ravel()] = True
+        every = bool(used.all())
+        if not every:
+            # trimesh keeps only referenced vertices, in file order.
+            faces = (np.cumsum(used, dtype=self.index) - 1)[faces]
         if self.welder is None:
             vertices = self.vertices
             del self.vertices  # so that vertices[used] below frees the full array
-            if not used.all():
-                # trimesh keeps only referenced vertices, in file order.
-                faces = (np.cumsum(used, dtype=self.index) - 1)[faces]
-                vertices = vertices[used]
-            return vertices, faces
+            return (vertices if every else vertices[used]), faces
         numbers, points = self.numbers, self.welder.points()
         del self.numbers
-        if not used.all():
+        if not every:
             numbers, points = _referenced(numbers, points, used)
-        for start in range(0, len(faces), PIECE_FACES):
-            faces[start : start + PIECE_FACES] = numbers[faces[start : start + PIECE_FACES]]
-        return points, faces, int(np.count_nonzero(used))
+        return points, numbers, faces
 
 
 def _referenced(numbers, points, used, piece=1 << 20):
-    """Renumber the distinct points by their first *referenced* occurrence, dropping the others.
+    """The referenced lines' numbers and points, renumbered by first *referenced* occurrence.
 
     What welding only the referenced vertices (trimesh keeps no others) gives:
     an unreferenced ``v`` line neither adds a point nor moves one forward.
@@ -266,7 +267,7 @@ def _referenced(numbers, points, used, piece=1 << 20):
     order = np.argsort(first, kind="stable")[:kept]
     rank = np.full(len(points), -1, dtype=numbers.dtype)
     rank[order] = np.arange(kept, dtype=numbers.dtype)
-    return rank[numbers], points[order]
+    return rank[numbers[used]], points[order]
 
 
 def _line_kinds(buf, starts, ends):

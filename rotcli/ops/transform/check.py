@@ -146,8 +146,9 @@ def verify_rotation(input_path, output_path, matrix, *, input_format=None, outpu
         Either file cannot be read.
     """
     matrix = np.asarray(matrix, dtype=np.float64).reshape(4, 4)
-    before = mesh_io.load(input_path, input_format)
-    after = mesh_io.load(output_path, output_format)
+    # A plain OBJ is held as its distinct points and one index a stored vertex (WorldMesh.vertex_map).
+    before = mesh_io.load(input_path, input_format, welded=True)
+    after = mesh_io.load(output_path, output_format, welded=True)
     report = {"input": before.name, "output": after.name, "passed": True, "failed": []}
     failures: dict[str, str] = {}
     applied = {"counts"}
@@ -189,6 +190,10 @@ def _check_meshes(before, after, matrix, failures, applied):
     soup = "stl" in (before.format, after.format)
     step = position_step(after.gltf, draco_steps(after)) if after.gltf is not None else 0.0
     draco = any(_DRACO in _extensions(f.gltf) for f in (before, after) if f.gltf is not None)
+    if not same_family or draco or soup:
+        # Only the index mode pairs stored vertices; the others compare positions of face corners.
+        for mesh in before.meshes + after.meshes:
+            mesh.weld_faces()
     if not same_family or draco:
         # A converter (or a Draco encoder) may split, merge and reorder meshes and faces:
         # compare all faces of each file as one set, matched by position.
@@ -212,15 +217,15 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied, step=
     label = f"mesh {index} ({mesh_out.name})" if mesh_out.name else f"mesh {index}"
     record = {
         "name": mesh_out.name,
-        "vertices": [len(mesh_in.vertices), len(mesh_out.vertices)],
+        "vertices": [mesh_in.vertex_count, mesh_out.vertex_count],
         "faces": [len(mesh_in.faces), len(mesh_out.faces)],
     }
-    if len(mesh_in.faces) != len(mesh_out.faces) or (indexed and len(mesh_in.vertices) != len(mesh_out.vertices)):
+    if len(mesh_in.faces) != len(mesh_out.faces) or (indexed and mesh_in.vertex_count != mesh_out.vertex_count):
         _fail(
             failures,
             "counts",
-            f"{label} has {len(mesh_out.vertices)} vertices and {len(mesh_out.faces)} faces, "
-            f"the input {len(mesh_in.vertices)} and {len(mesh_in.faces)}",
+            f"{label} has {mesh_out.vertex_count} vertices and {len(mesh_out.faces)} faces, "
+            f"the input {mesh_in.vertex_count} and {len(mesh_in.faces)}",
         )
         return record
     applied.update(("positions", "winding", "area"))
@@ -237,17 +242,30 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied, step=
         order = _rotated_match(faces_in, faces_out)
         same_faces = order is not None
         faces_out = faces_out if order is None else faces_out[order]
+    if indexed:
+        applied.add("faces")
+    if indexed and not same_faces:
+        first = int(np.flatnonzero((faces_in != faces_out).any(axis=1))[0])
+        reversed_note = " reversed (the transform mirrors)" if mirrored else ""
+        _fail(
+            failures,
+            "faces",
+            f"{label} face {first} indexes vertices {faces_out[first].tolist()}, "
+            f"the input{reversed_note} {faces_in[first].tolist()}",
+        )
     s = linear_scale(matrix)
     scale = max(_magnitude(mesh_in.vertices), _magnitude(mesh_out.vertices), float(np.abs(matrix[:3, 3]).max()))
     tolerance = POSITION_FACTOR * scale + step
+    want_corners = (expected, mesh_in.vertex_map, faces_in)
+    got_corners = (mesh_out.vertices, mesh_out.vertex_map, faces_out)
     where = "face {}"
     if indexed:
-        errors = _vertex_errors(mesh_out.vertices, expected)
+        errors = _vertex_errors(got_corners[:2], want_corners[:2], mesh_in.vertex_count)  # worst of each piece
         where = "vertex {}"
-        turned = _in_pieces(_turned_faces, expected, faces_in, mesh_out.vertices, faces_out, tolerance)
+        turned = _in_pieces(_turned_faces, want_corners, got_corners, tolerance)
     elif mode == "corner":
-        errors = _in_pieces(_corner_errors, expected, faces_in, mesh_out.vertices, faces_out, tolerance)
-        turned = _in_pieces(_turned_faces, expected, faces_in, mesh_out.vertices, faces_out, tolerance)
+        errors = _in_pieces(_corner_errors, want_corners, got_corners, tolerance)
+        turned = _in_pieces(_turned_faces, want_corners, got_corners, tolerance)
     else:
         want, got = expected[faces_in], mesh_out.vertices[faces_out]
         found, unfound = _match_faces(want, got, tolerance), _match_faces(got, want, tolerance)
@@ -264,9 +282,12 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied, step=
         errors = _corner_errors(want, got, tolerance)
         turned = _turned_faces(want, got, tolerance)
         del want, got
-    del expected
-    worst = int(np.argmax(errors)) if len(errors) else 0
-    max_error = float(errors[worst]) if len(errors) else 0.0
+    del expected, want_corners, got_corners, faces_in, faces_out
+    if indexed:
+        worst, max_error = errors
+    else:
+        worst = int(np.argmax(errors)) if len(errors) else 0
+        max_error = float(errors[worst]) if len(errors) else 0.0
     record["max_position_error"] = max_error
     record["position_tolerance"] = tolerance
     if not max_error <= tolerance:
@@ -280,6 +301,9 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied, step=
     if len(turned):
         _fail(failures, "winding", f"{label} face {int(turned[0])} is turned over ({len(turned)} faces in all)")
 
+    # What follows measures surfaces, not stored vertices: the faces become indices of the distinct points.
+    mesh_in.weld_faces()
+    mesh_out.weld_faces()
     state_in = analyse(mesh_in.vertices, mesh_in.faces, welded=mesh_in.welded)
     state_out = analyse(mesh_out.vertices, mesh_out.faces, welded=mesh_out.welded)
     volume_in, area_in, perimeter_in = surface_measures(mesh_in.vertices, mesh_in.faces)
@@ -344,36 +368,34 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied, step=
             f"(relative {record['area_rel_error']:.3g})",
         )
 
-    if indexed:
-        applied.add("faces")
-    if indexed and not same_faces:
-        first = int(np.flatnonzero((faces_in != faces_out).any(axis=1))[0])
-        reversed_note = " reversed (the transform mirrors)" if mirrored else ""
-        _fail(
-            failures,
-            "faces",
-            f"{label} face {first} indexes vertices {faces_out[first].tolist()}, "
-            f"the input{reversed_note} {faces_in[first].tolist()}",
-        )
     return record
 
 
-def _in_pieces(test, expected, faces_in, vertices_out, faces_out, tolerance):
+def _in_pieces(test, want, got, tolerance):
     """``test(want, got, tolerance)`` on the face corners piece by piece, results joined.
 
-    ``want``/``got`` (k, 3, 3) float64 for all faces would take 144 bytes per
-    face; pieces of :data:`PIECE_FACES` keep that bounded on big meshes.
+    ``want`` and ``got`` are ``(positions, vertex_map, faces)``: the corners
+    of face ``f`` are ``positions[vertex_map[faces[f]]]`` (``positions[faces[f]]``
+    without a map). ``(k, 3, 3)`` float64 corners for all faces would take 144
+    bytes per face; pieces of :data:`PIECE_FACES` keep that bounded on big meshes.
     """
     results = []
-    for start in range(0, len(faces_in), PIECE_FACES):
+    for start in range(0, len(want[2]), PIECE_FACES):
         piece = slice(start, start + PIECE_FACES)
-        found = test(expected[faces_in[piece]], vertices_out[faces_out[piece]], tolerance)
+        found = test(_corners(want, piece), _corners(got, piece), tolerance)
         if test is _turned_faces:
             found = found + start
         results.append(found)
     if not results:
         return test(np.zeros((0, 3, 3)), np.zeros((0, 3, 3)), tolerance)
     return np.concatenate(results)
+
+
+def _corners(side, piece):
+    """The corners ``(k, 3, 3)`` of ``faces[piece]`` of a ``(positions, vertex_map, faces)`` side."""
+    positions, vertex_map, faces = side
+    indices = faces[piece]
+    return positions[indices if vertex_map is None else vertex_map[indices]]
 
 
 def _rotated_match(want, got):
@@ -568,13 +590,26 @@ def _magnitude(vertices):
     return float(max(-vertices.min(), vertices.max())) if len(vertices) else 0.0
 
 
-def _vertex_errors(got, want):
-    """Max-norm distance of each row of ``got`` from ``want``, a piece at a time."""
-    errors = np.empty(len(got))
-    for start in range(0, len(got), PIECE_FACES):
+def _vertex_errors(got, want, count):
+    """The stored vertex of ``got`` farthest (max-norm) from ``want``'s, and that distance.
+
+    ``got`` and ``want`` are ``(positions, vertex_map)``: stored vertex ``i``
+    is ``positions[vertex_map[i]]`` (``positions[i]`` without a map). Measured
+    a piece at a time, without a distance array of all ``count`` vertices; the
+    index is ``np.argmax``'s over all of them (the first of equals, the first
+    NaN before any number).
+    """
+    worst = []
+    for start in range(0, count, PIECE_FACES):
         piece = slice(start, start + PIECE_FACES)
-        errors[piece] = np.abs(got[piece] - want[piece]).max(axis=1)
-    return errors
+        rows = [p[piece] if m is None else p[m[piece]] for p, m in (got, want)]
+        errors = np.abs(rows[0] - rows[1]).max(axis=1)
+        at = int(np.argmax(errors))
+        worst.append((errors[at], start + at))
+    if not worst:
+        return 0, 0.0
+    at = int(np.argmax([error for error, _ in worst]))
+    return worst[at][1], float(worst[at][0])
 
 
 def _relative(value, reference):
