@@ -133,6 +133,15 @@ def test_negative_zero_and_odd_number_forms_read_as_trimesh_reads_them(tmp_path)
     assert not np.signbit(vertices).any()  # the same bits, not only equal numbers
 
 
+@pytest.mark.parametrize("piece", [16, 1 << 22])
+def test_blank_lines_at_the_end_are_read(tmp_path, monkeypatch, piece):
+    monkeypatch.setattr(plain_obj, "PIECE_BYTES", piece)
+    vertices, faces = torus(rings=5, sides=4)
+    path = write_obj(tmp_path / "t.obj", vertices, faces, "{v}//{n}")
+    path.write_bytes(path.read_bytes() + b"\n\n")
+    assert_same_as_trimesh(path)
+
+
 def test_a_last_line_without_newline_is_read(tmp_path):
     vertices, faces = torus(rings=6, sides=4)
     path = write_obj(tmp_path / "t.obj", vertices, faces)

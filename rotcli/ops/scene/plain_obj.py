@@ -36,7 +36,7 @@ from rotcli.ops.scene.weld import StreamWelder, WeldCollision
 PIECE_BYTES = 1 << 22
 
 _SPACE, _TAB, _CR, _LF = b" \t\r\n"
-_SLASH, _ZERO, _NINE = ord("/"), ord("0"), ord("9")
+_SLASH, _ZERO = ord("/"), ord("0")
 _V, _F, _S, _HASH, _N, _T = (ord(c) for c in "vfs#nt")
 _KIND_OTHER, _KIND_BLANK, _KIND_V, _KIND_VN, _KIND_VT, _KIND_F = range(6)
 
@@ -93,8 +93,12 @@ def _read(path, welder):
         # are allocated once at their final size, never grown or joined.
         counts = [0, 0]
         for piece in _pieces(handle):
-            counts[0] += piece.count(b"\nv ") + piece.startswith(b"v ")
-            counts[1] += piece.count(b"\nf ") + piece.startswith(b"f ")
+            buf = np.frombuffer(piece, dtype=np.uint8)
+            starts = np.flatnonzero(buf[:-1] == _LF) + 1  # a piece ends with its last line's newline
+            gap = buf[np.minimum(starts + 1, len(buf) - 1)] == _SPACE  # (an empty last line has no second byte)
+            first = buf[starts]
+            counts[0] += int(np.count_nonzero((first == _V) & gap)) + piece.startswith(b"v ")
+            counts[1] += int(np.count_nonzero((first == _F) & gap)) + piece.startswith(b"f ")
         handle.seek(0)
         reader = _Reader(counts[0], counts[1], welder)
         for piece in _pieces(handle):
@@ -148,8 +152,10 @@ class _Reader:
         blank = (buf == _SPACE) | (buf == _TAB) | (buf == _CR) | (buf == _LF)
         token_start = ~blank
         token_start[1:] &= blank[:-1]
-        running = np.cumsum(token_start, dtype=np.int32)
-        tokens = running[ends] - running[starts] + token_start[starts]
+        # Token starts per line by binary search of the lines' ends among them (a running count of
+        # every byte costs 3x more).
+        found = np.flatnonzero(token_start)
+        tokens = np.searchsorted(found, ends) - np.searchsorted(found, starts)
         lengths = ends - starts + 1
         per_byte = np.repeat(kinds, lengths)
         for kind, width, name in ((_KIND_V, 3, "v"), (_KIND_VN, 3, "vn")):
@@ -157,7 +163,7 @@ class _Reader:
             if lines.any():
                 if not (tokens[lines] == width + 1).all():
                     raise _NotPlain
-                values = _numbers(buf, per_byte == kind, starts[lines], len(name), np.float64, width)
+                values = _numbers(buf, per_byte == kind, lengths[lines], len(name), np.float64, width)
                 if kind == _KIND_V:
                     if not np.isfinite(values).all() or self.vertex_at + len(values) > self.vertex_count:
                         raise _NotPlain
@@ -175,7 +181,7 @@ class _Reader:
                 self.vt_width = int(widths[0])
             if not (1 <= self.vt_width <= 3 and (widths == self.vt_width).all()):
                 raise _NotPlain
-            _numbers(buf, per_byte == _KIND_VT, starts[lines], 2, np.float64, self.vt_width)
+            _numbers(buf, per_byte == _KIND_VT, lengths[lines], 2, np.float64, self.vt_width)
         lines = kinds == _KIND_F
         if lines.any():
             self._faces(buf, per_byte == _KIND_F, starts[lines], tokens[lines])
@@ -184,24 +190,24 @@ class _Reader:
         if not (tokens == 4).all():
             raise _NotPlain
         text = buf[mask]
-        # The shape of each line with digit runs squeezed to one '0': all lines must match.
-        digit = (text >= _ZERO) & (text <= _NINE)
-        allowed = digit | (text == _SLASH) | (text == _SPACE) | (text == _CR) | (text == _LF) | (text == _F)
-        if not allowed.all():
-            raise _NotPlain  # signs (relative indices), tabs, comments, …
+        # The shape of each line with digit runs squeezed to one '0': all lines must match the
+        # first, so that checking the first line's bytes checks every line's.
+        digit = np.subtract(text, _ZERO, dtype=np.uint8) < 10
         keep = np.ones(len(text), dtype=bool)
         keep[1:] = ~(digit[1:] & digit[:-1])
-        shape = np.where(digit, _ZERO, text)[keep]
+        shape = np.where(digit, np.uint8(_ZERO), text)[keep]
         if self.face_form is None:
             self.face_form = bytes(shape[: int(np.flatnonzero(shape == _LF)[0]) + 1])
             refs = len(self.face_form.split(b" ", 1)[1].split(b" ")[0].replace(b"//", b"/").split(b"/"))
             if self.face_form.count(b" ") != 3 or not self.face_form.startswith(b"f "):
                 raise _NotPlain
+            if self.face_form.strip(b"0/ \r\nf"):
+                raise _NotPlain  # signs (relative indices), tabs, comments, …
             self.refs = refs
         form = np.frombuffer(self.face_form, dtype=np.uint8)
         if len(shape) != len(starts) * len(form) or not (shape.reshape(-1, len(form)) == form).all():
             raise _NotPlain
-        cleaned = np.where((text == _SLASH) | (text == _F), _SPACE, text).astype(np.uint8)
+        cleaned = np.where((text == _SLASH) | (text == _F), np.uint8(_SPACE), text)
         numbers = _parse(cleaned.tobytes(), np.int64)
         if len(numbers) != len(starts) * 3 * self.refs:
             raise _NotPlain
@@ -287,13 +293,15 @@ def _line_kinds(buf, starts, ends):
     return kinds
 
 
-def _numbers(buf, mask, starts, keyword, dtype, width):
-    """The numbers of the selected lines, keyword blanked out; raise unless ``width`` per line."""
-    work = buf.copy()
+def _numbers(buf, mask, lengths, keyword, dtype, width):
+    """The numbers of the selected lines (``mask`` their bytes, ``lengths`` theirs), keyword blanked out;
+    raise unless ``width`` per line."""
+    text = buf[mask]
+    starts = np.cumsum(lengths) - lengths  # where each selected line starts in ``text``
     for offset in range(keyword):
-        work[starts + offset] = _SPACE
-    values = _parse(work[mask].tobytes(), dtype)
-    if len(values) != len(starts) * width:
+        text[starts + offset] = _SPACE
+    values = _parse(text.tobytes(), dtype)
+    if len(values) != len(lengths) * width:
         raise _NotPlain
     return values.reshape(-1, width)
 

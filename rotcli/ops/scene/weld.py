@@ -46,10 +46,10 @@ def weld(vertices, faces):
         keys = _position_bits(vertices).view(np.dtype((np.void, 24))).ravel()
         _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
         inverse = inverse.ravel()
-    order = np.argsort(first, kind="stable")
+    order = np.argsort(first)  # distinct indices: no ties to keep in order
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
-    return vertices[first[order]], rank[inverse].astype(faces.dtype, copy=False)[faces]
+    return np.take(vertices, first[order], axis=0), rank[inverse].astype(faces.dtype, copy=False)[faces]
 
 
 def _position_bits(vertices):
@@ -60,10 +60,10 @@ def _position_bits(vertices):
 def _same_positions(vertices, first, inverse, piece=1 << 20):
     # Every vertex has the bits of the first vertex of its group (no hash collision merged
     # two points), checked a piece at a time instead of on two (n, 3) copies.
-    representatives = _position_bits(vertices[first])
+    representatives = _position_bits(np.take(vertices, first, axis=0))
     for start in range(0, len(vertices), piece):
         window = slice(start, start + piece)
-        if not np.array_equal(representatives[inverse[window]], _position_bits(vertices[window])):
+        if not np.array_equal(np.take(representatives, inverse[window], axis=0), _position_bits(vertices[window])):
             return False
     return True
 
@@ -77,11 +77,12 @@ def _position_hashes(vertices, piece=1 << 20):
 
 
 def _groups(keys):
-    # Like np.unique(keys, return_index=True, return_inverse=True), with a stable sort
-    # so that each group's first sorted member is its first occurrence.
+    # Like np.unique(keys, return_index=True, return_inverse=True): each group's first
+    # occurrence is the least index among its members (a stable sort would put it first,
+    # at 7x the cost of numpy's default sort).
     # Temporaries freed as soon as they are used and group numbers in int32 where they fit:
     # this is the peak of reading a big STL (each n-array is 8 bytes a corner).
-    order = np.argsort(keys, kind="stable")
+    order = np.argsort(keys)
     ordered = keys[order]
     starts = np.empty(len(keys), dtype=bool)
     starts[:1] = True
@@ -92,7 +93,7 @@ def _groups(keys):
     inverse = np.empty(len(keys), dtype=numbers.dtype)
     inverse[order] = numbers
     del numbers
-    return order[starts], inverse
+    return np.minimum.reduceat(order, np.flatnonzero(starts)), inverse
 
 
 def hash_rows(bits):
@@ -203,17 +204,23 @@ class StreamWelder:
         numbers[order] = found
         del order, ordered, found
         seen = numbers >= 0
-        if seen.any() and not np.array_equal(_position_bits(self._points[numbers[seen]]), bits[seen]):
-            raise WeldCollision
+        # np.take of rows: 3x faster than fancy indexing.
+        if seen.any():
+            everything = bool(seen.all())
+            known = np.take(self._points, numbers if everything else numbers[seen], axis=0)
+            if not np.array_equal(_position_bits(known), bits if everything else bits[seen]):
+                raise WeldCollision
         fresh = np.flatnonzero(~seen)
         if len(fresh):
             first, inverse = _groups(hashes[fresh])
-            if not np.array_equal(bits[fresh[first]][inverse], bits[fresh]):
-                raise WeldCollision
+            if len(first) < len(fresh):  # repeats within the piece (or a collision: all hashes apart means none)
+                fresh_bits = np.take(bits, fresh, axis=0)
+                if not np.array_equal(np.take(fresh_bits, first[inverse], axis=0), fresh_bits):
+                    raise WeldCollision
             rank = np.empty(len(first), dtype=np.int64)
-            rank[np.argsort(first, kind="stable")] = np.arange(self._count, self._count + len(first))
+            rank[np.argsort(first)] = np.arange(self._count, self._count + len(first))
             numbers[fresh] = rank[inverse]
-            self._append(positions[fresh[np.sort(first)]])
+            self._append(np.take(positions, fresh[np.sort(first)], axis=0))
             self._runs.append((hashes[fresh[first]], rank))  # _groups gives first in hash order
             while len(self._runs) > 1 and len(self._runs[-2][0]) <= 2 * len(self._runs[-1][0]):
                 self._merge(2)
