@@ -8,7 +8,9 @@ child process timed with ``os.wait4`` (bench_check.measure); the best of
 ``--repeats`` is shown with the load average before the run. Nothing asserts.
 
 ``--big KINDS`` measures instead, on the icosphere of gen_meshes.py at
-``--level`` (kinds ``stla,glb,obj,stl``; files in ``$ROTCLI_BENCH_CACHE``),
+``--level`` (kinds ``stla,glb,obj,stl``, and ``obj18``: 18 coincident copies
+of the OBJ in one object, about 2 GB at level 8, written for the run and
+deleted after it; files in ``$ROTCLI_BENCH_CACHE``),
 ``rotcli info IN --json``, ``rotcli apply IN -r x:90 -o OUT --check`` and the
 plain ``rotcli apply IN -r x:90 -o OUT``, interleaved over the repeats: the
 wall time and peak RSS (the child's ``ru_maxrss``) of each, the ratio of
@@ -24,7 +26,7 @@ alone passes 1.5x the apply, the 1.5x goal sits below the floor.
 Usage::
 
     python benchmarks/bench_info.py [--files 200] [--repeats 3]
-    python benchmarks/bench_info.py --big stla,glb,obj [--level 8] [--repeats 1] [--manifold-max-faces N]
+    python benchmarks/bench_info.py --big stla,glb,obj,stl,obj18 [--level 8] [--repeats 1] [--manifold-max-faces N]
 """
 
 import argparse
@@ -42,7 +44,11 @@ from bench_check import SUFFIX, measure, rotcli_argv
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_meshes"
 KINDS = ("bracket.stl", "bracket_ascii.stl", "bracket.obj", "bracket.glb")
 #: The issue's peak-memory goals (MiB) for ``info`` and ``apply --check`` of the level-8 icosphere.
-GOAL_MIB = {"stla": 300, "obj": 300, "glb": 200, "stl": 300}
+GOAL_MIB = {"stla": 300, "obj": 300, "glb": 200, "stl": 300, "obj18": 600}
+#: Where ``apply --check``'s goal differs from ``info``'s.
+CHECK_GOAL_MIB = {**GOAL_MIB, "obj18": 1024}
+#: Copies of the OBJ in the ``obj18`` file.
+COPIES = 18
 #: ``info`` at most this many times the wall time of the plain apply of the same file.
 GOAL_RATIO = 1.5
 
@@ -98,18 +104,35 @@ def big_files(args):
         os.environ["ROTCLI_MANIFOLD_MAX_FACES"] = str(args.manifold_max_faces)  # inherited by the children
     kinds = [k for k in args.big.split(",") if k]
     folder = gen_meshes.cache_dir()
+    made = sorted({"obj" if k == "obj18" else k for k in kinds})
     subprocess.run(
-        [sys.executable, gen_meshes.__file__, "--folder", str(folder), "--kinds", ",".join(kinds), str(args.level)],
+        [sys.executable, gen_meshes.__file__, "--folder", str(folder), "--kinds", ",".join(made), str(args.level)],
         check=True,
         stdout=subprocess.DEVNULL,
     )
+    paths = {k: gen_meshes.mesh_path(k, args.level, folder) for k in kinds if k != "obj18"}
+    if "obj18" in kinds:
+        # Written in a child (numpy there, not here: a child's ru_maxrss starts at its parent's peak).
+        paths["obj18"] = folder / f"ico{args.level}-normals-x{COPIES}.obj"
+        source = gen_meshes.mesh_path("obj", args.level, folder)
+        code = f"import gen_meshes; gen_meshes.repeated_obj({str(source)!r}, {str(paths['obj18'])!r}, {COPIES})"
+        subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).parent)
+    try:
+        _measure_big(args, kinds, folder, paths)
+    finally:
+        if "obj18" in paths:
+            paths["obj18"].unlink(missing_ok=True)  # 2 GB: not kept in the cache
+
+
+def _measure_big(args, kinds, folder, paths):
+    """Run, time and print the ``--big`` rows of ``paths`` (kind -> file)."""
     rotcli = rotcli_argv()
     rows: dict[tuple[str, str], list[tuple[float, float]]] = {}
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}  ({os.cpu_count()} CPUs)")
     for _ in range(args.repeats):
         for kind in kinds:
-            path = gen_meshes.mesh_path(kind, args.level, folder)
-            out = folder / f"info-bench-out-{kind}{SUFFIX[kind]}"
+            path = paths[kind]
+            out = folder / f"info-bench-out-{kind}{SUFFIX.get(kind, '.obj')}"
             commands = {
                 "apply": ["apply", str(path), "-r", "x:90", "-o", str(out)],
                 "info": ["info", str(path), "--json"],
@@ -136,8 +159,9 @@ def big_files(args):
                 print(f"{kind:6} {name:14} {best:8.2f} {'':>9} {best / apply_s:7.2f}x  {goal}")
                 continue
             if name != "apply":
-                within = peak <= GOAL_MIB[kind] and (name != "info" or best <= GOAL_RATIO * apply_s)
-                goal = f"<= {GOAL_MIB[kind]} MiB" + (f", <= {GOAL_RATIO}x" if name == "info" else "")
+                limit = GOAL_MIB[kind] if name == "info" else CHECK_GOAL_MIB[kind]
+                within = peak <= limit and (name != "info" or best <= GOAL_RATIO * apply_s)
+                goal = f"<= {limit} MiB" + (f", <= {GOAL_RATIO}x" if name == "info" else "")
                 goal += " PASS" if within else " FAIL"
             print(f"{kind:6} {name:14} {best:8.2f} {peak:9.0f} {best / apply_s:7.2f}x  {goal}")
 

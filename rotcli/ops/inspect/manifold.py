@@ -15,8 +15,10 @@ numbers computed the same way before and after.
 manifold3d holds the whole mesh in its own structures, about 300 bytes per
 face (a 23.6M-face mesh peaked at 7.5 GiB). Past :func:`manifold_face_limit`
 faces the ``edges`` path of :mod:`rotcli.ops.inspect.topology` decides closedness
-instead, from a sorted half-edge list (24 bytes per face); genus and
-components are computed the same way on both paths. Results say which path was taken (``topology``).
+instead, from a sorted half-edge list (8 bytes a half-edge, at most
+:data:`rotcli.ops.inspect.topology.BUCKET_BYTES` of it held at once); genus and
+components (counted from the same edge list) are computed the same way on both
+paths. Results say which path was taken (``topology``).
 """
 
 import os
