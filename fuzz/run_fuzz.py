@@ -434,8 +434,32 @@ def _steps(fmt, module, source, convert):
             lambda: _bounds(module.world_positions(source)),
             lambda: _bounds(_stream(module, source).extreme_positions()),
         )
+    if fmt == "obj":
+        yield lambda: _same_outcome(lambda: _welded(source, as_read=True), lambda: _welded(source, as_read=False))
     yield lambda: convert.validate(source)
     yield lambda: _info(source)
+
+
+def _welded(source, as_read):
+    """The meshes info and --check hold, welded as the file is read or after (the same bytes either way)."""
+    from rotcli.ops.scene import meshes
+    from rotcli.ops.scene.weld import weld
+
+    source.path.write_bytes(source.data)
+    try:
+        loaded = meshes.load(source.path, welded=as_read)
+    finally:
+        source.path.unlink()
+    parts = []
+    for mesh in loaded.meshes:
+        count = mesh.vertex_count
+        if as_read:
+            mesh.weld_faces()
+            points, faces = mesh.vertices, mesh.faces
+        else:
+            points, faces = weld(mesh.vertices, mesh.faces)
+        parts += [points.tobytes(), np.asarray(faces, dtype=np.int64).tobytes(), str(count).encode()]
+    return b"|".join(parts)
 
 
 def _info(source):
