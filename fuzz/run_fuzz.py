@@ -453,7 +453,7 @@ def _welded(source, as_read):
     parts = []
     for mesh in loaded.meshes:
         count = mesh.vertex_count
-        if as_read:
+        if as_read and mesh.vertex_map is not None:  # a plain OBJ; others are read as without welded
             mesh.weld_faces()
             points, faces = mesh.vertices, mesh.faces
         else:
