@@ -122,7 +122,7 @@ class _Reader:
 
     def feed(self, data):
         mixed = self.carry + data if self.carry else data
-        text = mixed if mixed.islower() else mixed.lower()  # trimesh reads keywords in any case, names as written
+        text = mixed.lower()  # trimesh reads keywords in any case, names as written (islower() costs more than lower())
         pos = 0
         while pos < len(text):
             if self.done:
