@@ -8,6 +8,7 @@ corpus, the samples and files made to probe the reader's edges.
 
 import json
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -49,6 +50,11 @@ PLAIN = {
     + "endsolid n\n",
     "exponents": "solid n\n" + FACET.replace("vertex 0 0 1", "vertex 1e-05 2.5E-7 1.0000000000000002e2") + "endsolid\n",
     "open": "solid open\n" + "".join(FACET.splitlines(keepends=True)[:21]) + "endsolid\n",
+    # normals are parsed only when an exponent or a long number could overflow: these are finite
+    "normal-exponents": "solid n\n" + FACET.replace("normal 0 0 -1", "normal 1e-5 2.5E+2 -0.0e0") + "endsolid\n",
+    "normal-long": "solid n\n" + FACET.replace("normal 1 1 1", "normal 0." + "1" * 400 + " 1 1") + "endsolid\n",
+    # each distinct vertex line is parsed once: one point written two ways is two lines, welded
+    "point-two-ways": "solid p\n" + FACET.replace("vertex 0 0 0", "vertex 0.0 0 -0", 1) + "endsolid\n",
 }
 
 #: ASCII STL files the streamed reader leaves to the general path (which reads them or says why not).
@@ -72,6 +78,12 @@ NOT_PLAIN = {
     "unterminated": "solid x\n" + FACET[:-10],
     "after-endsolid": "solid x\n" + FACET + "endsolid x\ngarbage\n",
     "cr-only": ("solid x\n" + FACET + "endsolid x\n").replace("\n", "\r"),
+    "normal-overflow": "solid x\n" + FACET.replace("normal 0 -1 0", "normal 0 -1e999 0") + "endsolid x\n",
+    "normal-overflow-long": "solid x\n" + FACET.replace("normal 1 1 1", "normal 1 " + "1" * 400 + " 1") + "endsolid\n",
+    "normal-two-numbers": "solid x\n" + FACET.replace("normal 0 0 -1", "normal 0 0") + "endsolid x\n",
+    "normal-glued": "solid x\n" + FACET.replace("normal 0 0 -1", "normal0 0 -1") + "endsolid x\n",
+    "bad-vertex-after-good-ones": "solid x\n" + FACET + FACET.replace("vertex 0 1 0", "vertex 0 1 .", 1) + "endsolid\n",
+    "vertex-form-feed": "solid x\n" + FACET.replace("vertex 0 1 0", "vertex 0 1\f0", 1) + "endsolid x\n",
 }
 
 
@@ -129,6 +141,23 @@ def test_other_files_go_the_general_way(name, tmp_path, monkeypatch):
     assert plain_stl.read_plain_ascii_stl(path) is None
     new, old = _both(monkeypatch, file_info, str(path))
     assert new[1] == old[1] and _same(new[0], old[0])
+
+
+@pytest.mark.skipif(sys.version_info < (3, 11), reason="possessive quantifiers need Python 3.11")
+@pytest.mark.parametrize("name", sorted(PLAIN) + sorted(NOT_PLAIN))
+def test_the_python_310_grammar_reads_the_same(name, tmp_path, monkeypatch):
+    # Python 3.10 gets the facet grammar without possessive quantifiers: the same files, the same bits
+    path = tmp_path / f"{name}.stl"
+    path.write_bytes({**PLAIN, **NOT_PLAIN}[name].encode("latin-1"))
+    possessive = plain_stl.read_plain_ascii_stl(path)
+    facet, numbers = plain_stl._facet_patterns("")
+    assert b"++" not in facet.pattern + numbers.pattern
+    monkeypatch.setattr(plain_stl, "_FACET", facet)
+    monkeypatch.setattr(plain_stl, "_NUMBERS", numbers)
+    plain = plain_stl.read_plain_ascii_stl(path)
+    assert (possessive is None) == (plain is None) == (name in NOT_PLAIN)
+    for (a, p, t), (b, q, u) in zip(possessive or [], plain or [], strict=True):
+        assert a == b and p.tobytes() == q.tobytes() and np.array_equal(t, u)
 
 
 @pytest.mark.parametrize("name", sorted(NOT_PLAIN))

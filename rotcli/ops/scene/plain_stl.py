@@ -3,12 +3,14 @@
 trimesh reads an ASCII STL as one string, its lower-cased copy and a list of
 its lines (a 392 MB file peaked near 3 GiB). This reader takes the file one
 piece of whole facets at a time, checks each piece against the facet grammar
-with one regular expression, and parses its numbers with numpy (text mode of
-``np.fromstring``, trimesh's own parser), and welds each piece's corners as it
-goes (:func:`rotcli.ops.scene.weld.weld`), so that what it holds is one piece
-of text and the piece-wise distinct points (about 24 bytes per vertex, not 72
-per facet) with their triangles; welding those again gives exactly the mesh
-that welding all corners at once gives.
+with regular expressions (one splits the facets' lines, one checks the numbers
+of each normal line and of each distinct vertex line), parses the distinct
+vertex lines' numbers with numpy (text mode of ``np.fromstring``, trimesh's own
+parser), and welds each piece's corners as it goes
+(:func:`rotcli.ops.scene.weld.weld`), so that what it holds is one piece of
+text and the piece-wise distinct points (about 24 bytes per vertex, not 72 per
+facet) with their triangles; welding those again gives exactly the mesh that
+welding all corners at once gives.
 
 It reads only files of the plain form exporters write: keywords in any case,
 ``solid [NAME]`` first (no byte-order mark, nothing before it), then facets
@@ -26,7 +28,9 @@ and the caller reads the file the general way, with its exact errors: input
 is never judged here.
 """
 
+import itertools
 import re
+import sys
 import warnings
 
 import numpy as np
@@ -36,27 +40,38 @@ from rotcli.ops.scene.weld import PieceWelder
 #: Bytes read per piece (whole facets are parsed; the rest waits for the next piece).
 PIECE_BYTES = 1 << 22
 
-_NUMBER = rb"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
-_GAP = rb"[ \t]+"
-_BREAK = rb"[ \t]*\r?\n[ \t]*"
-_FACET = re.compile(
-    rb"[ \t]*facet[ \t]+normal"
-    + (_GAP + _NUMBER) * 3
-    + _BREAK
-    + rb"outer[ \t]+loop"
-    + (_BREAK + rb"vertex" + (_GAP + _NUMBER) * 3) * 3
-    + _BREAK
-    + rb"endloop"
-    + _BREAK
-    + rb"endfacet[ \t]*\r?\n"
-)
+# Possessive quantifiers (Python >= 3.11) never give back what they took; here giving back
+# never leads to a match (every token ends where the next character cannot continue it), so
+# the language is the same without them (Python 3.10), only the failed tries are saved.
+_ONCE = "+" if sys.version_info >= (3, 11) else ""
+
+
+def _facet_patterns(once):
+    """The facet grammar, in two parts: ``(facet, numbers)``.
+
+    ``facet`` matches a facet's seven lines with the rest of its normal and
+    vertex lines (after the keyword) as its four groups; each of those must be
+    one ``numbers`` line: three numbers and the line's end (text lower-cased).
+    """
+    number = rf"[+-]?{once}(?:\d+{once}\.?{once}\d*{once}|\.\d+{once})(?:e[+-]?{once}\d+{once})?{once}"
+    numbers = rf"[ \t]+{once}{number}" * 3 + rf"[ \t]*{once}\r?{once}\n"
+    end = rf"[ \t]*{once}\r?{once}\n"
+    facet = (
+        rf"[ \t]*{once}facet[ \t]+{once}normal([^\n]*{once})\n[ \t]*{once}outer[ \t]+{once}loop{end}"
+        + rf"[ \t]*{once}vertex([^\n]*{once})\n" * 3
+        + rf"[ \t]*{once}endloop{end}[ \t]*{once}endfacet{end}"
+    )
+    return re.compile(facet.encode()), re.compile(numbers.encode())
+
+
+_FACET, _NUMBERS = _facet_patterns(_ONCE)
 _SOLID = re.compile(rb"solid(?:[ \t]+([!-~](?:[ -~]*[!-~])?))?[ \t]*\r?\n")
 _ENDSOLID = re.compile(rb"[ \t]*endsolid(?:[ \t]+[ -~]*)?\r?\n")
 _TRAILER = re.compile(rb"[ \t\r\n]*")
 _WORDS = (b"solid", b"vertex", b"normal", b"facet", b"loop")
-# Keyword letters become blanks; an "e" stays only after a digit or "." (an exponent).
-_LETTERS = bytes.maketrans(b"acdflmnoprtuvx", b" " * 14)
-_E, _DOT, _ZERO, _NINE = ord("e"), ord("."), ord("0"), ord("9")
+#: A normal line's numbers without an exponent, in at most this many characters, are finite
+#: (below 1e300); only other normals are parsed, to see.
+_SHORT = 300
 
 
 class _NotPlain(Exception):
@@ -122,7 +137,7 @@ class _Reader:
 
     def feed(self, data):
         mixed = self.carry + data if self.carry else data
-        text = mixed.lower()  # trimesh reads keywords in any case, names as written (islower() costs more than lower())
+        text = mixed.lower()  # trimesh reads keywords in any case, names as written
         pos = 0
         while pos < len(text):
             if self.done:
@@ -168,25 +183,23 @@ class _Reader:
         text = text.strip(b" \t\r\n")
         if not text:
             return
-        text += b"\n"
-        rest, count = _FACET.subn(b"", text)
-        if rest:
+        # [between, normal, vertex, vertex, vertex] per facet: all between must be empty
+        parts = _FACET.split(text + b"\n")
+        if any(parts[::5]):
             raise _NotPlain
-        buf = np.frombuffer(text.translate(_LETTERS), dtype=np.uint8)
-        work = buf.copy()
-        es = np.flatnonzero(buf == _E)
-        before = buf[np.maximum(es - 1, 0)]
-        keyword = ~(((before >= _ZERO) & (before <= _NINE)) | (before == _DOT)) | (es == 0)
-        work[es[keyword]] = ord(" ")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            try:
-                values = np.fromstring(work.tobytes(), dtype=np.float64, sep=" ")
-            except ValueError:  # numpy 2 raises where numpy 1 warned
-                raise _NotPlain from None
-        if len(values) != 12 * count or not np.isfinite(values).all():
+        normals = parts[1::5]
+        del parts[::5]  # [normal, vertex, vertex, vertex]
+        del parts[::4]
+        # A point is written once per facet around it (six times on a closed mesh): each
+        # distinct vertex line is checked and parsed once (the weld merges equal numbers).
+        distinct = dict(zip(dict.fromkeys(parts), itertools.count()))
+        normal_lines, vertex_lines = b"\n".join(normals) + b"\n", b"\n".join(distinct) + b"\n"
+        if _NUMBERS.sub(b"", normal_lines) or _NUMBERS.sub(b"", vertex_lines):
             raise _NotPlain
-        self.solids[-1][1].add(values.reshape(count, 4, 3)[:, 1:, :].reshape(-1, 3))
+        if b"e" in normal_lines or max(map(len, normals)) > _SHORT:
+            _parse(normal_lines, 3 * len(normals))  # only their finiteness matters
+        points = _parse(vertex_lines, 3 * len(distinct)).reshape(-1, 3)
+        self.solids[-1][1].add(points[np.fromiter(map(distinct.__getitem__, parts), np.intp, len(parts))])
 
     def finish(self):
         if self.inside or self.carry.strip():
@@ -201,3 +214,22 @@ class _Reader:
                 raise _NotPlain  # trimesh's renaming of duplicates is its own business
             named[name] = welder.result()
         return [(name, points, triangles) for name, (points, triangles) in named.items()]
+
+
+def _parse(text, count):
+    """The numbers of ``text`` (which the grammar has checked) as float64.
+
+    Raises
+    ------
+    _NotPlain
+        Unless they are ``count`` finite numbers.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            values = np.fromstring(text, dtype=np.float64, sep=" ")
+        except ValueError:  # numpy 2 raises where numpy 1 warned
+            raise _NotPlain from None
+    if len(values) != count or not np.isfinite(values).all():
+        raise _NotPlain
+    return values
