@@ -28,6 +28,7 @@ and the caller reads the file the general way, with its exact errors: input
 is never judged here.
 """
 
+import functools
 import itertools
 import re
 import sys
@@ -68,6 +69,7 @@ _FACET, _NUMBERS = _facet_patterns(_ONCE)
 _SOLID = re.compile(rb"solid(?:[ \t]+([!-~](?:[ -~]*[!-~])?))?[ \t]*\r?\n")
 _ENDSOLID = re.compile(rb"[ \t]*endsolid(?:[ \t]+[ -~]*)?\r?\n")
 _TRAILER = re.compile(rb"[ \t\r\n]*")
+_INK = re.compile(rb"[^ \t\r\n]")
 _WORDS = (b"solid", b"vertex", b"normal", b"facet", b"loop")
 #: A normal line's numbers without an exponent, in at most this many characters, are finite
 #: (below 1e300); only other normals are parsed, to see.
@@ -102,31 +104,11 @@ def read_plain_ascii_stl(path):
                 return None
             handle.seek(0)
             reader = _Reader()
-            for piece in _blocks(handle):
-                reader.feed(piece)
+            for block in iter(functools.partial(handle.read, PIECE_BYTES), b""):
+                reader.feed(block)
             return reader.finish()
     except (_NotPlain, OSError):
         return None
-
-
-def _blocks(handle):
-    """The file's bytes in pieces of whole lines (the last one given a newline if it lacks one)."""
-    carry = b""
-    while True:
-        block = handle.read(PIECE_BYTES)
-        if not block:
-            break
-        data = carry + block
-        cut = data.rfind(b"\n") + 1
-        if cut == 0:
-            if len(data) > 4 * PIECE_BYTES:
-                raise _NotPlain  # no line ends (a binary file, "\r" alone): not plain
-            carry = data
-            continue
-        carry = data[cut:]
-        yield data[:cut]
-    if carry:
-        yield carry + b"\n"
 
 
 class _Reader:
@@ -136,41 +118,43 @@ class _Reader:
         self.carry = b""
 
     def feed(self, data):
+        """Read the next bytes of the file as far as whole lines go (whole facets of a solid's)."""
         mixed = self.carry + data if self.carry else data
-        text = mixed.lower()  # trimesh reads keywords in any case, names as written
+        text = mixed.lower()  # trimesh reads keywords in any case, names as written (islower() costs more than lower())
+        lines = text.rfind(b"\n") + 1
         pos = 0
-        while pos < len(text):
+        while pos < lines:
             if self.done:
-                if _TRAILER.fullmatch(text, pos) is None:
+                if _TRAILER.fullmatch(text, pos, lines) is None:
                     raise _NotPlain
                 break
             if not self.inside:
-                match = _SOLID.match(text, pos)
+                match = _SOLID.match(text, pos, lines)
                 if match is None:
-                    if _TRAILER.fullmatch(text, pos) is None or not self.solids:
+                    if _TRAILER.fullmatch(text, pos, lines) is None or not self.solids:
                         raise _NotPlain
                     self.done = True
                     break
                 self._open(mixed[match.start(1) : match.end(1)] if match[1] else b"")
                 pos = match.end()
                 continue
-            end = text.find(b"endsolid", pos)
+            end = text.find(b"endsolid", pos, lines)
             if end < 0:
-                last = text.rfind(b"endfacet", pos)
+                last = text.rfind(b"endfacet", pos, lines)
                 stop = text.find(b"\n", last) + 1 if last >= 0 else pos
-                self._facets(text[pos:stop])
+                self._facets(text, pos, stop)
                 pos = stop
                 break
             start = text.rfind(b"\n", pos, end) + 1 if end > pos else pos
-            self._facets(text[pos : max(start, pos)])
-            match = _ENDSOLID.match(text, max(start, pos))
+            self._facets(text, pos, max(start, pos))
+            match = _ENDSOLID.match(text, max(start, pos), lines)
             if match is None or any(word in match[0][match[0].index(b"endsolid") + 8 :].lower() for word in _WORDS):
                 raise _NotPlain
             self.inside = False
             pos = match.end()
         self.carry = mixed[pos:]
         if len(self.carry) > 4 * PIECE_BYTES:
-            raise _NotPlain
+            raise _NotPlain  # no line or facet ends (a binary file, "\r" alone): not plain
 
     def _open(self, name):
         if any(word in name.lower() for word in _WORDS):
@@ -178,13 +162,18 @@ class _Reader:
         self.solids.append([name.decode("ascii"), PieceWelder()])
         self.inside = True
 
-    def _facets(self, text):
-        # blank lines before the first facet and after the last (trimesh writes one before endsolid)
-        text = text.strip(b" \t\r\n")
-        if not text:
+    def _facets(self, text, start, stop):
+        # Blank lines before the first facet and after the last (trimesh writes one before
+        # endsolid) are stripped, and a newline added, without copying the text more than once.
+        first = _INK.search(text, start, stop)
+        if first is None:
             return
+        start = first.start()
+        end = text.rfind(b"endfacet", start, stop) + len(b"endfacet")
+        if end < len(b"endfacet") or _TRAILER.fullmatch(text, end, stop) is None:
+            raise _NotPlain
         # [between, normal, vertex, vertex, vertex] per facet: all between must be empty
-        parts = _FACET.split(text + b"\n")
+        parts = _FACET.split(b"".join((memoryview(text)[start:end], b"\n")))
         if any(parts[::5]):
             raise _NotPlain
         normals = parts[1::5]
@@ -202,6 +191,8 @@ class _Reader:
         self.solids[-1][1].add(points[np.fromiter(map(distinct.__getitem__, parts), np.intp, len(parts))])
 
     def finish(self):
+        if self.carry and not self.carry.endswith(b"\n"):
+            self.feed(b"\n")  # the last line without its newline
         if self.inside or self.carry.strip():
             raise _NotPlain
         named: dict[str, tuple[np.ndarray, np.ndarray]] = {}
