@@ -29,7 +29,6 @@ is never judged here.
 """
 
 import functools
-import itertools
 import re
 import sys
 import warnings
@@ -181,14 +180,15 @@ class _Reader:
         del parts[::4]
         # A point is written once per facet around it (six times on a closed mesh): each
         # distinct vertex line is checked and parsed once (the weld merges equal numbers).
-        distinct = dict(zip(dict.fromkeys(parts), itertools.count()))
+        distinct: dict[bytes, int] = {}
+        corners = [distinct.setdefault(part, len(distinct)) for part in parts]
         normal_lines, vertex_lines = b"\n".join(normals) + b"\n", b"\n".join(distinct) + b"\n"
         if _NUMBERS.sub(b"", normal_lines) or _NUMBERS.sub(b"", vertex_lines):
             raise _NotPlain
         if b"e" in normal_lines or max(map(len, normals)) > _SHORT:
             _parse(normal_lines, 3 * len(normals))  # only their finiteness matters
         points = _parse(vertex_lines, 3 * len(distinct)).reshape(-1, 3)
-        self.solids[-1][1].add(points[np.fromiter(map(distinct.__getitem__, parts), np.intp, len(parts))])
+        self.solids[-1][1].add(points[corners])
 
     def finish(self):
         if self.carry and not self.carry.endswith(b"\n"):
