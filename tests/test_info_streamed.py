@@ -194,6 +194,29 @@ def test_any_piece_size_reads_the_same(path, piece, monkeypatch):
         assert a.name == b.name and a.vertices.tobytes() == b.vertices.tobytes() and np.array_equal(a.faces, b.faces)
 
 
+def test_a_facet_or_line_longer_than_four_pieces_is_refused(tmp_path, monkeypatch):
+    # the bound that keeps a file without line ends (binary, "\r" alone) from being held whole:
+    # what waits for more of the file, whole lines of a facet or the start of a line, is bounded
+    monkeypatch.setattr(plain_stl, "PIECE_BYTES", 64)
+    lines = FACET.splitlines(keepends=True)
+    wide = "".join(line.replace(" ", " " * 10) for line in lines)  # lines under 64 bytes, facets over 256
+    # facets over 256 bytes whose first six lines are under: the seventh is the start of a line
+    near = "".join(line.replace(" ", " " * 8).replace("endfacet", "endfacet" + " " * 50) for line in lines)
+    files = {
+        "near": "solid x\n" + near * 8 + "endsolid x\n",  # every way a piece can end in a facet
+        "wide": "solid x\n" + wide + "endsolid x\n",
+        "long-name": f"solid {'x' * 400}\n" + FACET + "endsolid\n",
+        "short-name": f"solid {'x' * 250}\n" + FACET + "endsolid\n",
+    }
+    read = {}
+    for name, text in files.items():
+        path = tmp_path / f"{name}.stl"
+        path.write_text(text)
+        read[name] = plain_stl.read_plain_ascii_stl(path) is not None
+    assert max(map(len, wide.splitlines())) < 64 and len("".join(near.splitlines(True)[:6])) < 256 < len(near) // 4
+    assert read == {"near": True, "wide": False, "long-name": False, "short-name": True}
+
+
 @pytest.mark.parametrize("spec", ["x:90", "axis:1,2,3:37", "mirror:y"])
 @pytest.mark.parametrize("source", ["multibody", "bracket", "two-solids", "crlf"])
 def test_check_verdicts_are_unchanged(source, spec, tmp_path, monkeypatch):

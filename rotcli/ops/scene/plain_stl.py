@@ -152,8 +152,8 @@ class _Reader:
             self.inside = False
             pos = match.end()
         self.carry = mixed[pos:]
-        if len(self.carry) > 4 * PIECE_BYTES:
-            raise _NotPlain  # no line or facet ends (a binary file, "\r" alone): not plain
+        if lines - pos > 4 * PIECE_BYTES or len(mixed) - lines > 4 * PIECE_BYTES:
+            raise _NotPlain  # no facet or no line ends (a binary file, "\r" alone): not plain
 
     def _open(self, name):
         if any(word in name.lower() for word in _WORDS):
