@@ -3,12 +3,14 @@
 trimesh reads an ASCII STL as one string, its lower-cased copy and a list of
 its lines (a 392 MB file peaked near 3 GiB). This reader takes the file one
 piece of whole facets at a time, checks each piece against the facet grammar
-with one regular expression, and parses its numbers with numpy (text mode of
-``np.fromstring``, trimesh's own parser), and welds each piece's corners as it
-goes (:func:`rotcli.ops.scene.weld.weld`), so that what it holds is one piece
-of text and the piece-wise distinct points (about 24 bytes per vertex, not 72
-per facet) with their triangles; welding those again gives exactly the mesh
-that welding all corners at once gives.
+with regular expressions (one splits the facets' lines, one checks the numbers
+of each normal line and of each distinct vertex line), parses the distinct
+vertex lines' numbers with numpy (text mode of ``np.fromstring``, trimesh's own
+parser), and welds each piece's corners as it goes
+(:func:`rotcli.ops.scene.weld.weld`), so that what it holds is one piece of
+text and the piece-wise distinct points (about 24 bytes per vertex, not 72 per
+facet) with their triangles; welding those again gives exactly the mesh that
+welding all corners at once gives.
 
 It reads only files of the plain form exporters write: keywords in any case,
 ``solid [NAME]`` first (no byte-order mark, nothing before it), then facets
@@ -26,7 +28,9 @@ and the caller reads the file the general way, with its exact errors: input
 is never judged here.
 """
 
+import functools
 import re
+import sys
 import warnings
 
 import numpy as np
@@ -36,27 +40,39 @@ from rotcli.ops.scene.weld import PieceWelder
 #: Bytes read per piece (whole facets are parsed; the rest waits for the next piece).
 PIECE_BYTES = 1 << 22
 
-_NUMBER = rb"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
-_GAP = rb"[ \t]+"
-_BREAK = rb"[ \t]*\r?\n[ \t]*"
-_FACET = re.compile(
-    rb"[ \t]*facet[ \t]+normal"
-    + (_GAP + _NUMBER) * 3
-    + _BREAK
-    + rb"outer[ \t]+loop"
-    + (_BREAK + rb"vertex" + (_GAP + _NUMBER) * 3) * 3
-    + _BREAK
-    + rb"endloop"
-    + _BREAK
-    + rb"endfacet[ \t]*\r?\n"
-)
+# Possessive quantifiers (Python >= 3.11) never give back what they took; here giving back
+# never leads to a match (every token ends where the next character cannot continue it), so
+# the language is the same without them (Python 3.10), only the failed tries are saved.
+_ONCE = "+" if sys.version_info >= (3, 11) else ""
+
+
+def _facet_patterns(once):
+    """The facet grammar, in two parts: ``(facet, numbers)``.
+
+    ``facet`` matches a facet's seven lines with the rest of its normal and
+    vertex lines (after the keyword) as its four groups; each of those must be
+    one ``numbers`` line: three numbers and the line's end (text lower-cased).
+    """
+    number = rf"[+-]?{once}(?:\d+{once}\.?{once}\d*{once}|\.\d+{once})(?:e[+-]?{once}\d+{once})?{once}"
+    numbers = rf"[ \t]+{once}{number}" * 3 + rf"[ \t]*{once}\r?{once}\n"
+    end = rf"[ \t]*{once}\r?{once}\n"
+    facet = (
+        rf"[ \t]*{once}facet[ \t]+{once}normal([^\n]*{once})\n[ \t]*{once}outer[ \t]+{once}loop{end}"
+        + rf"[ \t]*{once}vertex([^\n]*{once})\n" * 3
+        + rf"[ \t]*{once}endloop{end}[ \t]*{once}endfacet{end}"
+    )
+    return re.compile(facet.encode()), re.compile(numbers.encode())
+
+
+_FACET, _NUMBERS = _facet_patterns(_ONCE)
 _SOLID = re.compile(rb"solid(?:[ \t]+([!-~](?:[ -~]*[!-~])?))?[ \t]*\r?\n")
 _ENDSOLID = re.compile(rb"[ \t]*endsolid(?:[ \t]+[ -~]*)?\r?\n")
 _TRAILER = re.compile(rb"[ \t\r\n]*")
+_INK = re.compile(rb"[^ \t\r\n]")
 _WORDS = (b"solid", b"vertex", b"normal", b"facet", b"loop")
-# Keyword letters become blanks; an "e" stays only after a digit or "." (an exponent).
-_LETTERS = bytes.maketrans(b"acdflmnoprtuvx", b" " * 14)
-_E, _DOT, _ZERO, _NINE = ord("e"), ord("."), ord("0"), ord("9")
+#: A normal line's numbers without an exponent, in at most this many characters, are finite
+#: (below 1e300); only other normals are parsed, to see.
+_SHORT = 300
 
 
 class _NotPlain(Exception):
@@ -87,31 +103,11 @@ def read_plain_ascii_stl(path):
                 return None
             handle.seek(0)
             reader = _Reader()
-            for piece in _blocks(handle):
-                reader.feed(piece)
+            for block in iter(functools.partial(handle.read, PIECE_BYTES), b""):
+                reader.feed(block)
             return reader.finish()
     except (_NotPlain, OSError):
         return None
-
-
-def _blocks(handle):
-    """The file's bytes in pieces of whole lines (the last one given a newline if it lacks one)."""
-    carry = b""
-    while True:
-        block = handle.read(PIECE_BYTES)
-        if not block:
-            break
-        data = carry + block
-        cut = data.rfind(b"\n") + 1
-        if cut == 0:
-            if len(data) > 4 * PIECE_BYTES:
-                raise _NotPlain  # no line ends (a binary file, "\r" alone): not plain
-            carry = data
-            continue
-        carry = data[cut:]
-        yield data[:cut]
-    if carry:
-        yield carry + b"\n"
 
 
 class _Reader:
@@ -121,41 +117,43 @@ class _Reader:
         self.carry = b""
 
     def feed(self, data):
+        """Read the next bytes of the file as far as whole lines go (whole facets of a solid's)."""
         mixed = self.carry + data if self.carry else data
-        text = mixed if mixed.islower() else mixed.lower()  # trimesh reads keywords in any case, names as written
+        text = mixed.lower()  # trimesh reads keywords in any case, names as written (islower() costs more than lower())
+        lines = text.rfind(b"\n") + 1
         pos = 0
-        while pos < len(text):
+        while pos < lines:
             if self.done:
-                if _TRAILER.fullmatch(text, pos) is None:
+                if _TRAILER.fullmatch(text, pos, lines) is None:
                     raise _NotPlain
                 break
             if not self.inside:
-                match = _SOLID.match(text, pos)
+                match = _SOLID.match(text, pos, lines)
                 if match is None:
-                    if _TRAILER.fullmatch(text, pos) is None or not self.solids:
+                    if _TRAILER.fullmatch(text, pos, lines) is None or not self.solids:
                         raise _NotPlain
                     self.done = True
                     break
                 self._open(mixed[match.start(1) : match.end(1)] if match[1] else b"")
                 pos = match.end()
                 continue
-            end = text.find(b"endsolid", pos)
+            end = text.find(b"endsolid", pos, lines)
             if end < 0:
-                last = text.rfind(b"endfacet", pos)
+                last = text.rfind(b"endfacet", pos, lines)
                 stop = text.find(b"\n", last) + 1 if last >= 0 else pos
-                self._facets(text[pos:stop])
+                self._facets(text, pos, stop)
                 pos = stop
                 break
             start = text.rfind(b"\n", pos, end) + 1 if end > pos else pos
-            self._facets(text[pos : max(start, pos)])
-            match = _ENDSOLID.match(text, max(start, pos))
+            self._facets(text, pos, max(start, pos))
+            match = _ENDSOLID.match(text, max(start, pos), lines)
             if match is None or any(word in match[0][match[0].index(b"endsolid") + 8 :].lower() for word in _WORDS):
                 raise _NotPlain
             self.inside = False
             pos = match.end()
         self.carry = mixed[pos:]
-        if len(self.carry) > 4 * PIECE_BYTES:
-            raise _NotPlain
+        if lines - pos > 4 * PIECE_BYTES or len(mixed) - lines > 4 * PIECE_BYTES:
+            raise _NotPlain  # no facet or no line ends (a binary file, "\r" alone): not plain
 
     def _open(self, name):
         if any(word in name.lower() for word in _WORDS):
@@ -163,32 +161,38 @@ class _Reader:
         self.solids.append([name.decode("ascii"), PieceWelder()])
         self.inside = True
 
-    def _facets(self, text):
-        # blank lines before the first facet and after the last (trimesh writes one before endsolid)
-        text = text.strip(b" \t\r\n")
-        if not text:
+    def _facets(self, text, start, stop):
+        # Blank lines before the first facet and after the last (trimesh writes one before
+        # endsolid) are stripped, and a newline added, without copying the text more than once.
+        first = _INK.search(text, start, stop)
+        if first is None:
             return
-        text += b"\n"
-        rest, count = _FACET.subn(b"", text)
-        if rest:
+        start = first.start()
+        end = text.rfind(b"endfacet", start, stop) + len(b"endfacet")
+        if end < len(b"endfacet") or _TRAILER.fullmatch(text, end, stop) is None:
             raise _NotPlain
-        buf = np.frombuffer(text.translate(_LETTERS), dtype=np.uint8)
-        work = buf.copy()
-        es = np.flatnonzero(buf == _E)
-        before = buf[np.maximum(es - 1, 0)]
-        keyword = ~(((before >= _ZERO) & (before <= _NINE)) | (before == _DOT)) | (es == 0)
-        work[es[keyword]] = ord(" ")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            try:
-                values = np.fromstring(work.tobytes(), dtype=np.float64, sep=" ")
-            except ValueError:  # numpy 2 raises where numpy 1 warned
-                raise _NotPlain from None
-        if len(values) != 12 * count or not np.isfinite(values).all():
+        # [between, normal, vertex, vertex, vertex] per facet: all between must be empty
+        parts = _FACET.split(b"".join((memoryview(text)[start:end], b"\n")))
+        if any(parts[::5]):
             raise _NotPlain
-        self.solids[-1][1].add(values.reshape(count, 4, 3)[:, 1:, :].reshape(-1, 3))
+        normals = parts[1::5]
+        del parts[::5]  # [normal, vertex, vertex, vertex]
+        del parts[::4]
+        # A point is written once per facet around it (six times on a closed mesh): each
+        # distinct vertex line is checked and parsed once (the weld merges equal numbers).
+        distinct: dict[bytes, int] = {}
+        corners = [distinct.setdefault(part, len(distinct)) for part in parts]
+        normal_lines, vertex_lines = b"\n".join(normals) + b"\n", b"\n".join(distinct) + b"\n"
+        if _NUMBERS.sub(b"", normal_lines) or _NUMBERS.sub(b"", vertex_lines):
+            raise _NotPlain
+        if b"e" in normal_lines or max(map(len, normals)) > _SHORT:
+            _parse(normal_lines, 3 * len(normals))  # only their finiteness matters
+        points = _parse(vertex_lines, 3 * len(distinct)).reshape(-1, 3)
+        self.solids[-1][1].add(points[corners])
 
     def finish(self):
+        if self.carry and not self.carry.endswith(b"\n"):
+            self.feed(b"\n")  # the last line without its newline
         if self.inside or self.carry.strip():
             raise _NotPlain
         named: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -201,3 +205,22 @@ class _Reader:
                 raise _NotPlain  # trimesh's renaming of duplicates is its own business
             named[name] = welder.result()
         return [(name, points, triangles) for name, (points, triangles) in named.items()]
+
+
+def _parse(text, count):
+    """The numbers of ``text`` (which the grammar has checked) as float64.
+
+    Raises
+    ------
+    _NotPlain
+        Unless they are ``count`` finite numbers.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            values = np.fromstring(text, dtype=np.float64, sep=" ")
+        except ValueError:  # numpy 2 raises where numpy 1 warned
+            raise _NotPlain from None
+    if len(values) != count or not np.isfinite(values).all():
+        raise _NotPlain
+    return values
