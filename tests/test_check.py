@@ -263,7 +263,7 @@ def test_check_passes_across_formats(box_stl, tmp_path):
 
 
 def test_cross_format_matching_is_order_free_and_keeps_winding():
-    from rotcli.ops.transform.check import _match_faces
+    from rotcli.ops.transform.correspondence import match_faces as _match_faces
 
     rng = np.random.default_rng(0)
     want = rng.normal(size=(500, 3, 3))

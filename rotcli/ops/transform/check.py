@@ -83,7 +83,15 @@ from rotcli.core.matrix import is_mirror, linear_scale
 from rotcli.errors import CheckFailed
 from rotcli.ops.inspect.manifold import analyse, surface_measures
 from rotcli.ops.scene import gltf_scene, meshes as mesh_io
-from rotcli.ops.scene.weld import hash_rows
+from rotcli.ops.transform.correspondence import (
+    corner_errors,
+    in_pieces,
+    magnitude,
+    match_faces,
+    rotated_match,
+    turned_faces,
+    vertex_errors,
+)
 
 #: Test names in the order a failure is reported.
 TESTS = ("counts", "positions", "winding", "closed", "volume", "area", "faces", "tangents")
@@ -91,8 +99,6 @@ TESTS = ("counts", "positions", "winding", "closed", "volume", "area", "faces", 
 RELATIVE = 1e-6
 #: Position tolerance as a multiple of the largest coordinate magnitude (see module docstring).
 POSITION_FACTOR = 16.0 * 2.0**-24
-#: Faces compared per piece (bounds the (k, 3, 3) float64 corner temporaries).
-PIECE_FACES = 1 << 16
 
 _FAMILY = {"glb": "gltf"}
 _DRACO = "KHR_draco_mesh_compression"
@@ -239,7 +245,7 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied, step=
     if mirrored and indexed and not same_faces:
         # a reversed polygon may be triangulated from another corner: the same triangles,
         # in another order and rotation; pair them up before comparing
-        order = _rotated_match(faces_in, faces_out)
+        order = rotated_match(faces_in, faces_out)
         same_faces = order is not None
         faces_out = faces_out if order is None else faces_out[order]
     if indexed:
@@ -254,21 +260,21 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied, step=
             f"the input{reversed_note} {faces_in[first].tolist()}",
         )
     s = linear_scale(matrix)
-    scale = max(_magnitude(mesh_in.vertices), _magnitude(mesh_out.vertices), float(np.abs(matrix[:3, 3]).max()))
+    scale = max(magnitude(mesh_in.vertices), magnitude(mesh_out.vertices), float(np.abs(matrix[:3, 3]).max()))
     tolerance = POSITION_FACTOR * scale + step
     want_corners = (expected, mesh_in.vertex_map, faces_in)
     got_corners = (mesh_out.vertices, mesh_out.vertex_map, faces_out)
     where = "face {}"
     if indexed:
-        errors = _vertex_errors(got_corners[:2], want_corners[:2], mesh_in.vertex_count)  # worst of each piece
+        errors = vertex_errors(got_corners[:2], want_corners[:2], mesh_in.vertex_count)  # worst of each piece
         where = "vertex {}"
-        turned = _in_pieces(_turned_faces, want_corners, got_corners, tolerance)
+        turned = in_pieces(turned_faces, want_corners, got_corners, tolerance)
     elif mode == "corner":
-        errors = _in_pieces(_corner_errors, want_corners, got_corners, tolerance)
-        turned = _in_pieces(_turned_faces, want_corners, got_corners, tolerance)
+        errors = in_pieces(corner_errors, want_corners, got_corners, tolerance)
+        turned = in_pieces(turned_faces, want_corners, got_corners, tolerance)
     else:
         want, got = expected[faces_in], mesh_out.vertices[faces_out]
-        found, unfound = _match_faces(want, got, tolerance), _match_faces(got, want, tolerance)
+        found, unfound = match_faces(want, got, tolerance), match_faces(got, want, tolerance)
         if (found < 0).any() or (unfound < 0).any():
             side, face = ("input", np.argmax(found < 0)) if (found < 0).any() else ("output", np.argmax(unfound < 0))
             _fail(
@@ -279,8 +285,8 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied, step=
             )
             found = np.where(found < 0, 0, found)
         got = got[found]
-        errors = _corner_errors(want, got, tolerance)
-        turned = _turned_faces(want, got, tolerance)
+        errors = corner_errors(want, got, tolerance)
+        turned = turned_faces(want, got, tolerance)
         del want, got
     del expected, want_corners, got_corners, faces_in, faces_out
     if indexed:
@@ -371,143 +377,6 @@ def _check_pair(index, mesh_in, mesh_out, matrix, mode, failures, applied, step=
     return record
 
 
-def _in_pieces(test, want, got, tolerance):
-    """``test(want, got, tolerance)`` on the face corners piece by piece, results joined.
-
-    ``want`` and ``got`` are ``(positions, vertex_map, faces)``: the corners
-    of face ``f`` are ``positions[vertex_map[faces[f]]]`` (``positions[faces[f]]``
-    without a map). ``(k, 3, 3)`` float64 corners for all faces would take 144
-    bytes per face; pieces of :data:`PIECE_FACES` keep that bounded on big meshes.
-    """
-    results = []
-    for start in range(0, len(want[2]), PIECE_FACES):
-        piece = slice(start, start + PIECE_FACES)
-        found = test(_corners(want, piece), _corners(got, piece), tolerance)
-        if test is _turned_faces:
-            found = found + start
-        results.append(found)
-    if not results:
-        return test(np.zeros((0, 3, 3)), np.zeros((0, 3, 3)), tolerance)
-    return np.concatenate(results)
-
-
-def _corners(side, piece):
-    """The corners ``(k, 3, 3)`` of ``faces[piece]`` of a ``(positions, vertex_map, faces)`` side."""
-    positions, vertex_map, faces = side
-    indices = faces[piece]
-    return positions[indices if vertex_map is None else vertex_map[indices]]
-
-
-def _rotated_match(want, got):
-    """Indices into ``got`` listing its triangles in ``want``'s order, or ``None`` when the two
-    sets of triangles differ; a triangle matches its own rotations (same orientation) only."""
-    if want.shape != got.shape:
-        return None
-
-    def canonical(faces):
-        first = np.argmin(faces, axis=1)[:, None]
-        return np.take_along_axis(faces, (first + np.arange(3)) % 3, axis=1)
-
-    a, b = canonical(want), canonical(got)
-    order_a, order_b = np.lexsort(a.T[::-1]), np.lexsort(b.T[::-1])
-    if not np.array_equal(a[order_a], b[order_b]):
-        return None
-    order = np.empty(len(want), dtype=np.int64)
-    order[order_a] = order_b
-    return order
-
-
-_CYCLIC = ((1, 2, 0), (2, 0, 1))
-_REVERSED = ((0, 2, 1), (2, 1, 0), (1, 0, 2))
-
-
-def _corner_errors(want, got, tolerance, orders=_CYCLIC + _REVERSED):
-    """Per face, the largest corner distance (max-norm) under the best corner order.
-
-    A face whose corners are listed in another order is the same triangle (its
-    orientation is the winding test's business), so faces that do not match in
-    the stored order are tried in the other five orders.
-    """
-    errors = np.abs(got - want).max(axis=(1, 2)) if len(want) else np.zeros(0)
-    bad = np.flatnonzero(~(errors <= tolerance))
-    for order in orders:
-        if not len(bad):
-            break
-        tried = np.abs(got[bad][:, order] - want[bad]).max(axis=(1, 2))
-        errors[bad] = np.minimum(errors[bad], tried)
-        bad = bad[~(errors[bad] <= tolerance)]
-    return errors
-
-
-def _match_faces(want, got, tolerance):
-    """For each face of ``want``, the index of a face of ``got`` with the same corners.
-
-    Parameters
-    ----------
-    want, got : ndarray, shape (m, 3, 3) and (k, 3, 3)
-        Face corners.
-    tolerance : float
-        Largest allowed corner distance (max-norm), any corner order.
-
-    Returns
-    -------
-    ndarray, shape (m,), int64
-        Index into ``got``, or −1 where no face matches.
-
-    Notes
-    -----
-    Face centroids are binned in cubes of ``4 · tolerance``; a matching face's
-    centroid moves by at most ``tolerance``, so it lies in the same or a
-    neighbouring cube. The own cube is searched first, the 26 neighbours
-    only for faces still unmatched; corners in the same cyclic order first,
-    then reversed ones.
-    """
-    import itertools
-
-    found = np.full(len(want), -1, dtype=np.int64)
-    if not len(want) or not len(got):
-        return found
-    cell = 4.0 * tolerance if tolerance > 0 else 1.0
-    cells_want = np.floor(want.mean(axis=1) / cell).astype(np.int64)
-    cells_got = np.floor(got.mean(axis=1) / cell).astype(np.int64)
-    keys = hash_rows(cells_got.view(np.uint64))
-    order = np.argsort(keys, kind="stable")
-    keys = keys[order]
-    offsets = sorted(itertools.product((-1, 0, 1), repeat=3), key=lambda o: o != (0, 0, 0))
-    # Same-winding matches first, so that a double-sided pair of faces is not cross-matched.
-    for orders, offset in itertools.product((_CYCLIC, _CYCLIC + _REVERSED), offsets):
-        rows = np.flatnonzero(found < 0)
-        if not len(rows):
-            break
-        query = hash_rows(np.ascontiguousarray(cells_want[rows] + offset).view(np.uint64))
-        low, high = np.searchsorted(keys, query, "left"), np.searchsorted(keys, query, "right")
-        for k in range(int((high - low).max(initial=0))):
-            take = (high - low > k) & (found[rows] < 0)
-            candidates = order[low[take] + k]
-            ok = _corner_errors(want[rows[take]], got[candidates], tolerance, orders) <= tolerance
-            found[rows[take][ok]] = candidates[ok]
-    return found
-
-
-def _turned_faces(want, got, tolerance):
-    """Indices of faces whose normal points against the expected one (cosine below −0.5).
-
-    Only faces whose orientation survives rounding are judged: moving each
-    corner by up to ``√3 · tolerance`` changes ``(b − a) × (c − a)`` by at most
-    about ``2√3 · tolerance · perimeter``, so slivers and zero-area faces whose
-    doubled area is below four times that are skipped.
-    """
-    if not len(want):
-        return np.zeros(0, dtype=np.int64)
-    n_want = np.cross(want[:, 1] - want[:, 0], want[:, 2] - want[:, 0])
-    n_got = np.cross(got[:, 1] - got[:, 0], got[:, 2] - got[:, 0])
-    size_want, size_got = np.linalg.norm(n_want, axis=1), np.linalg.norm(n_got, axis=1)
-    perimeter = sum(np.linalg.norm(want[:, i] - want[:, (i + 1) % 3], axis=1) for i in range(3))
-    judged = size_want > 8.0 * np.sqrt(3.0) * tolerance * perimeter
-    dots = np.einsum("ij,ij->i", n_want, n_got)
-    return np.flatnonzero(judged & (dots < -0.5 * size_want * size_got))
-
-
 def _check_tangents(before, after, folder_in, folder_out, matrix, failures, applied):
     """TANGENT w, the bitangent sign, must follow the handedness: ``w · sign(det W)`` of every
     vertex is the input's times ``sign(det M)`` (bake negates w under a mirror; node mode puts the
@@ -583,33 +452,6 @@ def _concatenate(meshes):
         np.concatenate(faces),
         welded=all(m.welded for m in meshes) and len(meshes) == 1,
     )
-
-
-def _magnitude(vertices):
-    # max |x| without an |x| copy of the array
-    return float(max(-vertices.min(), vertices.max())) if len(vertices) else 0.0
-
-
-def _vertex_errors(got, want, count):
-    """The stored vertex of ``got`` farthest (max-norm) from ``want``'s, and that distance.
-
-    ``got`` and ``want`` are ``(positions, vertex_map)``: stored vertex ``i``
-    is ``positions[vertex_map[i]]`` (``positions[i]`` without a map). Measured
-    a piece at a time, without a distance array of all ``count`` vertices; the
-    index is ``np.argmax``'s over all of them (the first of equals, the first
-    NaN before any number).
-    """
-    worst = []
-    for start in range(0, count, PIECE_FACES):
-        piece = slice(start, start + PIECE_FACES)
-        rows = [p[piece] if m is None else p[m[piece]] for p, m in (got, want)]
-        errors = np.abs(rows[0] - rows[1]).max(axis=1)
-        at = int(np.argmax(errors))
-        worst.append((errors[at], start + at))
-    if not worst:
-        return 0, 0.0
-    at = int(np.argmax([error for error, _ in worst]))
-    return worst[at][1], float(worst[at][0])
 
 
 def _relative(value, reference):
