@@ -24,6 +24,7 @@ SUBSET=(
     tests/test_manifold.py tests/test_manifold_adapter.py tests/test_dependency_boundaries.py
     tests/test_hostile.py tests/test_api.py tests/test_textnum.py tests/test_compare.py
     tests/test_trimesh_formats.py tests/test_doctor.py tests/test_gltf_scene.py
+    tests/test_edge_topology.py tests/test_plain_obj.py tests/test_streamed_stl_reading.py
 )
 #: What the set's install line shows (the run-time dependencies and the test tools that matter).
 SHOWN="numpy trimesh manifold3d openimageio pyrender pyopengl click orjson lxml scipy pytest hypothesis dask"
