@@ -73,7 +73,7 @@ def edge_topology(faces, vertex_count):
         raise ValueError(f"{vertex_count} vertices: the edge list holds vertex indices as int32")
     if len(faces) == 0:
         return False, 0
-    index = np.int32 if vertex_count < 2**31 else np.int64
+    index = np.int32  # vertex_count < 2**31, checked above
     parent = np.arange(vertex_count, dtype=index)
     used = np.zeros(vertex_count, dtype=bool)
     used[faces.ravel()] = True
