@@ -272,13 +272,37 @@ def _position_sets():
 
 
 @pytest.mark.parametrize("name", sorted(_position_sets()))
-@pytest.mark.parametrize("piece", [1, 7, 1 << 20])
-def test_centroid_rows_are_np_unique_rows(name, piece):
-    from rotcli.ops.scene.pivot import distinct_rows, pivot_point
+@pytest.mark.parametrize("key_limit", [None, 64])
+def test_centroid_rows_are_np_unique_rows(name, key_limit, monkeypatch):
+    from rotcli.ops.scene import pivot
 
+    if key_limit is not None:
+        monkeypatch.setattr(pivot, "KEY_LIMIT", key_limit)  # every column re-ranks the keys before it
     points = _position_sets()[name]
     reference = np.unique(points, axis=0)
-    rows = distinct_rows(points, piece)
+    rows = pivot.distinct_rows(points)
     assert np.array_equal(rows, reference)
     assert rows.mean(axis=0).tobytes() == reference.mean(axis=0).tobytes()
-    assert pivot_point("centroid", points).tobytes() == reference.mean(axis=0).tobytes()
+    assert pivot.pivot_point("centroid", points).tobytes() == reference.mean(axis=0).tobytes()
+
+
+def test_lexicographic_keys_order_rows_as_lexsort():
+    from rotcli.ops.scene.pivot import lexicographic_keys
+
+    rng = np.random.default_rng(5)
+    points = rng.integers(-2, 3, size=(2000, 3)).astype(np.float64)
+    points[rng.random(2000) < 0.2, 2] = -0.0
+    keys = lexicographic_keys(points)
+    order = np.lexsort(points.T[::-1])
+    assert (np.diff(keys[order]) >= 0).all()
+    same = (points[order][1:] == points[order][:-1]).all(axis=1)
+    assert np.array_equal(np.diff(keys[order]) == 0, same)
+
+
+def test_distinct_rows_keeps_the_first_of_rows_equal_but_for_a_zero_sign():
+    from rotcli.ops.scene.pivot import distinct_rows
+
+    points = np.array([[1.0, 0.0, 2.0], [0.0, -0.0, 0.0], [1.0, -0.0, 2.0], [0.0, 0.0, 0.0]] * 50)
+    rows = distinct_rows(points)
+    assert rows.tolist() == [[0.0, 0.0, 0.0], [1.0, 0.0, 2.0]]
+    assert np.signbit(rows).tolist() == [[False, True, False], [False, False, False]]

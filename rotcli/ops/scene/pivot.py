@@ -88,15 +88,13 @@ def pivot_point(pivot, positions=None):
     return distinct_rows(points).mean(axis=0)
 
 
-def distinct_rows(points, piece=1 << 20):
+def distinct_rows(points):
     """The distinct rows of ``points`` in lexicographic order, as ``np.unique(points, axis=0)`` gives them.
 
     Parameters
     ----------
     points : ndarray, shape (n, 3), float64
         Finite positions.
-    piece : int
-        Rows compared with their neighbours at a time (bounds the temporaries).
 
     Returns
     -------
@@ -110,19 +108,63 @@ def distinct_rows(points, piece=1 << 20):
     Notes
     -----
     ``np.unique`` over rows copies the points twice and sorts them as 24-byte
-    records with a field-by-field comparison; one stable sort of row indices
-    by the three columns (``np.lexsort``) gives the same order, and the runs of
-    equal rows are found by comparing sorted neighbours a piece at a time.
+    records with a field-by-field comparison, and ``np.lexsort`` does three
+    indirect stable sorts. Here each column becomes its dense rank (one sort
+    of its values), the ranks combine into one integer per row that orders
+    the rows lexicographically, and one sort of those integers gives the
+    order: numpy's unstable sorts of 64-bit values are several times faster
+    than a stable indirect one.
     """
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(points) < 2:
         return points.copy()
-    order = np.lexsort((points[:, 2], points[:, 1], points[:, 0]))
-    keep = np.ones(len(points), dtype=bool)
-    for start in range(1, len(points), piece):
-        rows = points[order[start - 1 : start + piece]]
-        keep[start : start + piece] = (rows[1:] != rows[:-1]).any(axis=1)
-    return points[order[keep]]
+    keys = lexicographic_keys(points)
+    order = np.argsort(keys)
+    ordered = keys[order]
+    runs = np.flatnonzero(np.concatenate(([True], ordered[1:] != ordered[:-1])))
+    return points[np.minimum.reduceat(order, runs)]  # of equal rows, the first in the input
+
+
+#: Keys stay below this, so that a product of a key and a rank never overflows int64.
+KEY_LIMIT = 1 << 62
+
+
+def lexicographic_keys(points):
+    """One integer per row, ordered as the rows are lexicographically.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, c), float64
+        Rows without NaN.
+
+    Returns
+    -------
+    ndarray, shape (n,), int64
+        ``keys[i] < keys[j]`` exactly where row ``i`` sorts before row ``j``
+        (column 0 first, ``-0.0 == 0.0``), and equal exactly where the rows
+        are equal.
+    """
+    keys, count = _dense_ranks(points[:, 0])
+    for column in range(1, points.shape[1]):
+        ranks, distinct = _dense_ranks(points[:, column])
+        if count * distinct >= KEY_LIMIT:
+            keys, count = _dense_ranks(keys)  # at most n keys, and n * n < 2**62 for n < 2**31
+        keys = keys * distinct + ranks
+        count *= distinct
+    return keys
+
+
+def _dense_ranks(values):
+    # The rank of each value among the distinct values (0-based), and how many there are.
+    order = np.argsort(values)
+    ordered = values[order]
+    steps = np.empty(len(values), dtype=np.int64)
+    steps[0] = 0
+    np.not_equal(ordered[1:], ordered[:-1], out=steps[1:], casting="unsafe")
+    np.cumsum(steps, out=steps)
+    ranks = np.empty(len(values), dtype=np.int64)
+    ranks[order] = steps
+    return ranks, int(steps[-1]) + 1
 
 
 def needs_positions(pivot):
