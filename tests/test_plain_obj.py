@@ -170,6 +170,12 @@ NOT_PLAIN = {
     "tab": lambda t: t + "f 1\t2 3\n",
     "other keyword": lambda t: t + "vp 0.5 0.5\n",
     "vt widths differ": lambda t: t + "vt 0.5\nvt 0.5 0.5\n",
+    "vt not a number": lambda t: t + "vt 0.5 y\n",
+    "short vn": lambda t: t + "vn 0.5 0.5\n",
+    "long vn": lambda t: t + "vn 0.5 0.5 0.5 0.5\n",
+    "vn not a number": lambda t: t + "vn 0.5 x 0.5\n",
+    "vn of two numbers and one": lambda t: t + "vn 1.2.3 0.5\n",
+    "corners of two forms": lambda t: t.replace("\nf ", "\nf 1/1 2/2/2 3\nf ", 1),
     "no faces": lambda t: "\n".join(line for line in t.splitlines() if not line.startswith("f ")) + "\n",
 }
 
@@ -180,6 +186,43 @@ def test_anything_else_is_left_to_the_general_reader(tmp_path, name):
     path = write_obj(tmp_path / "t.obj", vertices, faces, normals=False, texcoords=0, extra=["# x"])
     path.write_bytes(NOT_PLAIN[name](path.read_text()).encode())
     assert plain_obj.read_plain_obj(path) is None
+
+
+def test_normals_in_other_number_forms_are_parsed_and_read(tmp_path):
+    # Normals written as plain decimals are only checked, the others parsed: both read.
+    vertices, faces = torus(rings=6, sides=4)
+    path = write_obj(tmp_path / "t.obj", vertices, faces, "{v}//{n}")
+    path.write_text(path.read_text().replace("\nvn ", "\nvn 1e-3 +2 -.5\nvn ", 1))
+    assert_same_as_trimesh(path)
+
+
+def _tokens_of(text):
+    data = np.frombuffer(text.encode(), dtype=np.uint8).copy()
+    blank = np.isin(data, list(b" \t\r\n"))
+    start = ~blank
+    start[1:] &= blank[:-1]
+    return data, blank, np.flatnonzero(start)
+
+
+def test_plain_decimals_are_exactly_the_tokens_numpy_reads_as_one_number_each():
+    # Random lines of digits, dots, signs, exponents and blanks: where the check says
+    # "plain decimals", numpy parses one number per token; and it says so of %f output.
+    rng = np.random.default_rng(3)
+    alphabet = list("0123456789" * 3 + "..--+eE") + [" ", " ", "\t"]
+    accepted = 0
+    for _ in range(3000):
+        text = "".join(rng.choice(alphabet, size=int(rng.integers(1, 14)))) + "\n"
+        data, blank, found = _tokens_of(text)
+        if len(found) and plain_obj._plain_decimals(data, blank, found):
+            accepted += 1
+            assert len(found) == len(text.split())
+            assert all(float(token) == float(token) for token in text.split())
+            assert len(np.fromstring(text, dtype=np.float64, sep=" ")) == len(found), text
+    assert accepted > 50
+    written = " ".join(f"{x:f}" for x in rng.normal(size=300) * 10.0 ** rng.integers(-3, 8, size=300)) + "\n"
+    assert plain_obj._plain_decimals(*_tokens_of(written))
+    for token in ["1.2.3", "1e5", "-.5", "5.", ".5", "--1", "1-2", "+1.0", "1.0-", "nan", "1", "1.5e3"]:
+        assert not plain_obj._plain_decimals(*_tokens_of(f"0.5 {token} 0.5\n")), token
 
 
 def test_a_vertex_paired_with_two_normals_is_left_to_trimesh(tmp_path):

@@ -24,6 +24,7 @@ the general way, with its exact errors: input is never judged here.
 """
 
 import os
+import re
 import warnings
 from pathlib import Path
 
@@ -36,8 +37,12 @@ from rotcli.ops.scene.weld import StreamWelder, WeldCollision
 PIECE_BYTES = 1 << 22
 
 _SPACE, _TAB, _CR, _LF = b" \t\r\n"
-_SLASH, _ZERO = ord("/"), ord("0")
+_ZERO, _DOT, _MINUS = (ord(c) for c in "0.-")
 _V, _F, _S, _HASH, _N, _T = (ord(c) for c in "vfs#nt")
+#: The corner forms of a plain f line (digit runs squeezed to one '0'), and the indices in each.
+_CORNER_REFS = {b"0": 1, b"0/0": 2, b"0//0": 2, b"0/0/0": 3}
+#: Blanks out what separates the numbers of an f line (its keyword and slashes), for numpy's parser.
+_FACE_SEPARATORS = bytes.maketrans(b"f/", b"  ")
 _KIND_OTHER, _KIND_BLANK, _KIND_V, _KIND_VN, _KIND_VT, _KIND_F = range(6)
 
 
@@ -89,16 +94,16 @@ def read_plain_obj(path, *, welded=False):
 def _read(path, welder):
     # The two passes over the file; raises _NotPlain or OSError.
     with open(path, "rb") as handle:
-        # A first pass counts the v and f lines (bytes.count, cheap) so that the arrays
-        # are allocated once at their final size, never grown or joined.
+        # A first pass counts the v and f lines so that the arrays are allocated once at their
+        # final size, never grown or joined.
         counts = [0, 0]
         for piece in _pieces(handle):
             buf = np.frombuffer(piece, dtype=np.uint8)
-            starts = np.flatnonzero(buf[:-1] == _LF) + 1  # a piece ends with its last line's newline
-            gap = buf[np.minimum(starts + 1, len(buf) - 1)] == _SPACE  # (an empty last line has no second byte)
-            first = buf[starts]
-            counts[0] += int(np.count_nonzero((first == _V) & gap)) + piece.startswith(b"v ")
-            counts[1] += int(np.count_nonzero((first == _F) & gap)) + piece.startswith(b"f ")
+            if len(buf) > 2:
+                # Lines "v ..." and "f ...": the newline before them, the letter, a space.
+                after_newline = np.concatenate(([True], buf[:-3] == _LF)) & (buf[1:-1] == _SPACE)
+                counts[0] += int(np.count_nonzero(after_newline & (buf[:-2] == _V)))
+                counts[1] += int(np.count_nonzero(after_newline & (buf[:-2] == _F)))
         handle.seek(0)
         reader = _Reader(counts[0], counts[1], welder)
         for piece in _pieces(handle):
@@ -107,19 +112,22 @@ def _read(path, welder):
 
 
 def _pieces(handle):
-    """The file's bytes in pieces of whole lines (the last one given a newline if it lacks one)."""
+    """The file's bytes in pieces of whole lines (the last one given a newline if it lacks one).
+
+    Each piece is a memoryview of its own buffer, read into once: whole lines
+    and the newline that ends them.
+    """
     carry = b""
     while True:
-        block = handle.read(PIECE_BYTES)
-        if not block:
+        buffer = bytearray(len(carry) + PIECE_BYTES)
+        buffer[: len(carry)] = carry
+        size = len(carry) + handle.readinto(memoryview(buffer)[len(carry) :])
+        if size == len(carry):
             break
-        data = carry + block
-        cut = data.rfind(b"\n") + 1
-        if cut == 0:
-            carry = data
-            continue
-        carry = data[cut:]
-        yield data[:cut]
+        cut = buffer.rfind(b"\n", 0, size) + 1
+        carry = bytes(buffer[cut:size])
+        if cut:
+            yield memoryview(buffer)[:cut]
     if carry:
         yield carry + b"\n"
 
@@ -148,68 +156,60 @@ class _Reader:
         kinds = _line_kinds(buf, starts, ends)
         if (kinds == _KIND_OTHER).any() or (buf >= 0x80).any():
             raise _NotPlain  # non-ASCII bytes too: decoding them is the general reader's business
-        # One token count per line: a token starts where a non-blank follows a blank.
-        blank = (buf == _SPACE) | (buf == _TAB) | (buf == _CR) | (buf == _LF)
-        token_start = ~blank
-        token_start[1:] &= blank[:-1]
-        # Token starts per line by binary search of the lines' ends among them (a running count of
-        # every byte costs 3x more).
-        found = np.flatnonzero(token_start)
-        tokens = np.searchsorted(found, ends) - np.searchsorted(found, starts)
         lengths = ends - starts + 1
         per_byte = np.repeat(kinds, lengths)
-        for kind, width, name in ((_KIND_V, 3, "v"), (_KIND_VN, 3, "vn")):
-            lines = kinds == kind
-            if lines.any():
-                if not (tokens[lines] == width + 1).all():
-                    raise _NotPlain
-                values = _numbers(buf, per_byte == kind, lengths[lines], len(name), np.float64, width)
-                if kind == _KIND_V:
-                    if not np.isfinite(values).all() or self.vertex_at + len(values) > self.vertex_count:
-                        raise _NotPlain
-                    values += 0.0  # -0.0 becomes 0.0, as the general path's world transform makes it
-                    stored = slice(self.vertex_at, self.vertex_at + len(values))
-                    if self.welder is None:
-                        self.vertices[stored] = values
-                    else:
-                        self.numbers[stored] = self.welder.add(values)
-                    self.vertex_at += len(values)
+        lines = kinds == _KIND_V
+        if lines.any():
+            values = _numbers(buf, per_byte == _KIND_V, lengths[lines], 1, 3)
+            if not np.isfinite(values).all() or self.vertex_at + len(values) > self.vertex_count:
+                raise _NotPlain
+            values += 0.0  # -0.0 becomes 0.0, as the general path's world transform makes it
+            stored = slice(self.vertex_at, self.vertex_at + len(values))
+            if self.welder is None:
+                self.vertices[stored] = values
+            else:
+                self.numbers[stored] = self.welder.add(values)
+            self.vertex_at += len(values)
+        # Normals and texture coordinates are only checked: three numbers on each vn line, and as
+        # many (1 to 3) on each vt line as on the file's first one.
+        lines = kinds == _KIND_VN
+        if lines.any():
+            _check_numbers(buf, per_byte == _KIND_VN, lengths[lines], 2, 3)
         lines = kinds == _KIND_VT
         if lines.any():
-            widths = tokens[lines] - 1
-            if self.vt_width is None:
-                self.vt_width = int(widths[0])
-            if not (1 <= self.vt_width <= 3 and (widths == self.vt_width).all()):
+            self.vt_width = _check_numbers(buf, per_byte == _KIND_VT, lengths[lines], 2, self.vt_width)
+            if not 1 <= self.vt_width <= 3:
                 raise _NotPlain
-            _numbers(buf, per_byte == _KIND_VT, lengths[lines], 2, np.float64, self.vt_width)
         lines = kinds == _KIND_F
         if lines.any():
-            self._faces(buf, per_byte == _KIND_F, starts[lines], tokens[lines])
+            self._faces(buf[per_byte == _KIND_F], int(np.count_nonzero(lines)))
 
-    def _faces(self, buf, mask, starts, tokens):
-        if not (tokens == 4).all():
-            raise _NotPlain
-        text = buf[mask]
-        # The shape of each line with digit runs squeezed to one '0': all lines must match the
-        # first, so that checking the first line's bytes checks every line's.
-        digit = np.subtract(text, _ZERO, dtype=np.uint8) < 10
-        keep = np.ones(len(text), dtype=bool)
-        keep[1:] = ~(digit[1:] & digit[:-1])
-        shape = np.where(digit, np.uint8(_ZERO), text)[keep]
+    def _faces(self, text, count):
+        # ``text`` holds ``count`` f lines. Every line must have the first one's form: its bytes
+        # with each run of digits written as one '0' (so that checking the form's bytes checks
+        # every line's, and its three corners: an f line has no other tokens).
         if self.face_form is None:
-            self.face_form = bytes(shape[: int(np.flatnonzero(shape == _LF)[0]) + 1])
-            refs = len(self.face_form.split(b" ", 1)[1].split(b" ")[0].replace(b"//", b"/").split(b"/"))
-            if self.face_form.count(b" ") != 3 or not self.face_form.startswith(b"f "):
-                raise _NotPlain
-            if self.face_form.strip(b"0/ \r\nf"):
-                raise _NotPlain  # signs (relative indices), tabs, comments, …
-            self.refs = refs
-        form = np.frombuffer(self.face_form, dtype=np.uint8)
-        if len(shape) != len(starts) * len(form) or not (shape.reshape(-1, len(form)) == form).all():
+            first = text[: int(np.argmax(text == _LF)) + 1].tobytes()
+            self.face_form = re.sub(rb"[0-9]+", b"0", first)
+            keyword, *corners = self.face_form.rstrip(b"\r\n").split(b" ")
+            if keyword != b"f" or len(corners) != 3 or len(set(corners)) != 1 or corners[0] not in _CORNER_REFS:
+                raise _NotPlain  # not three corners of one form: quads, signs (relative indices), tabs, …
+            self.refs = _CORNER_REFS[corners[0]]
+            form = np.frombuffer(self.face_form, dtype=np.uint8)
+            runs = form == _ZERO
+            self.form_marks = form[~runs]  # the form's other bytes, and whether digits follow each
+            self.form_gaps = np.roll(runs, -1)[~runs]
+        # The same test without building each line's form: the non-digit bytes are the form's,
+        # and digits lie between two of them exactly where the form has a run.
+        marks = np.flatnonzero(np.subtract(text, _ZERO, dtype=np.uint8) >= 10)
+        if len(marks) != count * len(self.form_marks) or not (text[marks].reshape(count, -1) == self.form_marks).all():
             raise _NotPlain
-        cleaned = np.where((text == _SLASH) | (text == _F), np.uint8(_SPACE), text)
-        numbers = _parse(cleaned.tobytes(), np.int64)
-        if len(numbers) != len(starts) * 3 * self.refs:
+        gaps = np.zeros(len(marks), dtype=bool)
+        np.greater(marks[1:] - marks[:-1], 1, out=gaps[:-1])
+        if not (gaps.reshape(count, -1) == self.form_gaps).all():
+            raise _NotPlain
+        numbers = _parse(text.tobytes().translate(_FACE_SEPARATORS), np.int64)
+        if len(numbers) != count * 3 * self.refs:
             raise _NotPlain
         corners = numbers.reshape(-1, 3, self.refs)
         if (corners < 1).any():
@@ -293,17 +293,83 @@ def _line_kinds(buf, starts, ends):
     return kinds
 
 
-def _numbers(buf, mask, lengths, keyword, dtype, width):
-    """The numbers of the selected lines (``mask`` their bytes, ``lengths`` theirs), keyword blanked out;
-    raise unless ``width`` per line."""
+def _numbers(buf, mask, lengths, keyword, width):
+    """The numbers of the selected lines, shape (lines, width); raise ``_NotPlain`` unless
+    every line has ``width`` of them.
+
+    ``mask`` selects the lines' bytes, ``lengths`` gives theirs, and the
+    first ``keyword`` bytes of each are the keyword.
+    """
+    text, _, _, _ = _tokens(buf, mask, lengths, keyword, width)
+    return _parsed(text, len(lengths), width)
+
+
+def _check_numbers(buf, mask, lengths, keyword, width=None):
+    """Raise ``_NotPlain`` unless every selected line has ``width`` numbers (by default, as many
+    as the first line); return that width.
+
+    Lines whose every token is a plain decimal are checked without being
+    parsed (:func:`_plain_decimals`); the others are parsed.
+    """
+    text, blank, found, width = _tokens(buf, mask, lengths, keyword, width)
+    if not _plain_decimals(text, blank, found):
+        _parsed(text, len(lengths), width)
+    return width
+
+
+def _tokens(buf, mask, lengths, keyword, width):
+    # The selected lines' bytes with their keywords blanked, the blank mask, where each token
+    # starts, and the tokens per line; raise _NotPlain unless every line has ``width`` (by
+    # default, as many as the first line).
     text = buf[mask]
-    starts = np.cumsum(lengths) - lengths  # where each selected line starts in ``text``
+    ends = np.cumsum(lengths) - 1  # of each selected line in ``text``
+    starts = ends - (lengths - 1)
     for offset in range(keyword):
         text[starts + offset] = _SPACE
-    values = _parse(text.tobytes(), dtype)
-    if len(values) != len(lengths) * width:
+    # Tokens per line by binary search of the lines' bounds among the token starts (a running
+    # count of every byte costs 3x more); a token starts where a non-blank follows a blank.
+    blank = (text == _SPACE) | (text == _TAB) | (text == _CR) | (text == _LF)
+    token_start = ~blank
+    token_start[1:] &= blank[:-1]
+    found = np.flatnonzero(token_start)
+    tokens = np.searchsorted(found, ends) - np.searchsorted(found, starts)
+    width = int(tokens[0]) if width is None else width
+    if not (tokens == width).all():
+        raise _NotPlain
+    return text, blank, found, width
+
+
+def _parsed(text, lines, width):
+    values = _parse(text.tobytes(), np.float64)
+    if len(values) != lines * width:
         raise _NotPlain
     return values.reshape(-1, width)
+
+
+def _plain_decimals(text, blank, found):
+    """Whether every token of ``text`` is ``-?D+.D+`` (D a digit), which numpy's parser reads as one
+    number, so that the tokens per line are the numbers per line.
+
+    ``text`` (uint8, ending with a newline) has its tokens separated by
+    ``blank`` bytes, and ``found`` holds where each token starts. This is what
+    exporters write (``%f``); a file with exponents or integers is parsed
+    instead.
+    """
+    digit = np.subtract(text, _ZERO, dtype=np.uint8) < 10
+    dot = text == _DOT
+    minus = text == _MINUS
+    if not (digit | dot | minus | blank).all():
+        return False
+    dots = np.flatnonzero(dot)
+    # One dot per token: the k-th dot lies after the k-th token start and before the next one.
+    if len(dots) != len(found) or not ((found < dots).all() and (dots[:-1] < found[1:]).all()):
+        return False
+    # A digit on each side of the dot (a dot is never a token's first or the text's last byte).
+    if not (digit[dots - 1].all() and digit[dots + 1].all()):
+        return False
+    # A minus only at a token's start (blank before it, or the text's start), a digit after it.
+    minuses = np.flatnonzero(minus)
+    return bool(blank[minuses - 1].all() and digit[minuses + 1].all())
 
 
 def _parse(text, dtype):
