@@ -120,8 +120,9 @@ def distinct_rows(points):
         return points.copy()
     keys = lexicographic_keys(points)
     order = np.argsort(keys)
-    ordered = keys[order]
-    runs = np.flatnonzero(np.concatenate(([True], ordered[1:] != ordered[:-1])))
+    keys = keys[order]
+    runs = np.flatnonzero(np.concatenate(([True], keys[1:] != keys[:-1])))
+    del keys
     return points[np.minimum.reduceat(order, runs)]  # of equal rows, the first in the input
 
 
@@ -145,26 +146,33 @@ def lexicographic_keys(points):
         are equal.
     """
     keys, count = _dense_ranks(points[:, 0])
+    keys = keys.astype(np.int64)
     for column in range(1, points.shape[1]):
         ranks, distinct = _dense_ranks(points[:, column])
         if count * distinct >= KEY_LIMIT:
             keys, count = _dense_ranks(keys)  # at most n keys, and n * n < 2**62 for n < 2**31
-        keys = keys * distinct + ranks
+            keys = keys.astype(np.int64)
+        keys *= distinct
+        keys += ranks
         count *= distinct
     return keys
 
 
 def _dense_ranks(values):
     # The rank of each value among the distinct values (0-based), and how many there are.
+    # Temporaries are freed as they are done with: this runs on every position of a big file.
     order = np.argsort(values)
     ordered = values[order]
-    steps = np.empty(len(values), dtype=np.int64)
-    steps[0] = 0
-    np.not_equal(ordered[1:], ordered[:-1], out=steps[1:], casting="unsafe")
-    np.cumsum(steps, out=steps)
-    ranks = np.empty(len(values), dtype=np.int64)
-    ranks[order] = steps
-    return ranks, int(steps[-1]) + 1
+    steps = np.empty(len(values), dtype=bool)
+    steps[0] = False
+    np.not_equal(ordered[1:], ordered[:-1], out=steps[1:])
+    del ordered
+    index = np.int32 if len(values) < 2**31 else np.int64
+    ranks_in_order = np.cumsum(steps, dtype=index)
+    del steps
+    ranks = np.empty(len(values), dtype=index)
+    ranks[order] = ranks_in_order
+    return ranks, int(ranks_in_order[-1]) + 1
 
 
 def needs_positions(pivot):
