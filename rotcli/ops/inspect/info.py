@@ -46,6 +46,7 @@ import numpy as np
 from rotcli.core.bounds import column_bounds
 from rotcli.errors import InputError
 from rotcli.ops.inspect.manifold import analyse
+from rotcli.ops.run.side_by_side import side_by_side
 from rotcli.ops.scene import gltf_scene, meshes as mesh_io
 from rotcli.ops.scene.pivot import pivot_point
 
@@ -91,14 +92,18 @@ def file_info(path: str, fmt: str | None = None) -> dict[str, Any]:
     """
     loaded = mesh_io.load(path, fmt, welded=True)
     counts = dict.fromkeys(COUNT_KEYS, 0)
+    positions = mesh_io.all_positions(loaded.meshes)  # finite: load refuses others
+    # The meshes' analyses and the centroid's sort of the distinct points are independent.
+    rows, centroid = side_by_side(
+        lambda: _compressed_rows(loaded) if loaded.compressed else [_mesh_row(mesh) for mesh in loaded.meshes],
+        lambda: pivot_point("centroid", positions) if len(positions) else None,
+        work=len(positions),
+    )
+    geometry = "decoded"
     if loaded.compressed:
-        rows = _compressed_rows(loaded)
         geometry = "compressed (not decoded): " + ", ".join(loaded.compressed)
         if loaded.undecoded:
             geometry += f" ({loaded.undecoded[0]})"
-    else:
-        rows = [_mesh_row(mesh) for mesh in loaded.meshes]
-        geometry = "decoded"
     counts["vertices"] = sum(row["vertices"] for row in rows)
     counts["faces"] = sum(row["faces"] for row in rows)
     counts["instances"] = counts["meshes"] = len(rows)
@@ -107,7 +112,6 @@ def file_info(path: str, fmt: str | None = None) -> dict[str, Any]:
             counts[key] = len(loaded.gltf.get(key, []))
     elif loaded.format == "obj":
         counts["materials"], counts["textures"] = _obj_materials(loaded)
-    positions = mesh_io.all_positions(loaded.meshes)
     bounds = None
     if len(positions):
         lo, hi = column_bounds(positions)
@@ -115,7 +119,7 @@ def file_info(path: str, fmt: str | None = None) -> dict[str, Any]:
             "min": _floats(lo),
             "max": _floats(hi),
             "center": _floats(pivot_point("center", positions)),
-            "centroid": _floats(pivot_point("centroid", positions)),
+            "centroid": _floats(centroid),
         }
     return {
         "file": loaded.name,
