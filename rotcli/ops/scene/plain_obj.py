@@ -99,11 +99,12 @@ def _read(path, welder):
         counts = [0, 0]
         for piece in _pieces(handle):
             buf = np.frombuffer(piece, dtype=np.uint8)
-            if len(buf) > 2:
-                # Lines "v ..." and "f ...": the newline before them, the letter, a space.
-                after_newline = np.concatenate(([True], buf[:-3] == _LF)) & (buf[1:-1] == _SPACE)
-                counts[0] += int(np.count_nonzero(after_newline & (buf[:-2] == _V)))
-                counts[1] += int(np.count_nonzero(after_newline & (buf[:-2] == _F)))
+            starts = np.flatnonzero(buf[:-1] == _LF) + 1  # a piece ends with its last line's newline
+            starts = np.concatenate(([0], starts))
+            gap = buf[np.minimum(starts + 1, len(buf) - 1)] == _SPACE  # (an empty last line has no second byte)
+            first = buf[starts]
+            counts[0] += int(np.count_nonzero((first == _V) & gap))
+            counts[1] += int(np.count_nonzero((first == _F) & gap))
         handle.seek(0)
         reader = _Reader(counts[0], counts[1], welder)
         for piece in _pieces(handle):
