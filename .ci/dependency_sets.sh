@@ -25,6 +25,7 @@ SUBSET=(
     tests/test_hostile.py tests/test_api.py tests/test_textnum.py tests/test_compare.py
     tests/test_trimesh_formats.py tests/test_doctor.py tests/test_gltf_scene.py
     tests/test_edge_topology.py tests/test_plain_obj.py tests/test_streamed_stl_reading.py
+    tests/test_info_streamed.py tests/test_side_by_side.py
 )
 #: What the set's install line shows (the run-time dependencies and the test tools that matter).
 SHOWN="numpy trimesh manifold3d openimageio pyrender pyopengl click orjson lxml scipy pytest hypothesis dask"
