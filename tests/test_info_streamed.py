@@ -306,3 +306,11 @@ def test_distinct_rows_keeps_the_first_of_rows_equal_but_for_a_zero_sign():
     rows = distinct_rows(points)
     assert rows.tolist() == [[0.0, 0.0, 0.0], [1.0, 0.0, 2.0]]
     assert np.signbit(rows).tolist() == [[False, True, False], [False, False, False]]
+
+
+def test_distinct_rows_refuses_more_positions_than_its_keys_can_order():
+    from rotcli.ops.scene.pivot import distinct_rows
+
+    many = np.broadcast_to(np.ones((1, 3)), (2**31, 3))  # no memory: one row seen 2**31 times
+    with pytest.raises(InputError, match="at most 2\\*\\*31"):
+        distinct_rows(many)

@@ -71,7 +71,8 @@ def pivot_point(pivot, positions=None):
     Raises
     ------
     InputError
-        ``center``/``centroid`` of a file without vertices.
+        ``center``/``centroid`` of a file without vertices; ``centroid`` of
+        2³¹ positions or more.
     """
     if not isinstance(pivot, str):
         return np.asarray(pivot, dtype=np.float64)
@@ -94,7 +95,7 @@ def distinct_rows(points):
     Parameters
     ----------
     points : ndarray, shape (n, 3), float64
-        Finite positions.
+        Finite positions, fewer than 2³¹.
 
     Returns
     -------
@@ -104,6 +105,11 @@ def distinct_rows(points):
         sign of a zero are equal to both; of such a run this keeps the first
         one in the input, where ``np.unique`` keeps whichever its unstable
         sort puts first (it changes a mean only where a column is all zeros).
+
+    Raises
+    ------
+    InputError
+        2³¹ positions or more (48 GiB of them).
 
     Notes
     -----
@@ -118,6 +124,8 @@ def distinct_rows(points):
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(points) < 2:
         return points.copy()
+    if len(points) >= 2**31:
+        raise InputError(f"{len(points)} vertex positions: the centroid sorts at most 2**31 of them")
     keys = lexicographic_keys(points)
     order = np.argsort(keys)
     keys = keys[order]
@@ -136,7 +144,7 @@ def lexicographic_keys(points):
     Parameters
     ----------
     points : ndarray, shape (n, c), float64
-        Rows without NaN.
+        Rows without NaN, ``n < 2**31`` (so that a product of two counts fits).
 
     Returns
     -------
