@@ -102,8 +102,9 @@ wheel_set() {
     "$uv" build -q --wheel --out-dir build/wheel .
     wheels=(build/wheel/rotcli-*.whl)
     ((${#wheels[@]} == 1)) && [[ -f ${wheels[0]} ]] || die "expected one wheel in build/wheel, found: ${wheels[*]}"
-    "$python" -m zipfile -l "${wheels[0]}" | grep -qE '^rotcli/py\.typed[[:space:]]' \
-        || die "${wheels[0]} has no rotcli/py.typed"
+    # The name list read whole (a listing piped into `grep -q` dies of SIGPIPE when grep stops early).
+    "$python" -c 'import sys, zipfile; sys.exit("rotcli/py.typed" not in zipfile.ZipFile(sys.argv[1]).namelist())' \
+        "${wheels[0]}" || die "${wheels[0]} has no rotcli/py.typed"
     rm -rf "$venv"
     "$python" -m venv "$venv"
     # as a user would install it: pip, the wheel's own requirements, the newest versions they allow
